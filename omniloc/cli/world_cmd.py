@@ -1,0 +1,61 @@
+"""``omniloc world``: print the effective world and how well its beacons cover the room."""
+
+from __future__ import annotations
+
+from ._args import add_world_argument, load_world_arg, write_json
+
+HELP = "print the world (default corridor or a TOML file) and its beacon coverage; --check validates a file"
+
+
+def add_arguments(parser) -> None:
+    add_world_argument(parser)
+    parser.add_argument("--check", metavar="FILE", help="only validate FILE; print 'ok' and exit 0 when it is valid")
+    parser.add_argument("--json", metavar="PATH", help="write the world and coverage as JSON to PATH ('-' for stdout)")
+    parser.add_argument("--step", type=float, default=0.25, help="coverage grid spacing [m] (default 0.25)")
+    parser.add_argument("--headings", type=int, default=16, help="headings per grid position (default 16)")
+    parser.add_argument("--margin", type=float, default=0.25, help="distance kept from the walls [m] (default 0.25)")
+
+
+def run(args) -> int:
+    from ..world import load_world, world_to_dict
+
+    if args.check:
+        world = load_world(args.check)
+        print(f"{args.check}: ok ({len(world.beacons)} beacons, room {world.room.length} x {world.room.width} x {world.room.height} m)")
+        return 0
+    from ..coverage import coverage
+
+    if not args.step > 0:
+        raise ValueError(f"--step: must be > 0 metres, got {args.step}")
+    if args.headings < 1:
+        raise ValueError(f"--headings: must be >= 1, got {args.headings}")
+    world = load_world_arg(args.world)
+    cov = coverage(world, step=args.step, headings=args.headings, margin=args.margin)
+    data = world_to_dict(world)
+    data["coverage"] = {"step_m": args.step, "headings": args.headings, "margin_m": args.margin, **cov.summary()}
+    if args.json:
+        write_json(data, args.json)
+        if args.json == "-":
+            return 0
+    print(_format(data))
+    return 0
+
+
+def _format(data: dict) -> str:
+    room, cam, cov = data["room"], data["camera"], data["coverage"]
+    lines = [
+        f"room: {room['length']} x {room['width']} m, ceiling {room['height']} m",
+        f"camera: {cam['width']} x {cam['height']} px, hfov {cam['hfov_deg']} deg, "
+        f"{cam['mount_height']} m above the floor, tilt {cam['tilt_deg']} deg",
+        f"beacons ({len(data['beacons'])}):",
+        "  code      x [m]     y [m]  radii [m]",
+    ]
+    for b in data["beacons"]:
+        radii = ", ".join(f"{r:.3f}" for r in b["radii"])
+        lines.append(f"  {b['code']:<5} {b['x']:>8.3f}  {b['y']:>8.3f}  {radii}")
+    lines.append(
+        f"coverage over {cov['poses']} poses ({cov['step_m']} m grid, {cov['headings']} headings, "
+        f"{cov['margin_m']} m from the walls): min {cov['min_visible']} / median {cov['median_visible']:g} "
+        f"beacons in full view; {100 * cov['fraction_at_least_3']:.1f} % of poses see >= 3 non-collinear"
+    )
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Beacon detection in RGB-D images: segmentation, blobs, grouping, decoding, measurement."""

@@ -1,0 +1,543 @@
+"""The world: room, ceiling beacons, camera and robot parameters.
+
+Everything is in SI units (metres, seconds, radians) except the few fields
+whose names say otherwise (``hfov_deg``, ``wheel_angles_deg``, ``tilt_deg``).
+The room is centred on the origin of the world frame: x along its length,
+y across its width, z up from the floor (see CONVENTIONS).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+__all__ = [
+    "Room",
+    "Beacon",
+    "CameraParams",
+    "RobotParams",
+    "World",
+    "WorldError",
+    "COLOUR_NAMES",
+    "DEFAULT_RADII",
+    "valid_codes",
+    "is_valid_code",
+    "default_world",
+    "load_world",
+    "world_from_dict",
+    "world_to_dict",
+    "world_to_toml",
+    "code_reuse_spacing",
+]
+
+#: Digit of a code -> colour name. Codes list colours from the largest disk.
+COLOUR_NAMES = {"1": "red", "2": "green", "3": "blue"}
+
+#: Default disk radii of a beacon [m], outer ring first.
+DEFAULT_RADII = (0.20, 0.13, 0.06)
+
+
+class WorldError(ValueError):
+    """A world description (file or arguments) is invalid.
+
+    The message names the file (when there is one), the key path and the value.
+    """
+
+
+def valid_codes(rings: int = 3) -> list[str]:
+    """Every valid beacon code with ``rings`` disks, sorted.
+
+    A code is a string of digits 1 (red), 2 (green), 3 (blue), largest disk
+    first, with adjacent digits different, so there are ``3 * 2**(rings - 1)``.
+
+    >>> len(valid_codes(3))
+    12
+    """
+    if not isinstance(rings, int) or rings < 1:
+        raise ValueError(f"rings must be a positive integer, got {rings!r}")
+    return [
+        "".join(digits)
+        for digits in itertools.product("123", repeat=rings)
+        if all(a != b for a, b in zip(digits, digits[1:]))
+    ]
+
+
+def is_valid_code(code: object) -> bool:
+    """True when ``code`` is a string of digits 1-3 with no two adjacent alike."""
+    return (
+        isinstance(code, str)
+        and len(code) >= 1
+        and all(c in COLOUR_NAMES for c in code)
+        and all(a != b for a, b in zip(code, code[1:]))
+    )
+
+
+def _finite(name: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise WorldError(f"{name}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise WorldError(f"{name}: expected a finite number, got {value!r}")
+    return value
+
+
+def _positive(name: str, value: float) -> float:
+    value = _finite(name, value)
+    if value <= 0:
+        raise WorldError(f"{name}: must be > 0, got {value!r}")
+    return value
+
+
+def _positive_int(name: str, value: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise WorldError(f"{name}: expected a positive integer, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Room:
+    """A box-shaped room centred on the origin.
+
+    Attributes
+    ----------
+    length : float
+        Extent along the world x axis [m].
+    width : float
+        Extent along the world y axis [m].
+    height : float
+        Height of the ceiling above the floor [m].
+    """
+
+    length: float = 8.0
+    width: float = 3.0
+    height: float = 4.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, _positive(f"room.{f.name}", getattr(self, f.name)))
+
+    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+        """True when floor point (x, y) [m] lies inside the room, ``margin`` [m] from the walls."""
+        return abs(x) <= self.length / 2 - margin and abs(y) <= self.width / 2 - margin
+
+
+@dataclass(frozen=True)
+class Beacon:
+    """A ceiling beacon: concentric disks, largest first.
+
+    Attributes
+    ----------
+    code : str
+        Colours from the largest disk to the smallest: 1 red, 2 green, 3 blue.
+    x, y : float
+        Centre of the disks on the ceiling, world frame [m].
+    radii : tuple of float
+        Disk radii [m], strictly decreasing, one per digit of ``code``.
+    """
+
+    code: str
+    x: float
+    y: float
+    radii: tuple[float, ...] = DEFAULT_RADII
+
+    def __post_init__(self):
+        if not is_valid_code(self.code):
+            raise WorldError(
+                f"beacon code: {self.code!r} is not valid; use digits 1 (red), 2 (green), "
+                "3 (blue), adjacent digits different, e.g. '121'"
+            )
+        object.__setattr__(self, "x", _finite("beacon x", self.x))
+        object.__setattr__(self, "y", _finite("beacon y", self.y))
+        try:
+            radii = tuple(self.radii)
+        except TypeError:
+            raise WorldError(f"beacon radii: expected a list of numbers, got {self.radii!r}") from None
+        radii = tuple(_positive("beacon radii", r) for r in radii)
+        if len(radii) != len(self.code):
+            raise WorldError(
+                f"beacon radii: code {self.code!r} has {len(self.code)} disks but "
+                f"{len(radii)} radii were given: {list(radii)}"
+            )
+        if any(a <= b for a, b in zip(radii, radii[1:])):
+            raise WorldError(f"beacon radii: must be strictly decreasing (outer first), got {list(radii)}")
+        object.__setattr__(self, "radii", radii)
+
+    @property
+    def colours(self) -> tuple[int, ...]:
+        """Colour index of each disk, largest first: 1 red, 2 green, 3 blue."""
+        return tuple(int(c) for c in self.code)
+
+    @property
+    def outer_radius(self) -> float:
+        """Radius of the largest disk [m]."""
+        return self.radii[0]
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """The upward-looking RGB-D camera on the robot.
+
+    Attributes
+    ----------
+    width, height : int
+        Image size [pixels].
+    hfov_deg : float
+        Horizontal field of view across the image width [degrees], in (0, 180).
+    mount_height : float
+        Height of the optical centre above the floor [m], directly above the
+        robot centre.
+    tilt_deg : tuple of float
+        Mount error (roll about robot x, pitch about robot y) [degrees];
+        (0, 0) looks straight up.
+    """
+
+    width: int = 640
+    height: int = 480
+    hfov_deg: float = 60.0
+    mount_height: float = 0.10
+    tilt_deg: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self):
+        _positive_int("camera.width", self.width)
+        _positive_int("camera.height", self.height)
+        hfov = _finite("camera.hfov_deg", self.hfov_deg)
+        if not 0 < hfov < 180:
+            raise WorldError(f"camera.hfov_deg: must be in (0, 180) degrees, got {hfov!r}")
+        object.__setattr__(self, "hfov_deg", hfov)
+        object.__setattr__(self, "mount_height", _positive("camera.mount_height", self.mount_height))
+        try:
+            tilt = tuple(_finite("camera.tilt_deg", t) for t in self.tilt_deg)
+        except TypeError:
+            raise WorldError(f"camera.tilt_deg: expected [roll, pitch] in degrees, got {self.tilt_deg!r}") from None
+        if len(tilt) != 2 or any(abs(t) >= 45 for t in tilt):
+            raise WorldError(f"camera.tilt_deg: expected [roll, pitch], each within +-45 degrees, got {list(tilt)}")
+        object.__setattr__(self, "tilt_deg", tilt)
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """The three-wheel omnidirectional robot (paper section 2).
+
+    Attributes
+    ----------
+    wheel_radius : float
+        Omni-wheel radius r [m].
+    wheel_distance : float
+        Distance l from the robot centre to each wheel [m].
+    wheel_angles_deg : tuple of float
+        Mounting angle alpha_i of each wheel around the centre, from robot +x [degrees].
+    max_wheel_speed : float
+        Largest wheel angular speed a command may ask for [rad/s]; faster
+        twists are scaled down with their direction kept.
+    motor_time_constant : float
+        First-order time constant of a wheel motor [s].
+    motor_command_limit : float
+        Saturation of the motor drive, expressed as the no-load wheel speed it
+        would reach [rad/s]; must be at least ``max_wheel_speed``.
+    pi_kp : float
+        Proportional gain of the wheel speed loop [dimensionless].
+    pi_ki : float
+        Integral gain of the wheel speed loop [1/s].
+    radius : float
+        Radius of the robot base [m] (paper: 0.14 m diameter).
+    """
+
+    wheel_radius: float = 0.0176
+    wheel_distance: float = 0.093
+    wheel_angles_deg: tuple[float, float, float] = (0.0, 120.0, 240.0)
+    max_wheel_speed: float = 20.0
+    motor_time_constant: float = 0.02
+    motor_command_limit: float = 25.0
+    pi_kp: float = 3.0
+    pi_ki: float = 150.0
+    radius: float = 0.07
+
+    def __post_init__(self):
+        for name in (
+            "wheel_radius",
+            "wheel_distance",
+            "max_wheel_speed",
+            "motor_time_constant",
+            "motor_command_limit",
+            "radius",
+        ):
+            object.__setattr__(self, name, _positive(f"robot.{name}", getattr(self, name)))
+        for name in ("pi_kp", "pi_ki"):
+            value = _finite(f"robot.{name}", getattr(self, name))
+            if value < 0:
+                raise WorldError(f"robot.{name}: must be >= 0, got {value!r}")
+            object.__setattr__(self, name, value)
+        try:
+            angles = tuple(_finite("robot.wheel_angles_deg", a) for a in self.wheel_angles_deg)
+        except TypeError:
+            raise WorldError(f"robot.wheel_angles_deg: expected three angles, got {self.wheel_angles_deg!r}") from None
+        if len(angles) != 3:
+            raise WorldError(f"robot.wheel_angles_deg: expected three angles in degrees, got {list(angles)}")
+        object.__setattr__(self, "wheel_angles_deg", angles)
+        if self.motor_command_limit < self.max_wheel_speed:
+            raise WorldError(
+                f"robot.motor_command_limit: must be >= robot.max_wheel_speed ({self.max_wheel_speed}), "
+                f"got {self.motor_command_limit}"
+            )
+
+
+@dataclass(frozen=True)
+class World:
+    """A room, its ceiling beacons, and the robot and camera that move in it."""
+
+    room: Room = field(default_factory=Room)
+    beacons: tuple[Beacon, ...] = ()
+    camera: CameraParams = field(default_factory=CameraParams)
+    robot: RobotParams = field(default_factory=RobotParams)
+
+    def __post_init__(self):
+        object.__setattr__(self, "beacons", tuple(self.beacons))
+        _check_world(self)
+
+    def beacon(self, code: str) -> Beacon:
+        """The first beacon with ``code``; KeyError when there is none."""
+        for b in self.beacons:
+            if b.code == code:
+                return b
+        raise KeyError(f"no beacon with code {code!r} in this world")
+
+    @property
+    def codes(self) -> tuple[str, ...]:
+        """The beacons' codes, in map order."""
+        return tuple(b.code for b in self.beacons)
+
+
+def _check_world(world: World, where: str = "") -> None:
+    """Cross-field checks: beacons inside the ceiling, camera below it."""
+    room = world.room
+    for i, b in enumerate(world.beacons):
+        r = b.outer_radius
+        if abs(b.x) + r > room.length / 2 or abs(b.y) + r > room.width / 2:
+            raise WorldError(
+                f"{where}beacons[{i}] (code {b.code}): disks of radius {r} m at ({b.x}, {b.y}) do not fit "
+                f"inside the {room.length} x {room.width} m ceiling (|x| <= {room.length / 2 - r:g}, "
+                f"|y| <= {room.width / 2 - r:g} allowed)"
+            )
+    if world.camera.mount_height >= room.height:
+        raise WorldError(
+            f"{where}camera.mount_height: {world.camera.mount_height} m is not below the ceiling "
+            f"(room.height = {room.height} m)"
+        )
+
+
+# Twelve beacons for the paper's 8 m x 3 m corridor, one of each 3-ring code.
+# Positions were chosen so that every pose at least 0.25 m from the walls, at
+# every heading, sees at least three complete, non-collinear beacons with the
+# default camera (tests/test_coverage.py checks it; benchmarks/layout_default.py
+# shows how the positions were searched).
+_DEFAULT_BEACONS = (
+    ("121", 3.38, 0.30),
+    ("123", 2.55, 0.22),
+    ("131", 0.42, 0.15),
+    ("132", 3.38, -0.30),
+    ("212", 2.55, -0.22),
+    ("213", 0.42, -0.15),
+    ("231", -3.38, 0.30),
+    ("232", -2.55, 0.22),
+    ("312", -0.42, 0.15),
+    ("313", -3.38, -0.30),
+    ("321", -2.55, -0.22),
+    ("323", -0.42, -0.15),
+)
+
+
+def default_world() -> World:
+    """The paper's corridor: 8 m x 3 m, ceiling at 4 m, twelve beacons, default camera and robot."""
+    return World(
+        room=Room(),
+        beacons=tuple(Beacon(code, x, y) for code, x, y in _DEFAULT_BEACONS),
+        camera=CameraParams(),
+        robot=RobotParams(),
+    )
+
+
+# --------------------------------------------------------------------------- files
+
+_TOP_KEYS = {"room", "beacons", "camera", "robot"}
+_TUPLE_FIELDS = {"radii", "tilt_deg", "wheel_angles_deg"}
+
+
+def _table(cls, data: object, path: str, where: str):
+    """Build dataclass ``cls`` from a TOML table, naming ``path`` in every error."""
+    if not isinstance(data, dict):
+        raise WorldError(f"{where}{path}: expected a table, got {data!r}")
+    allowed = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise WorldError(
+            f"{where}{path}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(allowed))})"
+        )
+    kwargs = {}
+    for key, value in data.items():
+        if key in _TUPLE_FIELDS:
+            if not isinstance(value, list):
+                raise WorldError(f"{where}{path}.{key}: expected a list of numbers, got {value!r}")
+            value = tuple(value)
+        kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except WorldError as exc:
+        message = str(exc)
+        if message.startswith(f"{path}."):  # already names the key, e.g. "room.length: ..."
+            raise WorldError(f"{where}{message}") from None
+        raise WorldError(f"{where}{path}: {message}") from None
+    except TypeError as exc:  # missing required keys
+        missing = [f.name for f in fields(cls) if f.name not in data and f.default is f.default_factory]
+        raise WorldError(f"{where}{path}: missing key {missing[0] if missing else '?'} ({exc})") from None
+
+
+def world_from_dict(data: dict, source: str | None = None) -> World:
+    """Build a World from the TOML/JSON structure of CONVENTIONS.
+
+    Parameters
+    ----------
+    data : dict
+        ``{"room": {...}, "beacons": [{...}, ...], "camera": {...}, "robot": {...}}``;
+        ``room`` and ``beacons`` are required, the rest optional.
+    source : str, optional
+        File name put in front of every error message.
+
+    Raises
+    ------
+    WorldError
+        For missing or unknown keys, wrong types, non-finite numbers, invalid codes,
+        a code reused closer than :func:`code_reuse_spacing` allows, bad radii,
+        beacons outside the ceiling, a camera above it.
+    """
+    where = f"{source}: " if source else ""
+    if not isinstance(data, dict):
+        raise WorldError(f"{where}expected a table at the top level, got {type(data).__name__}")
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise WorldError(f"{where}{unknown[0]}: unknown key (allowed: beacons, camera, robot, room)")
+    for key in ("room", "beacons"):
+        if key not in data:
+            raise WorldError(f"{where}{key}: missing (a world needs [room] and at least one [[beacons]])")
+    room = _table(Room, data["room"], "room", where)
+    raw_beacons = data["beacons"]
+    if not isinstance(raw_beacons, list) or not raw_beacons:
+        raise WorldError(f"{where}beacons: expected one or more [[beacons]] tables, got {raw_beacons!r}")
+    beacons = []
+    for i, raw in enumerate(raw_beacons):
+        path = f"beacons[{i}]"
+        if not isinstance(raw, dict):
+            raise WorldError(f"{where}{path}: expected a table, got {raw!r}")
+        for key in ("code", "x", "y"):
+            if key not in raw:
+                raise WorldError(f"{where}{path}.{key}: missing")
+        if not isinstance(raw["code"], str):
+            raise WorldError(f"{where}{path}.code: expected a string such as \"121\", got {raw['code']!r}")
+        try:
+            beacons.append(_table(Beacon, raw, path, ""))
+        except WorldError as exc:
+            msg = str(exc)
+            # "beacons[i]: beacon x: ..." -> "beacons[i].x: ..."
+            msg = msg.replace(f"{path}: beacon code", f"{path}.code").replace(f"{path}: beacon ", f"{path}.")
+            raise WorldError(f"{where}{msg}") from None
+    camera = _table(CameraParams, data.get("camera", {}), "camera", where)
+    spacing = code_reuse_spacing(room, camera)
+    seen: dict[str, list[int]] = {}
+    for i, b in enumerate(beacons):
+        for j in seen.get(b.code, []):
+            o = beacons[j]
+            gap = math.hypot(b.x - o.x, b.y - o.y)
+            if gap <= spacing + b.outer_radius + o.outer_radius:
+                raise WorldError(
+                    f"{where}beacons[{i}].code: {b.code!r} is already used by beacons[{j}] only {gap:.3g} m away; "
+                    f"a code may repeat only more than {spacing + b.outer_radius + o.outer_radius:.3g} m apart "
+                    "(camera footprint diagonal on the ceiling plus both outer radii)"
+                )
+        seen.setdefault(b.code, []).append(i)
+    robot = _table(RobotParams, data.get("robot", {}), "robot", where)
+    try:
+        return World(room=room, beacons=tuple(beacons), camera=camera, robot=robot)
+    except WorldError as exc:
+        raise WorldError(f"{where}{exc}") from None
+
+
+def code_reuse_spacing(room: Room, camera: CameraParams) -> float:
+    """Diagonal [m] of the camera's footprint on the ceiling, for the untilted and tilted mount.
+
+    Two beacons with one code whose centres are more than this plus both outer
+    radii apart can never be in view together, so a world may reuse the code.
+    """
+    distance = max(room.height - camera.mount_height, 0.0)
+    half_w = math.tan(math.radians(camera.hfov_deg) / 2)
+    half_h = half_w * camera.height / camera.width
+    tilt = math.radians(math.hypot(*camera.tilt_deg))
+    # a tilt widens the footprint; bound it by tilting both half-angles outwards
+    a_w, a_h = math.atan(half_w) + tilt, math.atan(half_h) + tilt
+    if max(a_w, a_h) >= math.pi / 2:
+        return math.inf
+    return 2 * distance * math.hypot(math.tan(a_w), math.tan(a_h))
+
+
+def load_world(path: str | Path) -> World:
+    """Read a world file in the TOML format of CONVENTIONS.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.toml`` file.
+
+    Raises
+    ------
+    WorldError
+        When the file is missing, is not valid TOML, or describes an invalid
+        world; the message names the file, the key path and the value.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise WorldError(f"{path}: world file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise WorldError(f"{path}: cannot read world file ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise WorldError(f"{path}: not valid TOML: {exc}") from None
+    return world_from_dict(data, source=str(path))
+
+
+def world_to_dict(world: World) -> dict:
+    """The world as plain data in the shape of the TOML file, every default filled in."""
+    return {
+        "room": asdict(world.room),
+        "beacons": [
+            {"code": b.code, "x": b.x, "y": b.y, "radii": list(b.radii)} for b in world.beacons
+        ],
+        "camera": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(world.camera).items()},
+        "robot": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(world.robot).items()},
+    }
+
+
+def world_to_toml(world: World) -> str:
+    """The world as TOML text that :func:`load_world` reads back to an equal World."""
+
+    def fmt(v):
+        if isinstance(v, str):
+            return f'"{v}"'
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        return repr(v)
+
+    d = world_to_dict(world)
+    lines = []
+    for table in ("room", "camera", "robot"):
+        lines.append(f"[{table}]")
+        lines += [f"{k} = {fmt(v)}" for k, v in d[table].items()]
+        lines.append("")
+    for b in d["beacons"]:
+        lines.append("[[beacons]]")
+        lines += [f"{k} = {fmt(v)}" for k, v in b.items()]
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,94 @@
+"""Visibility and coverage: geometry of the camera footprint and the default layout."""
+
+import math
+
+import numpy as np
+import pytest
+
+from omniloc.coverage import coverage, pose_grid, spread_m, visible_beacons, visible_mask
+from omniloc.render.camera import Camera
+from omniloc.world import Beacon, CameraParams, Room, World, default_world
+
+
+def single(x, y, r=0.1, height=4.0, camera=CameraParams()):
+    return World(room=Room(10, 10, height), beacons=(Beacon("121", x, y, (r, r * 0.6, r * 0.3)),), camera=camera)
+
+
+def test_beacon_overhead_is_visible_and_far_one_is_not():
+    assert visible_beacons(single(0.0, 0.0), (0, 0, 0)) == [0]
+    assert visible_beacons(single(4.0, 4.0), (0, 0, 0)) == []
+
+
+def test_visibility_edge_matches_footprint():
+    # Camera 0.1 m up, ceiling 4 m: the image's half-height covers 3.9 * 240 / f metres.
+    cam = Camera.from_params(CameraParams())
+    f = cam.K[0, 0]
+    half_h = 3.9 * 240 / f  # along robot x (image vertical) at heading 0
+    r = 0.1
+    inside = half_h - r - 0.02
+    outside = half_h - r + 0.02
+    assert visible_beacons(single(inside, 0.0, r), (0, 0, 0)) == [0]
+    assert visible_beacons(single(outside, 0.0, r), (0, 0, 0)) == []
+    # turned 90 degrees, the wide image side lies along world x
+    assert visible_beacons(single(outside, 0.0, r), (0, 0, math.pi / 2)) == [0]
+
+
+def test_tilted_camera_shifts_view():
+    w = single(0.0, 0.0, 0.1)
+    cam = Camera.from_params(CameraParams()).with_tilt((0.0, 20.0))
+    assert visible_mask(w, (0, 0, 0))[0, 0]
+    # a 20 degree pitch moves the view ~1.4 m: a beacon at the old edge goes out of view
+    edge = World(room=Room(10, 10, 4), beacons=(Beacon("121", -1.5, 0.0, (0.1, 0.06, 0.03)),))
+    assert visible_mask(edge, (0, 0, 0))[0, 0] != visible_mask(edge, (0, 0, 0), cam)[0, 0]
+
+
+def test_spread():
+    assert spread_m([[0, 0], [1, 0], [2, 0]]) == pytest.approx(0.0, abs=1e-12)
+    assert spread_m([[0, 0], [1, 0]]) == 0.0
+    assert spread_m([[0, 0], [1, 0], [0, 1]]) > 0.1
+
+
+def test_pose_grid_respects_margin():
+    w = default_world()
+    xs, ys, th, poses = pose_grid(w, step=0.5, headings=4, margin=0.25)
+    assert xs.min() == pytest.approx(-3.75) and xs.max() == pytest.approx(3.75)
+    assert ys.min() == pytest.approx(-1.25) and ys.max() == pytest.approx(1.25)
+    assert poses.shape == (len(xs), len(ys), 4, 3)
+    assert np.all(th > -math.pi) and np.all(th <= math.pi)
+    with pytest.raises(ValueError, match="margin"):
+        pose_grid(w, margin=2.0)
+
+
+def test_default_world_coverage():
+    """The default layout: every pose 0.25 m from the walls sees >= 2 complete beacons at every
+    heading, and almost all see >= 3 non-collinear ones. Three everywhere is impossible with twelve
+    beacons and this camera (docs/coverage.md gives the bound)."""
+    cov = coverage(default_world(), step=0.1, headings=36)
+    assert cov.min_visible >= 2
+    assert cov.fraction_good >= 0.995
+    assert cov.median_visible >= 4
+    # the scenario paths of the paper (start to the targets) are covered fully
+    w = default_world()
+    t = np.linspace(0, 1, 50)[:, None]
+    for target in ((3.0, 1.0), (2.0, 1.0)):
+        path = t * np.array(target)
+        for heading in np.linspace(-math.pi, math.pi, 24, endpoint=False):
+            poses = np.column_stack([path, np.full(len(path), heading)])
+            assert (visible_mask(w, poses).sum(axis=1) >= 3).all()
+
+
+def test_three_everywhere_is_impossible():
+    """The bound of docs/coverage.md: 12 beacons cannot triple-cover the long edges at every heading."""
+    w = default_world()
+    cam = Camera.from_params(w.camera)
+    depth = w.room.height - w.camera.mount_height
+    r = (cam.height / 2 - 1) / cam.K[1, 1] * depth - w.beacons[0].outer_radius
+    edge_y = w.room.width / 2 - 0.25
+    per_beacon = 4 * math.sqrt(r * r - edge_y**2)
+    assert len(w.beacons) * per_beacon < 3 * 2 * (w.room.length - 0.5)
+    # and the disk model is right: a beacon just inside r is visible at all headings, just outside is not
+    headings = np.linspace(-math.pi, math.pi, 72, endpoint=False)
+    for dist, expect in ((r - 0.01, True), (r + 0.01, False)):
+        one = World(room=Room(10, 10, 4), beacons=(Beacon("121", dist, 0.0),))
+        poses = np.column_stack([np.zeros((72, 2)), headings])
+        assert visible_mask(one, poses).all() == expect

@@ -1,5 +1,7 @@
 """omniloc: design and test ceiling-beacon localization for an omni-wheel robot with an RGB-D camera.
 
+Subpackages: ``omniloc.render`` (camera model, ``render``), ``omniloc.vision`` (``detect``),
+``omniloc.control`` (kinematics, motors, controllers); ``omniloc.coverage`` (visibility).
 The names below are imported lazily, so ``import omniloc`` stays fast and a
 command pays only for what it uses.
 """
@@ -21,9 +23,7 @@ _EXPORTS = {
     "default_world": "world",
     "load_world": "world",
     "valid_codes": "world",
-    "coverage": "coverage",
     "Camera": "render.camera",
-    "render": "render.renderer",
     "Frame": "render.renderer",
     "detect": "vision.detect",
     "Detection": "vision.detection",

@@ -329,23 +329,24 @@ def _check_world(world: World, where: str = "") -> None:
 
 
 # Twelve beacons for the paper's 8 m x 3 m corridor, one of each 3-ring code.
-# Positions were chosen so that every pose at least 0.25 m from the walls, at
-# every heading, sees at least three complete, non-collinear beacons with the
-# default camera (tests/test_coverage.py checks it; benchmarks/layout_default.py
-# shows how the positions were searched).
+# Every pose at least 0.25 m from the walls sees at least two complete beacons
+# at every heading, and 99.6 % of (pose, heading) pairs see three or more
+# non-collinear ones (0.1 m grid, 36 headings); three everywhere is impossible
+# with twelve beacons and this camera (docs/coverage.md). tests/test_coverage.py
+# checks it; benchmarks/layout_default.py is the search that found the positions.
 _DEFAULT_BEACONS = (
-    ("121", 3.38, 0.30),
-    ("123", 2.55, 0.22),
-    ("131", 0.42, 0.15),
-    ("132", 3.38, -0.30),
-    ("212", 2.55, -0.22),
-    ("213", 0.42, -0.15),
-    ("231", -3.38, 0.30),
-    ("232", -2.55, 0.22),
-    ("312", -0.42, 0.15),
-    ("313", -3.38, -0.30),
-    ("321", -2.55, -0.22),
-    ("323", -0.42, -0.15),
+    ("121", 3.58, 0.09),
+    ("123", 2.64, -0.68),
+    ("131", 2.95, 0.00),
+    ("132", 2.11, 0.49),
+    ("212", 1.24, 0.13),
+    ("213", 0.18, 0.23),
+    ("231", -3.58, -0.09),
+    ("232", -2.64, 0.68),
+    ("312", -2.95, 0.00),
+    ("313", -2.11, -0.49),
+    ("321", -1.24, -0.13),
+    ("323", -0.18, -0.23),
 )
 
 

@@ -23,9 +23,19 @@ _EXPORTS = {
     "default_world": "world",
     "load_world": "world",
     "valid_codes": "world",
+    "code_reuse_spacing": "world",
+    "EvalConfig": "evaluate",
+    "Evaluation": "evaluate",
+    "propose_layout": "layout",
+    "LayoutConfig": "layout",
+    "Layout": "layout",
+    "run_sweep": "sweep",
+    "Sweep": "sweep",
     "Camera": "render.camera",
     "Frame": "render.renderer",
+    "NoiseProfile": "render.noise",
     "detect": "vision.detect",
+    "find_blobs": "vision.blobs",
     "Detection": "vision.detection",
     "trilaterate": "trilateration",
     "multilaterate": "trilateration",
@@ -33,6 +43,8 @@ _EXPORTS = {
     "DegenerateGeometryError": "trilateration",
     "estimate_pose": "localization",
     "PoseFix": "localization",
+    "LocalizerConfig": "localization",
+    "multilaterate_with_covariance": "trilateration",
 }
 
 __all__ = sorted(_EXPORTS)

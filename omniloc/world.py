@@ -449,12 +449,12 @@ def world_from_dict(data: dict, source: str | None = None) -> World:
     for i, b in enumerate(beacons):
         for j in seen.get(b.code, []):
             o = beacons[j]
-            gap = math.hypot(b.x - o.x, b.y - o.y)
-            if gap <= spacing + b.outer_radius + o.outer_radius:
+            gap, need = math.hypot(b.x - o.x, b.y - o.y), spacing + max(b.outer_radius, o.outer_radius)
+            if gap <= need:
                 raise WorldError(
                     f"{where}beacons[{i}].code: {b.code!r} is already used by beacons[{j}] only {gap:.3g} m away; "
-                    f"a code may repeat only more than {spacing + b.outer_radius + o.outer_radius:.3g} m apart "
-                    "(camera footprint diagonal on the ceiling plus both outer radii)"
+                    f"a code may repeat only more than {need:.3g} m apart "
+                    "(camera footprint diagonal on the ceiling plus the outer radius)"
                 )
         seen.setdefault(b.code, []).append(i)
     robot = _table(RobotParams, data.get("robot", {}), "robot", where)
@@ -467,8 +467,8 @@ def world_from_dict(data: dict, source: str | None = None) -> World:
 def code_reuse_spacing(room: Room, camera: CameraParams) -> float:
     """Diagonal [m] of the camera's footprint on the ceiling, for the untilted and tilted mount.
 
-    Two beacons with one code whose centres are more than this plus both outer
-    radii apart can never be in view together, so a world may reuse the code.
+    Two beacons with one code whose centres are more than this plus the outer
+    radius apart can never be in view together, so a world may reuse the code.
     """
     distance = max(room.height - camera.mount_height, 0.0)
     half_w = math.tan(math.radians(camera.hfov_deg) / 2)

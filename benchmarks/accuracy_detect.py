@@ -1,0 +1,145 @@
+"""Accuracy of ``omniloc.vision.detect`` on rendered frames: recall, wrong codes, centre and range error.
+
+Renders frames at random poses (fixed seed) in the default world and in a
+second world with another room, other disk sizes and another, slightly tilted
+camera, with noise "none" and "realistic", and compares each detection with the
+ground truth: the beacon centre (world z = room height) projected with the
+frame's camera and T_world_camera. A beacon counts for recall when its whole
+outer disk lies at least 1 px inside the image (``coverage.visible_mask``).
+
+    python benchmarks/accuracy_detect.py [--frames 300] [--seed 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from omniloc.coverage import visible_mask
+from omniloc.render.camera import Camera
+from omniloc.render.renderer import render
+from omniloc.vision import detect, fit_ceiling_plane
+from omniloc.world import Beacon, CameraParams, Room, World, default_world, valid_codes
+
+
+def other_world() -> World:
+    """A 6 x 4 m room, 3 m high, smaller disks of other ratios, a wide 848 x 480 camera tilted by (0.8, -0.5) deg."""
+    codes = valid_codes(3)
+    xs, ys = (-2.2, -0.75, 0.75, 2.2), (-1.2, 0.0, 1.2)
+    beacons = [
+        Beacon(codes[i * 3 + j], x, y, (0.16, 0.09, 0.04)) for i, x in enumerate(xs) for j, y in enumerate(ys)
+    ]
+    return World(
+        room=Room(6.0, 4.0, 3.0),
+        beacons=tuple(beacons),
+        camera=CameraParams(width=848, height=480, hfov_deg=87.0, mount_height=0.25, tilt_deg=(0.8, -0.5)),
+    )
+
+
+def random_poses(world: World, n: int, rng: np.random.Generator, margin: float = 0.3) -> np.ndarray:
+    """``n`` poses uniform over the room ``margin`` [m] from the walls, uniform heading."""
+    hx, hy = world.room.length / 2 - margin, world.room.width / 2 - margin
+    return np.column_stack([rng.uniform(-hx, hx, n), rng.uniform(-hy, hy, n), rng.uniform(-np.pi, np.pi, n)])
+
+
+def truth(world: World, frame):
+    """Projected centre (B, 2) [px], camera-frame centre (B, 3) [m] and whether fully visible (B,)."""
+    T_cw = np.linalg.inv(frame.T_world_camera)
+    centres = np.array([[b.x, b.y, world.room.height] for b in world.beacons])
+    p_cam = centres @ T_cw[:3, :3].T + T_cw[:3, 3]
+    uv = frame.camera.project(p_cam)
+    visible = visible_mask(world, frame.pose, frame.camera)[0]
+    return uv, p_cam, visible
+
+
+def evaluate(world: World, n_frames: int, noise: str, seed: int) -> dict:
+    """Detection figures over ``n_frames`` renders at random poses."""
+    rng = np.random.default_rng(seed)
+    poses = random_poses(world, n_frames, rng)
+    codes = [b.code for b in world.beacons]
+    expected = found = wrong = 0
+    centre_err, range_err = [], []
+    t_detect = 0.0
+    for pose in poses:
+        frame = render(world, pose, noise=noise, rng=rng)
+        uv, p_cam, visible = truth(world, frame)
+        t0 = time.perf_counter()
+        dets = detect(frame.rgb, frame.depth, frame.camera.K)
+        t_detect += time.perf_counter() - t0
+        matched = np.zeros(len(codes), bool)
+        for d in dets:
+            dist = np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)
+            i = int(np.argmin(dist))
+            if dist[i] > 2.0 or codes[i] != d.code:
+                wrong += 1
+                continue
+            matched[i] = True
+            centre_err.append(dist[i])
+            if d.range_m is not None:
+                range_err.append(d.range_m - float(np.linalg.norm(p_cam[i])))
+        expected += int(visible.sum())
+        found += int((matched & visible).sum())
+    ce, re = np.array(centre_err), np.array(range_err)
+    return {
+        "frames": n_frames,
+        "visible": expected,
+        "recall": found / max(expected, 1),
+        "wrong_codes": wrong,
+        "centre_rms_px": float(np.sqrt(np.mean(ce**2))) if ce.size else math.nan,
+        "centre_max_px": float(ce.max()) if ce.size else math.nan,
+        "range_rms_mm": 1e3 * float(np.sqrt(np.mean(re**2))) if re.size else math.nan,
+        "range_mean_mm": 1e3 * float(np.mean(re)) if re.size else math.nan,
+        "ms_per_detect": 1e3 * t_detect / n_frames,
+    }
+
+
+def plane_figures(world: World, n_frames: int, seed: int, row_steps=(1, 2, 4)) -> dict:
+    """Error of the fitted ceiling normal [rad] and distance [m], realistic noise, random
+    poses anywhere (walls and corners in view) and random camera tilts within +-2 deg."""
+    rng = np.random.default_rng(seed)
+    poses = random_poses(world, n_frames, rng, margin=0.25)
+    angle = {r: [] for r in row_steps}
+    dist = {r: [] for r in row_steps}
+    for pose in poses:
+        camera = Camera.from_params(world.camera).with_tilt(rng.uniform(-2, 2, 2))
+        frame = render(world, pose, noise="realistic", rng=rng, camera=camera)
+        R_cw = np.linalg.inv(frame.T_world_camera)[:3, :3]
+        true_normal = R_cw @ np.array([0.0, 0.0, 1.0])
+        true_dist = world.room.height - frame.T_world_camera[2, 3]
+        for r in row_steps:
+            plane = fit_ceiling_plane(frame.depth, camera.K, row_step=r)
+            angle[r].append(math.acos(min(1.0, float(np.dot(plane.normal, true_normal)))))
+            dist[r].append(plane.distance_m - true_dist)
+    return {r: (np.array(angle[r]), np.array(dist[r])) for r in row_steps}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=300, help="frames per world and noise profile")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+    worlds = {"default": default_world(), "other (6x4x3 m, 848x480, tilted)": other_world()}
+    print(f"{'world':36s} {'noise':10s} {'visible':>7s} {'recall':>8s} {'wrong':>5s} "
+          f"{'ctr RMS px':>10s} {'ctr max':>8s} {'rng RMS mm':>10s} {'rng mean':>9s}")
+    for name, world in worlds.items():
+        for noise in ("none", "realistic"):
+            r = evaluate(world, args.frames, noise, args.seed)
+            print(f"{name:36s} {noise:10s} {r['visible']:7d} {100 * r['recall']:7.2f}% {r['wrong_codes']:5d} "
+                  f"{r['centre_rms_px']:10.4f} {r['centre_max_px']:8.4f} {r['range_rms_mm']:10.3f} "
+                  f"{r['range_mean_mm']:9.3f}")
+    print("targets: recall >= 99.9 %, no wrong code, centre RMS <= 0.05 px (none) / 0.15 px (realistic), "
+          "range RMS <= 0.5 mm (none) / 2 mm (realistic)")
+    n = max(20, args.frames // 5)
+    print(f"\nceiling plane, default world, realistic, {n} frames anywhere in the room, tilt within +-2 deg:")
+    for r, (a, d) in plane_figures(worlds["default"], n, args.seed).items():
+        print(f"  depth_row_step={r}: normal error RMS {np.sqrt(np.mean(a**2)):.2e} rad, max {a.max():.2e} rad "
+              f"(x 3.9 m = {3.9e3 * np.sqrt(np.mean(a**2)):.2f} / {3.9e3 * a.max():.2f} mm); "
+              f"distance RMS {1e3 * np.sqrt(np.mean(d**2)):.2f} mm")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

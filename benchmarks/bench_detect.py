@@ -1,0 +1,197 @@
+"""Speed of ``omniloc.vision.detect`` against the OpenCV and scipy pipelines a user would write.
+
+On the same rendered 640 x 480 frames (default world, random poses, noise
+"realistic"), in one process, after JIT warm-up, it prints the median time per
+frame of:
+
+- omniloc ``detect`` with depth (segmentation, blobs, grouping, decoding,
+  sub-pixel centres, ceiling-plane fit, ranges) and without depth;
+- OpenCV: three ``cv2.inRange`` plus three ``cv2.connectedComponentsWithStats``,
+  with the default algorithm and with ``cv2.CCL_BBDT``, with 1 and 2 threads
+  (segmentation and blobs only: no grouping, no depth);
+- scipy: three masks, ``ndimage.label`` plus ``find_objects`` and ``center_of_mass``;
+- ``find_blobs`` alone against ``cv2.connectedComponentsWithStats`` on the same mask;
+
+and the ratio of omniloc to the fastest OpenCV configuration. The pipelines
+take turns frame by frame, so on a busy machine they all see the same load.
+The JIT compile time is measured in a fresh subprocess with an empty numba
+cache.
+
+    python benchmarks/bench_detect.py [--frames 40] [--rounds 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from omniloc.render.renderer import render
+from omniloc.vision import detect, find_blobs, segment
+from omniloc.world import default_world
+
+# RGB ranges for the OpenCV / scipy pipelines (work on realistic renders)
+LOWER = [(100, 0, 0), (0, 100, 0), (0, 0, 100)]
+UPPER = [(255, 110, 110), (110, 255, 110), (110, 110, 255)]
+
+
+def frames(n: int, seed: int = 7):
+    world = default_world()
+    rng = np.random.default_rng(seed)
+    hx, hy = world.room.length / 2 - 0.3, world.room.width / 2 - 0.3
+    out = []
+    for _ in range(n):
+        pose = (rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-np.pi, np.pi))
+        out.append(render(world, pose, noise="realistic", rng=rng))
+    return out
+
+
+def median_ms(fn, items, rounds: int) -> float:
+    """Median over ``rounds`` x ``len(items)`` calls of the time of one call ``fn(item)`` [ms]."""
+    return interleaved_ms({"": fn}, items, rounds)[""]
+
+
+def interleaved_ms(fns: dict, items, rounds: int) -> dict:
+    """Median time [ms] of one call of each function in ``fns`` on each item, the functions
+    taking turns on every item (in rotating order), so that all of them see the same load
+    of a busy machine and the same share of cold caches.
+    A function may be given as (setup, fn): ``setup()`` runs untimed before each call."""
+    times = {name: [] for name in fns}
+    names = list(fns)
+    turn = 0
+    for _ in range(rounds):
+        for item in items:
+            turn += 1  # rotate who goes first: the first call on a frame finds it out of cache
+            for name in names[turn % len(names):] + names[:turn % len(names)]:
+                fn = fns[name]
+                setup, call = fn if isinstance(fn, tuple) else (None, fn)
+                if setup is not None:
+                    setup()
+                t0 = time.perf_counter()
+                call(item)
+                times[name].append(time.perf_counter() - t0)
+    return {name: 1e3 * float(np.median(t)) for name, t in times.items()}
+
+
+def opencv_pipeline(cv2, algorithm):
+    def run(frame):
+        for lo, hi in zip(LOWER, UPPER):
+            mask = cv2.inRange(frame.rgb, lo, hi)
+            if algorithm is None:
+                cv2.connectedComponentsWithStats(mask, connectivity=8)
+            else:
+                cv2.connectedComponentsWithStatsWithAlgorithm(mask, 8, cv2.CV_32S, algorithm)
+    return run
+
+
+def scipy_pipeline(frame):
+    from scipy import ndimage
+
+    rgb = frame.rgb
+    structure = np.ones((3, 3), bool)
+    for lo, hi in zip(LOWER, UPPER):
+        mask = np.all((rgb >= lo) & (rgb <= hi), axis=2)
+        labels, n = ndimage.label(mask, structure=structure)
+        if n:
+            ndimage.find_objects(labels)
+            ndimage.center_of_mass(mask, labels, np.arange(1, n + 1))
+
+
+def compile_time_s() -> float:
+    """Seconds of the first ``detect`` call in a fresh process with an empty numba cache."""
+    code = (
+        "import time, numpy as np\n"
+        "from omniloc.render.camera import intrinsics\n"
+        "from omniloc.vision import detect, find_blobs\n"
+        "rgb = np.full((48, 64, 3), 200, np.uint8); depth = np.full((48, 64), 3.9, np.float32)\n"
+        "t = time.perf_counter(); detect(rgb, depth, intrinsics(64, 48, 60.0)); find_blobs(rgb[..., 0] > 0)\n"
+        "print(time.perf_counter() - t)\n"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--rounds", type=int, default=15)
+    parser.add_argument("--no-compile", action="store_true", help="skip the fresh-process compile timing")
+    args = parser.parse_args(argv)
+
+    fs = frames(args.frames)
+    K = fs[0].camera.K
+    t0 = time.perf_counter()
+    detect(fs[0].rgb, fs[0].depth, K)
+    warm = time.perf_counter() - t0
+    n_found = sum(len(detect(f.rgb, f.depth, K)) for f in fs)
+
+    try:
+        import cv2
+    except ImportError:
+        cv2 = None
+    fns = {
+        "omniloc detect (with depth)": lambda f: detect(f.rgb, f.depth, K),
+        "omniloc detect (with depth, depth_row_step=4)": lambda f: detect(f.rgb, f.depth, K, depth_row_step=4),
+        "omniloc detect (no depth)": lambda f: detect(f.rgb, None, K),
+    }
+    opencv_names = []
+    if cv2 is not None:
+        threads = cv2.getNumThreads()
+        for n_threads in (1, 2):
+            for name, algo in (("default", None), ("CCL_BBDT", cv2.CCL_BBDT)):
+                key = f"opencv inRange x3 + CC {name}, {n_threads} thread(s)"
+                fns[key] = (lambda n=n_threads: cv2.setNumThreads(n), opencv_pipeline(cv2, algo))
+                opencv_names.append(key)
+    results = interleaved_ms(fns, fs, args.rounds)
+    opencv = {name: results[name] for name in opencv_names}
+    if cv2 is not None:
+        cv2.setNumThreads(threads)
+    try:
+        results["scipy ndimage.label + find_objects + centroids"] = median_ms(scipy_pipeline, fs, max(2, args.rounds // 5))
+    except ImportError:
+        pass
+
+    print(f"{args.frames} realistic 640 x 480 frames of the default world, {n_found / len(fs):.1f} beacons per frame; "
+          f"medians over {args.rounds} rounds")
+    for name, ms in results.items():
+        print(f"  {name:56s} {ms:8.3f} ms/frame")
+    if opencv:
+        best = min(opencv, key=opencv.get)
+        for name in [n for n in results if n.startswith("omniloc")]:
+            print(f"  ratio {name} / fastest OpenCV ({best}): {results[name] / opencv[best]:.3f} (target <= 0.25)")
+
+    # find_blobs alone on the union mask of the coloured pixels
+    masks = [segment(f.rgb) != 0 for f in fs]
+    fns = {"find_blobs": find_blobs}
+    if cv2 is not None:
+        m8 = {id(m): m.view(np.uint8) for m in masks}
+        for n_threads in (1, 2):
+            fns[f"cv2 CC default {n_threads}"] = (lambda n=n_threads: cv2.setNumThreads(n),
+                                                  lambda m: cv2.connectedComponentsWithStats(m8[id(m)], connectivity=8))
+            fns[f"cv2 CC SAUF {n_threads}"] = (lambda n=n_threads: cv2.setNumThreads(n),
+                                               lambda m: cv2.connectedComponentsWithStatsWithAlgorithm(
+                                                   m8[id(m)], 8, cv2.CV_32S, cv2.CCL_SAUF))
+    blob_ms = interleaved_ms(fns, masks, args.rounds)
+    fb = blob_ms["find_blobs"]
+    print(f"  find_blobs on the coloured-pixel mask                   {fb:8.3f} ms/frame")
+    if cv2 is not None:
+        for n_threads in (1, 2):
+            cc, sauf = blob_ms[f"cv2 CC default {n_threads}"], blob_ms[f"cv2 CC SAUF {n_threads}"]
+            print(f"  cv2.connectedComponentsWithStats, {n_threads} thread(s)             {cc:8.3f} ms/frame  "
+                  f"(find_blobs / cv2: {fb / cc:.3f}); SAUF {sauf:.3f} ms")
+        cv2.setNumThreads(threads)
+    print(f"  first detect call in this process (cached JIT load): {warm:.3f} s")
+    if not args.no_compile:
+        print(f"  JIT compile time (fresh process, empty numba cache): {compile_time_s():.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

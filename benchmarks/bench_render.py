@@ -1,0 +1,168 @@
+"""Speed of omniloc.render on 640 x 480 frames of the default world.
+
+Prints, from one process and after JIT warm-up, the median time per frame of
+``render(world, pose)`` over many poses (noise "none" and "realistic"), the
+median time of writing the same number of bytes with ``numpy.copyto`` into
+preallocated arrays (the memory floor), a naive numba kernel for scale (one ray
+per pixel, every beacon tested at every pixel, no edge coverage), the ratios,
+and the JIT compile time (a fresh process with an empty numba cache) and the
+warm start (a fresh process with the normal cache).
+
+    python benchmarks/bench_render.py [--poses 200] [--repeats 3] [--threads N] [--no-subprocess]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from omniloc.render import render
+from omniloc.world import default_world
+
+_FIRST_CALL = (
+    "import time; t = time.perf_counter(); "
+    "from omniloc.render import render; from omniloc.world import default_world; "
+    "render(default_world(), (0.0, 0.0, 0.0)); print(time.perf_counter() - t)"
+)
+
+
+@njit(parallel=True, cache=False, error_model="numpy")
+def _naive(rgb, depth, M, c, half_l, half_w, height, bx, by, br, bcol, ceil):
+    """Baseline: per pixel a full ray/box test and every disk of every beacon."""
+    H, W = depth.shape
+    for v in prange(H):
+        for u in range(W):
+            dx = M[0, 0] * u + M[0, 1] * v + M[0, 2]
+            dy = M[1, 0] * u + M[1, 1] * v + M[1, 2]
+            dz = M[2, 0] * u + M[2, 1] * v + M[2, 2]
+            t = np.inf
+            face = 5
+            for i, d, lo, hi in ((0, dx, -half_l, half_l), (1, dy, -half_w, half_w), (2, dz, 0.0, height)):
+                if d > 0:
+                    ti = (hi - c[i]) / d
+                    if ti < t:
+                        t, face = ti, 2 * i + 1
+                elif d < 0:
+                    ti = (lo - c[i]) / d
+                    if ti < t:
+                        t, face = ti, 2 * i
+            depth[v, u] = t
+            col = ceil if face == 5 else 150.0
+            r = g = b = col
+            if face == 5:
+                px = c[0] + t * dx
+                py = c[1] + t * dy
+                for j in range(bx.shape[0]):
+                    d2 = (px - bx[j]) ** 2 + (py - by[j]) ** 2
+                    for k in range(br.shape[1]):
+                        if d2 <= br[j, k] ** 2:
+                            r, g, b = bcol[j, k, 0], bcol[j, k, 1], bcol[j, k, 2]
+            rgb[v, u, 0] = r
+            rgb[v, u, 1] = g
+            rgb[v, u, 2] = b
+
+
+def _median_ms(fn, items, repeats):
+    times = []
+    for _ in range(repeats):
+        for item in items:
+            t = time.perf_counter()
+            fn(item)
+            times.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(times))
+
+
+def _first_call_s(env) -> float:
+    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--poses", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--no-subprocess", action="store_true", help="skip the cold-compile and warm-start runs")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="numba threads (default: all cores); 1 is steadier on a busy machine")
+    args = parser.parse_args(argv)
+    if args.threads:
+        numba.set_num_threads(args.threads)
+
+    world = default_world()
+    room = world.room
+    gen = np.random.default_rng(2024)
+    m = 0.25
+    poses = np.column_stack([
+        gen.uniform(-room.length / 2 + m, room.length / 2 - m, args.poses),
+        gen.uniform(-room.width / 2 + m, room.width / 2 - m, args.poses),
+        gen.uniform(-math.pi, math.pi, args.poses),
+    ])
+
+    t = time.perf_counter()
+    frame = render(world, poses[0])
+    first = time.perf_counter() - t
+    noise_rng = np.random.default_rng(7)
+    render(world, poses[0], "realistic", noise_rng)
+    for p in poses[:20]:  # warm-up
+        render(world, p)
+
+    ms_none = _median_ms(lambda p: render(world, p), poses, args.repeats)
+    ms_real = _median_ms(lambda p: render(world, p, "realistic", noise_rng), poses, args.repeats)
+
+    rgb_dst = np.empty_like(frame.rgb)
+    depth_dst = np.empty_like(frame.depth)
+    rgb_src = np.array(frame.rgb)
+    depth_src = np.array(frame.depth)
+
+    def floor(_):
+        np.copyto(rgb_dst, rgb_src)
+        np.copyto(depth_dst, depth_src)
+
+    ms_floor = _median_ms(floor, poses, args.repeats)
+
+    # naive baseline
+    bx = np.array([b.x for b in world.beacons])
+    by = np.array([b.y for b in world.beacons])
+    br = np.array([b.radii for b in world.beacons])
+    bcol = np.array([[{1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}[d] for d in b.colours] for b in world.beacons],
+                    dtype=float)
+    Kinv = np.linalg.inv(frame.camera.K)
+
+    def naive(p):
+        T = frame.camera.T_world_camera(p)
+        M = T[:3, :3] @ Kinv
+        rgb = np.empty_like(frame.rgb)
+        depth = np.empty_like(frame.depth)
+        _naive(rgb, depth, M, T[:3, 3].copy(), room.length / 2, room.width / 2, room.height, bx, by, br, bcol, 220.0)
+
+    naive(poses[0])
+    ms_naive = _median_ms(naive, poses, args.repeats)
+
+    h, w = frame.depth.shape
+    print(f"render {w} x {h}, default world, {args.poses} poses x {args.repeats}, medians, "
+          f"{numba.get_num_threads()} numba threads")
+    print(f"  noise none       {ms_none:8.3f} ms/frame")
+    print(f"  noise realistic  {ms_real:8.3f} ms/frame   realistic / none = {ms_real / ms_none:.2f}  (target <= 2)")
+    print(f"  memory floor     {ms_floor:8.3f} ms  (numpy.copyto of {frame.rgb.nbytes + frame.depth.nbytes} bytes)")
+    print(f"  ratio none / floor = {ms_none / ms_floor:.2f}  (target <= 2.5)")
+    print(f"  naive numba kernel {ms_naive:6.3f} ms/frame   (naive / omniloc = {ms_naive / ms_none:.1f})")
+    print(f"  first call in this process {first:.2f} s (numba cache {'warm' if first < 3 else 'cold'})")
+    if not args.no_subprocess:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = _first_call_s({**os.environ, "NUMBA_CACHE_DIR": cache})
+        warm = _first_call_s(dict(os.environ))
+        print(f"  JIT compile (fresh process, empty cache): {cold:.2f} s   warm start (cached): {warm:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""``omniloc detect``: find and decode the ceiling beacons in one RGB-D frame.
+
+Prints one line per beacon (code, centre, range), or with ``--json`` writes
+``{"beacons": [Detection.to_dict(), ...]}``; ``--overlay`` writes the image with
+the detections drawn on it. Exit status 0 (also when no beacon is found), 2 for
+bad input.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._args import write_json
+
+HELP = "find and decode the ceiling beacons in an RGB image (+ depth): centres, bearings, ranges"
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--rgb", metavar="FILE", required=True, help="8-bit RGB PNG")
+    parser.add_argument("--depth", metavar="FILE",
+                        help="depth image: float32 .npy in metres or 16-bit PNG (camera.json depth_scale); "
+                             "optional")
+    parser.add_argument("--camera", metavar="FILE", required=True, help="camera.json (K, size, depth_scale)")
+    parser.add_argument("--json", metavar="PATH", help="write the detections as JSON to PATH ('-' for stdout only)")
+    parser.add_argument("--overlay", metavar="PNG", help="write the image with the detections drawn on it")
+    parser.add_argument("--ceiling-distance", metavar="M", type=_positive_float,
+                        help="distance camera -> ceiling [m] to use when there is no usable depth")
+    parser.add_argument("--min-saturation", metavar="S", type=float,
+                        help="least (max - min) / max of a coloured pixel, 0..1 (default 0.3)")
+    parser.add_argument("--min-chroma", metavar="LEVELS", type=int,
+                        help="least max - min of a coloured pixel, 1..255 (default 40)")
+    parser.add_argument("--hue-tolerance", metavar="DEG", type=float,
+                        help="largest hue distance from pure red / green / blue, degrees (default 40)")
+    parser.add_argument("--min-blob-pixels", metavar="N", type=int, help="ignore smaller blobs (default 12)")
+
+
+def _options(args) -> dict:
+    options = {
+        "ceiling_distance_m": args.ceiling_distance,
+        "min_saturation": args.min_saturation,
+        "min_chroma": args.min_chroma,
+        "hue_tolerance_deg": args.hue_tolerance,
+        "min_blob_pixels": args.min_blob_pixels,
+    }
+    return {k: v for k, v in options.items() if v is not None}
+
+
+def _read(args):
+    from .. import imageio
+
+    if args.depth is not None:
+        return imageio.read_frame_files(args.rgb, args.depth, args.camera)
+    rgb = imageio.read_rgb(args.rgb)
+    camera, _ = imageio.read_camera_json(args.camera)
+    if rgb.shape[:2] != (camera.height, camera.width):
+        raise ValueError(f"{args.rgb}: image is {rgb.shape[1]} x {rgb.shape[0]} but {args.camera} says "
+                         f"{camera.width} x {camera.height}")
+    return rgb, None, camera
+
+
+def run(args) -> int:
+    from ..vision.detect import detect
+
+    options = _options(args)
+    rgb, depth, camera = _read(args)
+    detections = detect(rgb, depth, camera.K, **options)
+    if args.overlay:
+        from .. import imageio
+        from ..overlay import draw_detections
+
+        imageio.write_rgb(args.overlay, draw_detections(rgb, detections))
+    if args.json:
+        write_json({"beacons": [d.to_dict() for d in detections]}, args.json)
+    if args.json != "-":
+        print(_format(detections))
+    return 0
+
+
+def _format(detections) -> str:
+    if not detections:
+        return "no beacons found"
+    lines = [f"{len(detections)} beacon(s):", f"{'code':>6s} {'u px':>9s} {'v px':>9s} {'range m':>9s} {'pixels':>7s}"]
+    for d in detections:
+        rng = "-" if d.range_m is None else f"{d.range_m:.4f}"
+        lines.append(f"{d.code:>6s} {d.u:9.3f} {d.v:9.3f} {rng:>9s} {d.n_pixels:7d}")
+    return "\n".join(lines)

@@ -1,0 +1,83 @@
+"""``omniloc layout``: propose a ceiling beacon layout for a room and write it as a world file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import CLIError
+from ._args import parse_vector, write_json
+
+HELP = "propose a ceiling layout with >= 3 usable beacons everywhere, as few as possible; write a world file"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--room", required=True, metavar="L,W,H", help="room length, width, ceiling height [m]")
+    parser.add_argument("--camera", metavar="WIDTH,HEIGHT,HFOV",
+                        help="image size [px] and horizontal field of view [deg] (default 640,480,60)")
+    parser.add_argument("--mount-height", type=float, metavar="M", help="camera height above the floor [m] (default 0.1)")
+    parser.add_argument("--rings", type=int, default=3, metavar="N",
+                        help="disks per beacon: 3 * 2^(N-1) codes (default 3: 12 codes)")
+    parser.add_argument("--radii", metavar="R1,R2,...", help="disk radii [m], outer first (default 0.20,0.13,0.06 for 3 rings)")
+    parser.add_argument("--margin", type=float, default=0.25, metavar="M",
+                        help="cover every pose this far from the walls [m] (default 0.25)")
+    parser.add_argument("--min-spread", type=float, default=0.1, metavar="M",
+                        help="smallest RMS distance of the visible beacons from a line [m] (default 0.1)")
+    parser.add_argument("--iterations", type=int, default=3000, metavar="N",
+                        help="local-search moves per beacon count (default 3000)")
+    parser.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the local search (default 0)")
+    parser.add_argument("--out", required=True, metavar="WORLD.toml", help="world file to write")
+    parser.add_argument("--plot", metavar="PATH.png", help="save the layout over its coverage map")
+    parser.add_argument("--json", metavar="PATH", help="write the summary and beacons as JSON to PATH ('-' for stdout)")
+
+
+def run(args) -> int:
+    from ..layout import LayoutConfig, plot_layout, propose_layout
+    from ..world import CameraParams, Room, load_world, world_to_dict, world_to_toml
+
+    length, width, height = parse_vector(args.room, 3, "--room")
+    room = Room(length, width, height)
+    cam = {}
+    if args.camera is not None:
+        w, h, hfov = parse_vector(args.camera, 3, "--camera")
+        if w != int(w) or h != int(h):
+            raise CLIError(f"--camera: width and height must be whole pixels, got {args.camera!r}")
+        cam.update(width=int(w), height=int(h), hfov_deg=hfov)
+    if args.mount_height is not None:
+        cam["mount_height"] = args.mount_height
+    camera = CameraParams(**cam)
+    if camera.mount_height >= room.height:
+        raise CLIError(f"--mount-height: {camera.mount_height} m is not below the ceiling ({room.height} m)")
+    if args.rings < 2 or args.rings > 8:
+        raise CLIError(f"--rings: must be 2 to 8 (the detector needs two or more disks), got {args.rings}")
+    radii = None
+    if args.radii is not None:
+        parts = args.radii.split(",")
+        radii = parse_vector(args.radii, len(parts), "--radii")
+    if not str(args.out).lower().endswith(".toml"):
+        raise CLIError(f"--out: expected a .toml file name, got {args.out!r}")
+    if args.plot is not None and not str(args.plot).lower().endswith(".png"):
+        raise CLIError(f"--plot: expected a .png file name, got {args.plot!r}")
+    if args.iterations < 1:
+        raise CLIError(f"--iterations: must be >= 1, got {args.iterations}")
+    if args.seed < 0:
+        raise CLIError(f"--seed: must be >= 0, got {args.seed}")
+    config = LayoutConfig(margin=args.margin, min_spread=args.min_spread, iterations=args.iterations, seed=args.seed)
+    layout = propose_layout(room, camera, rings=args.rings, radii=radii, config=config)
+    out = Path(args.out)
+    out.write_text(world_to_toml(layout.world))
+    load_world(out)  # what we wrote must read back
+    if args.plot:
+        plot_layout(layout, args.plot)
+    summary = layout.summary()
+    if args.json:
+        write_json({"out": str(out), **summary, "world": world_to_dict(layout.world)}, args.json)
+        if args.json == "-":
+            return 0
+    print(f"{summary['beacons']} beacons ({summary['distinct_codes']} distinct codes"
+          f"{', codes reused' if summary['codes_reused'] else ''}) for a {length:g} x {width:g} m room, "
+          f"ceiling {height:g} m; regular lattice needed {summary['lattice_beacons']}")
+    print(f"check grid ({config.check_step:g} m, {config.check_headings} headings, {config.margin:g} m from the walls): "
+          f"{summary['poses']} poses, min {summary['min_visible']} / median {summary['median_visible']:g} in full view, "
+          f"{100 * summary['fraction_at_least_3']:.2f} % with >= 3 spread >= {config.min_spread:g} m")
+    print(f"wrote {out}")
+    return 0

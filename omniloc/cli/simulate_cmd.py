@@ -1,0 +1,161 @@
+"""``omniloc simulate``: drive the robot to a target in closed loop and report like the paper's Tables 2 and 3."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from . import CLIError
+from ._args import add_world_argument, load_world_arg, parse_pose_deg, parse_vector, write_json
+
+HELP = "drive the robot to --target in closed loop (camera, detection, localization, EKF, control) and report"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--target", required=True, metavar="X,Y,THETA_DEG",
+                        help="target pose [m, m, degrees]; a leading minus needs --target=-1,0,0")
+    parser.add_argument("--start", default="0,0,0", metavar="X,Y,THETA_DEG", help="start pose (default 0,0,0)")
+    add_world_argument(parser)
+    parser.add_argument("--noise", default="realistic", help="none | realistic (default): image noise and wheel slip")
+    parser.add_argument("--seed", default="0", help="seed of all randomness (default 0)")
+    parser.add_argument("--controller", default="paper",
+                        help="paper (default: rotate, drive, rotate) | holonomic (translate and rotate at once)")
+    parser.add_argument("--estimator", default="ekf", help="ekf (default: odometry fused with fixes) | raw (latest fix)")
+    parser.add_argument("--camera-rate", default="30", metavar="HZ", help="camera frames per second (default 30)")
+    parser.add_argument("--max-time", default="120", metavar="S", help="simulated time limit [s] (default 120)")
+    parser.add_argument("--tolerance", default="3,0.3", metavar="MM,DEG",
+                        help="the true pose counts as on target within these (default 3 mm, 0.3 degrees)")
+    parser.add_argument("--tilt-error", default="0,0", metavar="ROLL,PITCH",
+                        help="mount error of the true camera [degrees]; the estimator assumes none (default 0,0)")
+    parser.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-' for stdout)")
+    parser.add_argument("--plot", metavar="PATH.png", help="save heading, x and y against time and the map")
+    parser.add_argument("--animate", metavar="PATH.gif", help="save an animation of the run")
+    parser.add_argument("--log", metavar="PATH.csv", help="write one CSV row per camera frame")
+
+
+def _number(text: str, name: str) -> float:
+    return parse_vector(text, 1, name)[0]
+
+
+def _seed(text: str) -> int:
+    try:
+        seed = int(str(text).strip())
+    except ValueError:
+        raise CLIError(f"--seed: expected a non-negative integer, got {text!r}") from None
+    if seed < 0:
+        raise CLIError(f"--seed: expected a non-negative integer, got {text!r}")
+    return seed
+
+
+def _suffix(path: str | None, suffix: str, name: str) -> None:
+    if path is not None and not path.lower().endswith(suffix):
+        raise CLIError(f"{name}: expected a {suffix} file name, got {path!r}")
+
+
+def config_from_args(args):
+    """The SimConfig the command line describes (CLIError / ValueError on bad input)."""
+    from ..simulation import SimConfig
+
+    _suffix(args.plot, ".png", "--plot")
+    _suffix(args.animate, ".gif", "--animate")
+    tol_mm, tol_deg = parse_vector(args.tolerance, 2, "--tolerance")
+    try:
+        return SimConfig(
+            target=parse_pose_deg(args.target, "--target"),
+            start=parse_pose_deg(args.start, "--start"),
+            controller=args.controller,
+            estimator=args.estimator,
+            noise=args.noise,
+            seed=_seed(args.seed),
+            camera_rate=_number(args.camera_rate, "--camera-rate"),
+            max_time_s=_number(args.max_time, "--max-time"),
+            tilt_error_deg=parse_vector(args.tilt_error, 2, "--tilt-error"),
+            position_tol_m=tol_mm / 1000.0,
+            heading_tol_deg=tol_deg,
+        )
+    except CLIError:
+        raise
+    except ValueError as exc:  # name the option as typed
+        message = str(exc)
+        for field, option in (("camera_rate", "--camera-rate"), ("max_time", "--max-time"),
+                              ("tilt_error", "--tilt-error"), ("position_tol_m", "--tolerance"),
+                              ("heading_tol_deg", "--tolerance")):
+            if message.startswith(field + ":"):
+                message = option + message[len(field):]
+        if message.split(":")[0] in ("target", "start", "controller", "estimator", "noise", "seed"):
+            message = "--" + message
+        raise CLIError(message) from None
+
+
+def run(args) -> int:
+    from ..simulation import result_to_dict, simulate, write_log_csv
+
+    config = config_from_args(args)
+    world = load_world_arg(args.world)
+    try:
+        result = simulate(world, config)
+    except ValueError as exc:
+        message = str(exc)
+        if message.startswith(("target:", "start:")):
+            message = "--" + message
+        raise CLIError(message) from None
+
+    if args.json:
+        write_json(result_to_dict(result), args.json)
+    if args.json != "-":
+        print(format_report(result))
+    if args.log:
+        write_log_csv(result, args.log)
+    if args.plot or args.animate:
+        from .. import plots
+
+        if args.plot:
+            plots.plot_run(result, args.plot)
+        if args.animate:
+            plots.animate_run(result, args.animate)
+    if not result.reached:
+        print(f"omniloc simulate: {result.reason}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _f(v: float, digits: int = 4) -> str:
+    return f"{v:.{digits}f}" if math.isfinite(v) else "-"
+
+
+def format_report(result) -> str:
+    """The table laid out like the paper's Tables 2 and 3, then a summary."""
+    c = result.config
+    head = (f"omniloc simulate: {c.controller} controller, {c.estimator} estimator, {c.noise} noise, seed {c.seed}; "
+            f"start ({c.start[0]:g}, {c.start[1]:g}, {math.degrees(c.start[2]):g} deg) -> "
+            f"target ({c.target[0]:g}, {c.target[1]:g}, {math.degrees(c.target[2]):g} deg)")
+    cols = ("point", "t [s]", "x true", "x est.", "y true", "y est.", "distance error [m]", "loc. error [mm]", "")
+    rows = []
+    for cp in result.checkpoints:
+        rows.append((cp.label, f"{cp.t_s:.2f}", _f(cp.true[0]), _f(cp.estimate[0]), _f(cp.true[1]),
+                     _f(cp.estimate[1]), _f(cp.distance_error_m), _f(1000 * cp.localization_error_m, 2), cp.note))
+    widths = [max(len(str(r[i])) for r in (cols, *rows)) for i in range(len(cols))]
+    align = ["<"] + [">"] * 7 + ["<"]
+
+    def line(r):
+        return "  ".join(f"{str(v):{a}{w}}" for v, a, w in zip(r, align, widths)).rstrip()
+
+    lines = [head, "", line(cols), "  ".join("-" * w for w in widths[:-1])]
+    lines += [line(r) for r in rows]
+    lines += [
+        "",
+        "distance error: true position to target; loc. error: true to estimated position.",
+        "",
+        f"final distance to target  {1000 * result.final_distance_error_m:.2f} mm",
+        f"final heading error       {result.final_heading_error_deg:.3f} deg",
+        f"localization error        RMS {1000 * result.localization_rms_m:.2f} mm, "
+        f"max {1000 * result.localization_max_m:.2f} mm",
+        f"simulated time            {result.sim_time_s:.2f} s",
+        f"wall time                 {result.wall_time_s:.2f} s",
+        f"frames processed          {result.frames} ({result.fixes} with a fix)",
+        f"real-time factor          {result.real_time_factor:.1f}",
+        "time per frame            " + ", ".join(
+            f"{k} {1e3 * v / max(result.frames, 1):.3f} ms" for k, v in result.timing_s.items()),
+        f"result                    {result.reason}",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,878 @@
+"""Robot pose (x, y, theta) from the beacons detected in one RGB-D frame.
+
+Pipeline of :func:`estimate_pose`:
+
+1. **Map lookup.** Detections whose code is not in the map are ignored; a code
+   that appears on several map beacons, or on several detections, is ambiguous
+   and resolved in step 4.
+2. **Attitude.** The ceiling-plane normals the detector measured (each beacon's
+   local depth-plane fit) are averaged into the world's up direction in the
+   camera frame; the camera's actual roll and pitch relative to its nominal
+   mount follow (:mod:`omniloc.tilt`), and every bearing and 3-D point is
+   rotated into the *levelled* robot frame. Without normals, the plane through
+   three or more beacon points is used; without either, the nominal mount.
+3. **Ranges and height.** In the levelled frame each measured beacon point's z
+   is the camera-to-ceiling distance. A point whose z disagrees with the median
+   (of all points and the map's ceiling height) by more than
+   ``range_tolerance`` has a wrong range and is dropped. The ceiling distance
+   ``h`` is the weighted mean of the rest and of the map's value. Each beacon's
+   horizontal position in the robot frame is then its levelled bearing
+   scaled to ``h``: the bearing is far more precise than one range.
+4. **Consensus.** All beacons are aligned at once (closed-form 2-D rigid
+   alignment); if a code is ambiguous or any beacon's residual exceeds
+   ``outlier_threshold``, every pair of beacon-to-map correspondences proposes a
+   pose, the pose with most beacons within the threshold wins, and ties
+   between different associations are broken by the ``prior`` or give no fix.
+   Moved beacons, wrong detections and duplicate codes drop out here.
+5. **Fix**, by method, from the consistent beacons:
+
+   ``"pose"``
+       Weighted Gauss-Newton refinement of (x, y, theta) together against the
+       map (per-beacon 2 x 2 information from pixel noise and the uncertainty
+       of ``h``), starting from the closed-form alignment. Needs 2 beacons.
+   ``"lsq"``
+       Range least squares (:func:`omniloc.trilateration.multilaterate`) of the
+       optical centre over all beacons with a range, horizontal ranges
+       ``sqrt(range**2 - h**2)`` weighted by their variance; heading from the
+       bearings. Needs 3.
+   ``"paper"``
+       The triple of beacons with ranges with the smallest DOP, the paper's
+       closed form (:func:`omniloc.trilateration.trilaterate`) on their 3-D
+       ranges (equal to horizontal ranges, PAPER-NOTES), heading from the
+       triple's bearings. Needs 3.
+   ``"best"`` (default)
+       ``"pose"``, the most accurate in position and heading, measured with
+       ``python benchmarks/accuracy_localization.py`` (768 poses: 0.5 m grid over
+       the default corridor, 0.25 m from the walls, 8 headings; render ->
+       detect -> estimate; tilt: an unknown roll/pitch of up to 2 degrees per pose)::
+
+           noise      tilt  method  pos RMS  pos max [mm]  hdg RMS [deg]  fix|>=3 in view
+           none       0     pose     0.004    0.014         0.0001          100 %
+           none       0     lsq      0.004    0.013         0.0001          100 %
+           none       0     paper    0.040    0.464         0.0003          100 %
+           none       <=2   pose     0.254    0.360         0.0001          100 %
+           realistic  0     pose     0.975    3.760         0.0019          100 %
+           realistic  0     lsq      1.005    3.754         0.0029          100 %
+           realistic  0     paper    1.265    8.717         0.0061          100 %
+           realistic  <=2   pose     0.954    3.863         0.0019          100 %
+           realistic  <=2   lsq      0.986    3.989         0.0030          100 %
+           realistic  <=2   paper    1.227    9.352         0.0065          100 %
+
+       (The 0.25 mm with tilt and no noise is the detector's centroid of a disk
+       seen obliquely, not the projection of its centre.) The range methods come
+       close only because the detector intersects each bearing with one ceiling
+       plane fitted to the whole depth image; with independent per-beacon range
+       noise they degrade by ``range / horizontal distance`` (tests show it).
+
+The covariance is first order from the noise model in :class:`LocalizerConfig`
+plus the uncertainty of the tilt estimate (which moves every beacon alike).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._jit import njit
+from .alignment import _align, _refine_kernel, wrap
+from .tilt import plane_normal
+from .trilateration import (
+    MIN_FLATNESS,
+    DegenerateGeometryError,
+    _triangle_flatness,
+    dop,
+    _multilaterate_unchecked,
+    trilaterate,
+    trilateration_covariance,
+)
+
+__all__ = ["PoseFix", "LocalizerConfig", "estimate_pose", "METHODS"]
+
+#: Accepted values of ``method``.
+METHODS = ("best", "pose", "lsq", "paper")
+_BEST = "pose"
+_NEEDS = {"pose": 2, "lsq": 3, "paper": 3}
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """Noise model and thresholds of :func:`estimate_pose`.
+
+    Attributes
+    ----------
+    pixel_std : float
+        Standard deviation of a detected beacon centre [pixels] (the detector
+        reaches about 0.05 px without noise, 0.15 px with ``realistic`` noise).
+    range_std : float
+        Standard deviation of a measured range [m].
+    height_prior_std : float
+        Trust in the map's ceiling height minus the camera's mount height [m].
+    range_tolerance : float
+        A beacon's levelled z further than this from the consensus ceiling
+        distance marks its range as wrong [m].
+    outlier_threshold : float
+        A beacon further than this from where the pose puts it is an outlier [m];
+        at least 6 standard deviations of a beacon's position is always allowed.
+    max_tilt_deg : float
+        Normals further than this from the nominal up direction are ignored [degrees].
+    tilt_std_floor_deg : float
+        Smallest standard deviation assumed for the tilt estimate [degrees].
+    prior_gate : float
+        A tie between associations is broken by the prior only when the chosen
+        pose is within this distance of it [m].
+    """
+
+    pixel_std: float = 0.15
+    range_std: float = 0.002
+    height_prior_std: float = 0.05
+    range_tolerance: float = 0.02
+    outlier_threshold: float = 0.01
+    max_tilt_deg: float = 10.0
+    tilt_std_floor_deg: float = 0.003
+    prior_gate: float = 0.5
+
+    def __post_init__(self):
+        for name in (
+            "pixel_std", "range_std", "height_prior_std", "range_tolerance",
+            "outlier_threshold", "max_tilt_deg", "tilt_std_floor_deg", "prior_gate",
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"LocalizerConfig.{name}: must be a finite number > 0, got {v!r}")
+
+
+_DEFAULT_CONFIG = LocalizerConfig()
+_NAN3 = np.full((3, 3), np.nan)
+_NAN3.setflags(write=False)
+
+
+@dataclass(frozen=True, eq=False)
+class PoseFix:
+    """One pose estimate of the robot in the world.
+
+    Attributes
+    ----------
+    ok : bool
+        Whether there is a fix; when False the numbers are NaN and ``reason`` says why.
+    x, y : float
+        Robot position in the world [m].
+    theta : float
+        Heading [rad], in (-pi, pi].
+    covariance : ndarray (3, 3)
+        First-order covariance of (x, y, theta) [m^2, m*rad, rad^2].
+    residual_m : float
+        RMS residual of the beacons used [m]: horizontal position residual for
+        ``"pose"``, horizontal range residual for ``"lsq"`` and ``"paper"``.
+    codes_used : tuple of str
+        Codes of the beacons the fix rests on, in detection order.
+    method : str
+        The method that made the fix (``"pose"``, ``"lsq"`` or ``"paper"``).
+    reason : str
+        Why there is no fix (empty when ``ok``).
+    tilt_deg : tuple of float
+        Estimated camera mount error (roll, pitch) [degrees] relative to the
+        nominal mount, as :meth:`Camera.with_tilt` takes it; (0, 0) when nothing measured it.
+    """
+
+    ok: bool
+    x: float = math.nan
+    y: float = math.nan
+    theta: float = math.nan
+    covariance: np.ndarray = field(default_factory=lambda: _NAN3)
+    residual_m: float = math.nan
+    codes_used: tuple[str, ...] = ()
+    method: str = ""
+    reason: str = ""
+    tilt_deg: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(x, y, theta) [m, m, rad]."""
+        return np.array([self.x, self.y, self.theta])
+
+    @property
+    def std(self) -> tuple[float, float, float]:
+        """Standard deviations of x, y [m] and theta [rad]."""
+        d = np.sqrt(np.clip(np.diag(self.covariance), 0, None))
+        return float(d[0]), float(d[1]), float(d[2])
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict with the keys of ``omniloc locate --json`` (None for NaN)."""
+
+        def num(v):
+            return float(v) if v is not None and math.isfinite(v) else None
+
+        sx, sy, st = self.std if self.ok else (math.nan,) * 3
+        return {
+            "ok": bool(self.ok),
+            "x": num(self.x),
+            "y": num(self.y),
+            "theta_deg": num(math.degrees(self.theta)) if self.ok else None,
+            "std_x_m": num(sx),
+            "std_y_m": num(sy),
+            "std_theta_deg": num(math.degrees(st)) if self.ok else None,
+            "codes_used": list(self.codes_used),
+            "method": self.method,
+            "residual_m": num(self.residual_m),
+            "reason": self.reason,
+        }
+
+
+def _fail(method: str, reason: str, tilt=(0.0, 0.0)) -> PoseFix:
+    return PoseFix(ok=False, method=method, reason=reason, tilt_deg=tilt)
+
+
+# --------------------------------------------------------------------------- map cache
+
+_MAP_CACHE: list = []  # [(world, codes -> indices, xy)], a few entries, identity-keyed
+
+
+def _map_of(world):
+    for w, index, xy in _MAP_CACHE:
+        if w is world:
+            return index, xy
+    index: dict[str, list[int]] = {}
+    for i, b in enumerate(world.beacons):
+        index.setdefault(b.code, []).append(i)
+    xy = np.array([[b.x, b.y] for b in world.beacons], dtype=float).reshape(-1, 2)
+    _MAP_CACHE.insert(0, (world, index, xy))
+    del _MAP_CACHE[8:]
+    return index, xy
+
+
+# --------------------------------------------------------------------------- input
+
+
+_NAN_ROW = (math.nan, math.nan, math.nan)
+
+
+def _fields_ok(A) -> bool:
+    """Bearing and pixel count finite; point, range, normal either finite or all NaN (None)."""
+    fin = np.isfinite(A)
+    if not (fin[:, 0:3].all() and fin[:, 10].all()):
+        return False
+    for a, b in ((3, 6), (6, 7), (7, 10)):
+        if not (fin[:, a:b].all(axis=1) | np.isnan(A[:, a:b]).all(axis=1)).all():
+            return False
+    return True
+
+
+def _check_fields(known) -> None:
+    """Raise ValueError naming the first detection with a malformed or non-finite field."""
+    for i, d in known:
+        for name, v, optional in (
+            ("bearing", d.bearing, False),
+            ("point_camera", d.point_camera, True),
+            ("normal_camera", d.normal_camera, True),
+        ):
+            if v is None and optional:
+                continue
+            try:
+                a = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                a = None
+            if a is None or a.shape != (3,) or not np.isfinite(a).all():
+                raise ValueError(f"detections[{i}].{name}: expected 3 finite numbers, got {v!r}")
+        for name, v, optional in (("range_m", d.range_m, True), ("n_pixels", d.n_pixels, False)):
+            if v is None and optional:
+                continue
+            try:
+                f = float(v)
+            except (TypeError, ValueError):
+                f = math.nan
+            if not math.isfinite(f):
+                raise ValueError(f"detections[{i}].{name}: expected a finite number, got {v!r}")
+    raise ValueError("detections: malformed fields")  # pragma: no cover (a check above fires)
+
+
+def _prior_pose(prior):
+    if prior is None:
+        return None
+    if isinstance(prior, PoseFix):
+        return prior.pose if prior.ok else None
+    p = np.asarray(prior, dtype=float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"prior: expected (x, y, theta) [m, m, rad] or a PoseFix, got {prior!r}")
+    return p
+
+
+# --------------------------------------------------------------------------- main
+
+
+def estimate_pose(detections, world, camera, method: str = "best", prior=None, config: LocalizerConfig | None = None) -> PoseFix:
+    """Robot pose from one frame's beacon detections.
+
+    Parameters
+    ----------
+    detections : sequence of Detection
+        From :func:`omniloc.vision.detect`. Codes not in the map are ignored.
+    world : World
+        The map: beacon codes and positions; beacons lie on the ceiling at
+        ``world.room.height`` [m].
+    camera : Camera
+        Intrinsics and the *nominal* mount ``T_robot_camera``; the actual tilt is
+        measured from the ceiling normals of the detections.
+    method : {"best", "pose", "lsq", "paper"}
+        See the module docstring; ``"best"`` is ``"pose"``.
+    prior : PoseFix or array_like (3,), optional
+        Expected pose (x, y, theta) [m, m, rad], used only to choose between
+        associations that the beacons alone cannot tell apart (duplicate codes).
+    config : LocalizerConfig, optional
+        Noise model and thresholds.
+
+    Returns
+    -------
+    PoseFix
+        ``ok=False`` with a ``reason`` when there is no fix (too few or
+        inconsistent beacons): never an exception in the normal flow.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method or malformed input (a detection with a
+        non-finite bearing, a camera above the ceiling, a bad prior).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    cfg = _DEFAULT_CONFIG if config is None else config
+    name = _BEST if method == "best" else method
+    T = getattr(camera, "T_robot_camera", None)
+    K = getattr(camera, "K", None)
+    if T is None or K is None:
+        raise ValueError(f"camera: expected an omniloc Camera (with K and T_robot_camera), got {type(camera).__name__}")
+    R_rc = T[:3, :3]
+    t_rc = T[:3, 3]
+    h0 = float(world.room.height - t_rc[2])
+    if not h0 > 0:
+        raise ValueError(
+            f"camera: optical centre at {t_rc[2]:g} m is not below the ceiling (room.height = {world.room.height:g} m)"
+        )
+    focal = 0.5 * float(K[0, 0] + K[1, 1])
+    prior_pose = _prior_pose(prior)
+
+    index, map_xy = _map_of(world)
+    dets = list(detections)
+    if not dets:
+        return _fail(name, "no beacons detected")
+
+    # ---- gather the detections whose code is in the map
+    known = [(i, d) for i, d in enumerate(dets) if d.code in index]
+    if not known:
+        seen = sorted({str(d.code) for d in dets})
+        return _fail(name, f"none of the detected beacons ({', '.join(seen)}) is in the map")
+    codes = [d.code for _, d in known]
+    try:
+        A = np.array(
+            [
+                (*d.bearing, *(_NAN_ROW if d.point_camera is None else d.point_camera),
+                 math.nan if d.range_m is None else d.range_m,
+                 *(_NAN_ROW if d.normal_camera is None else d.normal_camera), d.n_pixels)
+                for _, d in known
+            ],
+            dtype=float,
+        )
+        if A.shape != (len(known), 11):
+            raise ValueError
+    except (TypeError, ValueError):
+        A = None
+    complete = A is not None and bool(np.isfinite(A).all())  # the usual case: every field given
+    if not complete and (A is None or not _fields_ok(A)):
+        _check_fields(known)  # raises, naming the detection
+    bear = np.ascontiguousarray(A[:, 0:3])
+    pts = np.ascontiguousarray(A[:, 3:6])
+    rng = np.ascontiguousarray(A[:, 6])
+    nrm = np.ascontiguousarray(A[:, 7:10])
+    npx = A[:, 10]
+    if complete:
+        if not (rng > 0).all():
+            k = int(np.flatnonzero(~(rng > 0))[0])
+            raise ValueError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
+    else:
+        given_r = ~np.isnan(rng)
+        if np.any(given_r & ~(rng > 0)):
+            k = int(np.flatnonzero(given_r & ~(rng > 0))[0])
+            raise ValueError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
+        # a range without a point, or a point without a range: make the other
+        no_pt = np.isnan(pts[:, 0]) & given_r
+        if no_pt.any():
+            pts[no_pt] = bear[no_pt] / np.linalg.norm(bear[no_pt], axis=1)[:, None] * rng[no_pt, None]
+        no_r = ~given_r & ~np.isnan(pts[:, 0])
+        if no_r.any():
+            rng[no_r] = np.linalg.norm(pts[no_r], axis=1)
+    npx = np.maximum(npx, 1.0)
+    has_pt = np.isfinite(rng)
+
+    # ---- attitude, levelled bearings, ceiling distance, wrong ranges (one compiled pass)
+    ref_up = np.ascontiguousarray(R_rc[2, :])  # nominal up, camera frame
+    has_n = np.isfinite(nrm[:, 0])
+    fallback_up = ref_up
+    measured_plane = False
+    if not has_n.any() and has_pt.sum() >= 3:
+        try:
+            cand = plane_normal(pts[has_pt])
+            if cand @ ref_up >= math.cos(math.radians(cfg.max_tilt_deg)):
+                fallback_up, measured_plane = cand, True
+        except ValueError:
+            pass
+    n = len(codes)
+    src = np.empty((n, 2))
+    nL = np.empty((n, 2))
+    good = np.empty(n, dtype=np.bool_)
+    bad_range = np.empty(n, dtype=np.bool_)
+    n_used, roll, pitch, tilt_std, h, h_std = _level_kernel(
+        bear, pts, has_pt, nrm, has_n, npx, np.ascontiguousarray(R_rc), np.ascontiguousarray(t_rc),
+        h0, math.cos(math.radians(cfg.max_tilt_deg)), max(cfg.range_tolerance, 3 * cfg.range_std),
+        1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2, ref_up, fallback_up,
+        src, nL, good, bad_range,
+    )
+    if n_used == 0 and not measured_plane:
+        tilt = (0.0, 0.0)
+        tilt_std = math.radians(cfg.max_tilt_deg) / 3  # nothing measured it: as much as allowed
+    else:
+        tilt = (math.degrees(roll), math.degrees(pitch))
+    tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, math.radians(cfg.tilt_std_floor_deg))
+    sig_lat = cfg.pixel_std / focal * h
+    thr = max(cfg.outlier_threshold, 6 * sig_lat)
+
+    idx = np.flatnonzero(good)
+    if len(idx) < 2:
+        return _fail(name, _too_few(name, [codes[i] for i in idx], bad_range), tilt)
+
+    # ---- association and consensus
+    assoc = _associate([codes[i] for i in idx], index, src[idx], map_xy, thr, prior_pose, cfg.prior_gate)
+    if isinstance(assoc, str):
+        return _fail(name, assoc, tilt)
+    sel, mapi, pose0 = assoc
+    det_i = idx[sel]
+
+    common = _Common(src, nL, rng, has_pt, h, h_std, sig_lat, tilt_std, cfg.range_std, t_rc, codes, tilt)
+    if name == "pose":
+        return _fix_pose(common, det_i, mapi, map_xy, pose0)
+    return _fix_range(common, det_i, mapi, map_xy, pose0, name)
+
+
+def _too_few(name, codes_ok, bad_range) -> str:
+    need = _NEEDS[name]
+    msg = f"method {name!r} needs at least {need} beacons known in the map, "
+    if not codes_ok:
+        msg += "have none usable"
+    else:
+        msg += f"have {len(codes_ok)} ({', '.join(codes_ok)})"
+    if bad_range.any():
+        msg += f"; {int(bad_range.sum())} dropped for a wrong range"
+    return msg
+
+
+@dataclass
+class _Common:
+    src: np.ndarray
+    nL: np.ndarray
+    rng: np.ndarray
+    has_pt: np.ndarray
+    h: float
+    h_std: float
+    sig_lat: float
+    tilt_std: float
+    range_std: float
+    t_rc: np.ndarray
+    codes: list
+    tilt: tuple
+
+
+# --------------------------------------------------------------------------- association
+
+
+def _associate(codes, index, src, map_xy, thr, prior, gate):
+    """Inlier detections, their map beacons and a first pose; or a reason string.
+
+    Returns ``(sel, mapi, pose)`` with ``sel`` indices into ``codes``/``src`` and
+    ``mapi`` the map index of each.
+    """
+    n = len(codes)
+    cand = [index[c] for c in codes]
+    unique = all(len(c) == 1 for c in cand) and len(set(codes)) == n
+    if unique:
+        mapi = np.array([c[0] for c in cand])
+        q = map_xy[mapi]
+        try:
+            pose = _align(src, q, np.ones(n))
+        except DegenerateGeometryError:
+            return "the beacons' image positions coincide"
+        r = _res_norm(src, q, pose)
+        if r.max() <= thr:
+            return np.arange(n), mapi, pose
+        if n == 2:
+            return (
+                f"the two visible beacons ({codes[0]}, {codes[1]}) disagree with the map by "
+                f"{r.max() * 2:.3f} m; cannot tell which is wrong"
+            )
+    # correspondences (detection, map beacon)
+    corr = [(i, j) for i in range(n) for j in cand[i]]
+    hyps = []
+    for (i1, j1), (i2, j2) in itertools.combinations(corr, 2):
+        if i2 == i1 or j2 == j1:
+            continue
+        ds = src[i2] - src[i1]
+        dq = map_xy[j2] - map_xy[j1]
+        if abs(math.hypot(*ds) - math.hypot(*dq)) > 2 * thr:
+            continue
+        hyps.append(_align(src[[i1, i2]], map_xy[[j1, j2]], np.ones(2)))
+    if not hyps:
+        return f"no two of the {n} beacons ({', '.join(codes)}) agree with the map"
+    scored = []
+    for pose in hyps:
+        sel, mapi, cost = _inliers(pose, src, corr, map_xy, thr)
+        scored.append((len(sel), -cost, tuple(zip(sel, mapi)), pose))
+    best_n = max(s[0] for s in scored)
+    top = sorted((s for s in scored if s[0] == best_n), key=lambda s: -s[1])
+    best = top[0]
+
+    def differ(a, b):  # two hypotheses that put the robot in clearly different places
+        return math.hypot(a[0] - b[0], a[1] - b[1]) > 2 * thr or abs(wrap(a[2] - b[2])) > 2 * thr
+
+    rivals = [t for t in top[1:] if differ(t[3], best[3])]
+    if rivals:
+        if prior is None:
+            return (
+                f"ambiguous association of beacons ({', '.join(codes)}): {len(rivals) + 1} different poses "
+                f"fit {best_n} of them equally well; give a prior"
+            )
+        dist = [math.hypot(t[3][0] - prior[0], t[3][1] - prior[1]) for t in top]
+        k = int(np.argmin(dist))
+        best = top[k]
+        near_rival = any(differ(t[3], best[3]) and d <= gate for t, d in zip(top, dist))
+        if dist[k] > gate or near_rival:
+            return f"ambiguous association of beacons ({', '.join(codes)}); the prior does not decide it"
+    pairs = best[2]
+    sel = np.array([p[0] for p in pairs])
+    mapi = np.array([p[1] for p in pairs])
+    pose = _align(src[sel], map_xy[mapi], np.ones(len(sel)))
+    # one more pass with the refitted pose
+    sel2, mapi2, _ = _inliers(pose, src, corr, map_xy, thr)
+    if len(sel2) >= len(sel) and len(sel2) >= 2:
+        sel, mapi = np.array(sel2), np.array(mapi2)
+        pose = _align(src[sel], map_xy[mapi], np.ones(len(sel)))
+    if len(sel) < 2:
+        return f"no two of the {n} beacons ({', '.join(codes)}) agree with the map"
+    return sel, mapi, pose
+
+
+def _res_norm(src, q, pose):
+    """|R(theta) s_i + t - q_i| (N,) [m]."""
+    return _res_norm_kernel(np.ascontiguousarray(src), np.ascontiguousarray(q), float(pose[0]), float(pose[1]),
+                            float(pose[2]))
+
+
+@njit
+def _res_norm_kernel(src, q, x, y, th):
+    c = math.cos(th)
+    s = math.sin(th)
+    out = np.empty(src.shape[0])
+    for i in range(src.shape[0]):
+        dx = x + c * src[i, 0] - s * src[i, 1] - q[i, 0]
+        dy = y + s * src[i, 0] + c * src[i, 1] - q[i, 1]
+        out[i] = math.sqrt(dx * dx + dy * dy)
+    return out
+
+
+def _inliers(pose, src, corr, map_xy, thr):
+    """One-to-one inlier matching under ``pose``: (detections, map beacons, summed residual)."""
+    ii = np.array([c[0] for c in corr])
+    jj = np.array([c[1] for c in corr])
+    r = _res_norm(src[ii], map_xy[jj], pose)
+    order = np.argsort(r)
+    used_i, used_j, sel, mapi, cost = set(), set(), [], [], 0.0
+    for k in order:
+        if r[k] > thr:
+            break
+        i, j = int(ii[k]), int(jj[k])
+        if i in used_i or j in used_j:
+            continue
+        used_i.add(i)
+        used_j.add(j)
+        sel.append(i)
+        mapi.append(j)
+        cost += float(r[k])
+    o = np.argsort(sel)
+    return [sel[k] for k in o], [mapi[k] for k in o], cost
+
+
+# --------------------------------------------------------------------------- fixes
+
+
+def _tilt_cov(cov, cm):
+    """Add the common shift of every beacon that the tilt uncertainty causes."""
+    cov = cov.copy()
+    v = (cm.tilt_std * cm.h) ** 2
+    cov[0, 0] += v
+    cov[1, 1] += v
+    return cov
+
+
+def _fix_pose(cm, det_i, mapi, map_xy, pose0):
+    s = np.ascontiguousarray(cm.src[det_i])
+    q = np.ascontiguousarray(map_xy[mapi])
+    nl = np.ascontiguousarray(cm.nL[det_i])
+    pose = np.array(pose0, dtype=np.float64)
+    cov = np.empty((3, 3))
+    e = np.empty_like(s)
+    it = _pose_refine_kernel(s, q, nl, cm.sig_lat**2, cm.h_std**2, pose, 5, cov, e)
+    if it < 0:
+        return _fail("pose", "the beacons' geometry gives no unique pose", cm.tilt)
+    resid = float(np.sqrt((e**2).sum() / len(s)))
+    return PoseFix(
+        ok=True,
+        x=float(pose[0]),
+        y=float(pose[1]),
+        theta=wrap(pose[2]),
+        covariance=_tilt_cov(cov, cm),
+        residual_m=resid,
+        codes_used=tuple(cm.codes[i] for i in det_i),
+        method="pose",
+        tilt_deg=cm.tilt,
+    )
+
+
+@njit
+def _pose_refine_kernel(s, q, nl, var_lat, var_h, pose, max_iter, cov, e):
+    """Per-beacon information ``inv(var_lat I + var_h nl nl')`` (robot frame), then Gauss-Newton."""
+    n = s.shape[0]
+    L = np.empty((n, 2, 2))
+    for i in range(n):
+        a = var_lat + var_h * nl[i, 0] * nl[i, 0]
+        b = var_h * nl[i, 0] * nl[i, 1]
+        d = var_lat + var_h * nl[i, 1] * nl[i, 1]
+        det = a * d - b * b
+        L[i, 0, 0] = d / det
+        L[i, 0, 1] = -b / det
+        L[i, 1, 0] = -b / det
+        L[i, 1, 1] = a / det
+    return _refine_kernel(s, q, L, pose, max_iter, cov, e)
+
+
+def _heading_at(m, q):
+    """Heading [rad] that best turns robot-frame directions ``m`` onto world directions ``q``, and its gradient wrt the centre."""
+    S = float((m * q).sum())
+    X = float((m[:, 0] * q[:, 1] - m[:, 1] * q[:, 0]).sum())
+    th = math.atan2(X, S)
+    dX = np.array([m[:, 1].sum(), -m[:, 0].sum()])
+    dS = -m.sum(axis=0)
+    grad = (S * dX - X * dS) / (S * S + X * X)
+    return th, grad
+
+
+def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
+    with_r = cm.has_pt[det_i]
+    ri = det_i[with_r]
+    rj = mapi[with_r]
+    need = 3
+    if len(ri) < need:
+        return _fail(
+            name,
+            f"method {name!r} needs ranges to at least {need} consistent beacons, have {len(ri)}"
+            + (f" ({', '.join(cm.codes[i] for i in ri)})" if len(ri) else ""),
+            cm.tilt,
+        )
+    R = cm.rng[ri]
+    Q = map_xy[rj]
+    h = cm.h
+    d = np.sqrt(np.maximum(R**2 - h**2, 0.0))
+    off = cm.t_rc[:2]
+    c0, s0 = math.cos(pose0[2]), math.sin(pose0[2])
+    cam0 = pose0[:2] + np.array([c0 * off[0] - s0 * off[1], s0 * off[0] + c0 * off[1]])
+    if name == "paper":
+        if len(ri) > 3:
+            triples = np.array(list(itertools.combinations(range(len(ri)), 3)))
+            anchors3 = np.concatenate([Q[triples], np.full(triples.shape + (1,), h)], axis=-1)
+            ok = _triangle_flatness(Q[triples]) >= MIN_FLATNESS
+            dops = np.where(ok, dop(anchors3, np.append(cam0, 0.0)[None, :]), np.inf)
+            k = int(np.argmin(dops))
+            use = triples[k]
+        else:
+            use = np.arange(3)
+        try:
+            cam = trilaterate(Q[use], R[use])
+        except DegenerateGeometryError:
+            return _fail(name, "the beacons with ranges are collinear", cm.tilt)
+        cov_c = trilateration_covariance(Q[use], R[use], cm.range_std)
+        head_i = ri[use]
+        qh = Q[use]
+        rr = np.hypot(*(Q[use] - cam).T) - d[use]
+        used_i = ri[use]
+    else:
+        dmin = 0.05 * h
+        dd = np.maximum(d, dmin)
+        sig = cm.range_std * R / dd  # std of the horizontal range
+        w = 1.0 / sig**2
+        try:
+            cam, cov_c = _multilaterate_unchecked(Q, d, w / w.max(), sig)
+        except DegenerateGeometryError:
+            return _fail(name, "the beacons with ranges are collinear", cm.tilt)
+        head_i = det_i
+        qh = map_xy[mapi]
+        rr = np.hypot(*(Q - cam).T) - d
+        used_i = ri
+    if not np.all(np.isfinite(cam)):
+        return _fail(name, "the range solution is not finite", cm.tilt)
+    m = cm.src[head_i] - off
+    th, grad = _heading_at(m, qh - cam)
+    var_th = cm.sig_lat**2 / float(((qh - cam) ** 2).sum()) + float(grad @ cov_c @ grad)
+    c, s = math.cos(th), math.sin(th)
+    Roff = np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+    xy = cam - Roff
+    # covariance of (x, y, theta): (cam, theta) -> robot
+    cov3 = np.zeros((3, 3))
+    cov3[:2, :2] = cov_c
+    cov3[:2, 2] = cov3[2, :2] = cov_c @ grad
+    cov3[2, 2] = var_th
+    Jr = np.eye(3)
+    Jr[:2, 2] = [s * off[0] + c * off[1], -(c * off[0] - s * off[1])]
+    cov3 = Jr @ cov3 @ Jr.T
+    return PoseFix(
+        ok=True,
+        x=float(xy[0]),
+        y=float(xy[1]),
+        theta=wrap(th),
+        covariance=cov3,  # ranges do not depend on the tilt
+        residual_m=float(np.sqrt((rr**2).mean())),
+        codes_used=tuple(cm.codes[i] for i in sorted(used_i)),
+        method=name,
+        tilt_deg=cm.tilt,
+    )
+
+
+
+@njit
+def _median_small(a, n):
+    """Median of a[:n] by insertion sort of a copy (n is a handful of beacons)."""
+    b = a[:n].copy()
+    for i in range(1, n):
+        v = b[i]
+        j = i - 1
+        while j >= 0 and b[j] > v:
+            b[j + 1] = b[j]
+            j -= 1
+        b[j + 1] = v
+    if n % 2 == 1:
+        return b[n // 2]
+    return 0.5 * (b[n // 2 - 1] + b[n // 2])
+
+
+@njit
+def _level_kernel(bear, pts, has_pt, nrm, has_n, npx, R_rc, t_rc, h0, cos_max, tol, wz, wh, ref_up, fallback_up,
+                  src, nL, good, bad_range):
+    """Attitude from the normals, levelled bearings, ceiling distance and range check, in one pass.
+
+    Same algorithm as :func:`omniloc.tilt.estimate_up` (two gated passes of a
+    weighted mean) and :func:`omniloc.tilt.levelling_rotation`. Fills ``src``
+    (beacons in the levelled robot frame at the ceiling distance), ``nL``
+    (levelled normalised coordinates), ``good`` and ``bad_range``; returns
+    (normals used, roll, pitch, tilt std, ceiling distance h, its std).
+    """
+    n = bear.shape[0]
+    ref = ref_up.copy()
+    acc = np.zeros(3)
+    used = np.zeros(n, dtype=np.bool_)
+    now = np.zeros(n, dtype=np.bool_)
+    n_used = 0
+    for _ in range(2):
+        rn = math.sqrt(ref[0] ** 2 + ref[1] ** 2 + ref[2] ** 2)
+        acc[:] = 0.0
+        cnt = 0
+        for i in range(n):
+            now[i] = False
+            if has_n[i] and npx[i] > 0:
+                nn = math.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
+                d = (nrm[i, 0] * ref[0] + nrm[i, 1] * ref[1] + nrm[i, 2] * ref[2]) / rn
+                if d >= cos_max * nn:
+                    for k in range(3):
+                        acc[k] += npx[i] * nrm[i, k] / nn
+                    cnt += 1
+                    now[i] = True
+        if cnt == 0:
+            break
+        n_used = cnt
+        used[:] = now
+        ref[:] = acc
+    up = np.empty(3)
+    tilt_std = np.nan
+    if n_used == 0:
+        up[:] = fallback_up
+    else:
+        up[:] = ref
+    un = math.sqrt(up[0] ** 2 + up[1] ** 2 + up[2] ** 2)
+    for k in range(3):
+        up[k] /= un
+    if n_used >= 2:
+        wsum = 0.0
+        w2 = 0.0
+        spread = 0.0
+        for i in range(n):
+            if used[i]:
+                nn = math.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
+                dev = 0.0
+                for k in range(3):
+                    dev += (nrm[i, k] / nn - up[k]) ** 2
+                wsum += npx[i]
+                w2 += npx[i] ** 2
+                spread += npx[i] * dev
+        spread /= wsum
+        n_eff = wsum * wsum / w2
+        tilt_std = math.sqrt(spread / (2.0 * max(n_eff - 1.0, 1e-9)))
+    # roll, pitch and the levelling rotation RL = Rx(roll) Ry(pitch) R_rc
+    ux = R_rc[0, 0] * up[0] + R_rc[0, 1] * up[1] + R_rc[0, 2] * up[2]
+    uy = R_rc[1, 0] * up[0] + R_rc[1, 1] * up[1] + R_rc[1, 2] * up[2]
+    uz = R_rc[2, 0] * up[0] + R_rc[2, 1] * up[1] + R_rc[2, 2] * up[2]
+    roll = math.asin(max(-1.0, min(1.0, uy)))
+    pitch = math.atan2(-ux, uz)
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    # Rx(roll) @ Ry(pitch), then times R_rc (written out: cheap to compile)
+    T00, T01, T02 = cp, 0.0, sp
+    T10, T11, T12 = sr * sp, cr, -sr * cp
+    T20, T21, T22 = -cr * sp, sr, cr * cp
+    RL = np.empty((3, 3))
+    for j in range(3):
+        RL[0, j] = T00 * R_rc[0, j] + T01 * R_rc[1, j] + T02 * R_rc[2, j]
+        RL[1, j] = T10 * R_rc[0, j] + T11 * R_rc[1, j] + T12 * R_rc[2, j]
+        RL[2, j] = T20 * R_rc[0, j] + T21 * R_rc[1, j] + T22 * R_rc[2, j]
+    # levelled bearings and the z of every point
+    zL = np.empty(n)
+    m = 0
+    zs = np.empty(n + 1)
+    for i in range(n):
+        bx = RL[0, 0] * bear[i, 0] + RL[0, 1] * bear[i, 1] + RL[0, 2] * bear[i, 2]
+        by = RL[1, 0] * bear[i, 0] + RL[1, 1] * bear[i, 1] + RL[1, 2] * bear[i, 2]
+        bz = RL[2, 0] * bear[i, 0] + RL[2, 1] * bear[i, 1] + RL[2, 2] * bear[i, 2]
+        bn = math.sqrt(bx * bx + by * by + bz * bz)
+        good[i] = bz > 0.05 * bn
+        if good[i]:
+            nL[i, 0] = bx / bz
+            nL[i, 1] = by / bz
+        else:
+            nL[i, 0] = 0.0
+            nL[i, 1] = 0.0
+        zL[i] = RL[2, 0] * pts[i, 0] + RL[2, 1] * pts[i, 1] + RL[2, 2] * pts[i, 2]
+        if has_pt[i] and good[i]:
+            zs[m] = zL[i]
+            m += 1
+    zs[m] = h0
+    med = _median_small(zs, m + 1)
+    num = wh * h0
+    den = wh
+    for i in range(n):
+        bad_range[i] = has_pt[i] and abs(zL[i] - med) > tol
+        if bad_range[i]:
+            good[i] = False
+        elif has_pt[i] and good[i]:
+            num += wz * zL[i]
+            den += wz
+    h = num / den
+    h_std = 1.0 / math.sqrt(den)
+    for i in range(n):
+        src[i, 0] = h * nL[i, 0] + t_rc[0]
+        src[i, 1] = h * nL[i, 1] + t_rc[1]
+    return n_used, roll, pitch, tilt_std, h, h_std

@@ -1,0 +1,209 @@
+"""Figures of a simulated run: ``--plot`` (PNG) and ``--animate`` (GIF).
+
+Imported only when a figure is asked for, so matplotlib never slows down a
+plain ``omniloc simulate``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["plot_run", "animate_run", "camera_footprint"]
+
+_COLOURS = {"1": "#e41a1c", "2": "#2ca02c", "3": "#1f5fd6"}
+_TRUE, _EST, _TARGET = "#222222", "#ff7f0e", "#7b3294"
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def camera_footprint(world, camera, pose) -> np.ndarray:
+    """Corners (4, 2) [m] of the ceiling area the camera sees from robot pose (x, y, theta)."""
+    T = camera.T_world_camera(pose)
+    w, h = camera.width, camera.height
+    corners = np.array([[-0.5, -0.5, 1.0], [w - 0.5, -0.5, 1.0], [w - 0.5, h - 0.5, 1.0], [-0.5, h - 0.5, 1.0]])
+    rays = (np.linalg.inv(camera.K) @ corners.T).T @ T[:3, :3].T
+    s = (world.room.height - T[2, 3]) / rays[:, 2]
+    return T[:2, 3] + s[:, None] * rays[:, :2]
+
+
+def _draw_room(ax, world, codes=True):
+    from matplotlib.patches import Circle, Rectangle
+
+    room = world.room
+    ax.add_patch(Rectangle((-room.length / 2, -room.width / 2), room.length, room.width,
+                           fill=False, lw=1.5, ec="0.3"))
+    for b in world.beacons:
+        for r, c in zip(b.radii, b.code):
+            ax.add_patch(Circle((b.x, b.y), r, color=_COLOURS[c], lw=0, zorder=2))
+        if codes:
+            ax.annotate(b.code, (b.x, b.y + b.outer_radius), xytext=(0, 2), textcoords="offset points",
+                        ha="center", va="bottom", fontsize=8, color="0.2", zorder=5)
+    pad = 0.15
+    ax.set_xlim(-room.length / 2 - pad, room.length / 2 + pad)
+    ax.set_ylim(-room.width / 2 - pad, room.width / 2 + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def _pose_marker(ax, pose, colour, label, size=0.25):
+    ax.annotate("", xy=(pose[0] + size * math.cos(pose[2]), pose[1] + size * math.sin(pose[2])),
+                xytext=(pose[0], pose[1]), arrowprops=dict(arrowstyle="-|>", color=colour, lw=1.5), zorder=6)
+    ax.plot(pose[0], pose[1], "o", color=colour, ms=5, zorder=6, label=label)
+
+
+def _cameras(result):
+    from .render.camera import Camera
+
+    camera = Camera.from_params(result.world.camera)
+    tilt = result.config.tilt_error_deg
+    return camera, (camera.with_tilt(tilt) if any(tilt) else camera)
+
+
+def plot_run(result, path) -> None:
+    """Save the run's figure as a PNG: heading, x and y against time, and a map of the room.
+
+    Parameters
+    ----------
+    result : SimResult
+    path : str or Path
+        Output ``.png`` file.
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Polygon
+
+    tr, cfg, world = result.trace, result.config, result.world
+    fig = plt.figure(figsize=(13, 8.5), layout="constrained")
+    gs = fig.add_gridspec(2, 3, height_ratios=[1, 1.25])
+    ax_th, ax_x, ax_y = (fig.add_subplot(gs[0, i]) for i in range(3))
+    t = tr.t
+    series = [
+        (ax_th, np.degrees(np.unwrap(tr.true[:, 2])), np.degrees(tr.estimate[:, 2]),
+         math.degrees(cfg.target[2]), "heading θ [deg]", "Heading (paper figs. 6, 9)"),
+        (ax_x, tr.true[:, 0], tr.estimate[:, 0], cfg.target[0], "x [m]", "x position (paper figs. 7, 10)"),
+        (ax_y, tr.true[:, 1], tr.estimate[:, 1], cfg.target[1], "y [m]", "y position (paper figs. 7, 10)"),
+    ]
+    for ax, true, est, goal, ylabel, title in series:
+        if ax is ax_th:  # keep the estimate on the same branch as the unwrapped truth
+            est = true + np.degrees(np.remainder(np.radians(est - true) + math.pi, 2 * math.pi) - math.pi)
+            goal = goal + 360.0 * round((true[-1] - goal) / 360.0)
+        ax.axhline(goal, color=_TARGET, ls=":", lw=1.5, label="target")
+        ax.plot(t, true, color=_TRUE, lw=1.6, label="true")
+        ax.plot(t, est, color=_EST, lw=1.0, ls="--", label="estimate")
+        for cp in result.checkpoints[1:-1]:
+            ax.axvline(cp.t_s, color="0.85", lw=0.8, zorder=0)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    ax_th.legend(loc="best", fontsize=8)
+
+    ax = fig.add_subplot(gs[1, :])
+    _draw_room(ax, world)
+    _, true_camera = _cameras(result)
+    room = ax.patches[0]  # the walls: footprints are clipped to the room
+    moments = [0, len(tr.t) // 3, len(tr.t) - 1]
+    for colour, i in zip(("#4daf4a", "#984ea3", "#377eb8"), moments):
+        poly = Polygon(camera_footprint(world, true_camera, tr.true[i]), closed=True, fill=False,
+                       ec=colour, ls="--", lw=1.1, label=f"camera footprint, t = {tr.t[i]:.0f} s", zorder=3)
+        ax.add_patch(poly)
+        poly.set_clip_path(room)
+    placed = []
+    for cp in result.checkpoints:
+        near = [p for p in placed if math.dist(p[0], cp.true[:2]) < 0.12]
+        if near:
+            near[0][1].append(cp.label)
+        else:
+            placed.append((cp.true[:2], [cp.label]))
+    for xy, names in placed:
+        ax.annotate(", ".join(names), xy, xytext=(6, -12), textcoords="offset points", fontsize=8, zorder=7,
+                    bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+    ax.plot(tr.true[:, 0], tr.true[:, 1], color=_TRUE, lw=1.6, label="true path", zorder=4)
+    ax.plot(tr.estimate[:, 0], tr.estimate[:, 1], color=_EST, lw=1.0, ls="--", label="estimated path", zorder=4)
+    _pose_marker(ax, cfg.start, "0.35", "start")
+    _pose_marker(ax, cfg.target, _TARGET, "target")
+    ax.set_title(
+        f"{cfg.controller} controller, noise {cfg.noise}: final distance {1000 * result.final_distance_error_m:.2f} mm, "
+        f"heading error {result.final_heading_error_deg:.3f}°, localization RMS "
+        f"{1000 * result.localization_rms_m:.2f} mm", fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9)
+    fig.suptitle("omniloc simulate: closed-loop run to "
+                 f"({cfg.target[0]:g} m, {cfg.target[1]:g} m, {math.degrees(cfg.target[2]):g}°)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
+    """Save the run as a GIF: the map with the robot and its camera footprint, beside the camera image.
+
+    The camera image is rendered again at the logged true pose; the circles
+    mark the beacons the run actually detected in that frame.
+
+    Parameters
+    ----------
+    result : SimResult
+    path : str or Path
+        Output ``.gif`` file (written with Pillow).
+    frames : int
+        Number of animation frames, spread evenly over the run.
+    fps : int
+        Frames per second of the GIF.
+    """
+    plt = _pyplot()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.patches import Circle, Polygon
+
+    from .render.renderer import render
+
+    tr, cfg, world = result.trace, result.config, result.world
+    _, true_camera = _cameras(result)
+    idx = np.unique(np.linspace(0, len(tr.t) - 1, max(2, int(frames))).round().astype(int))
+    rng = np.random.default_rng(cfg.seed)
+
+    fig, (ax_map, ax_img) = plt.subplots(1, 2, figsize=(11, 3.6), width_ratios=[2.1, 1], layout="constrained")
+    _draw_room(ax_map, world, codes=False)
+    ax_map.plot(cfg.target[0], cfg.target[1], "x", color=_TARGET, ms=8, mew=2)
+    path_line, = ax_map.plot([], [], color=_TRUE, lw=1.4)
+    est_line, = ax_map.plot([], [], color=_EST, lw=1.0, ls="--")
+    body = Circle((0, 0), world.robot.radius, fc="0.8", ec="k", zorder=6)
+    ax_map.add_patch(body)
+    nose, = ax_map.plot([], [], "k-", lw=2, zorder=7)
+    foot = Polygon(np.zeros((4, 2)), closed=True, fc=(0.2, 0.2, 0.2, 0.08), ec="0.3", ls="--", zorder=1)
+    ax_map.add_patch(foot)
+    foot.set_clip_path(ax_map.patches[0])
+    title = ax_map.set_title("", fontsize=9)
+    img = ax_img.imshow(np.zeros((true_camera.height, true_camera.width, 3), dtype=np.uint8))
+    ax_img.set_axis_off()
+    marks = []
+
+    def update(j):
+        i = idx[j]
+        pose = tr.true[i]
+        path_line.set_data(tr.true[: i + 1, 0], tr.true[: i + 1, 1])
+        est_line.set_data(tr.estimate[: i + 1, 0], tr.estimate[: i + 1, 1])
+        body.center = (pose[0], pose[1])
+        r = world.robot.radius * 1.6
+        nose.set_data([pose[0], pose[0] + r * math.cos(pose[2])], [pose[1], pose[1] + r * math.sin(pose[2])])
+        foot.set_xy(camera_footprint(world, true_camera, pose))
+        title.set_text(f"t = {tr.t[i]:5.1f} s   stage: {tr.stage[i]}   beacons seen: {tr.seen[i]}")
+        img.set_data(render(world, pose, noise=cfg.noise, rng=rng, camera=true_camera).rgb)
+        for m in marks:
+            m.remove()
+        marks.clear()
+        for code, u, v, radius in tr.detections[i]:
+            marks.append(ax_img.add_patch(Circle((u, v), radius + 4, fill=False, ec="yellow", lw=1.5)))
+            marks.append(ax_img.text(u + radius + 6, v, code, color="yellow", fontsize=8, va="center"))
+        return []
+
+    anim = FuncAnimation(fig, update, frames=len(idx), blit=False)
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=80)
+    plt.close(fig)

@@ -1,0 +1,173 @@
+"""Noise profiles of the simulated RGB-D camera: the whole model and its parameters.
+
+A rendered frame starts exact: every pixel has the coverage-weighted colour of
+what it sees (8-bit, pure (255, 0, 0) red etc.) and the exact planar depth. A
+:class:`NoiseProfile` then turns it into what a real camera would deliver.
+
+Colour, per pixel (u, v) and channel k, with clean value ``c_k`` in levels 0..255::
+
+    g(u, v)  = gain * (1 + gradient * <n, (p - p0)> / rho) * (1 - vignetting * |p - p0|^2 / rho^2)
+    m_k      = (1 - crosstalk) * c_k + crosstalk * mean(c_0, c_1, c_2)
+    s_k      = g(u, v) * m_k + black_level
+    out_k    = round(s_k + (colour_sd + colour_sd_rel * s_k) * N(0, 1)), clipped to 0..255
+
+where ``p0`` is the principal point, ``rho`` the distance from it to the image
+corner [pixels] and ``n`` a unit vector drawn uniformly for every frame (the
+direction of the light's fall-off is not known to the camera). Uneven
+illumination and vignetting therefore make a red disk darker towards the
+image corners and on one side, and crosstalk makes it never exactly (255, 0, 0).
+
+Depth, per pixel with clean planar depth ``z`` [m]::
+
+    z'  = z + depth_sd_coeff * z**2 * N(0, 1)            (stereo: sd grows with z squared)
+    out = 0 with probability invalid_fraction, or when z' <= 0; else
+          round(z' / depth_quantum) * depth_quantum
+
+With the realistic defaults the depth sd is 0.003 * 16 = 0.048 m (1.2 %) at 4 m
+and 0.5 % of the pixels are invalid.
+
+Random numbers. The N(0, 1) deviates are read from :func:`normal_table`, a
+fixed table of 2**22 standard normal draws (resolution 1/4096 sd). For every
+frame a key is drawn from the caller's ``numpy.random.Generator``; each image
+row reads contiguous windows of the table (colour, depth, dropouts) that start
+at a position given by hashing (key, row), so rows and frames get independent
+windows and the same Generator state gives the same frame, bit for bit. (Two
+windows can overlap by chance; that repeats a run of deviates at another
+pixel, which nothing downstream can notice.) Crosstalk is linear, so it is
+applied to the scene's colours before rendering, which is the same as applying
+it to every pixel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = ["NoiseProfile", "NONE", "REALISTIC", "PROFILES", "noise_profile", "normal_table", "TABLE_SEED"]
+
+#: Seed of the fixed table of normal deviates.
+TABLE_SEED = 20240611
+_TABLE_LENGTH = 2**22
+_TABLE_SCALE = 4096.0
+
+
+@dataclass(frozen=True)
+class NoiseProfile:
+    """Parameters of the camera noise model (see the module docstring for the formulas).
+
+    Attributes
+    ----------
+    name : str
+        Label used in reports.
+    gain : float
+        Exposure: brightness factor at the image centre [dimensionless].
+    gradient : float
+        Illumination gradient: relative brightness change from the image centre
+        to the image corner along a random direction per frame [dimensionless].
+    vignetting : float
+        Relative fall-off of brightness at the image corners [dimensionless, 0..1).
+    crosstalk : float
+        Fraction of each channel replaced by the mean of the three [dimensionless, 0..1].
+    black_level : float
+        Offset added to every channel [8-bit levels].
+    colour_sd : float
+        Colour noise sd at zero signal [levels].
+    colour_sd_rel : float
+        Additional colour noise sd per level of signal [dimensionless].
+    depth_sd_coeff : float
+        Depth noise sd divided by the squared depth [1/m].
+    invalid_fraction : float
+        Probability that a depth pixel has no return (0) [dimensionless, 0..1).
+    depth_quantum : float
+        Depth resolution [m]; 0 keeps the exact float depth.
+    """
+
+    name: str = "custom"
+    gain: float = 1.0
+    gradient: float = 0.0
+    vignetting: float = 0.0
+    crosstalk: float = 0.0
+    black_level: float = 0.0
+    colour_sd: float = 0.0
+    colour_sd_rel: float = 0.0
+    depth_sd_coeff: float = 0.0
+    invalid_fraction: float = 0.0
+    depth_quantum: float = 0.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            if f.name == "name":
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"NoiseProfile.{f.name}: expected a finite number, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
+        for name in ("gain", "colour_sd", "colour_sd_rel", "depth_sd_coeff", "depth_quantum", "black_level"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"NoiseProfile.{name}: must be >= 0, got {getattr(self, name)!r}")
+        if self.gain <= 0:
+            raise ValueError(f"NoiseProfile.gain: must be > 0, got {self.gain!r}")
+        for name in ("vignetting", "invalid_fraction", "gradient"):
+            if not 0 <= getattr(self, name) < 1:
+                raise ValueError(f"NoiseProfile.{name}: must be in [0, 1), got {getattr(self, name)!r}")
+        if not 0 <= self.crosstalk <= 1:
+            raise ValueError(f"NoiseProfile.crosstalk: must be in [0, 1], got {self.crosstalk!r}")
+
+    @property
+    def is_exact(self) -> bool:
+        """True when the profile changes nothing (exact colours and depth)."""
+        return all(
+            getattr(self, f.name) == (1.0 if f.name == "gain" else 0.0)
+            for f in fields(self)
+            if f.name != "name"
+        )
+
+
+#: Exact colours and exact depth.
+NONE = NoiseProfile(name="none")
+
+#: What a consumer RGB-D (active stereo) camera gives indoors.
+REALISTIC = NoiseProfile(
+    name="realistic",
+    gain=0.92,
+    gradient=0.12,
+    vignetting=0.25,
+    crosstalk=0.08,
+    black_level=6.0,
+    colour_sd=2.0,
+    colour_sd_rel=0.02,
+    depth_sd_coeff=0.003,
+    invalid_fraction=0.005,
+    depth_quantum=0.001,
+)
+
+#: Profiles by the names the command line accepts.
+PROFILES = {"none": NONE, "realistic": REALISTIC}
+
+
+def noise_profile(noise) -> NoiseProfile:
+    """The profile named ``noise`` ("none" or "realistic"), or ``noise`` itself when it is a NoiseProfile."""
+    if isinstance(noise, NoiseProfile):
+        return noise
+    if isinstance(noise, str) and noise in PROFILES:
+        return PROFILES[noise]
+    raise ValueError(f"noise: expected one of {', '.join(repr(k) for k in PROFILES)} or a NoiseProfile, got {noise!r}")
+
+
+@lru_cache(maxsize=2)
+def normal_table(length: int = _TABLE_LENGTH) -> np.ndarray:
+    """Read-only int16 table of ``round(4096 * N(0, 1))`` draws (clipped to +-8 sd), seed TABLE_SEED."""
+    gen = np.random.default_rng(TABLE_SEED)
+    t = np.clip(np.rint(gen.standard_normal(length, dtype=np.float32) * _TABLE_SCALE), -32767, 32767)
+    t = t.astype(np.int16)
+    t.setflags(write=False)
+    return t
+
+
+def apply_crosstalk(rgb, crosstalk: float) -> np.ndarray:
+    """Colours (..., 3) [levels] with the fraction ``crosstalk`` of each channel replaced by the mean of the three."""
+    rgb = np.asarray(rgb, dtype=float)
+    return (1.0 - crosstalk) * rgb + crosstalk * rgb.mean(axis=-1, keepdims=True)

@@ -1,0 +1,304 @@
+"""Ray-cast RGB-D frames of the room and its ceiling beacons.
+
+:func:`render` validates its input and prepares small per-frame arrays; the
+work is done by the numba kernels in :mod:`omniloc.render._kernels`, one ray
+per pixel centre (depth, surface) plus exact disk-edge coverage for the pixels
+a beacon edge crosses, so blob centres stay unbiased to a small fraction of a
+pixel. The pixel-centre ray decides the surface and the depth; on the ceiling
+the colour is the disks' coverage of the pixel's footprint. Surfaces: the ceiling is a light neutral grey, the walls and the floor
+darker greys, the beacon disks pure red (255, 0, 0), green (0, 255, 0) and blue
+(0, 0, 255). Noise: see :mod:`omniloc.render.noise`.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+from functools import lru_cache
+from statistics import NormalDist
+
+import numpy as np
+
+from ..world import CameraParams, World
+from . import _kernels
+from .camera import Camera
+from .noise import NoiseProfile, apply_crosstalk, noise_profile, normal_table
+
+__all__ = ["Frame", "render", "CEILING_RGB", "FLOOR_RGB", "END_WALL_RGB", "SIDE_WALL_RGB", "DISK_RGB"]
+
+#: Surface colours (8-bit RGB) with noise "none".
+CEILING_RGB = (220, 220, 220)
+FLOOR_RGB = (110, 110, 110)
+END_WALL_RGB = (150, 150, 150)  # the walls x = +-length / 2
+SIDE_WALL_RGB = (170, 170, 170)  # the walls y = +-width / 2
+#: Disk colour by code digit: 1 red, 2 green, 3 blue.
+DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
+
+_POLYGON_SIDES = 32
+_ROW_CHUNKS = 16
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One rendered RGB-D frame.
+
+    Attributes
+    ----------
+    rgb : ndarray (H, W, 3) uint8
+        Colour image, RGB order, C-contiguous, read-only.
+    depth : ndarray (H, W) float32
+        Planar depth along the camera z axis [m], 0 where invalid; read-only.
+    camera : Camera
+        The camera that took the frame (intrinsics, mount, depth scale).
+    pose : ndarray (3,)
+        Robot pose (x, y, theta) [m, m, rad].
+    T_world_camera : ndarray (4, 4)
+        Pose of the camera in the world [m].
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    camera: Camera
+    pose: np.ndarray
+    T_world_camera: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def _default_camera(params: CameraParams) -> Camera:
+    return Camera.from_params(params)
+
+
+def _build_scene(beacons: tuple) -> tuple:
+    """Beacon arrays: centres (B, 2), radii (B, R), rings (B,), disk colours (B, R, 3), outer radii (B,)."""
+    B = len(beacons)
+    nr = max((len(b.radii) for b in beacons), default=1)
+    centres = np.array([[b.x, b.y] for b in beacons], dtype=float).reshape(B, 2)
+    radii = np.zeros((B, nr))
+    rings = np.zeros(B, dtype=np.int64)
+    colours = np.zeros((B, nr, 3), dtype=np.uint8)
+    for i, b in enumerate(beacons):
+        rings[i] = len(b.radii)
+        radii[i, : len(b.radii)] = b.radii
+        for k, digit in enumerate(b.colours):
+            colours[i, k] = DISK_RGB[digit]
+    out = (centres, radii, rings, colours, np.ascontiguousarray(radii[:, 0]))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+class _IdentityCache:
+    """Values computed from immutable objects, looked up by identity (hashing a World is slow).
+
+    An entry lives as long as its object.
+    """
+
+    def __init__(self, build):
+        self._build = build
+        self._entries: dict[int, tuple] = {}
+
+    def __call__(self, obj):
+        key = id(obj)
+        hit = self._entries.get(key)
+        if hit is not None and hit[0]() is obj:
+            return hit[1]
+        value = self._build(obj)
+        self._entries[key] = (weakref.ref(obj), value)
+        weakref.finalize(obj, self._entries.pop, key, None)
+        return value
+
+
+def _camera_constants(camera: Camera) -> tuple:
+    """(K, inv(K), K is a plain pinhole without skew) of a camera."""
+    K = np.ascontiguousarray(camera.K)
+    Kinv = np.linalg.inv(K)
+    plain = bool(K[0, 1] == 0.0 and K[1, 0] == 0.0 and K[2, 0] == 0.0 and K[2, 1] == 0.0 and K[2, 2] == 1.0)
+    Kinv.setflags(write=False)
+    return K, Kinv, plain
+
+
+def _world_constants(world: World) -> tuple:
+    """Scene arrays, room box (lo, hi) and the default camera of a world."""
+    room = world.room
+    lo = np.array([-room.length / 2, -room.width / 2, 0.0])
+    hi = np.array([room.length / 2, room.width / 2, room.height])
+    lo.setflags(write=False)
+    hi.setflags(write=False)
+    return _build_scene(world.beacons), lo, hi, _default_camera(world.camera)
+
+
+_scene_of = _IdentityCache(_world_constants)
+_camera_of = _IdentityCache(_camera_constants)
+
+
+_FACES = (END_WALL_RGB, END_WALL_RGB, SIDE_WALL_RGB, SIDE_WALL_RGB, FLOOR_RGB, CEILING_RGB)
+
+
+def _templates_of(width: int, faces) -> np.ndarray:
+    """(6, 3 * width) rows of each face's colour, faces ordered x-, x+, y-, y+, floor, ceiling."""
+    t = np.array([np.tile(np.array(f, dtype=np.uint8), width) for f in faces])
+    t.setflags(write=False)
+    return t
+
+
+@lru_cache(maxsize=8)
+def _templates(width: int) -> np.ndarray:
+    return _templates_of(width, _FACES)
+
+
+@lru_cache(maxsize=1)
+def _polygon() -> np.ndarray:
+    """Unit polygon circumscribing the unit circle."""
+    phi = np.linspace(0.0, 2.0 * np.pi, _POLYGON_SIDES, endpoint=False)
+    r = 1.0 / math.cos(math.pi / _POLYGON_SIDES) * (1.0 + 1e-9)
+    p = np.stack([r * np.cos(phi), r * np.sin(phi)], axis=1)
+    p.setflags(write=False)
+    return p
+
+
+_EMPTY = np.zeros(0)
+_NO_TABLE = np.zeros(1, dtype=np.int16)
+_CEILING = np.array(CEILING_RGB, dtype=float)
+
+
+def _check_pose(pose, world: World) -> np.ndarray:
+    try:
+        x, y, th = (float(v) for v in pose)
+    except (TypeError, ValueError):
+        raise ValueError(f"pose: expected (x, y, theta) [m, m, rad], got {pose!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+        raise ValueError(f"pose: every value must be finite, got {[x, y, th]}")
+    room = world.room
+    if not room.contains(x, y):
+        raise ValueError(
+            f"pose: ({x:g}, {y:g}) m is outside the {room.length:g} x {room.width:g} m room "
+            f"(|x| <= {room.length / 2:g}, |y| <= {room.width / 2:g})"
+        )
+    return np.array([x, y, th])
+
+
+def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarray, np.uint64]:
+    """Kernel parameters of a noise profile (see _kernels.N_*) and the per-frame key."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(
+            f"rng: noise {profile.name!r} needs a numpy.random.Generator "
+            f"(e.g. numpy.random.default_rng(0)), got {rng!r}"
+        )
+    key = rng.integers(0, 2**63, dtype=np.int64)
+    phi = rng.uniform(0.0, 2.0 * math.pi)
+    cx, cy = camera.K[0, 2], camera.K[1, 2]
+    rho = math.hypot(max(cx, camera.width - 1 - cx, 1.0), max(cy, camera.height - 1 - cy, 1.0))
+    n = np.zeros(_kernels.N_PARAMS)
+    n[_kernels.N_GAIN] = profile.gain
+    n[_kernels.N_GX] = profile.gradient * math.cos(phi) / rho
+    n[_kernels.N_GY] = profile.gradient * math.sin(phi) / rho
+    n[_kernels.N_VIG] = profile.vignetting / rho**2
+    n[_kernels.N_CX] = cx
+    n[_kernels.N_CY] = cy
+    n[_kernels.N_BLACK] = profile.black_level
+    n[_kernels.N_SD0] = profile.colour_sd
+    n[_kernels.N_SD1] = profile.colour_sd_rel
+    n[_kernels.N_DEPTH_K] = profile.depth_sd_coeff
+    p = profile.invalid_fraction
+    n[_kernels.N_INVALID] = -32768.0 if p == 0 else round(NormalDist().inv_cdf(p) * _kernels.TABLE_SCALE)
+    n[_kernels.N_QUANTUM] = profile.depth_quantum
+    return n, np.uint64(key)
+
+
+@lru_cache(maxsize=8)
+def _palette(width: int, crosstalk: float) -> tuple:
+    """Face templates and the ceiling colour after the camera's crosstalk."""
+    faces = np.clip(np.rint(apply_crosstalk(_FACES, crosstalk)), 0, 255).astype(np.uint8)
+    ceiling = faces[5].astype(float)
+    ceiling.setflags(write=False)
+    return _templates_of(width, faces), ceiling
+
+
+def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None) -> Frame:
+    """Render the RGB image and planar depth the robot's camera sees at ``pose``.
+
+    Parameters
+    ----------
+    world : World
+        Room, beacons and (unless ``camera`` is given) camera parameters.
+    pose : array_like (3,)
+        Robot pose (x, y, theta) [m, m, rad]; (x, y) must lie inside the room.
+    noise : {"none", "realistic"} or NoiseProfile
+        Camera model, see :mod:`omniloc.render.noise`. "none" gives exact
+        colours and exact depth.
+    rng : numpy.random.Generator, optional
+        Source of the noise; required unless the profile is exact. The same
+        Generator state gives the identical frame.
+    camera : Camera, optional
+        The camera that takes the picture; default ``Camera.from_params(world.camera)``.
+        Pass e.g. ``camera.with_tilt((0.5, -0.3))`` to simulate a mounting error.
+
+    Returns
+    -------
+    Frame
+        ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 [m], the camera,
+        the pose and ``T_world_camera``.
+
+    Raises
+    ------
+    ValueError
+        For a non-finite pose or one outside the room, a camera outside the room
+        or not below the ceiling, an unknown noise profile, or a missing ``rng``.
+
+    Examples
+    --------
+    >>> from omniloc.world import default_world
+    >>> frame = render(default_world(), (0.0, 0.0, 0.0))
+    >>> frame.rgb.shape, frame.depth.dtype
+    ((480, 640, 3), dtype('float32'))
+    """
+    profile = noise_profile(noise)
+    if not isinstance(world, World):
+        raise ValueError(f"world: expected an omniloc World, got {type(world).__name__}")
+    p = _check_pose(pose, world)
+    (centres, radii, rings, colours, outer), lo, hi, default_camera = _scene_of(world)
+    if camera is None:
+        camera = default_camera
+    elif not isinstance(camera, Camera):
+        raise ValueError(f"camera: expected an omniloc Camera or None, got {type(camera).__name__}")
+    K, Kinv, plain = _camera_of(camera)
+    T, M = _kernels._camera_pose(p, camera.T_robot_camera, Kinv)
+    room = world.room
+    cx, cy, cz = T[0, 3], T[1, 3], T[2, 3]
+    if not (abs(cx) < room.length / 2 and abs(cy) < room.width / 2 and 0.0 < cz < room.height):
+        raise ValueError(
+            f"camera: its optical centre ({cx:g}, {cy:g}, {cz:g}) m is not strictly inside the room "
+            f"(|x| < {room.length / 2:g}, |y| < {room.width / 2:g}, 0 < z < ceiling at {room.height:g})"
+        )
+    templates, ceiling, table = _templates(camera.width), _CEILING, _NO_TABLE
+    if profile.is_exact:
+        noise_vec, key = _EMPTY, np.uint64(0)
+    else:
+        noise_vec, key = _noise_vector(profile, camera, rng)
+        table = normal_table()
+        if table.shape[0] < 10 * camera.width:
+            table = normal_table(16 * camera.width)
+        if profile.crosstalk:
+            templates, ceiling = _palette(camera.width, profile.crosstalk)
+            colours = np.clip(np.rint(apply_crosstalk(colours, profile.crosstalk)), 0, 255).astype(np.uint8)
+    upright = plain and T[2, 0] == 0.0 and T[2, 1] == 0.0 and T[2, 2] > 0.0
+    a = room.height - cz
+    scale = np.array([a / K[0, 0], a / K[1, 1]])
+    R = np.ascontiguousarray(T[:3, :3])
+    c = np.ascontiguousarray(T[:3, 3])
+    bbox, centre_px, G = _kernels._beacon_setup(
+        M, R, c, K, room.height, centres, outer, camera.width, camera.height, upright, _polygon(),
+    )
+    rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
+    depth = np.empty((camera.height, camera.width), dtype=np.float32)
+    _kernels._render(
+        rgb, depth, M, c, lo, hi, templates, upright,
+        bbox, centre_px, scale, G, radii, rings, colours, ceiling,
+        noise_vec, key, table, _ROW_CHUNKS,
+    )
+    rgb.setflags(write=False)
+    depth.setflags(write=False)
+    p.setflags(write=False)
+    T.setflags(write=False)
+    return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)

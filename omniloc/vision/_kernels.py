@@ -1,0 +1,835 @@
+"""Private numba kernels of the vision pipeline.
+
+Everything here takes contiguous, typed arrays and plain numbers; the public
+functions in ``segmentation``, ``blobs``, ``measure`` and ``detect`` validate
+their input and call these.
+
+Blobs are found on *runs*: maximal horizontal stretches of pixels of one class
+in one row, listed in raster order (row, then first column). Runs of
+consecutive rows that overlap or touch diagonally and have the same class are
+joined with a union-find whose root is always the smallest run index, so the
+final labels come out in raster order of each blob's first pixel, as OpenCV's
+SAUF algorithm numbers them.
+
+Statistics rows (one per blob) hold ``[area, sum_x, sum_y, x_min, y_min,
+x_max, y_max, class]`` as int64.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+
+#: Columns of a statistics row.
+AREA, SUM_X, SUM_Y, X_MIN, Y_MIN, X_MAX, Y_MAX, CLASS = range(8)
+N_STATS = 8
+
+#: Fixed-point scale of the saturation and hue thresholds.
+FIXED_ONE = 1024
+
+
+# --------------------------------------------------------------------------- pixels
+
+
+@njit(inline="always")
+def _classify(r, g, b, min_chroma, sat_q, hue_q):
+    """Class of one RGB pixel: 0 none, 1 red, 2 green, 3 blue.
+
+    A pixel is coloured when its chroma (max - min) is at least ``min_chroma``,
+    its saturation chroma / max at least ``sat_q / FIXED_ONE`` and its hue within
+    ``hue_q / FIXED_ONE`` degrees of the dominant primary. In the sector of a
+    primary the hue offset is 60 * |other1 - other2| / chroma degrees.
+    """
+    r = np.int32(r)
+    g = np.int32(g)
+    b = np.int32(b)
+    # branch-free max / min first: almost every pixel is neutral and stops here
+    mx = max(r, max(g, b))
+    c = mx - min(r, min(g, b))
+    if c < min_chroma:
+        return np.uint8(0)
+    if c * FIXED_ONE < sat_q * mx:
+        return np.uint8(0)
+    if r == mx:
+        k, off = 1, abs(g - b)
+    elif g == mx:
+        k, off = 2, abs(r - b)
+    else:
+        k, off = 3, abs(r - g)
+    if off * (60 * FIXED_ONE) > hue_q * c:
+        return np.uint8(0)
+    return np.uint8(k)
+
+
+@njit
+def _segment_image(rgb, min_chroma, sat_q, hue_q, out):
+    """Classify every pixel of ``rgb`` (H, W, 3) uint8 into ``out`` (H, W) uint8."""
+    h, w = out.shape
+    for y in range(h):
+        for x in range(w):
+            out[y, x] = _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q)
+
+
+# --------------------------------------------------------------------------- runs
+
+
+@njit
+def _grow(a, n, need):
+    """A copy of ``a[:n]`` in a larger array that holds at least ``need`` items."""
+    b = np.empty(max(2 * a.shape[0], need), a.dtype)
+    b[:n] = a[:n]
+    return b
+
+
+@njit
+def _mask_row_runs(flat, words, y, width, row, x0, x1, n):
+    """Append the runs of row ``y`` of a flat mask; returns the new run count."""
+    n8 = words.shape[0] * 8
+    start = y * width
+    end = start + width
+    i = start
+    while i < end:
+        if (i & 7) == 0 and i + 8 <= end and i + 8 <= n8 and words[i >> 3] == 0:
+            i += 8
+            continue
+        if flat[i] != 0:
+            j = i + 1
+            while j < end and flat[j] != 0:
+                j += 1
+            row[n] = y
+            x0[n] = i - start
+            x1[n] = j - 1 - start
+            n += 1
+            i = j
+        else:
+            i += 1
+    return n
+
+
+@njit
+def _mask_runs(flat, words, height, width):
+    """Runs of non-zero bytes of a row-major (height, width) mask.
+
+    ``flat`` is the mask as uint8 (height * width,); ``words`` is a uint64 view
+    of its first ``8 * len(words)`` bytes, used to skip eight empty pixels at a
+    time. Returns (row, x0, x1, cls, n), all runs of class 1.
+    """
+    row = np.empty(1024, np.int32)
+    x0 = np.empty(1024, np.int32)
+    x1 = np.empty(1024, np.int32)
+    n = 0
+    for y in range(height):
+        # grow between rows only: reallocating inside the scan loop slows it down many times
+        need = n + width // 2 + 1
+        if need > row.shape[0]:
+            row = _grow(row, n, need)
+            x0 = _grow(x0, n, need)
+            x1 = _grow(x1, n, need)
+        n = _mask_row_runs(flat, words, y, width, row, x0, x1, n)
+    cls = np.ones(n, np.uint8)
+    return row, x0, x1, cls, n
+
+
+@njit
+def _seed_tiles(rgb, min_chroma, sat_q, hue_q, step, tile, state, queue):
+    """Queue each tile that holds a coloured pixel of the sparse grid (every ``step``-th
+    row and column); returns the queue length."""
+    h = rgb.shape[0]
+    w = rgb.shape[1]
+    nty, ntx = state.shape
+    qn = 0
+    off = step // 2
+    # first grid column / row inside each tile (no divisions in the pixel loops)
+    first_x = np.empty(ntx, np.int64)
+    for tx in range(ntx):
+        first_x[tx] = off + max(0, (tx * tile - off + step - 1) // step) * step
+    for ty in range(nty):
+        ys = ty * tile
+        ye = min(ys + tile, h)
+        y0 = off + max(0, (ys - off + step - 1) // step) * step
+        for tx in range(ntx):
+            xe = min(tx * tile + tile, w)
+            found = False
+            for y in range(y0, ye, step):
+                for x in range(first_x[tx], xe, step):
+                    if _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q) != 0:
+                        found = True
+                        break
+                if found:
+                    break
+            if found:
+                state[ty, tx] = 1
+                queue[qn] = ty * ntx + tx
+                qn += 1
+    return qn
+
+
+@njit(inline="always")
+def _coloured(rgb, y, x, min_chroma, sat_q, hue_q):
+    return _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q) != 0
+
+
+@njit
+def _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn):
+    """Grow the queued tiles to every tile a coloured blob reaches: a tile whose
+    edge row or column holds a coloured pixel queues the neighbour across that
+    edge (and across a corner for a coloured corner pixel). Only edge pixels
+    are classified here. Returns the number of tiles."""
+    h = rgb.shape[0]
+    w = rgb.shape[1]
+    nty, ntx = state.shape
+    qi = 0
+    while qi < qn:
+        t = queue[qi]
+        qi += 1
+        ty = t // ntx
+        tx = t - ty * ntx
+        ys = ty * tile
+        xs = tx * tile
+        ye = min(ys + tile, h) - 1
+        xe = min(xs + tile, w) - 1
+        top = bottom = left = right = False
+        if ty > 0:
+            for x in range(xs, xe + 1):
+                if _coloured(rgb, ys, x, min_chroma, sat_q, hue_q):
+                    top = True
+                    break
+        if ty < nty - 1:
+            for x in range(xs, xe + 1):
+                if _coloured(rgb, ye, x, min_chroma, sat_q, hue_q):
+                    bottom = True
+                    break
+        if tx > 0:
+            for y in range(ys, ye + 1):
+                if _coloured(rgb, y, xs, min_chroma, sat_q, hue_q):
+                    left = True
+                    break
+        if tx < ntx - 1:
+            for y in range(ys, ye + 1):
+                if _coloured(rgb, y, xe, min_chroma, sat_q, hue_q):
+                    right = True
+                    break
+        for dy in range(-1, 2):
+            ny = ty + dy
+            if ny < 0 or ny >= nty:
+                continue
+            for dx in range(-1, 2):
+                nx = tx + dx
+                if (dy == 0 and dx == 0) or nx < 0 or nx >= ntx or state[ny, nx] != 0:
+                    continue
+                if dy == 0:
+                    need = left if dx < 0 else right
+                elif dx == 0:
+                    need = top if dy < 0 else bottom
+                else:
+                    need = _coloured(rgb, ys if dy < 0 else ye, xs if dx < 0 else xe, min_chroma, sat_q, hue_q)
+                if need:
+                    state[ny, nx] = 1
+                    queue[qn] = ny * ntx + nx
+                    qn += 1
+    return qn
+
+
+@njit
+def _span_runs(rgb, min_chroma, sat_q, hue_q, y, xs, xe, row, x0, x1, cls, n):
+    """Classify pixels xs..xe-1 of row y and append their runs; returns the new run count."""
+    cur = np.uint8(0)
+    start = 0
+    for x in range(xs, xe):
+        c = _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q)
+        if c != cur:
+            if cur != 0:
+                row[n] = y
+                x0[n] = start
+                x1[n] = x - 1
+                cls[n] = cur
+                n += 1
+            cur = c
+            start = x
+    if cur != 0:
+        row[n] = y
+        x0[n] = start
+        x1[n] = xe - 1
+        cls[n] = cur
+        n += 1
+    return n
+
+
+@njit
+def _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state):
+    """Classify the pixels of the marked tiles and run-length encode them in raster
+    order: (row, x0, x1, cls, n). Consecutive marked tiles of a tile row form one span."""
+    h = rgb.shape[0]
+    w = rgb.shape[1]
+    nty, ntx = state.shape
+    row = np.empty(1024, np.int32)
+    x0 = np.empty(1024, np.int32)
+    x1 = np.empty(1024, np.int32)
+    cls = np.empty(1024, np.uint8)
+    span_s = np.empty(ntx, np.int64)
+    span_e = np.empty(ntx, np.int64)
+    n = 0
+    for ty in range(nty):
+        n_spans = 0
+        tx = 0
+        while tx < ntx:
+            if state[ty, tx] != 0:
+                t0 = tx
+                while tx < ntx and state[ty, tx] != 0:
+                    tx += 1
+                span_s[n_spans] = t0 * tile
+                span_e[n_spans] = min(tx * tile, w)
+                n_spans += 1
+            else:
+                tx += 1
+        if n_spans == 0:
+            continue
+        for y in range(ty * tile, min(ty * tile + tile, h)):
+            need = n + w + 1
+            if need > row.shape[0]:
+                row = _grow(row, n, need)
+                x0 = _grow(x0, n, need)
+                x1 = _grow(x1, n, need)
+                cls = _grow(cls, n, need)
+            for k in range(n_spans):
+                n = _span_runs(rgb, min_chroma, sat_q, hue_q, y, span_s[k], span_e[k], row, x0, x1, cls, n)
+    return row, x0, x1, cls, n
+
+
+@njit
+def _sparse_runs(rgb, min_chroma, sat_q, hue_q, step, tile):
+    """Runs of coloured pixels, classifying only the tiles that hold them.
+
+    1. Classify the pixels of a sparse grid (every ``step``-th row and column);
+       each tile of ``tile`` x ``tile`` pixels that holds a coloured sample is
+       marked.
+    2. Grow the marked set across tile edges that coloured pixels touch, so
+       every blob that contains a grid sample (or touches a marked tile) lies
+       entirely in marked tiles.
+    3. Classify the marked tiles and run-length encode them in raster order.
+
+    No full-size mask is made. Returns (row, x0, x1, cls, n, n_tiles).
+    """
+    nty = (rgb.shape[0] + tile - 1) // tile
+    ntx = (rgb.shape[1] + tile - 1) // tile
+    state = np.zeros((nty, ntx), np.uint8)
+    queue = np.empty(nty * ntx, np.int32)
+    qn = _seed_tiles(rgb, min_chroma, sat_q, hue_q, step, tile, state, queue)
+    qn = _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn)
+    row, x0, x1, cls, n = _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state)
+    return row, x0, x1, cls, n, qn
+
+
+# --------------------------------------------------------------------------- labelling
+
+
+@njit(inline="always")
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit
+def _label_runs(row, x0, x1, cls, n):
+    """Join 8-connected runs of equal class; statistics of each blob in raster order.
+
+    Returns (stats (N, 8) int64, run_label (n,) int32).
+    """
+    parent = np.arange(n, dtype=np.int32)
+    prev_start = 0
+    prev_end = 0
+    i = 0
+    while i < n:
+        y = row[i]
+        j = i
+        while j < n and row[j] == y:
+            j += 1
+        if prev_end > prev_start and row[prev_start] == y - 1:
+            p = prev_start
+            for q in range(i, j):
+                while p < prev_end and x1[p] + 1 < x0[q]:
+                    p += 1
+                k = p
+                while k < prev_end and x0[k] <= x1[q] + 1:
+                    if cls[k] == cls[q]:
+                        ra = _find(parent, k)
+                        rb = _find(parent, q)
+                        if ra < rb:
+                            parent[rb] = ra
+                        elif rb < ra:
+                            parent[ra] = rb
+                    k += 1
+        prev_start = i
+        prev_end = j
+        i = j
+
+    label = np.empty(n, np.int32)
+    n_labels = 0
+    for i in range(n):
+        r = _find(parent, i)
+        if r == i:
+            label[i] = n_labels
+            n_labels += 1
+        else:
+            label[i] = label[r]
+    stats = np.empty((n_labels, N_STATS), np.int64)
+    for k in range(n_labels):
+        stats[k, AREA] = 0
+        stats[k, SUM_X] = 0
+        stats[k, SUM_Y] = 0
+        stats[k, X_MIN] = 1 << 62
+        stats[k, Y_MIN] = 1 << 62
+        stats[k, X_MAX] = -1
+        stats[k, Y_MAX] = -1
+    for i in range(n):
+        k = label[i]
+        a = np.int64(x0[i])
+        b = np.int64(x1[i])
+        length = b - a + 1
+        stats[k, AREA] += length
+        stats[k, SUM_X] += (a + b) * length // 2
+        stats[k, SUM_Y] += np.int64(row[i]) * length
+        if a < stats[k, X_MIN]:
+            stats[k, X_MIN] = a
+        if b > stats[k, X_MAX]:
+            stats[k, X_MAX] = b
+        if row[i] < stats[k, Y_MIN]:
+            stats[k, Y_MIN] = row[i]
+        if row[i] > stats[k, Y_MAX]:
+            stats[k, Y_MAX] = row[i]
+        stats[k, CLASS] = cls[i]
+    return stats, label
+
+
+@njit
+def _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile):
+    """Fused segmentation, run-length encoding and labelling: (stats, n_tiles)."""
+    row, x0, x1, cls, n, n_tiles = _sparse_runs(rgb, min_chroma, sat_q, hue_q, step, tile)
+    stats, _ = _label_runs(row, x0, x1, cls, n)
+    return stats, n_tiles
+
+
+@njit
+def _mask_blobs(flat, words, height, width):
+    """Statistics of the 8-connected blobs of a mask, in raster order."""
+    row, x0, x1, cls, n = _mask_runs(flat, words, height, width)
+    stats, _ = _label_runs(row, x0, x1, cls, n)
+    return stats
+
+
+# --------------------------------------------------------------------------- ceiling plane
+#
+# A plane n . P = d seen by a pinhole camera has an inverse depth that is affine
+# in the normalised image coordinates (xn, yn) = K^-1 (u, v, 1):
+#     1 / z = a * xn + b * yn + c,   (a, b, c) = n / d.
+# Stereo depth noise grows with z**2, so its inverse-depth noise is uniform:
+# ordinary least squares on 1 / z is the right estimator.
+
+
+@njit
+def _solve3(m, r):
+    """Solve the symmetric 3 x 3 system m x = r; (x, ok)."""
+    a00, a01, a02 = m[0, 0], m[0, 1], m[0, 2]
+    a11, a12, a22 = m[1, 1], m[1, 2], m[2, 2]
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    x = np.zeros(3)
+    scale = abs(a00 * a11 * a22) + 1e-300
+    if not abs(det) > 1e-12 * scale:
+        return x, False
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    x[0] = (c00 * r[0] + c01 * r[1] + c02 * r[2]) / det
+    x[1] = (c01 * r[0] + c11 * r[1] + c12 * r[2]) / det
+    x[2] = (c02 * r[0] + c12 * r[1] + c22 * r[2]) / det
+    return x, True
+
+
+@njit
+def _depth_samples(depth, xs_col, ys_row, step):
+    """Normalised coordinates and inverse depth of the valid pixels on a grid of ``step``."""
+    h, w = depth.shape
+    off = step // 2
+    ny = (h - off + step - 1) // step
+    nx = (w - off + step - 1) // step
+    xn = np.empty(ny * nx)
+    yn = np.empty(ny * nx)
+    iz = np.empty(ny * nx)
+    n = 0
+    for y in range(off, h, step):
+        yv = ys_row[y]
+        for x in range(off, w, step):
+            z = depth[y, x]
+            if z > 0 and z < np.inf:
+                xn[n] = xs_col[x]
+                yn[n] = yv
+                iz[n] = 1.0 / z
+                n += 1
+    return xn[:n], yn[:n], iz[:n]
+
+
+@njit
+def _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1):
+    """Solve the 3 x 3 normal equations of iz = a xn + b yn + c from their sums."""
+    m = np.empty((3, 3))
+    m[0, 0], m[0, 1], m[0, 2] = s_xx, s_xy, s_x
+    m[1, 0], m[1, 1], m[1, 2] = s_xy, s_yy, s_y
+    m[2, 0], m[2, 1], m[2, 2] = s_x, s_y, s_1
+    rhs = np.empty(3)
+    rhs[0], rhs[1], rhs[2] = r_x, r_y, r_1
+    return _solve3(m, rhs)
+
+
+# Reassociation lets LLVM vectorise the sums of the plane fits; NaN and inf
+# stay honoured (no "nnan" / "ninf"), so invalid depth is still recognised.
+_ROW_FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
+
+
+@njit
+def _median_inplace(e, n):
+    """Median of ``e[:n]`` by quickselect, reordering ``e[:n]``."""
+    if n == 0:
+        return np.nan
+    lo_k = (n - 1) // 2
+    hi_k = n // 2
+    lo_v = _select(e, n, lo_k)
+    if hi_k == lo_k:
+        return lo_v
+    # after selecting lo_k, the smallest of e[lo_k + 1:n] is the next order statistic
+    m = e[lo_k + 1]
+    for i in range(lo_k + 2, n):
+        if e[i] < m:
+            m = e[i]
+    return 0.5 * (lo_v + m)
+
+
+@njit
+def _select(e, n, kth):
+    """The ``kth`` smallest of ``e[:n]`` (Hoare quickselect, middle pivot), partitioning e around it."""
+    lo = 0
+    hi = n - 1
+    while lo < hi:
+        pivot = e[(lo + hi) // 2]
+        i = lo
+        j = hi
+        while i <= j:
+            while e[i] < pivot:
+                i += 1
+            while e[j] > pivot:
+                j -= 1
+            if i <= j:
+                e[i], e[j] = e[j], e[i]
+                i += 1
+                j -= 1
+        if kth <= j:
+            hi = j
+        elif kth >= i:
+            lo = i
+        else:
+            break
+    return e[kth]
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _fit_plane_robust(xn, yn, iz, start_quantile, start_scale, min_iterations, max_iterations):
+    """Tukey-weighted least squares of iz = a xn + b yn + c; (coef (3,), scale, ok).
+
+    Starts from the flat plane at the ``start_quantile`` of ``iz`` (walls lie
+    in front of the ceiling, so the ceiling holds the smallest inverse depths)
+    with a scale of ``start_scale`` times that value, and shrinks the scale to
+    the robust spread (1.4826 median absolute residual) of the points within
+    the Tukey cut at each iteration, until the plane stops moving and the scale
+    stops shrinking (between ``min_iterations`` and ``max_iterations``; exact,
+    noise-free depth needs more, as the scale shrinks towards float rounding).
+    """
+    n = iz.shape[0]
+    coef = np.zeros(3)
+    if n < 3:
+        return coef, 0.0, False
+    c0 = _select(iz.copy(), n, min(n - 1, int(start_quantile * n)))
+    coef[2] = c0
+    scale = start_scale * c0
+    floor = 1e-6 * abs(c0) + 1e-12
+    e = np.empty(n)
+    ok = False
+    for it in range(max_iterations):
+        a, b, c = coef[0], coef[1], coef[2]
+        cut = 4.685 * scale
+        s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = 0.0
+        kept = 0
+        for i in range(n):
+            x = xn[i]
+            y = yn[i]
+            v = iz[i]
+            t = (v - (a * x + b * y + c)) / cut
+            if t * t < 1.0:
+                wt = (1.0 - t * t) * (1.0 - t * t)
+                s_xx += wt * x * x
+                s_xy += wt * x * y
+                s_x += wt * x
+                s_yy += wt * y * y
+                s_y += wt * y
+                s_1 += wt
+                r_x += wt * x * v
+                r_y += wt * y * v
+                r_1 += wt * v
+                kept += 1
+        if kept < 3:
+            return coef, scale, False
+        sol, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
+        if not ok:
+            return coef, scale, False
+        change = max(abs(sol[0] - a), abs(sol[1] - b), abs(sol[2] - c))
+        coef[:] = sol
+        a, b, c = coef[0], coef[1], coef[2]
+        k = 0
+        for i in range(n):
+            res = abs(iz[i] - (a * xn[i] + b * yn[i] + c))
+            if res < cut:
+                e[k] = res
+                k += 1
+        if k < 3:
+            return coef, scale, False
+        new_scale = max(1.4826 * _median_inplace(e, k), floor)
+        # converged: the plane no longer moves and the scale no longer shrinks
+        converged = it >= min_iterations - 1 and change < 1e-3 * new_scale and new_scale > 0.9 * scale
+        scale = new_scale
+        if converged:
+            break
+    return coef, scale, ok
+
+
+# Block statistics: per block [n, sx, sy, sxx, sxy, syy, sv, sxv, syv].
+BLOCK_STATS = 9
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
+    """Accumulate, per ``block`` x ``block`` block of the image, the least-squares sums
+    of iz = a xn + b yn + c over every pixel of every ``row_step``-th row that is
+    valid and within ``cut`` (gross outliers) of the plane ``coef``.
+
+    ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row`` (H,)
+    float64 are the normalised coordinates of the columns and rows. ``sums``
+    (n_block_rows, n_block_cols, 9) float64 is overwritten.
+
+    The rows of a block row are first summed column by column (contiguous,
+    vectorised loops without reductions), then each block's columns once.
+    """
+    h, w = depth.shape
+    nby, nbx, _ = sums.shape
+    a = np.float32(coef[0])
+    b, c = coef[1], coef[2]
+    cut32 = np.float32(cut)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    inf = np.float32(np.inf)
+    col_m = np.empty(w, np.float32)
+    col_v = np.empty(w, np.float32)
+    col_ym = np.empty(w, np.float32)
+    col_yv = np.empty(w, np.float32)
+    col_yym = np.empty(w, np.float32)
+    for by in range(nby):
+        col_m[:] = zero
+        col_v[:] = zero
+        col_ym[:] = zero
+        col_yv[:] = zero
+        col_yym[:] = zero
+        y_first = by * block + (row_step // 2 - by * block) % row_step
+        for y in range(y_first, min(by * block + block, h), row_step):
+            yv = np.float32(ys_row[y])
+            base = np.float32(b * ys_row[y] + c)
+            for x in range(w):
+                z = depth[y, x]
+                v = one / z
+                ok = (z > zero) & (z < inf) & (abs(v - (a * xs_col[x] + base)) < cut32)
+                m = one if ok else zero
+                v = v if ok else zero
+                col_m[x] += m
+                col_v[x] += v
+                col_ym[x] += yv * m
+                col_yv[x] += yv * v
+                col_yym[x] += yv * yv * m
+        for bx in range(nbx):
+            t0 = t1 = t2 = t3 = t4 = t5 = t6 = t7 = t8 = 0.0
+            for x in range(bx * block, min(bx * block + block, w)):
+                xv = np.float64(xs_col[x])
+                m = np.float64(col_m[x])
+                v = np.float64(col_v[x])
+                ym = np.float64(col_ym[x])
+                t0 += m
+                t1 += xv * m
+                t2 += ym
+                t3 += xv * xv * m
+                t4 += xv * ym
+                t5 += col_yym[x]
+                t6 += v
+                t7 += xv * v
+                t8 += col_yv[x]
+            out = sums[by, bx]
+            out[0], out[1], out[2], out[3], out[4] = t0, t1, t2, t3, t4
+            out[5], out[6], out[7], out[8] = t5, t6, t7, t8
+
+
+@njit
+def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations):
+    """Least squares over the blocks whose mean inverse-depth residual from the plane is
+    below ``k_sigma * sigma / sqrt(n)``: a wall, or the part of a block that
+    holds one, moves the mean of many pixels far more than their noise does,
+    even where single pixels cannot tell it from the ceiling.
+
+    Returns (coef (3,), pixels used, ok).
+    """
+    nby, nbx, _ = sums.shape
+    coef = coef.copy()
+    used = 0
+    ok = False
+    for it in range(iterations):
+        a, b, c = coef[0], coef[1], coef[2]
+        slack = 2e-6 * abs(c)
+        t = np.zeros(BLOCK_STATS)
+        for by in range(nby):
+            for bx in range(nbx):
+                s = sums[by, bx]
+                n = s[0]
+                if n < 1.0:
+                    continue
+                mean_res = (s[6] - (a * s[1] + b * s[2] + c * n)) / n
+                # the small absolute term covers float32 rounding when there is no noise
+                if abs(mean_res) < k_sigma * sigma / math.sqrt(n) + slack:
+                    for j in range(BLOCK_STATS):
+                        t[j] += s[j]
+        if t[0] < 3.0:
+            return coef, 0, False
+        sol, ok = _normal_solve(t[3], t[4], t[1], t[5], t[2], t[0], t[7], t[8], t[6])
+        if not ok:
+            return coef, 0, False
+        coef[:] = sol
+        used = int(t[0])
+    return coef, used, ok
+
+
+# --------------------------------------------------------------------------- sub-pixel centre
+
+
+@njit(inline="always")
+def _chroma(rgb, y, x):
+    r = np.int32(rgb[y, x, 0])
+    g = np.int32(rgb[y, x, 1])
+    b = np.int32(rgb[y, x, 2])
+    return np.float64(max(r, max(g, b)) - min(r, min(g, b)))
+
+
+@njit(inline="always")
+def _row_interval(u0, t2, dy2, w):
+    """Columns x in [0, w) with (x - u0)**2 <= t2 - dy2, as (first, last); last < first when none."""
+    q2 = t2 - dy2
+    if q2 < 0.0:
+        return 0, -1
+    q = math.sqrt(q2)
+    return max(0, int(math.ceil(u0 - q))), min(w - 1, int(math.floor(u0 + q)))
+
+
+@njit
+def _refine_centre(rgb, u0, v0, r_out, r_next):
+    """Coverage-weighted centre of a beacon's outer disk [pixels]; (u, v, ok).
+
+    A pixel on the outer edge mixes the outer ring's colour with the neutral
+    ceiling, and the chroma (max - min) of such a mix is linear in the fraction
+    of the pixel the disk covers. So each pixel within 1.5 px of the edge
+    circle (radius ``r_out`` around the blob centroid ``(u0, v0)``) weighs
+    (chroma - ceiling chroma) / (ring chroma - ceiling chroma), clipped to
+    [0, 1]; the ring chroma is a plane fitted over the ring's interior (so an
+    illumination gradient does not bias it) and the ceiling chroma the mean
+    just outside. Pixels well inside weigh 1 and are counted row by row in
+    closed form. The weighted centroid is the centre of the disk's area, free
+    of the pixel-grid quantisation of a thresholded blob.
+    """
+    h = rgb.shape[0]
+    w = rgb.shape[1]
+    rho_in = r_out - 1.5
+    rho_edge = r_out + 1.5
+    rho_bg = r_out + 3.5
+    ring_lo = r_next + 1.5
+    if rho_in - ring_lo < 1.0:
+        return u0, v0, False
+    in2, edge2, bg2, lo2 = rho_in * rho_in, rho_edge * rho_edge, rho_bg * rho_bg, ring_lo * ring_lo
+    ya = max(0, int(math.floor(v0 - rho_bg)))
+    yb = min(h - 1, int(math.ceil(v0 + rho_bg)))
+    # ring chroma as a plane c0 + c1 dx + c2 dy over the ring interior, and the
+    # ceiling's mean chroma in the band just outside the edge
+    s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = 0.0
+    bg = 0.0
+    n_bg = 0
+    for y in range(ya, yb + 1):
+        dy = y - v0
+        dy2 = dy * dy
+        oa, ob = _row_interval(u0, in2, dy2, w)
+        ia, ib = _row_interval(u0, lo2, dy2, w)
+        if ib < ia:
+            ia, ib = ob + 1, ob  # no hole in this row: one segment
+        for x0, x1 in ((oa, min(ia - 1, ob)), (max(ib + 1, oa), ob)):
+            for x in range(x0, x1 + 1):
+                dx = x - u0
+                c = _chroma(rgb, y, x)
+                s_xx += dx * dx
+                s_xy += dx * dy
+                s_x += dx
+                s_yy += dy2
+                s_y += dy
+                s_1 += 1.0
+                r_x += dx * c
+                r_y += dy * c
+                r_1 += c
+        ba, bb = _row_interval(u0, bg2, dy2, w)
+        ea, eb = _row_interval(u0, edge2, dy2, w)
+        if eb < ea:
+            ea, eb = bb + 1, bb
+        for x0, x1 in ((ba, min(ea - 1, bb)), (max(eb + 1, ba), bb)):
+            for x in range(x0, x1 + 1):
+                bg += _chroma(rgb, y, x)
+                n_bg += 1
+    if s_1 < 3.0 or n_bg == 0:
+        return u0, v0, False
+    bg /= n_bg
+    plane, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
+    if not ok:
+        plane[0] = 0.0
+        plane[1] = 0.0
+        plane[2] = r_1 / s_1
+    sw = swx = swy = 0.0
+    for y in range(ya, yb + 1):
+        dy = y - v0
+        dy2 = dy * dy
+        ea, eb = _row_interval(u0, edge2, dy2, w)
+        if eb < ea:
+            continue
+        ia, ib = _row_interval(u0, in2, dy2, w)
+        if ib >= ia:  # interior: weight 1, in closed form
+            n = ib - ia + 1
+            sw += n
+            swx += 0.5 * (ia + ib) * n - u0 * n
+            swy += dy * n
+        else:
+            ia, ib = eb + 1, eb
+        for x0, x1 in ((ea, min(ia - 1, eb)), (max(ib + 1, ea), eb)):
+            for x in range(x0, x1 + 1):
+                dx = x - u0
+                full = plane[0] * dx + plane[1] * dy + plane[2] - bg
+                if not full > 0.0:
+                    return u0, v0, False
+                wt = min(1.0, max(0.0, (_chroma(rgb, y, x) - bg) / full))
+                sw += wt
+                swx += wt * dx
+                swy += wt * dy
+    if not sw > 0.0:
+        return u0, v0, False
+    return u0 + swx / sw, v0 + swy / sw, True

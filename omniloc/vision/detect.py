@@ -1,0 +1,217 @@
+"""``detect``: find and decode the ceiling beacons in an RGB-D frame and measure where they are.
+
+The pipeline is one compiled pass that classifies pixels and run-length
+encodes only the coloured ones (see ``_kernels._sparse_runs``), labelling on
+the runs, then concentric grouping and decoding (``grouping``), then the
+sub-pixel centre, bearing and the intersection of the bearing with the ceiling
+plane fitted to the depth image (``measure``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from functools import lru_cache
+
+import numpy as np
+
+from . import _kernels as k
+from .detection import Detection
+from .grouping import GroupingParams, group_beacons
+from .measure import CeilingPlane, bearing, check_K, fit_ceiling_plane, flat_ceiling, point_on_plane
+from .segmentation import SegmentationParams, check_rgb
+
+__all__ = ["DetectOptions", "detect", "ceiling_plane"]
+
+
+@dataclass(frozen=True)
+class DetectOptions:
+    """Every tunable of :func:`detect`; each field is also a keyword of ``detect``.
+
+    Attributes
+    ----------
+    min_chroma, min_saturation, hue_tolerance_deg
+        Colour thresholds, see :class:`~omniloc.vision.segmentation.SegmentationParams`.
+    rings, min_blob_pixels, centre_tolerance, centre_tolerance_px, ring_ratio, fill_range, border_px
+        Grouping rules, see :class:`~omniloc.vision.grouping.GroupingParams`.
+    sample_step : int
+        Spacing of the sparse grid of pixels that looks for colour [pixels].
+        Only blobs that contain a grid pixel, or touch a tile holding one, are
+        seen; a disk of radius ``sample_step / sqrt(2)`` or a ring that wide
+        always does. 1 classifies every pixel.
+    tile_px : int
+        Side of the tiles classified around coloured grid pixels [pixels].
+    depth_row_step : int
+        The final ceiling-plane fit uses every pixel of every
+        ``depth_row_step``-th row of the depth image (1: every pixel).
+    depth_coarse_step : int
+        Pixel spacing of the robust first ceiling-plane fit.
+    refine_centre : bool
+        Refine each centre with the coverage-weighted edge of the outer disk
+        (see ``_kernels._refine_centre``); False keeps the centroid of the
+        thresholded pixels.
+    ceiling_distance_m : float or None
+        Distance from the optical centre to the ceiling [m], perpendicular to
+        the optical axis, used when there is no depth image or it holds no
+        usable ceiling. None: no range then.
+    """
+
+    min_chroma: int = 40
+    min_saturation: float = 0.3
+    hue_tolerance_deg: float = 40.0
+    rings: int | tuple[int, ...] = 3
+    min_blob_pixels: int = 12
+    centre_tolerance: float = 0.15
+    centre_tolerance_px: float = 1.0
+    ring_ratio: tuple[float, float] = (0.2, 0.9)
+    fill_range: tuple[float, float] = (0.7, 1.15)
+    border_px: int = 1
+    sample_step: int = 4
+    tile_px: int = 16
+    depth_row_step: int = 1
+    depth_coarse_step: int = 24
+    refine_centre: bool = True
+    ceiling_distance_m: float | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "_segmentation", SegmentationParams(
+            self.min_chroma, self.min_saturation, self.hue_tolerance_deg))
+        object.__setattr__(self, "_grouping", GroupingParams(
+            self.rings, self.min_blob_pixels, self.centre_tolerance, self.centre_tolerance_px,
+            self.ring_ratio, self.fill_range, self.border_px))
+        for name in ("sample_step", "tile_px", "depth_row_step", "depth_coarse_step"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+        if self.sample_step > self.tile_px:
+            raise ValueError(f"sample_step: must not exceed tile_px ({self.tile_px}), got {self.sample_step}")
+        if not isinstance(self.refine_centre, (bool, np.bool_)):
+            raise ValueError(f"refine_centre: expected True or False, got {self.refine_centre!r}")
+        if self.ceiling_distance_m is not None:
+            flat_ceiling(self.ceiling_distance_m)  # validates
+
+    @property
+    def segmentation(self) -> SegmentationParams:
+        return self._segmentation
+
+    @property
+    def grouping(self) -> GroupingParams:
+        return self._grouping
+
+
+_OPTION_NAMES = frozenset(f.name for f in fields(DetectOptions))
+_DEFAULT_OPTIONS = DetectOptions()
+
+
+@lru_cache(maxsize=64)
+def _cached_options(items: tuple) -> DetectOptions:
+    return DetectOptions(**{name: value for name, _, value in items})
+
+
+def _make_options(options: dict) -> DetectOptions:
+    """DetectOptions from keywords; validated once per distinct set of (hashable) values."""
+    if not options:
+        return _DEFAULT_OPTIONS
+    unknown = sorted(set(options) - _OPTION_NAMES)
+    if unknown:
+        raise TypeError(f"detect: unknown option {unknown[0]!r} (allowed: {', '.join(sorted(_OPTION_NAMES))})")
+    items = tuple(sorted((name, type(value), value) for name, value in options.items()))
+    try:
+        hash(items)
+    except TypeError:
+        return DetectOptions(**options)
+    return _cached_options(items)
+
+
+def _check_depth(depth, shape) -> np.ndarray | None:
+    if depth is None:
+        return None
+    depth = np.asarray(depth)
+    if depth.ndim != 2:
+        raise ValueError(f"depth: expected an (H, W) array in metres, got shape {depth.shape}")
+    if depth.shape != tuple(shape):
+        raise ValueError(f"depth: size {depth.shape[1]} x {depth.shape[0]} does not match the "
+                         f"rgb image's {shape[1]} x {shape[0]}")
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise ValueError(f"depth: expected floating-point metres, got dtype {depth.dtype} "
+                         "(convert a 16-bit PNG with its depth scale first)")
+    return depth
+
+
+def ceiling_plane(depth, K, options: DetectOptions | None = None) -> CeilingPlane | None:
+    """The ceiling plane :func:`detect` uses: fitted to ``depth``, else the assumed flat
+    ceiling at ``options.ceiling_distance_m``, else None."""
+    options = options or DetectOptions()
+    plane = None
+    if depth is not None:
+        plane = fit_ceiling_plane(depth, K, row_step=options.depth_row_step,
+                                  coarse_step=options.depth_coarse_step)
+    if plane is None and options.ceiling_distance_m is not None:
+        plane = flat_ceiling(options.ceiling_distance_m)
+    return plane
+
+
+def detect(rgb, depth, K, **options) -> list[Detection]:
+    """Find, decode and measure the beacons in one RGB-D frame.
+
+    Parameters
+    ----------
+    rgb : ndarray (H, W, 3) uint8
+        Colour image, RGB order. Not modified.
+    depth : ndarray (H, W) float or None
+        Planar depth along the optical axis [m], 0 (or non-finite) where
+        invalid; None when there is no depth image. Not modified.
+    K : array_like (3, 3)
+        Camera intrinsics [pixels].
+    **options
+        Any field of :class:`DetectOptions`, e.g. ``min_saturation=0.4``,
+        ``min_blob_pixels=20``, ``ceiling_distance_m=3.9``.
+
+    Returns
+    -------
+    list of Detection
+        One per beacon found whole in the image, in raster order of the first
+        pixel of its outer ring. ``point_camera`` and ``range_m`` are None when
+        neither the depth image nor ``ceiling_distance_m`` gives the ceiling;
+        ``normal_camera`` is None unless the plane was fitted to depth.
+
+    Raises
+    ------
+    ValueError
+        For images of the wrong shape or dtype, sizes that disagree, a bad K
+        or a bad option value.
+    TypeError
+        For an unknown option name.
+    """
+    opts = _make_options(options)
+    rgb = check_rgb(rgb)
+    depth = _check_depth(depth, rgb.shape[:2])
+    K = check_K(K)
+
+    stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
+    beacons = group_beacons(stats, rgb.shape, opts.grouping)
+    if not beacons:
+        return []
+    plane = ceiling_plane(depth, K, opts)
+    out = []
+    for b in beacons:
+        u, v = b.u, b.v
+        if opts.refine_centre:
+            u, v, _ = k._refine_centre(rgb, u, v, b.radii_px[0], b.radii_px[1])
+        point = range_m = None
+        if plane is not None:
+            point = point_on_plane(u, v, K, plane)
+            if point is not None:
+                range_m = math.sqrt(point[0] ** 2 + point[1] ** 2 + point[2] ** 2)
+        out.append(Detection(
+            code=b.code,
+            u=float(u),
+            v=float(v),
+            radii_px=tuple(float(r) for r in b.radii_px),
+            bearing=bearing(u, v, K),
+            point_camera=point,
+            range_m=range_m,
+            normal_camera=plane.normal if plane is not None and plane.measured else None,
+            n_pixels=b.n_pixels,
+        ))
+    return out

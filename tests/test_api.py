@@ -1,0 +1,20 @@
+"""The package root: every advertised name resolves, and docstrings exist for public callables."""
+
+import inspect
+
+import pytest
+
+import omniloc
+
+
+@pytest.mark.parametrize("name", omniloc.__all__)
+def test_root_export_resolves_and_is_documented(name):
+    obj = getattr(omniloc, name)
+    assert obj is not None
+    if callable(obj):
+        assert inspect.getdoc(obj), f"omniloc.{name} has no docstring"
+
+
+def test_unknown_name_raises_attribute_error():
+    with pytest.raises(AttributeError):
+        omniloc.no_such_thing  # noqa: B018

@@ -1,0 +1,368 @@
+"""detect(): decoding, rejection of non-beacons, accuracy on rendered frames, robustness, validation."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from naive_vision import paint_beacon
+from omniloc.coverage import visible_mask
+from omniloc.render.camera import intrinsics
+from omniloc.vision import DetectOptions, detect, fit_ceiling_plane
+from omniloc.world import Beacon, CameraParams, Room, World, default_world, valid_codes
+
+K = intrinsics(640, 480, 60.0)
+RADII = (28.4, 18.5, 8.5)
+
+
+def blank(h=480, w=640, grey=220):
+    return np.full((h, w, 3), grey, np.uint8)
+
+
+def flat_depth(z=3.9, h=480, w=640):
+    return np.full((h, w), z, np.float32)
+
+
+# ---------------------------------------------------------------- decoding on painted beacons
+
+
+def test_every_code_decodes_with_subpixel_centre():
+    img = blank()
+    truth = {}
+    rng = np.random.default_rng(5)
+    for i, code in enumerate(valid_codes(3)):
+        c = (60 + 100 * (i % 6) + rng.uniform(-0.5, 0.5), 80 + 150 * (i // 6) + rng.uniform(-0.5, 0.5))
+        paint_beacon(img, c, RADII, code, supersample=8)
+        truth[code] = c
+    dets = detect(img, flat_depth(), K)
+    assert sorted(d.code for d in dets) == sorted(truth)
+    for d in dets:
+        assert math.hypot(d.u - truth[d.code][0], d.v - truth[d.code][1]) < 0.03
+        assert d.radii_px[0] > d.radii_px[1] > d.radii_px[2]
+        assert abs(d.radii_px[0] - RADII[0]) < 1.0 and abs(d.radii_px[2] - RADII[2]) < 1.0
+        # range to a point on the flat ceiling at planar depth 3.9 m
+        xn, yn = (d.u - K[0, 2]) / K[0, 0], (d.v - K[1, 2]) / K[1, 1]
+        assert d.range_m == pytest.approx(3.9 * math.sqrt(1 + xn * xn + yn * yn), rel=1e-6)
+        assert d.point_camera[2] == pytest.approx(3.9, rel=1e-6)
+        assert np.allclose(d.normal_camera, (0, 0, 1), atol=1e-6)
+        assert np.allclose(np.linalg.norm(d.bearing), 1.0)
+        assert d.n_pixels == pytest.approx(math.pi * RADII[0] ** 2, rel=0.08)
+
+
+def test_dim_and_impure_colours_still_decode():
+    colours = {1: (150, 20, 10), 2: (40, 170, 60), 3: (30, 40, 160)}
+    img = blank(grey=120)
+    paint_beacon(img, (320.3, 240.6), RADII, "213", colours=colours)
+    (d,) = detect(img, None, K)
+    assert d.code == "213" and abs(d.u - 320.3) < 0.1 and abs(d.v - 240.6) < 0.1
+
+
+def test_no_depth_uses_ceiling_distance_or_reports_no_range():
+    img = paint_beacon(blank(), (200.0, 150.0), RADII, "131")
+    (d,) = detect(img, None, K)
+    assert d.point_camera is None and d.range_m is None and d.normal_camera is None
+    (d,) = detect(img, None, K, ceiling_distance_m=3.5)
+    assert d.point_camera[2] == pytest.approx(3.5) and d.normal_camera is None
+    # an all-invalid depth image falls back the same way
+    (d,) = detect(img, np.zeros((480, 640), np.float32), K, ceiling_distance_m=3.5)
+    assert d.range_m == pytest.approx(np.linalg.norm(d.point_camera))
+    assert d.point_camera[2] == pytest.approx(3.5)
+
+
+@pytest.mark.parametrize(
+    "paint",
+    [
+        lambda img: paint_beacon(img, (300, 200), RADII, "113"),  # adjacent rings alike: merge into 2 blobs
+        lambda img: paint_beacon(img, (10, 200), RADII, "123"),  # cut by the left border
+        lambda img: paint_beacon(img, (300, 470), RADII, "123"),  # cut by the bottom border
+        lambda img: paint_beacon(img, (300, 200), (28, 27, 8), "123"),  # implausible ratio 27 / 28
+        lambda img: paint_beacon(img, (300, 200), (28, 18, 8), "12"),  # only two disks
+        lambda img: paint_beacon(img, (300, 200), (28, 3.0, 1.5), "123"),  # inner disks below min size
+    ],
+)
+def test_what_is_not_a_whole_beacon_is_rejected(paint):
+    img = blank()
+    paint(img)
+    assert detect(img, flat_depth(), K) == []
+
+
+def test_nested_rectangles_and_offset_disks_are_rejected():
+    img = blank()
+    img[100:160, 100:160] = (255, 0, 0)
+    img[110:150, 110:150] = (0, 255, 0)
+    img[122:138, 122:138] = (0, 0, 255)
+    paint_beacon(img, (400, 300), (28,), "1")
+    paint_beacon(img, (408, 300), (17,), "2")  # not concentric
+    paint_beacon(img, (400, 300), (7,), "3")
+    assert detect(img, flat_depth(), K) == []
+
+
+def test_two_ring_beacons_when_asked():
+    img = paint_beacon(blank(), (300.0, 200.0), (28.0, 14.0), "31")
+    assert detect(img, None, K) == []
+    (d,) = detect(img, None, K, rings=(2, 3))
+    assert d.code == "31"
+
+
+# ---------------------------------------------------------------- never raises, finds nothing on non-beacons
+
+
+@settings(max_examples=25)
+@given(
+    st.integers(1, 60),
+    st.integers(1, 60),
+    st.integers(0, 2**32 - 1),
+    st.sampled_from(["zeros", "nan", "random", "negative"]),
+)
+def test_never_raises_on_any_image(h, w, seed, depth_kind):
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    if rng.random() < 0.5:  # large areas of pure colour too
+        img[: h // 2] = np.array([(255, 0, 0), (0, 255, 0), (0, 0, 255)])[rng.integers(0, 3, (h // 2, w))]
+    depth = {
+        "zeros": np.zeros((h, w), np.float32),
+        "nan": np.where(rng.random((h, w)) < 0.5, np.nan, np.inf).astype(np.float32),
+        "random": rng.uniform(-1, 10, (h, w)).astype(np.float32),
+        "negative": -np.ones((h, w), np.float64),
+    }[depth_kind]
+    dets = detect(img, depth, K, ceiling_distance_m=2.0 if seed % 2 else None)
+    assert isinstance(dets, list)
+    for d in dets:
+        assert d.range_m is None or math.isfinite(d.range_m)
+
+
+@settings(max_examples=40)
+@given(
+    st.integers(0, 255),
+    st.lists(
+        st.tuples(
+            st.integers(0, 639), st.integers(0, 479), st.integers(1, 200), st.integers(1, 200),
+            st.sampled_from([(255, 0, 0), (0, 255, 0), (0, 0, 255), (180, 40, 30), (255, 255, 0)]),
+        ),
+        max_size=8,
+    ),
+    st.lists(
+        st.tuples(st.floats(0, 639), st.floats(0, 479), st.floats(2, 60), st.sampled_from("123")),
+        max_size=2,
+    ),
+    st.integers(0, 2**32 - 1),
+    st.booleans(),
+)
+def test_finds_nothing_without_beacons(grey, rects, disks, seed, noisy):
+    img = blank(grey=grey)
+    for x, y, w, h, colour in rects:
+        img[y:y + h, x:x + w] = colour
+    for x, y, r, code in disks:
+        paint_beacon(img, (x, y), (r,), code)
+    if noisy:
+        rng = np.random.default_rng(seed)
+        img = np.clip(img + rng.normal(0, 8, img.shape), 0, 255).astype(np.uint8)
+    assert detect(img, flat_depth(), K) == []
+
+
+def test_finds_nothing_in_noise_and_uniform_colour():
+    rng = np.random.default_rng(0)
+    assert detect(rng.integers(0, 256, (480, 640, 3), dtype=np.uint8), flat_depth(), K) == []
+    for colour in [(255, 0, 0), (0, 255, 0), (10, 10, 200), (220, 220, 220)]:
+        img = np.empty((480, 640, 3), np.uint8)
+        img[:] = colour
+        assert detect(img, flat_depth(), K) == []
+
+
+# ---------------------------------------------------------------- validation
+
+
+def test_inputs_are_validated_and_never_modified():
+    img = paint_beacon(blank(), (200.0, 150.0), RADII, "131")
+    depth = flat_depth()
+    img0, depth0, K0 = img.copy(), depth.copy(), K.copy()
+    detect(img, depth, K)
+    assert np.array_equal(img, img0) and np.array_equal(depth, depth0) and np.array_equal(K, K0)
+    with pytest.raises(ValueError, match="rgb"):
+        detect(img[..., 0], depth, K)
+    with pytest.raises(ValueError, match="uint8"):
+        detect(img.astype(np.float32), depth, K)
+    with pytest.raises(ValueError, match="does not match"):
+        detect(img, depth[:-1], K)
+    with pytest.raises(ValueError, match="floating"):
+        detect(img, (depth * 1000).astype(np.uint16), K)
+    with pytest.raises(ValueError, match="K"):
+        detect(img, depth, np.eye(2))
+    with pytest.raises(ValueError, match="K"):
+        detect(img, depth, [[0, 0, 1], [0, 1, 1], [0, 0, 1]])
+    with pytest.raises(TypeError, match="unknown option"):
+        detect(img, depth, K, min_sat=0.2)
+    with pytest.raises(ValueError, match="ceiling_distance_m"):
+        detect(img, depth, K, ceiling_distance_m=-1.0)
+    with pytest.raises(ValueError, match="sample_step"):
+        DetectOptions(sample_step=0)
+
+
+# ---------------------------------------------------------------- rendered frames
+
+render = pytest.importorskip("omniloc.render.renderer").render
+
+
+def other_world():
+    codes = valid_codes(3)
+    beacons = [Beacon(codes[i * 3 + j], x, y, (0.16, 0.09, 0.04))
+               for i, x in enumerate((-2.2, -0.75, 0.75, 2.2)) for j, y in enumerate((-1.2, 0.0, 1.2))]
+    return World(room=Room(6.0, 4.0, 3.0), beacons=tuple(beacons),
+                 camera=CameraParams(width=848, height=480, hfov_deg=87.0, mount_height=0.25, tilt_deg=(0.8, -0.5)))
+
+
+def score(world, noise, n, seed):
+    rng = np.random.default_rng(seed)
+    hx, hy = world.room.length / 2 - 0.3, world.room.width / 2 - 0.3
+    codes = [b.code for b in world.beacons]
+    centres = np.array([[b.x, b.y, world.room.height] for b in world.beacons])
+    expected = found = wrong = 0
+    ce, re = [], []
+    for _ in range(n):
+        pose = (rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-np.pi, np.pi))
+        frame = render(world, pose, noise=noise, rng=rng)
+        T_cw = np.linalg.inv(frame.T_world_camera)
+        p_cam = centres @ T_cw[:3, :3].T + T_cw[:3, 3]
+        uv = frame.camera.project(p_cam)
+        visible = visible_mask(world, frame.pose, frame.camera)[0]
+        matched = np.zeros(len(codes), bool)
+        for d in detect(frame.rgb, frame.depth, frame.camera.K):
+            dist = np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)
+            i = int(np.argmin(dist))
+            if dist[i] > 2 or codes[i] != d.code:
+                wrong += 1
+                continue
+            matched[i] = True
+            ce.append(dist[i])
+            re.append(d.range_m - np.linalg.norm(p_cam[i]))
+        expected += visible.sum()
+        found += (matched & visible).sum()
+    return found / expected, wrong, np.sqrt(np.mean(np.square(ce))), np.sqrt(np.mean(np.square(re)))
+
+
+@pytest.mark.parametrize("world", [default_world(), other_world()], ids=["default", "other"])
+@pytest.mark.parametrize("noise, centre_px, range_m", [("none", 0.05, 0.0005), ("realistic", 0.15, 0.002)])
+def test_accuracy_on_rendered_frames(world, noise, centre_px, range_m):
+    recall, wrong, centre_rms, range_rms = score(world, noise, 25, seed=11)
+    assert recall == 1.0
+    assert wrong == 0
+    assert centre_rms <= centre_px
+    assert range_rms <= range_m
+
+
+def test_ceiling_plane_is_exact_without_noise_even_beside_walls():
+    from omniloc.render.camera import Camera
+
+    world = default_world()
+    rng = np.random.default_rng(8)
+    # the first two once defeated a robust start that stopped before converging
+    poses = [(-2.84259447, 0.18407932, 0.23230243), (-3.23861311, 0.00085543, -2.99948127),
+             (3.75, 1.25, 0.2), (-3.7, 0.0, 1.6), (0.0, -1.2, -2.5), (0.3, 0.1, 0.0)]
+    poses += [(rng.uniform(-3.75, 3.75), rng.uniform(-1.25, 1.25), rng.uniform(-3, 3)) for _ in range(12)]
+    for i, pose in enumerate(poses):
+        tilt = (0.0, 0.0) if i < 2 else rng.uniform(-2, 2, 2)
+        camera = Camera.from_params(world.camera).with_tilt(tilt)
+        frame = render(world, pose, camera=camera)
+        plane = fit_ceiling_plane(frame.depth, camera.K)
+        T_cw = np.linalg.inv(frame.T_world_camera)
+        true_normal = T_cw[:3, :3] @ np.array([0.0, 0.0, 1.0])
+        assert np.linalg.norm(np.array(plane.normal) - true_normal) < 1e-5, pose
+        assert plane.distance_m == pytest.approx(world.room.height - frame.T_world_camera[2, 3], abs=2e-5), pose
+
+
+def test_ceiling_normal_and_range_near_walls_with_tilt():
+    world = default_world()
+    rng = np.random.default_rng(2)
+    for pose, tilt in [((3.7, 1.2, 0.3), (1.5, -1.0)), ((-3.75, -1.25, 2.0), (-2.0, 0.5)), ((0.0, 1.25, 1.0), (0.0, 2.0))]:
+        from omniloc.render.camera import Camera
+
+        camera = Camera.from_params(world.camera).with_tilt(tilt)
+        frame = render(world, pose, noise="realistic", rng=rng, camera=camera)
+        plane = fit_ceiling_plane(frame.depth, camera.K)
+        T_cw = np.linalg.inv(frame.T_world_camera)
+        true_normal = T_cw[:3, :3] @ np.array([0.0, 0.0, 1.0])
+        true_distance = world.room.height - frame.T_world_camera[2, 3]
+        angle = math.acos(min(1.0, float(np.dot(plane.normal, true_normal))))
+        # noise-limited: about 1e-4 rad per axis in open view, 2.6e-4 with half the view on walls
+        assert angle < 7e-4, (pose, angle)
+        assert plane.distance_m == pytest.approx(true_distance, abs=1.5e-3)
+        for d in detect(frame.rgb, frame.depth, camera.K):
+            p = T_cw[:3, :3] @ np.array([*[(b.x, b.y) for b in world.beacons if b.code == d.code][0],
+                                          world.room.height]) + T_cw[:3, 3]
+            assert d.range_m == pytest.approx(np.linalg.norm(p), abs=3e-3)
+
+
+# ---------------------------------------------------------------- command line
+
+
+@pytest.fixture
+def frame_files(tmp_path):
+    imageio = pytest.importorskip("omniloc.imageio")
+    world = default_world()
+    frame = render(world, (0.5, 0.2, math.radians(30)), noise="realistic", rng=np.random.default_rng(4))
+    imageio.write_rgb(tmp_path / "rgb.png", frame.rgb)
+    imageio.write_depth(tmp_path / "depth.png", frame.depth)
+    np.save(tmp_path / "depth.npy", frame.depth)
+    imageio.write_camera_json(tmp_path / "camera.json", frame.camera, frame.T_world_camera)
+    return tmp_path, frame
+
+
+def test_cli_detect_json_matches_the_api(frame_files, capsys):
+    import json
+
+    from omniloc.cli import main
+
+    d, frame = frame_files
+    rc = main(["detect", "--rgb", str(d / "rgb.png"), "--depth", str(d / "depth.npy"),
+               "--camera", str(d / "camera.json"), "--json", "-", "--overlay", str(d / "overlay.png")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    data = json.loads(out)
+    want = detect(frame.rgb, frame.depth, frame.camera.K)
+    assert [b["code"] for b in data["beacons"]] == [w.code for w in want] and len(want) >= 3
+    for b, w in zip(data["beacons"], want):
+        assert set(b) >= {"code", "u", "v", "radii_px", "point_camera", "range_m", "n_pixels"}
+        assert b["u"] == pytest.approx(w.u) and b["range_m"] == pytest.approx(w.range_m)
+    overlay = pytest.importorskip("omniloc.imageio").read_rgb(d / "overlay.png")
+    assert overlay.shape == frame.rgb.shape and not np.array_equal(overlay, frame.rgb)
+
+
+def test_cli_detect_text_png_depth_and_no_depth(frame_files, capsys):
+    from omniloc.cli import main
+
+    d, frame = frame_files
+    assert main(["detect", "--rgb", str(d / "rgb.png"), "--depth", str(d / "depth.png"),
+                 "--camera", str(d / "camera.json")]) == 0
+    text = capsys.readouterr().out
+    want = detect(frame.rgb, frame.depth, frame.camera.K)
+    assert text.startswith(f"{len(want)} beacon(s):") and all(w.code in text for w in want)
+    assert main(["detect", "--rgb", str(d / "rgb.png"), "--camera", str(d / "camera.json"),
+                 "--ceiling-distance", "3.9"]) == 0
+    assert "beacon(s)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("change", ["missing_rgb", "missing_camera", "bad_depth", "size", "bad_option"])
+def test_cli_detect_bad_input_exits_2_with_one_line(frame_files, capsys, change):
+    from omniloc.cli import main
+
+    d, frame = frame_files
+    args = {"--rgb": d / "rgb.png", "--depth": d / "depth.npy", "--camera": d / "camera.json"}
+    extra = []
+    if change == "missing_rgb":
+        args["--rgb"] = d / "nope.png"
+    elif change == "missing_camera":
+        args["--camera"] = d / "nope.json"
+    elif change == "bad_depth":
+        (d / "junk.npy").write_bytes(b"not numpy")
+        args["--depth"] = d / "junk.npy"
+    elif change == "size":
+        np.save(d / "small.npy", frame.depth[:-2])
+        args["--depth"] = d / "small.npy"
+    else:
+        extra = ["--min-saturation", "nan"]
+    argv = ["detect"] + [str(x) for kv in args.items() for x in kv] + extra
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("omniloc detect: error:") and "\n" not in err

@@ -1,0 +1,193 @@
+"""Layout proposal: its kernels against plain references, its results against coverage(), the world file, the CLI."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from omniloc.cli import main
+from omniloc.coverage import coverage, pose_grid, spread_m, visible_mask
+from omniloc.layout import (LayoutConfig, _margins, _score_kernel, _view, default_radii, grid_coverage,
+                            plot_layout, propose_layout)
+from omniloc.render.camera import Camera
+from omniloc.world import (Beacon, CameraParams, Room, World, WorldError, code_reuse_spacing, default_world,
+                           load_world, valid_codes, world_from_dict, world_to_dict, world_to_toml)
+
+FAST = LayoutConfig(step=0.3, headings=8, check_step=0.2, check_headings=8, iterations=200)
+
+
+# --------------------------------------------------------------------------- kernels vs references
+
+
+def test_margins_agree_with_visible_mask():
+    world = default_world()
+    rng = np.random.default_rng(0)
+    poses = rng.uniform([-3.8, -1.4, -np.pi], [3.8, 1.4, np.pi], (300, 3))
+    sites = np.array([[b.x, b.y] for b in world.beacons])
+    cam = Camera.from_params(world.camera)
+    m = _margins(_view(world.room, cam, world.beacons[0].outer_radius, 1.0), poses, sites)
+    vis = visible_mask(world, poses, cam)
+    clear = np.abs(m) > 0.5  # the mask samples the rim at 24 points: a hair more lenient than the circle
+    assert clear.mean() > 0.95
+    np.testing.assert_array_equal((m >= 0)[clear], vis[clear])
+    assert vis.any() and (~vis).any()
+
+
+def _naive_score(M, xy, min_spread, px_per_m):
+    fails, penalty = 0, 0.0
+    for row in M:
+        vis = row >= 0
+        spread = spread_m(xy[vis]) if vis.sum() >= 3 else 0.0
+        fails += int(vis.sum() < 3 or spread < min_spread)
+        third = np.sort(row)[::-1][2] if len(row) >= 3 else -np.inf
+        penalty += min(-third, 1000.0) if third < 0 else 0.0
+        penalty += px_per_m * (min_spread - spread) if spread < min_spread else 0.0
+    return fails, penalty
+
+
+def test_score_kernel_matches_a_plain_python_reference():
+    rng = np.random.default_rng(1)
+    for n in (3, 5, 9):
+        M = rng.normal(0, 30, (200, n))
+        xy = rng.uniform(-2, 2, (n, 2))
+        xy[:3] = [[0, 0], [1, 0.02], [2, 0.0]]  # a nearly collinear trio
+        fails, penalty = _score_kernel(M, xy, 0.1, 140.0)
+        ref_fails, ref_penalty = _naive_score(M, xy, 0.1, 140.0)
+        assert fails == ref_fails
+        assert penalty == pytest.approx(ref_penalty, rel=1e-9)
+
+
+def test_grid_coverage_equals_coverage():
+    world = default_world()
+    a = grid_coverage(world, 0.5, 4, 0.25, chunk=37)
+    b = coverage(world, 0.5, 4, 0.25)
+    np.testing.assert_array_equal(a.counts, b.counts)
+    np.testing.assert_array_equal(a.good, b.good)
+
+
+# --------------------------------------------------------------------------- proposals
+
+
+def test_small_room_layout_covers_every_pose_and_reads_back(tmp_path):
+    room = Room(3.0, 2.0, 3.0)
+    layout = propose_layout(room, CameraParams(), config=FAST)
+    world = layout.world
+    assert layout.complete and layout.summary()["fraction_at_least_3"] == 1.0
+    assert 3 <= len(world.beacons) <= layout.lattice_beacons
+    # an independent check on a grid the search never saw
+    cov = coverage(world, step=0.15, headings=12, margin=0.25)
+    assert cov.fraction_good > 0.995
+    assert all(b.code in valid_codes(3) for b in world.beacons)
+    assert len(set(world.codes)) == len(world.codes)  # few beacons: one code each
+    xy = np.array([[b.x, b.y] for b in world.beacons])
+    gaps = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))[np.triu_indices(len(xy), 1)]
+    assert gaps.min() >= 2.5 * 0.20 - 0.002  # disks never touch
+    path = tmp_path / "room.toml"
+    path.write_text(world_to_toml(world))
+    assert load_world(path) == world
+
+
+def test_codes_are_reused_only_beyond_the_safe_spacing():
+    room = Room(6.0, 1.5, 2.5)
+    layout = propose_layout(room, CameraParams(), rings=3, config=FAST)
+    world = layout.world
+    assert layout.complete
+    assert len(world.beacons) > 12
+    spacing = code_reuse_spacing(world.room, world.camera)
+    xy = np.array([[b.x, b.y] for b in world.beacons])
+    pairs = [(i, j) for i in range(len(xy)) for j in range(i) if world.codes[i] == world.codes[j]]
+    assert pairs
+    assert all(math.dist(xy[i], xy[j]) > spacing + world.beacons[i].outer_radius for i, j in pairs)
+    # and so two beacons with one code are never in view together anywhere on the floor
+    poses = pose_grid(world, 0.2, 8, 0.0)[3]
+    vis = visible_mask(world, poses.reshape(-1, 3))
+    for i, j in pairs:
+        assert not (vis[:, i] & vis[:, j]).any()
+    assert world_from_dict(world_to_dict(world)) == world
+
+
+def test_impossible_rooms_are_reported():
+    with pytest.raises(ValueError, match="too little of the ceiling"):
+        propose_layout(Room(3.0, 2.0, 0.5), CameraParams(hfov_deg=20.0), config=FAST)
+    with pytest.raises(ValueError, match="--rings 3"):
+        propose_layout(Room(7.0, 1.5, 2.5), CameraParams(), rings=2, config=FAST)
+    with pytest.raises(ValueError, match="rings"):
+        propose_layout(Room(), CameraParams(), rings=1, config=FAST)
+    with pytest.raises(ValueError, match="radii"):
+        propose_layout(Room(), CameraParams(), rings=3, radii=(0.2, 0.1), config=FAST)
+
+
+def test_default_radii():
+    assert default_radii(3) == (0.20, 0.13, 0.06)
+    r = default_radii(4)
+    assert len(r) == 4 and r[0] == 0.2 and all(a > b > 0 for a, b in zip(r, r[1:]))
+
+
+# --------------------------------------------------------------------------- duplicate codes in world files
+
+
+def _data(beacons):
+    return {"room": {"length": 12.0, "width": 3.0, "height": 4.0},
+            "beacons": [{"code": c, "x": x, "y": y} for c, x, y in beacons]}
+
+
+def test_world_accepts_a_repeated_code_only_far_apart():
+    spacing = code_reuse_spacing(Room(12.0, 3.0, 4.0), CameraParams())
+    far = spacing + 0.2 + 0.01
+    w = world_from_dict(_data([("121", -far / 2, 0.0), ("123", 0.0, 0.0), ("121", far / 2, 0.0)]))
+    assert w.codes == ("121", "123", "121")
+    near = spacing + 0.2 - 0.01
+    with pytest.raises(WorldError, match=r"beacons\[2\]\.code: '121' is already used by beacons\[0\]") as info:
+        world_from_dict(_data([("121", -near / 2, 0.0), ("123", 0.0, 0.0), ("121", near / 2, 0.0)]))
+    assert "apart" in str(info.value)
+
+
+def test_reuse_spacing_is_the_footprint_diagonal_and_grows_with_tilt():
+    room, cam = Room(8.0, 3.0, 4.0), CameraParams()
+    d = room.height - cam.mount_height
+    half_w = d * math.tan(math.radians(30))
+    assert code_reuse_spacing(room, cam) == pytest.approx(2 * math.hypot(half_w, half_w * 0.75))
+    assert code_reuse_spacing(room, CameraParams(tilt_deg=(2.0, 0.0))) > code_reuse_spacing(room, cam)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_cli_writes_a_world_file_and_plot(tmp_path, capsys):
+    out, png = tmp_path / "w.toml", tmp_path / "w.png"
+    rc = main(["layout", "--room", "3,2,3", "--camera", "640,480,60", "--mount-height", "0.1",
+               "--iterations", "200", "--out", str(out), "--plot", str(png)])
+    text = capsys.readouterr().out
+    assert rc == 0
+    world = load_world(out)
+    assert world.room == Room(3.0, 2.0, 3.0) and len(world.beacons) >= 3
+    assert "beacons" in text and "100.00 %" in text
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["--room", "3,2"], "--room"),
+    (["--room", "3,2,nan"], "--room"),
+    (["--room", "3,2,-3"], "room.height"),
+    (["--room", "3,2,3", "--camera", "640,480.5,60"], "--camera"),
+    (["--room", "3,2,3", "--camera", "640,480,200"], "hfov"),
+    (["--room", "3,2,3", "--mount-height", "3.5"], "--mount-height"),
+    (["--room", "3,2,3", "--rings", "1"], "--rings"),
+    (["--room", "3,2,3", "--radii", "0.2,x"], "--radii"),
+])
+def test_cli_bad_input_exits_2(tmp_path, argv, text, capsys):
+    rc = main(["layout", *argv, "--out", str(tmp_path / "x.toml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and text in err and err.count("\n") == 1
+
+
+def test_plot_layout_marks_uncovered_poses(tmp_path):
+    world = World(room=Room(3.0, 2.0, 3.0), beacons=(Beacon("121", 0.0, 0.0),))
+    from omniloc.layout import Layout
+
+    layout = Layout(world, grid_coverage(world, 0.5, 4, 0.25), lattice_beacons=1)
+    assert not layout.complete
+    plot_layout(layout, tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 1000

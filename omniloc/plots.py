@@ -143,7 +143,8 @@ def plot_run(result, path) -> None:
 
 
 def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
-    """Save the run as a GIF: the map with the robot and its camera footprint, beside the camera image.
+    """Save the run as a GIF (written with Pillow): the map with the robot and its camera footprint,
+    beside the camera image.
 
     The camera image is rendered again at the logged true pose; the circles
     mark the beacons the run actually detected in that frame.
@@ -159,7 +160,6 @@ def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
         Frames per second of the GIF.
     """
     plt = _pyplot()
-    from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.patches import Circle, Polygon
 
     from .render.renderer import render
@@ -202,8 +202,17 @@ def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
         for code, u, v, radius in tr.detections[i]:
             marks.append(ax_img.add_patch(Circle((u, v), radius + 4, fill=False, ec="yellow", lw=1.5)))
             marks.append(ax_img.text(u + radius + 6, v, code, color="yellow", fontsize=8, va="center"))
-        return []
 
-    anim = FuncAnimation(fig, update, frames=len(idx), blit=False)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=80)
+    from PIL import Image
+
+    fig.set_dpi(80)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")  # lay out once, then draw each frame exactly once
+    images = []
+    for j in range(len(idx)):
+        update(j)
+        fig.canvas.draw()
+        images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3]).quantize(colors=128))
     plt.close(fig)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
+                   duration=round(1000 / fps), loop=0, optimize=False)

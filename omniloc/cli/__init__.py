@@ -34,22 +34,28 @@ def _available():
             yield name, importlib.import_module(module)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every installed subcommand."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The top-level parser with every installed subcommand.
+
+    With ``only`` (a name, or "" for none), just that subcommand's options are added (the others keep
+    their one-line help): some subcommands import heavy modules to build their
+    options, and a run should pay only for its own.
+    """
     parser = _Parser(prog="omniloc", description="Ceiling-beacon localization for an omni-wheel robot with an RGB-D camera.")
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", parser_class=_Parser)
     for name, module in _available():
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
-        module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        if only is None or name == only:
+            module.add_arguments(p)
+            p.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv=None) -> int:
     """Run the command line with ``argv`` (default: ``sys.argv[1:]``) and return the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser()
     command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(only=command if command in _COMMANDS else "")
     prefix = f"omniloc {command}" if command else "omniloc"
     try:
         args = parser.parse_args(argv)

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from omniloc.render import render
+from omniloc.render.renderer import PARALLEL_MIN_PIXELS
 from omniloc.world import default_world
 
 _FIRST_CALL = (
@@ -117,6 +118,11 @@ def main(argv=None) -> int:
 
     ms_none = _median_ms(lambda p: render(world, p), poses, args.repeats)
     ms_real = _median_ms(lambda p: render(world, p, "realistic", noise_rng), poses, args.repeats)
+    threaded = numba.get_num_threads() > 1
+    if threaded:  # the default for a frame this small is the calling thread; time the threaded kernel too
+        render(world, poses[0], parallel=True)
+        ms_none_par = _median_ms(lambda p: render(world, p, parallel=True), poses, args.repeats)
+        ms_real_par = _median_ms(lambda p: render(world, p, "realistic", noise_rng, parallel=True), poses, args.repeats)
 
     rgb_dst = np.empty_like(frame.rgb)
     depth_dst = np.empty_like(frame.depth)
@@ -149,9 +155,13 @@ def main(argv=None) -> int:
 
     h, w = frame.depth.shape
     print(f"render {w} x {h}, default world, {args.poses} poses x {args.repeats}, medians, "
-          f"{numba.get_num_threads()} numba threads")
+          f"{numba.get_num_threads()} numba threads (default path: "
+          f"{'threads' if w * h >= PARALLEL_MIN_PIXELS and numba.get_num_threads() > 1 else 'calling thread'})")
     print(f"  noise none       {ms_none:8.3f} ms/frame")
     print(f"  noise realistic  {ms_real:8.3f} ms/frame   realistic / none = {ms_real / ms_none:.2f}  (target <= 2)")
+    if threaded:
+        print(f"  parallel=True    {ms_none_par:8.3f} ms/frame (none)  {ms_real_par:.3f} ms/frame (realistic), "
+              f"{numba.get_num_threads()} threads")
     print(f"  memory floor     {ms_floor:8.3f} ms  (numpy.copyto of {frame.rgb.nbytes + frame.depth.nbytes} bytes)")
     print(f"  ratio none / floor = {ms_none / ms_floor:.2f}  (target <= 2.5)")
     print(f"  naive numba kernel {ms_naive:6.3f} ms/frame   (naive / omniloc = {ms_naive / ms_none:.1f})")

@@ -273,6 +273,20 @@ def test_same_seed_same_frame_other_seed_different():
     assert np.array_equal(clean.rgb, render(WORLD, pose).rgb)
 
 
+def test_threaded_and_serial_kernels_agree():
+    pose = (-1.2, 0.4, 2.5)
+    camera = Camera.from_params(WORLD.camera).with_tilt((1.0, -2.0))
+    for noise, seed in (("none", None), ("realistic", 3)):
+        for cam in (None, camera):
+            a = render(WORLD, pose, noise, None if seed is None else np.random.default_rng(seed), camera=cam,
+                       parallel=True)
+            b = render(WORLD, pose, noise, None if seed is None else np.random.default_rng(seed), camera=cam,
+                       parallel=False)
+            assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
+    with pytest.raises(ValueError, match="parallel"):
+        render(WORLD, pose, parallel="yes")
+
+
 def test_realistic_noise_statistics():
     pose = (0.0, 0.0, 0.0)
     clean = render(WORLD, pose)

@@ -19,7 +19,9 @@ form (:func:`_disk_rect_area`); otherwise the exact disk/polygon area is used
 (:func:`_disk_quad_area`). Only pixels within a footprint radius of a disk edge
 pay for either.
 
-Noise. The realistic profile is applied per row after the clean row is made.
+Rows. Each row is made in small scratch buffers (background, then beacons,
+then noise) that stay in L1 and is then copied out once. Noise. The realistic
+profile is applied to the clean scratch row.
 Normal deviates come from a fixed table (see noise.normal_table): each row
 reads a contiguous window of it, placed by a counter-based hash (SplitMix64 of
 ``key + row * golden``, ``key`` drawn from the caller's Generator for every
@@ -244,34 +246,74 @@ def _to_u8(x):
 
 
 # --------------------------------------------------------------------------- the frame
+#
+# The per-row helpers are inlined into _render_rows (numba IR inlining): a call
+# that passes arrays costs an atomic reference-count update per array, which
+# was a fifth of the frame's time.
 
 
-@njit(parallel=True)
-def _render(
-    rgb, depth, M, c, lo, hi, templates, upright,
-    bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
-    noise, key, table, nchunks,
-):
-    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32 for one frame.
+#: Scratch rows are padded by one block, so a run's last block may run past the row's end.
+ROW_PAD = 64
 
-    Parameters (all contiguous): M (3, 3) = R_world_camera @ inv(K); c (3,) camera
-    centre [m]; lo, hi (3,) room box [m]; templates (6, 3 W) uint8 rows of each
-    face's colour; upright: the camera's z axis is the world's; bbox (B, 4) rows
-    [v0, v1) and columns [u0, u1) of each beacon; centre_px (B, 2) projected
-    centres and scale (2,) ceiling metres per pixel (upright camera); G (B, 3, 3)
-    pixel-to-ceiling homographies relative to each beacon centre; radii (B, R)
-    [m], nrings (B,), ring_rgb (B, R, 3) uint8 the disks, largest first;
-    ceiling_rgb (3,) float; noise: empty or the N_PARAMS vector; key: uint64
-    hash key that places each row's window in ``table``, int16 normal deviates
-    times TABLE_SCALE (length > 5 W); nchunks: rows are dealt out interleaved (chunk k renders rows
-    k, k + nchunks, ...), so the threads share the beacon-heavy rows evenly.
+
+@njit(inline="always")
+def _background_row(crow, zrow, W, e, f, alo, ahi, templates, breaks):
+    """Fill one row's scratch buffers with the walls, floor and ceiling.
+
+    ``crow`` (3 W + ROW_PAD,) uint8 and ``zrow`` (W + ROW_PAD,) float32; the rays of
+    the row are ``e + u f`` (world directions, third camera coordinate 1);
+    ``templates`` (6, 3 W + ROW_PAD) the faces' colour rows. Returns the
+    ceiling's columns [ceil0, ceil1).
     """
-    H, W = depth.shape
-    flat = rgb.reshape(H, W * 3)
+    nb = _row_breaks(alo, ahi, e, f, W, breaks)
+    # Runs of one face between the break points, filled left to right in whole
+    # blocks of 64 bytes / 16 depths: fixed-length inner loops vectorise without a
+    # scalar tail. A block that spills past its run is overwritten by the next
+    # run (or lands in the padding); unsigned indices avoid negative-index checks.
+    ceil0 = W
+    ceil1 = 0
+    start = 0
+    for k in range(nb + 1):
+        stop = W if k == nb else min(int(math.ceil(breaks[k])), W)
+        if stop <= start:
+            continue
+        m = 0.5 * (start + stop - 1)
+        face = _exit_face(alo, ahi, (e[0] + m * f[0], e[1] + m * f[1], e[2] + m * f[2]))
+        axis = face // 2
+        a = ahi[axis] if face % 2 else alo[axis]
+        ea = e[axis]
+        fa = f[axis]
+        if fa == 0.0:  # the face's distance is the same along the row (an upright camera's ceiling)
+            z = np.float32(a / ea)
+            for u0 in range(np.uint64(start), np.uint64(stop), np.uint64(16)):
+                for u in range(u0, u0 + np.uint64(16)):
+                    zrow[u] = z
+        else:
+            for u0 in range(np.uint64(start), np.uint64(stop), np.uint64(16)):
+                for u in range(u0, u0 + np.uint64(16)):
+                    zrow[u] = a / (ea + np.float64(u) * fa)
+        for i0 in range(np.uint64(3 * start), np.uint64(3 * stop), np.uint64(64)):
+            for i in range(i0, i0 + np.uint64(64)):
+                crow[i] = templates[face, i]
+        if face == CEILING:
+            ceil0 = min(ceil0, start)
+            ceil1 = max(ceil1, stop)
+        start = stop
+    return ceil0, ceil1
+
+
+@njit(inline="always")
+def _beacons_row(
+    v, crow, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
+):
+    """Paint the beacon disks onto the ceiling columns [ceil0, ceil1) of row v (scratch rgb ``crow``).
+
+    A pixel takes the coverage-weighted colour of the disks its footprint overlaps;
+    only pixels within a footprint radius of the outer disk are visited.
+    """
+    if ceil1 <= ceil0:
+        return
     B = bbox.shape[0]
-    f = (M[0, 0], M[1, 0], M[2, 0])
-    alo = (lo[0] - c[0], lo[1] - c[1], lo[2] - c[2])
-    ahi = (hi[0] - c[0], hi[1] - c[1], hi[2] - c[2])
     sx = scale[0]
     sy = scale[1]
     hx = 0.5 * sx
@@ -280,162 +322,210 @@ def _render(
     ceil_r = ceiling_rgb[0]
     ceil_g = ceiling_rgb[1]
     ceil_b = ceiling_rgb[2]
+    for b in range(B):
+        if v < bbox[b, 0] or v >= bbox[b, 1]:
+            continue
+        nr = nrings[b]
+        R0 = radii[b, 0]
+        u0 = max(bbox[b, 2], ceil0)
+        u1 = min(bbox[b, 3], ceil1)
+        g = (G[b, 0, 0], G[b, 0, 1], G[b, 0, 2], G[b, 1, 0], G[b, 1, 1], G[b, 1, 2],
+             G[b, 2, 0], G[b, 2, 1], G[b, 2, 2])
+        qy = (v - centre_px[b, 1]) * sy
+        ub = centre_px[b, 0]
+        if upright:  # only the chord of the outer disk (plus a footprint) can be touched
+            lim = R0 + h_up
+            if qy * qy >= lim * lim:
+                continue
+            half = math.sqrt(lim * lim - qy * qy) / sx
+            u0 = max(u0, int(math.ceil(ub - half)))
+            u1 = min(u1, int(math.floor(ub + half)) + 1)
+        for u in range(u0, u1):
+            if upright:
+                qx = (u - ub) * sx
+                h = h_up
+            else:
+                w = g[6] * u + g[7] * v + g[8]
+                if w <= 0.0:
+                    continue
+                qx = (g[0] * u + g[1] * v + g[2]) / w
+                qy = (g[3] * u + g[4] * v + g[5]) / w
+                # footprint radius from the homography's Jacobian, with room for its curvature
+                jux = (g[0] - qx * g[6]) / w
+                juy = (g[3] - qy * g[6]) / w
+                jvx = (g[1] - qx * g[7]) / w
+                jvy = (g[4] - qy * g[7]) / w
+                h = 0.55 * (math.sqrt(jux * jux + juy * juy) + math.sqrt(jvx * jvx + jvy * jvy)) + 1e-12
+            r2 = qx * qx + qy * qy
+            lim = R0 + h
+            if r2 >= lim * lim:
+                continue
+            # colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour
+            acc0 = 0.0
+            acc1 = 0.0
+            acc2 = 0.0
+            cov_prev = 1.0
+            for k in range(nr + 1):
+                if k == nr:
+                    cov = 0.0
+                else:
+                    Rk = radii[b, k]
+                    if r2 >= (Rk + h) * (Rk + h):
+                        cov = 0.0
+                    elif Rk > h and r2 <= (Rk - h) * (Rk - h):
+                        cov = 1.0
+                    elif upright:
+                        cov = _disk_rect_area(Rk, qx - hx, qx + hx, qy - hy, qy + hy) / (sx * sy)
+                        cov = min(max(cov, 0.0), 1.0)
+                    else:
+                        cov = _quad_coverage(g, u, v, Rk)
+                wk = cov_prev - cov
+                if wk != 0.0:
+                    if k == 0:
+                        acc0 += wk * ceil_r
+                        acc1 += wk * ceil_g
+                        acc2 += wk * ceil_b
+                    else:
+                        acc0 += wk * ring_rgb[b, k - 1, 0]
+                        acc1 += wk * ring_rgb[b, k - 1, 1]
+                        acc2 += wk * ring_rgb[b, k - 1, 2]
+                cov_prev = cov
+                if cov == 0.0:  # the smaller disks are not touched either
+                    break
+            crow[3 * u] = _to_u8(acc0)
+            crow[3 * u + 1] = _to_u8(acc1)
+            crow[3 * u + 2] = _to_u8(acc2)
+
+
+
+@njit(fastmath={"contract"})
+def _noise_row(row, zrow, W, table, off, col_du, dv, p):
+    """Apply the camera model (noise.py) to one clean row: rgb bytes ``row[:3 W]``, depths ``zrow[:W]``.
+
+    ``off``: start of the row's window in ``table`` (3 W colour deviates, then W depth
+    deviates, then W dropout deviates); ``col_du``: column offset of every byte from
+    the principal point [px]; ``dv``: the row's offset [px]; ``p``: the parameters
+    (see _render_rows). Multiply-adds may be fused (``contract``), which only
+    changes the noise's last bits.
+    """
+    gain, gx, gy, vig, black, sd0, sd1, dk, inv_q, q, inv_thr = p
+    ts = 1.0 / TABLE_SCALE  # table entries are deviates times TABLE_SCALE
+    # Along the row the illumination (gain * (1 + gx du + gy dv) * (1 - vig (du^2 + dv^2)))
+    # is a cubic in du: k0 + du (k1 + du (k2 + du k3)).
+    r = 1.0 + gy * dv
+    a = 1.0 - vig * dv * dv
+    k0 = np.float32(gain * r * a)
+    k1 = np.float32(gain * gx * a)
+    k2 = np.float32(-gain * r * vig)
+    k3 = np.float32(-gain * gx * vig)
+    # out = s + (sd0 + sd1 s) n + 1/2 with s = illumination * clean + black, written
+    # with s' = s + 1/2 (the rounding offset) as s' + (sd0 - sd1 / 2 + sd1 s') n.
+    b5 = np.float32(black + 0.5)
+    c0 = np.float32((sd0 - 0.5 * sd1) * ts)
+    c1 = np.float32(sd1 * ts)
+    oc = off
+    for j in range(np.uint64(3 * W)):
+        du = col_du[j]
+        s_ = (k0 + du * (k1 + du * (k2 + du * k3))) * np.float32(row[j]) + b5
+        s_ = s_ + (c0 + c1 * s_) * np.float32(table[oc + j])
+        row[j] = np.uint8(min(max(np.int32(s_), 0), 255))  # (negative s_ truncates to 0 as well)
+    # depth: z + dk z^2 n, quantised to q, dropped (0) where the dropout deviate is below inv_thr
+    od = off + np.uint64(3 * W)
+    oi = off + np.uint64(4 * W)
+    fdk = np.float32(dk * ts)
+    finv_q = np.float32(inv_q)
+    fq = np.float32(q)
+    half = np.float32(0.5)
+    zero = np.float32(0.0)
+    thr = np.int16(inv_thr)
+    for u in range(np.uint64(W)):
+        z = zrow[u]
+        z = z + fdk * z * np.float32(table[od + u]) * z
+        zq = np.float32(np.int32(z * finv_q + half)) * fq
+        zrow[u] = zq if (table[oi + u] >= thr and zq > zero) else zero
+
+
+@njit(inline="always")
+def _copy_row(dst, src, n):
+    """dst[:n] = src[:n] for 1-d contiguous arrays (a loop LLVM turns into memcpy)."""
+    for i in range(np.uint64(n)):
+        dst[i] = src[i]
+
+
+@njit
+def _render_rows(
+    first, step, rgb, depth, M, c, lo, hi, templates, upright,
+    bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
+    noise, key, table,
+):
+    """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32.
+
+    Parameters (all contiguous): M (3, 3) = R_world_camera @ inv(K); c (3,) camera
+    centre [m]; lo, hi (3,) room box [m]; templates (6, 3 W) uint8 rows of each
+    face's colour padded by ROW_PAD; upright: the camera's z axis is the world's; bbox (B, 4) rows
+    [v0, v1) and columns [u0, u1) of each beacon; centre_px (B, 2) projected
+    centres and scale (2,) ceiling metres per pixel (upright camera); G (B, 3, 3)
+    pixel-to-ceiling homographies relative to each beacon centre; radii (B, R)
+    [m], nrings (B,), ring_rgb (B, R, 3) uint8 the disks, largest first;
+    ceiling_rgb (3,) float; noise: empty or the N_PARAMS vector; key: uint64
+    hash key that places each row's window in ``table``, int16 normal deviates
+    times TABLE_SCALE (length > 5 W).
+
+    Called directly this is the serial renderer (first = 0, step = 1);
+    :func:`_render_parallel` deals interleaved row sets out to threads.
+    """
+    H, W = depth.shape
+    flat = rgb.reshape(H, W * 3)
+    f = (M[0, 0], M[1, 0], M[2, 0])
+    alo = (lo[0] - c[0], lo[1] - c[1], lo[2] - c[2])
+    ahi = (hi[0] - c[0], hi[1] - c[1], hi[2] - c[2])
+    B = bbox.shape[0]
+    breaks = np.empty(16)
+    crow = np.empty(3 * W + ROW_PAD, dtype=np.uint8)  # the row being made (stays in L1)
+    zrow = np.empty(W + ROW_PAD, dtype=np.float32)
     noisy = noise.shape[0] == N_PARAMS
     par = np.zeros(N_PARAMS)
     if noisy:
         par[:] = noise
-    fgain = np.float32(par[N_GAIN])
-    fgx = np.float32(par[N_GX])
-    fgy = np.float32(par[N_GY])
-    fvig = np.float32(par[N_VIG])
-    ncy = par[N_CY]
-    fblack = np.float32(par[N_BLACK])
-    fsd0 = np.float32(par[N_SD0])
-    fsd1 = np.float32(par[N_SD1])
-    dk = par[N_DEPTH_K]
-    inv_thr = np.int16(par[N_INVALID])
     q = par[N_QUANTUM] if par[N_QUANTUM] > 0.0 else 2.0**-20  # no quantum: round to ~1 um
-    fq = np.float32(q)
-    finv_q = np.float32(1.0 / q)
-    fdk = np.float32(dk)
-    # column offset from the principal point of every byte of a row, and its square
-    col_du = np.empty(3 * W, dtype=np.float32)
-    col_du2 = np.empty(3 * W, dtype=np.float32)
-    for j in range(3 * W):
+    # gain, gx, gy, vignetting, black, sd0, sd1, depth coefficient, 1 / quantum, quantum, dropout threshold
+    p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
+         par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
+    ncy = par[N_CY]
+    # column offset from the principal point of every byte of a row
+    col_du = np.empty(3 * W if noisy else 0, dtype=np.float32)
+    for j in range(col_du.shape[0]):
         col_du[j] = np.float32(j // 3 - par[N_CX])
-        col_du2[j] = col_du[j] * col_du[j]
-    tscale = np.float32(1.0 / TABLE_SCALE)
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
+    for v in range(first, H, step):
+        e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
+        ceil0, ceil1 = _background_row(crow, zrow, W, e, f, alo, ahi, templates, breaks)
+        if B > 0:
+            _beacons_row(v, crow, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb)
+        if noisy:
+            # this row's window into the table of normal deviates
+            off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
+            _noise_row(crow, zrow, W, table, off, col_du, v - ncy, p)
+        # the finished row: each output byte is written once
+        _copy_row(flat[v], crow, 3 * W)
+        _copy_row(depth[v], zrow, W)
+
+
+@njit(parallel=True)
+def _render_parallel(
+    rgb, depth, M, c, lo, hi, templates, upright,
+    bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
+    noise, key, table, nchunks,
+):
+    """:func:`_render_rows` on all rows, in ``nchunks`` interleaved row sets (rows k, k + nchunks, ...)
+
+    so the threads share the beacon-heavy rows evenly.
+    """
     for ch in prange(nchunks):
-        breaks = np.empty(16)
-        for v in range(ch, H, nchunks):
-            e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
-            nb = _row_breaks(alo, ahi, e, f, W, breaks)
-
-            # ---- background: runs of one face between the break points
-            ceil0 = W
-            ceil1 = 0
-            start = 0
-            for k in range(nb + 1):
-                stop = W if k == nb else min(int(math.ceil(breaks[k])), W)
-                if stop <= start:
-                    continue
-                m = 0.5 * (start + stop - 1)
-                face = _exit_face(alo, ahi, (e[0] + m * f[0], e[1] + m * f[1], e[2] + m * f[2]))
-                axis = face // 2
-                a = ahi[axis] if face % 2 else alo[axis]
-                ea = e[axis]
-                fa = f[axis]
-                # unsigned indices: no negative-index wrap-around, so LLVM vectorises these loops
-                if fa == 0.0:
-                    z = np.float32(a / ea)
-                    for u in range(np.uint64(start), np.uint64(stop)):
-                        depth[v, u] = z
-                else:
-                    for u in range(np.uint64(start), np.uint64(stop)):
-                        depth[v, u] = a / (ea + np.float64(u) * fa)
-                for i in range(np.uint64(3 * start), np.uint64(3 * stop)):
-                    flat[v, i] = templates[face, i]
-                if face == CEILING:
-                    ceil0 = min(ceil0, start)
-                    ceil1 = max(ceil1, stop)
-                start = stop
-
-            # ---- beacon disks on the ceiling run, coverage-weighted at their edges
-            for b in range(B):
-                if v < bbox[b, 0] or v >= bbox[b, 1] or ceil1 <= ceil0:
-                    continue
-                nr = nrings[b]
-                R0 = radii[b, 0]
-                u0 = max(bbox[b, 2], ceil0)
-                u1 = min(bbox[b, 3], ceil1)
-                g = (G[b, 0, 0], G[b, 0, 1], G[b, 0, 2], G[b, 1, 0], G[b, 1, 1], G[b, 1, 2],
-                     G[b, 2, 0], G[b, 2, 1], G[b, 2, 2])
-                qy = (v - centre_px[b, 1]) * sy
-                ub = centre_px[b, 0]
-                if upright:  # only the chord of the outer disk (plus a footprint) can be touched
-                    lim = R0 + h_up
-                    if qy * qy >= lim * lim:
-                        continue
-                    half = math.sqrt(lim * lim - qy * qy) / sx
-                    u0 = max(u0, int(math.ceil(ub - half)))
-                    u1 = min(u1, int(math.floor(ub + half)) + 1)
-                for u in range(u0, u1):
-                    if upright:
-                        qx = (u - ub) * sx
-                        h = h_up
-                    else:
-                        w = g[6] * u + g[7] * v + g[8]
-                        if w <= 0.0:
-                            continue
-                        qx = (g[0] * u + g[1] * v + g[2]) / w
-                        qy = (g[3] * u + g[4] * v + g[5]) / w
-                        # footprint radius from the homography's Jacobian, with room for its curvature
-                        jux = (g[0] - qx * g[6]) / w
-                        juy = (g[3] - qy * g[6]) / w
-                        jvx = (g[1] - qx * g[7]) / w
-                        jvy = (g[4] - qy * g[7]) / w
-                        h = 0.55 * (math.sqrt(jux * jux + juy * juy) + math.sqrt(jvx * jvx + jvy * jvy)) + 1e-12
-                    r2 = qx * qx + qy * qy
-                    lim = R0 + h
-                    if r2 >= lim * lim:
-                        continue
-                    # colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour
-                    acc0 = 0.0
-                    acc1 = 0.0
-                    acc2 = 0.0
-                    cov_prev = 1.0
-                    for k in range(nr + 1):
-                        if k == nr:
-                            cov = 0.0
-                        else:
-                            Rk = radii[b, k]
-                            if r2 >= (Rk + h) * (Rk + h):
-                                cov = 0.0
-                            elif Rk > h and r2 <= (Rk - h) * (Rk - h):
-                                cov = 1.0
-                            elif upright:
-                                cov = _disk_rect_area(Rk, qx - hx, qx + hx, qy - hy, qy + hy) / (sx * sy)
-                                cov = min(max(cov, 0.0), 1.0)
-                            else:
-                                cov = _quad_coverage(g, u, v, Rk)
-                        wk = cov_prev - cov
-                        if wk != 0.0:
-                            if k == 0:
-                                acc0 += wk * ceil_r
-                                acc1 += wk * ceil_g
-                                acc2 += wk * ceil_b
-                            else:
-                                acc0 += wk * ring_rgb[b, k - 1, 0]
-                                acc1 += wk * ring_rgb[b, k - 1, 1]
-                                acc2 += wk * ring_rgb[b, k - 1, 2]
-                        cov_prev = cov
-                        if cov == 0.0:  # the smaller disks are not touched either
-                            break
-                    flat[v, 3 * u] = _to_u8(acc0)
-                    flat[v, 3 * u + 1] = _to_u8(acc1)
-                    flat[v, 3 * u + 2] = _to_u8(acc2)
-
-            # ---- camera model (noise.py): illumination, colour noise, depth noise, dropouts
-            if noisy:
-                # this row's window into the table of normal deviates
-                off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
-                oc = off
-                od = off + np.uint64(3 * W)
-                oi = off + np.uint64(4 * W)
-                dv = np.float32(v - ncy)
-                row_gain = np.float32(1.0) + fgy * dv
-                dv2 = dv * dv
-                for j in range(np.uint64(3 * W)):
-                    gu = fgain * (row_gain + fgx * col_du[j]) * (np.float32(1.0) - fvig * (col_du2[j] + dv2))
-                    s_ = gu * np.float32(flat[v, j]) + fblack
-                    s_ = s_ + (fsd0 + fsd1 * s_) * (np.float32(table[oc + j]) * tscale)
-                    flat[v, j] = np.uint8(min(max(s_ + np.float32(0.5), np.float32(0.0)), np.float32(255.0)))
-                for u in range(np.uint64(W)):
-                    z = depth[v, u]
-                    z = z + fdk * z * z * (np.float32(table[od + u]) * tscale)
-                    zq = np.float32(np.int32(z * finv_q + np.float32(0.5))) * fq
-                    depth[v, u] = zq if (table[oi + u] >= inv_thr and zq > np.float32(0.0)) else np.float32(0.0)
+        _render_rows(
+            ch, nchunks, rgb, depth, M, c, lo, hi, templates, upright,
+            bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb, noise, key, table,
+        )
 
 
 @njit

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from statistics import NormalDist
 
+import numba
 import numpy as np
 
 from ..world import CameraParams, World
@@ -37,6 +38,11 @@ DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
 
 _POLYGON_SIDES = 32
 _ROW_CHUNKS = 16
+#: Frames with fewer pixels are rendered on the calling thread unless asked otherwise: a
+#: 640 x 480 frame takes a fraction of a millisecond, so waking numba's threads gains
+#: little on an idle machine and loses a lot on a busy one (a parallel region waits for
+#: its slowest thread, and a descheduled thread costs a scheduler time slice).
+PARALLEL_MIN_PIXELS = 2_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,8 +142,9 @@ _FACES = (END_WALL_RGB, END_WALL_RGB, SIDE_WALL_RGB, SIDE_WALL_RGB, FLOOR_RGB, C
 
 
 def _templates_of(width: int, faces) -> np.ndarray:
-    """(6, 3 * width) rows of each face's colour, faces ordered x-, x+, y-, y+, floor, ceiling."""
-    t = np.array([np.tile(np.array(f, dtype=np.uint8), width) for f in faces])
+    """(6, 3 * width + ROW_PAD) rows of each face's colour, faces ordered x-, x+, y-, y+, floor, ceiling."""
+    t = np.array([np.tile(np.array(f, dtype=np.uint8), width + _kernels.ROW_PAD) for f in faces])[:, : 3 * width + _kernels.ROW_PAD]
+    t = np.ascontiguousarray(t)
     t.setflags(write=False)
     return t
 
@@ -215,7 +222,16 @@ def _palette(width: int, crosstalk: float) -> tuple:
     return _templates_of(width, faces), ceiling
 
 
-def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None) -> Frame:
+def _use_threads(pixels: int, parallel) -> bool:
+    """Whether to render on numba's threads (see PARALLEL_MIN_PIXELS)."""
+    if parallel is None:
+        parallel = pixels >= PARALLEL_MIN_PIXELS
+    elif not isinstance(parallel, bool):
+        raise ValueError(f"parallel: expected True, False or None, got {parallel!r}")
+    return parallel and numba.get_num_threads() > 1
+
+
+def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None) -> Frame:
     """Render the RGB image and planar depth the robot's camera sees at ``pose``.
 
     Parameters
@@ -233,6 +249,11 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     camera : Camera, optional
         The camera that takes the picture; default ``Camera.from_params(world.camera)``.
         Pass e.g. ``camera.with_tilt((0.5, -0.3))`` to simulate a mounting error.
+    parallel : bool, optional
+        Render the rows on numba's threads (``numba.set_num_threads``). Default:
+        only frames of at least ``PARALLEL_MIN_PIXELS`` pixels; smaller ones are
+        faster on the calling thread when the machine is busy. The frame is the
+        same either way.
 
     Returns
     -------
@@ -292,11 +313,12 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     )
     rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
     depth = np.empty((camera.height, camera.width), dtype=np.float32)
-    _kernels._render(
-        rgb, depth, M, c, lo, hi, templates, upright,
-        bbox, centre_px, scale, G, radii, rings, colours, ceiling,
-        noise_vec, key, table, _ROW_CHUNKS,
-    )
+    args = (rgb, depth, M, c, lo, hi, templates, upright, bbox, centre_px, scale, G, radii, rings, colours,
+            ceiling, noise_vec, key, table)
+    if _use_threads(camera.width * camera.height, parallel):
+        _kernels._render_parallel(*args, _ROW_CHUNKS)
+    else:
+        _kernels._render_rows(0, 1, *args)
     rgb.setflags(write=False)
     depth.setflags(write=False)
     p.setflags(write=False)

@@ -294,6 +294,166 @@ def test_ceiling_normal_and_range_near_walls_with_tilt():
             assert d.range_m == pytest.approx(np.linalg.norm(p), abs=3e-3)
 
 
+# ---------------------------------------------------------------- walls filling the view
+#
+# An end wall that fills a large part of the view once pulled the unseeded
+# robust plane fit 9.5-18 degrees off (x = +-2.75 ... 3.05 m, y = 0, facing or
+# away from the wall): every range was wrong and estimate_pose reported a
+# ~9.6 degree tilt and a fix 0.1-0.6 m off, or dropped all beacons. detect now
+# starts the fit from the depth on the beacons' disks.
+
+WALL_POSES = [
+    ((-2.75, -0.05, 0.0), (0.0, 0.0)),  # the reported frame
+    ((2.75, 0.0, math.pi), (0.0, 0.0)),
+    ((-2.75, 0.0, math.pi), (0.0, 0.0)),
+    ((-3.05, 0.0, math.pi), (0.0, 0.0)),  # all beacons once dropped for a wrong range
+    ((2.9, 0.0, 0.0), (0.0, 0.0)),
+    ((3.7, 0.0, 0.0), (0.0, 0.0)),  # end wall 0.3 m ahead
+    ((3.75, 1.25, math.radians(45)), (0.0, 0.0)),  # corners
+    ((-3.75, -1.25, math.radians(-135)), (0.0, 0.0)),
+    ((-2.75, -0.05, 0.0), (1.5, -2.0)),  # tilted camera
+    ((2.9, 0.1, math.pi), (-2.0, 1.5)),
+    ((3.7, -1.2, 2.4), (1.5, -2.0)),
+    ((-3.7, 1.2, -0.7), (2.0, 2.0)),
+]
+
+
+def true_ceiling(world, frame):
+    """Ceiling normal in the camera frame, and each beacon's centre there [m]."""
+    T_cw = np.linalg.inv(frame.T_world_camera)
+    normal = T_cw[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    centres = {b.code: T_cw[:3, :3] @ np.array([b.x, b.y, world.room.height]) + T_cw[:3, 3]
+               for b in world.beacons}
+    return normal, centres
+
+
+@pytest.mark.parametrize("pose, tilt", WALL_POSES)
+def test_walls_filling_the_view_leave_normal_ranges_and_pose_exact(pose, tilt):
+    from omniloc.localization import estimate_pose
+    from omniloc.render.camera import Camera
+
+    world = default_world()
+    camera = Camera.from_params(world.camera).with_tilt(tilt)
+    frame = render(world, pose, camera=camera)
+    normal, centres = true_ceiling(world, frame)
+    dets = detect(frame.rgb, frame.depth, camera.K)
+    assert len(dets) >= 2
+    for d in dets:
+        angle = math.degrees(math.acos(min(1.0, float(np.dot(d.normal_camera, normal)))))
+        assert angle < 0.05, (pose, tilt, d.code, angle)
+        assert d.range_m == pytest.approx(np.linalg.norm(centres[d.code]), abs=1e-3), (pose, tilt, d.code)
+    # the localizer knows only the nominal mount and measures the tilt from the normals
+    fix = estimate_pose(dets, world, Camera.from_params(world.camera))
+    assert fix.ok, fix.reason
+    assert math.hypot(fix.x - pose[0], fix.y - pose[1]) < 2e-3, (pose, tilt, fix)
+    assert abs(math.remainder(fix.theta - pose[2], 2 * math.pi)) < 1e-4
+    assert np.allclose(fix.tilt_deg, tilt, atol=0.01), (pose, tilt, fix.tilt_deg)
+
+
+def test_walls_filling_the_view_with_realistic_noise():
+    from omniloc.localization import estimate_pose
+    from omniloc.render.camera import Camera
+
+    world = default_world()
+    rng = np.random.default_rng(12)
+    for pose, tilt in WALL_POSES[:6] + WALL_POSES[8:]:
+        camera = Camera.from_params(world.camera).with_tilt(tilt)
+        frame = render(world, pose, noise="realistic", rng=rng, camera=camera)
+        normal, centres = true_ceiling(world, frame)
+        dets = detect(frame.rgb, frame.depth, camera.K)
+        # noise-limited: ~3e-4 rad RMS, up to ~1.2e-3 with 60 % of the view on walls (was up to 0.3 rad)
+        angle = math.acos(min(1.0, float(np.dot(dets[0].normal_camera, normal))))
+        assert angle < 2.5e-3, (pose, tilt, angle)
+        for d in dets:
+            assert d.range_m == pytest.approx(np.linalg.norm(centres[d.code]), abs=8e-3), (pose, tilt, d.code)
+        fix = estimate_pose(dets, world, Camera.from_params(world.camera))
+        assert fix.ok, fix.reason
+        assert math.hypot(fix.x - pose[0], fix.y - pose[1]) < 0.02, (pose, tilt, fix)
+        assert np.allclose(fix.tilt_deg, tilt, atol=0.15), (pose, tilt, fix.tilt_deg)
+
+
+def naive_disk_plane(depth, K, disks):
+    """Least squares of 1 / z = a xn + b yn + c over the valid pixels within each disk
+    (a pixel in two disks counts twice), with numpy."""
+    h, w = depth.shape
+    v, u = np.mgrid[0:h, 0:w]
+    valid = (depth > 0) & np.isfinite(depth)
+    rows, iz = [], []
+    for du, dv, r in disks:
+        ok = valid & ((u - du) ** 2 + (v - dv) ** 2 <= r * r)
+        rows.append(np.column_stack([(u[ok] - K[0, 2]) / K[0, 0], (v[ok] - K[1, 2]) / K[1, 1], np.ones(ok.sum())]))
+        iz.append(1.0 / depth[ok].astype(float))
+    A, iz = np.concatenate(rows), np.concatenate(iz)
+    if len(iz) < 3:
+        return None, None, None, len(iz)
+    coef = np.linalg.lstsq(A, iz, rcond=None)[0]
+    sigma = math.sqrt(np.sum((iz - A @ coef) ** 2) / (len(iz) - 3))
+    return coef, sigma, np.linalg.inv(A.T @ A), len(iz)
+
+
+@settings(max_examples=20)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.sampled_from([0.0, 0.02]))
+def test_seed_plane_kernel_matches_numpy(seed, n_disks, invalid):
+    from omniloc.vision import _kernels as kern
+    from omniloc.vision.measure import _pixel_coordinates
+
+    rng = np.random.default_rng(seed)
+    h, w = 60, 80
+    Kq = intrinsics(w, h, 60.0)
+    v, u = np.mgrid[0:h, 0:w]
+    xn, yn = (u - Kq[0, 2]) / Kq[0, 0], (v - Kq[1, 2]) / Kq[1, 1]
+    iz = 0.25 + rng.uniform(-0.05, 0.05) * xn + rng.uniform(-0.05, 0.05) * yn + rng.normal(0, 0.003, (h, w))
+    depth = (1.0 / iz).astype(np.float32)
+    depth[rng.random((h, w)) < invalid] = 0.0
+    disks = np.column_stack([rng.uniform(-5, w + 5, n_disks), rng.uniform(-5, h + 5, n_disks),
+                             rng.uniform(3, 15, n_disks)])
+    xs, _, ys = _pixel_coordinates(w, h, Kq[0, 0], Kq[1, 1], Kq[0, 2], Kq[1, 2])
+    coef, sigma, se, minv, n, ok = kern._disk_plane(depth, xs, ys, disks)
+    want_coef, want_sigma, want_minv, want_n = naive_disk_plane(depth, Kq, disks)
+    assert n == want_n
+    if n < 30:
+        return
+    assert ok
+    assert np.allclose(coef, want_coef, rtol=0, atol=1e-9)
+    assert sigma == pytest.approx(want_sigma, rel=1e-6)
+    assert np.allclose(minv, want_minv, rtol=1e-6, atol=1e-12)
+    corners = [(xs[0], ys[0]), (xs[-1], ys[0]), (xs[0], ys[-1]), (xs[-1], ys[-1])]
+    want_se = want_sigma * math.sqrt(max(np.array([x, y, 1.0]) @ want_minv @ np.array([x, y, 1.0])
+                                         for x, y in corners))
+    assert se == pytest.approx(want_se, rel=1e-6)
+
+
+def test_fit_ceiling_plane_seeds():
+    from omniloc.render.camera import Camera
+
+    world = default_world()
+    camera = Camera.from_params(world.camera)
+    frame = render(world, (-2.75, -0.05, 0.0), noise="realistic", rng=np.random.default_rng(3), camera=camera)
+    normal, _ = true_ceiling(world, frame)
+    dets = detect(frame.rgb, frame.depth, camera.K)
+    disks = [(d.u, d.v, d.radii_px[0]) for d in dets]
+
+    def angle(plane):
+        return math.acos(min(1.0, float(np.dot(plane.normal, normal))))
+
+    # without seeds the wall pulls the fit off; with all, one, or one small disk it is noise-limited
+    assert angle(fit_ceiling_plane(frame.depth, camera.K)) > 0.05
+    for seeds in (disks, disks[:1], [(disks[-1][0], disks[-1][1], 6.0)]):
+        plane = fit_ceiling_plane(frame.depth, camera.K, seeds=seeds)
+        assert angle(plane) < 1e-3, seeds
+        assert plane.distance_m == pytest.approx(world.room.height - frame.T_world_camera[2, 3], abs=2e-3)
+    # seeds that give no ceiling-like plane (no valid depth there) fall back to the unseeded fit
+    depth = frame.depth.copy()
+    depth[:60, :60] = 0.0
+    fallback = fit_ceiling_plane(depth, camera.K, seeds=[(30.0, 30.0, 20.0)])
+    assert fallback == fit_ceiling_plane(depth, camera.K)
+    assert fit_ceiling_plane(frame.depth, camera.K, seeds=[]) == fit_ceiling_plane(frame.depth, camera.K)
+    for bad, match in (([(1.0, 2.0)], "shape"), ([(1.0, 2.0, 0.0)], "radius > 0"),
+                       ([(np.nan, 2.0, 3.0)], "finite"), ("abc", "rows")):
+        with pytest.raises(ValueError, match=f"seeds.*{match}"):
+            fit_ceiling_plane(frame.depth, camera.K, seeds=bad)
+
+
 # ---------------------------------------------------------------- command line
 
 

@@ -538,26 +538,42 @@ def _select(e, n, kth):
     return e[kth]
 
 
-@njit(fastmath=_ROW_FASTMATH)
+@njit
 def _fit_plane_robust(xn, yn, iz, start_quantile, start_scale, min_iterations, max_iterations):
     """Tukey-weighted least squares of iz = a xn + b yn + c; (coef (3,), scale, ok).
 
     Starts from the flat plane at the ``start_quantile`` of ``iz`` (walls lie
     in front of the ceiling, so the ceiling holds the smallest inverse depths)
-    with a scale of ``start_scale`` times that value, and shrinks the scale to
-    the robust spread (1.4826 median absolute residual) of the points within
-    the Tukey cut at each iteration, until the plane stops moving and the scale
-    stops shrinking (between ``min_iterations`` and ``max_iterations``; exact,
-    noise-free depth needs more, as the scale shrinks towards float rounding).
+    with a scale of ``start_scale`` times that value; see ``_tukey_plane``.
+    When walls fill much of the view this start can settle on a compromise
+    between ceiling and walls: ``_disk_plane`` gives a start on the ceiling.
     """
     n = iz.shape[0]
-    coef = np.zeros(3)
+    if n < 3:
+        return np.zeros(3), 0.0, False
+    start = np.zeros(3)
+    start[2] = _select(iz.copy(), n, min(n - 1, int(start_quantile * n)))
+    return _tukey_plane(xn, yn, iz, start, start_scale * start[2], min_iterations, max_iterations)
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _tukey_plane(xn, yn, iz, start, start_scale, min_iterations, max_iterations):
+    """Tukey-weighted least squares of iz = a xn + b yn + c from the plane ``start`` (3,)
+    with the residual scale ``start_scale``; (coef (3,), scale, ok).
+
+    At each iteration the scale shrinks to the robust spread (1.4826 median
+    absolute residual) of the points within the Tukey cut, until the plane
+    stops moving and the scale stops shrinking (between ``min_iterations`` and
+    ``max_iterations``; exact, noise-free depth needs more, as the scale
+    shrinks towards float rounding). The scale never falls below 1e-6 of the
+    start's inverse depth at the optical axis.
+    """
+    n = iz.shape[0]
+    coef = start.copy()
     if n < 3:
         return coef, 0.0, False
-    c0 = _select(iz.copy(), n, min(n - 1, int(start_quantile * n)))
-    coef[2] = c0
-    scale = start_scale * c0
-    floor = 1e-6 * abs(c0) + 1e-12
+    floor = 1e-6 * abs(start[2]) + 1e-12
+    scale = max(start_scale, floor)
     e = np.empty(n)
     ok = False
     for it in range(max_iterations):
@@ -605,6 +621,99 @@ def _fit_plane_robust(xn, yn, iz, start_quantile, start_scale, min_iterations, m
         if converged:
             break
     return coef, scale, ok
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _disk_plane(depth, xs_col, ys_row, disks):
+    """Least-squares plane iz = a xn + b yn + c over the valid depth pixels within the
+    disks ``disks`` (N, 3), rows (u, v, radius) [pixels]: surfaces known to lie on
+    the ceiling (the beacons), so nothing needs to be rejected. A pixel in two
+    disks counts twice (beacons do not overlap).
+
+    Returns (coef (3,), sigma, se, minv (3, 3), n, ok): ``sigma`` is the RMS
+    inverse-depth residual of the pixels, ``se`` the largest standard error
+    of the fitted plane at the four image corners [1/m], ``minv`` the inverse
+    of the fit's normal matrix (its covariance is sigma**2 * minv), ``n`` the
+    pixels used.
+    """
+    h, w = depth.shape
+    s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = r_vv = 0.0
+    n = 0
+    for i in range(disks.shape[0]):
+        u0, v0, r = disks[i, 0], disks[i, 1], disks[i, 2]
+        r2 = r * r
+        for y in range(max(0, int(math.ceil(v0 - r))), min(h - 1, int(math.floor(v0 + r))) + 1):
+            x0, x1 = _row_interval(u0, r2, (y - v0) * (y - v0), w)
+            yv = ys_row[y]
+            # row sums first: x and x^2 of the row's pixels, the rest per pixel
+            rn = rx = rxx = rv = rxv = rvv = 0.0
+            for x in range(x0, x1 + 1):
+                z = np.float64(depth[y, x])
+                ok = (z > 0.0) & (z < np.inf)
+                m = 1.0 if ok else 0.0  # branch-free, so the loop vectorises
+                v = 1.0 / z if ok else 0.0
+                xv = xs_col[x]
+                rn += m
+                rx += xv * m
+                rxx += xv * xv * m
+                rv += v
+                rxv += xv * v
+                rvv += v * v
+            s_xx += rxx
+            s_xy += rx * yv
+            s_x += rx
+            s_yy += rn * yv * yv
+            s_y += rn * yv
+            s_1 += rn
+            r_x += rxv
+            r_y += rv * yv
+            r_1 += rv
+            r_vv += rvv
+            n += int(rn)
+    coef = np.zeros(3)
+    if n < 3:
+        return coef, 0.0, 0.0, np.zeros((3, 3)), n, False
+    coef, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
+    if not ok:
+        return coef, 0.0, 0.0, np.zeros((3, 3)), n, False
+    # residual sum of squares of a least-squares fit: sum v^2 - coef . rhs
+    rss = r_vv - (coef[0] * r_x + coef[1] * r_y + coef[2] * r_1)
+    sigma = math.sqrt(max(rss, 0.0) / max(n - 3, 1))
+    # standard error of the plane at a corner p = (x, y, 1): sigma * sqrt(p^T M^-1 p)
+    minv, ok = _inverse_normal(s_xx, s_xy, s_x, s_yy, s_y, s_1)
+    if not ok:
+        return coef, 0.0, 0.0, minv, n, False
+    worst = 0.0
+    for cx in (xs_col[0], xs_col[w - 1]):
+        for cy in (ys_row[0], ys_row[h - 1]):
+            worst = max(worst, _quadratic(minv, cx, cy))
+    return coef, sigma, sigma * math.sqrt(worst), minv, n, True
+
+
+@njit
+def _inverse_normal(s_xx, s_xy, s_x, s_yy, s_y, s_1):
+    """Inverse of the normal matrix [[s_xx, s_xy, s_x], [s_xy, s_yy, s_y], [s_x, s_y, s_1]]; (inv, ok)."""
+    inv = np.zeros((3, 3))
+    c00 = s_yy * s_1 - s_y * s_y
+    c01 = s_x * s_y - s_xy * s_1
+    c02 = s_xy * s_y - s_x * s_yy
+    det = s_xx * c00 + s_xy * c01 + s_x * c02
+    if not abs(det) > 1e-12 * (abs(s_xx * s_yy * s_1) + 1e-300):
+        return inv, False
+    c11 = s_xx * s_1 - s_x * s_x
+    c12 = s_xy * s_x - s_xx * s_y
+    c22 = s_xx * s_yy - s_xy * s_xy
+    inv[0, 0], inv[0, 1], inv[0, 2] = c00 / det, c01 / det, c02 / det
+    inv[1, 0], inv[1, 1], inv[1, 2] = c01 / det, c11 / det, c12 / det
+    inv[2, 0], inv[2, 1], inv[2, 2] = c02 / det, c12 / det, c22 / det
+    return inv, True
+
+
+@njit(inline="always")
+def _quadratic(m, x, y):
+    """p^T m p for p = (x, y, 1) and a symmetric 3 x 3 ``m``."""
+    return (m[0, 0] * x * x + m[1, 1] * y * y + m[2, 2]
+            + 2.0 * (m[0, 1] * x * y + m[0, 2] * x + m[1, 2] * y))
 
 
 # Block statistics: per block [n, sx, sy, sxx, sxy, syy, sv, sxv, syv].
@@ -680,39 +789,77 @@ def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
 
 
 @njit
-def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations):
+def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow):
     """Least squares over the blocks whose mean inverse-depth residual from the plane is
-    below ``k_sigma * sigma / sqrt(n)``: a wall, or the part of a block that
+    below ``k_sigma`` standard deviations: a wall, or the part of a block that
     holds one, moves the mean of many pixels far more than their noise does,
     even where single pixels cannot tell it from the ceiling.
 
+    The standard deviation of a block's mean residual is
+    ``sigma * sqrt(1 / n + p^T minv p)``: its ``n`` pixels' noise and the
+    uncertainty of the plane at the block's mean position p = (xn, yn, 1),
+    where ``minv`` is the inverse normal matrix of the pixels the plane was
+    fitted to (zeros: a plane fitted to far more pixels than a block holds).
+    Only blocks where that uncertainty is at most ``trust`` times the noise
+    variance of the block's mean (or, if there are none, the blocks where it
+    is smallest) take part; the rest wait until a refit over
+    the accepted blocks knows the plane there well enough. So a fit started
+    from a small patch (a beacon's disk) grows over the ceiling step by step
+    and never judges a far block, or a wall, by a long extrapolation.
+    With ``grow`` each refit's own inverse normal matrix replaces ``minv``;
+    without, ``minv`` stays as given (zeros: the mean test alone).
+    Stops early when an iteration takes the same blocks as the one before.
     Returns (coef (3,), pixels used, ok).
     """
     nby, nbx, _ = sums.shape
     coef = coef.copy()
+    minv = minv.copy()
     used = 0
     ok = False
+    qs = np.empty((nby, nbx))
+    taken = np.zeros((nby, nbx), np.bool_)
     for it in range(iterations):
         a, b, c = coef[0], coef[1], coef[2]
         slack = 2e-6 * abs(c)
-        t = np.zeros(BLOCK_STATS)
+        # plane uncertainty at each block; at least the best-known block takes part
+        reach = np.inf
         for by in range(nby):
             for bx in range(nbx):
                 s = sums[by, bx]
                 n = s[0]
-                if n < 1.0:
-                    continue
-                mean_res = (s[6] - (a * s[1] + b * s[2] + c * n)) / n
-                # the small absolute term covers float32 rounding when there is no noise
-                if abs(mean_res) < k_sigma * sigma / math.sqrt(n) + slack:
+                q = max(_quadratic(minv, s[1] / n, s[2] / n), 0.0) if n >= 1.0 else np.inf
+                qs[by, bx] = q
+                reach = min(reach, q * n)
+        reach = max(reach, trust)
+        t = np.zeros(BLOCK_STATS)
+        changed = False
+        for by in range(nby):
+            for bx in range(nbx):
+                s = sums[by, bx]
+                n = s[0]
+                q = qs[by, bx]
+                take = False
+                # no pixels, or the plane not known well enough here yet: not now
+                if n >= 1.0 and q * n <= reach:
+                    mean_res = (s[6] - (a * s[1] + b * s[2] + c * n)) / n
+                    # the small absolute term covers float32 rounding when there is no noise
+                    take = abs(mean_res) < k_sigma * sigma * math.sqrt(1.0 / n + q) + slack
+                if take:
                     for j in range(BLOCK_STATS):
                         t[j] += s[j]
+                if take != taken[by, bx]:
+                    changed = True
+                    taken[by, bx] = take
         if t[0] < 3.0:
             return coef, 0, False
+        if it > 0 and not changed:
+            break  # the same blocks as last time: coef is their fit already
         sol, ok = _normal_solve(t[3], t[4], t[1], t[5], t[2], t[0], t[7], t[8], t[6])
         if not ok:
             return coef, 0, False
         coef[:] = sol
+        if grow:
+            minv, _ = _inverse_normal(t[3], t[4], t[1], t[5], t[2], t[0])
         used = int(t[0])
     return coef, used, ok
 

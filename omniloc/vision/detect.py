@@ -4,7 +4,8 @@ The pipeline is one compiled pass that classifies pixels and run-length
 encodes only the coloured ones (see ``_kernels._sparse_runs``), labelling on
 the runs, then concentric grouping and decoding (``grouping``), then the
 sub-pixel centre, bearing and the intersection of the bearing with the ceiling
-plane fitted to the depth image (``measure``).
+plane fitted to the depth image, started from the depth on the beacons' disks
+(``measure``).
 """
 
 from __future__ import annotations
@@ -138,14 +139,16 @@ def _check_depth(depth, shape) -> np.ndarray | None:
     return depth
 
 
-def ceiling_plane(depth, K, options: DetectOptions | None = None) -> CeilingPlane | None:
-    """The ceiling plane :func:`detect` uses: fitted to ``depth``, else the assumed flat
-    ceiling at ``options.ceiling_distance_m``, else None."""
+def ceiling_plane(depth, K, options: DetectOptions | None = None, seeds=None) -> CeilingPlane | None:
+    """The ceiling plane :func:`detect` uses: fitted to ``depth`` (started from the
+    disks ``seeds``, rows (u, v, radius) [pixels], that lie on the ceiling: the
+    detected beacons), else the assumed flat ceiling at
+    ``options.ceiling_distance_m``, else None."""
     options = options or DetectOptions()
     plane = None
     if depth is not None:
         plane = fit_ceiling_plane(depth, K, row_step=options.depth_row_step,
-                                  coarse_step=options.depth_coarse_step)
+                                  coarse_step=options.depth_coarse_step, seeds=seeds)
     if plane is None and options.ceiling_distance_m is not None:
         plane = flat_ceiling(options.ceiling_distance_m)
     return plane
@@ -192,7 +195,9 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     beacons = group_beacons(stats, rgb.shape, opts.grouping)
     if not beacons:
         return []
-    plane = ceiling_plane(depth, K, opts)
+    # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
+    seeds = np.array([(b.u, b.v, b.radii_px[0]) for b in beacons], dtype=float)
+    plane = ceiling_plane(depth, K, opts, seeds)
     out = []
     for b in beacons:
         u, v = b.u, b.v

@@ -7,9 +7,19 @@ A plane n . P = d has an inverse depth 1 / z = a xn + b yn + c that is affine
 in the normalised image coordinates (xn, yn), with (a, b, c) = n / d; stereo
 noise is uniform in inverse depth, so this is a linear least-squares problem.
 Walls always lie in front of the ceiling along a ray (the room is a box), so
-they have larger inverse depth than the ceiling plane predicts; the fit starts
-from the smallest inverse depths and rejects the rest with Tukey weights, then
-refits over the inliers of a denser grid of pixels.
+they have larger inverse depth than the ceiling plane predicts.
+
+The fit grows from a start plane over 16 x 16 pixel blocks of the whole
+image, keeping the blocks whose mean residual agrees with the plane (this
+drops walls and the blocks that hold their edge) and refitting. The start is,
+when given, the plane through the depth pixels of the detected beacons'
+disks (``seeds``): the beacons lie on the ceiling, and walls are
+perpendicular to it, far from that plane except along their edge; a block is
+judged only once the plane is known well enough there, so even one small disk
+grows into the whole ceiling. Without seeds the start is a robust fit (Tukey
+weights) on a sparse grid of pixels from the smallest inverse depths; when a
+wall fills a large part of the view, that start can settle on a compromise
+between ceiling and walls, degrees off.
 
 Each beacon's point is where its bearing ray meets the plane.
 """
@@ -48,7 +58,9 @@ class CeilingPlane:
     n_inliers : int
         Depth pixels the final fit used (0 when the plane is assumed, not measured).
     residual_scale : float
-        Robust spread of the inverse-depth residuals [1/m] (0 when assumed).
+        Spread of the inverse-depth residuals [1/m]: RMS over the seed disks
+        when the fit started from them, else the robust spread over the sparse
+        grid (0 when assumed).
     measured : bool
         True when fitted to a depth image, False for an assumed flat ceiling.
     """
@@ -97,6 +109,14 @@ def bearing(u: float, v: float, K) -> tuple[float, float, float]:
     return (xn / norm, yn / norm, 1.0 / norm)
 
 
+_ZERO3 = np.zeros((3, 3))  # no plane uncertainty: the block test on the mean alone
+
+#: A block takes part in the block fit once the plane's uncertainty there is at most this
+#: many times the noise variance of the block's mean; 16 reaches the four neighbours of a
+#: plane fitted to one block, so a fit started from one beacon's disk grows over the ceiling.
+_BLOCK_TRUST = 16.0
+
+
 @lru_cache(maxsize=8)
 def _pixel_coordinates(width: int, height: int, fx: float, fy: float, cx: float, cy: float):
     """Normalised coordinates of the columns (float64, float32) and rows (float64), read-only."""
@@ -117,6 +137,8 @@ def fit_ceiling_plane(
     start_scale: float = 0.1,
     block_px: int = 16,
     min_inliers: int = 50,
+    seeds=None,
+    min_seed_pixels: int = 20,
 ) -> CeilingPlane | None:
     """Fit the ceiling plane to a depth image, robust to walls, holes and noise.
 
@@ -141,35 +163,74 @@ def fit_ceiling_plane(
         Side of the blocks whose mean residual decides what is ceiling [pixels].
     min_inliers : int
         Fewest inlier pixels for a plane to be reported.
+    seeds : array_like (N, 3) or None
+        Disks known to lie on the ceiling, as rows (u, v, radius) [pixels]
+        (the detected beacons). The least-squares plane through their valid
+        depth pixels replaces the robust first fit as the start of the block
+        fit, which then grows over the ceiling however much of the view walls
+        fill. One beacon is enough. Ignored when the disks hold fewer than
+        ``min_seed_pixels`` valid depth pixels or give no plane within 60
+        degrees of facing the camera. None or empty: the robust first fit
+        from the ``start_quantile`` of the inverse depths, which a wall
+        filling a large part of the view can pull degrees off.
+    min_seed_pixels : int
+        Fewest valid depth pixels on the seed disks for them to start the fit.
 
     Returns
     -------
     CeilingPlane or None
         None when there are too few valid depth pixels or they fit no plane
         within 60 degrees of facing the camera.
+
+    Raises
+    ------
+    ValueError
+        For a depth image that is not 2-D, a bad ``K``, a step that is not a
+        positive integer, or ``seeds`` that are not finite rows (u, v, radius > 0).
     """
     depth = np.asarray(depth)
     if depth.ndim != 2:
         raise ValueError(f"depth: expected an (H, W) array, got shape {depth.shape}")
     K = check_K(K)
-    for name, value in (("row_step", row_step), ("coarse_step", coarse_step), ("block_px", block_px)):
+    seeds = _check_seeds(seeds)
+    for name, value in (("row_step", row_step), ("coarse_step", coarse_step), ("block_px", block_px),
+                        ("min_seed_pixels", min_seed_pixels)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name}: expected a positive integer, got {value!r}")
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     h, w = depth.shape
     xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
-    xn, yn, iz = k._depth_samples(depth, xs_col, ys_row, int(coarse_step))
-    if iz.shape[0] < 3:
-        return None
-    coef, scale, ok = k._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
-    if not ok:
-        return None
-    # dense pass: per-block sums of the pixels that are not gross outliers,
-    # then a fit over the blocks that agree with the plane (this drops walls)
-    block = int(block_px)
+    plane = None
+    seed = _seed_plane(depth, xs_col, ys_row, seeds, min_seed_pixels) if seeds.shape[0] else None
+    if seed is not None:
+        # no robust pass over the sparse grid: the plane of thousands of pixels on
+        # the beacons is the better start, and near a wall the grid's few ceiling
+        # samples can let a robust fit tilt towards the wall's edge
+        coef, scale, seed_se, minv = seed
+        plane = _block_fit(depth, xs_col32, ys_row, row_step, block_px, coef, scale,
+                           6.0 * math.hypot(scale, seed_se), 30, minv, min_inliers)
+    if plane is None:
+        xn, yn, iz = k._depth_samples(depth, xs_col, ys_row, int(coarse_step))
+        if iz.shape[0] < 3:
+            return None
+        coef, scale, ok = k._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
+        if ok:
+            plane = _block_fit(depth, xs_col32, ys_row, row_step, block_px, coef, scale, 6.0 * scale, 3, None,
+                               min_inliers)
+    return plane
+
+
+def _block_fit(depth, xs_col32, ys_row, row_step, block, coef, scale, cut, iterations, minv, min_inliers):
+    """The dense pass from the start plane ``coef`` (inverse-depth spread ``scale``, inverse
+    normal matrix ``minv``, or None for a start fitted to very many pixels): per-block sums
+    of the pixels within ``cut`` of it (not gross outliers), then a fit over the blocks
+    that agree with the plane (this drops walls), growing from the start's pixels."""
+    h, w = depth.shape
     sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
-    k._plane_block_sums(depth, xs_col32, ys_row, int(row_step), block, coef, 6.0 * scale, sums)
-    coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, 3)
+    k._plane_block_sums(depth, xs_col32, ys_row, int(row_step), int(block), coef, cut, sums)
+    grow = minv is not None
+    coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv if grow else _ZERO3,
+                                      _BLOCK_TRUST, grow)
     if not ok or n < min_inliers or not np.all(np.isfinite(coef)) or coef[2] <= 0:
         return None
     # E[1 / (z + e)] = (1 + var(e / z)) / z to second order: undo that bias of
@@ -183,6 +244,35 @@ def fit_ceiling_plane(
     if normal[2] < 0.5:  # more than 60 degrees from the optical axis: a wall, not the ceiling
         return None
     return CeilingPlane(normal=normal, distance_m=1.0 / norm, n_inliers=int(n), residual_scale=float(scale))
+
+
+def _seed_plane(depth, xs_col, ys_row, seeds, min_pixels):
+    """Plane through the valid depth pixels of the seed disks: (coef, pixel spread, largest
+    standard error at the image corners [1/m], inverse normal matrix), or None when they
+    give no plane facing the camera."""
+    coef, sigma, se, minv, n, ok = k._disk_plane(depth, xs_col, ys_row, seeds)
+    # facing the camera within 60 degrees, as the ceiling does (a wall's normal is near perpendicular to the axis)
+    a, b, c = coef
+    if not (ok and n >= min_pixels and c > 0 and 3.0 * c * c >= a * a + b * b):
+        return None
+    return coef, max(sigma, 1e-6 * c + 1e-12), se, minv
+
+
+def _check_seeds(seeds) -> np.ndarray:
+    """``seeds`` as a finite float (N, 3) array of disks (u, v, radius > 0) [pixels]; (0, 3) for None."""
+    if seeds is None:
+        return np.empty((0, 3))
+    try:
+        arr = np.array(seeds, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"seeds: expected rows (u, v, radius) of numbers, got {seeds!r}") from None
+    if arr.size == 0:
+        return np.empty((0, 3))
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"seeds: expected an (N, 3) array of rows (u, v, radius) [pixels], got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or not np.all(arr[:, 2] > 0):
+        raise ValueError(f"seeds: expected finite (u, v) and radius > 0 [pixels], got {arr.tolist()}")
+    return np.ascontiguousarray(arr)
 
 
 def flat_ceiling(distance_m: float) -> CeilingPlane:

@@ -392,6 +392,48 @@ def naive_disk_plane(depth, K, disks):
 
 
 @settings(max_examples=20)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([(48, 64), (61, 83), (17, 16)]), st.integers(1, 3),
+       st.sampled_from([16, 7]))
+def test_block_sums_kernel_matches_numpy(seed, shape, row_step, block):
+    """Per-block sums of the pixels within the cut, for sizes that are not multiples of the
+    block, odd numbers of rows per block and invalid depth (0, -1, inf, NaN)."""
+    from omniloc.vision import _kernels as kern
+    from omniloc.vision.measure import _pixel_coordinates
+
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    Kq = intrinsics(w, h, 60.0)
+    xs, xs32, ys = _pixel_coordinates(w, h, Kq[0, 0], Kq[1, 1], Kq[0, 2], Kq[1, 2])
+    coef = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), 0.25])
+    yn, xn = np.meshgrid(ys, xs32.astype(float), indexing="ij")
+    iz = coef[0] * xn + coef[1] * yn + coef[2] + rng.normal(0, 0.004, (h, w))
+    iz[rng.random((h, w)) < 0.05] += 0.05  # beyond the cut
+    depth = (1.0 / iz).astype(np.float32)
+    bad = rng.random((h, w))
+    depth[bad < 0.03] = 0.0
+    depth[(bad >= 0.03) & (bad < 0.04)] = -1.0
+    depth[(bad >= 0.04) & (bad < 0.05)] = np.inf
+    depth[(bad >= 0.05) & (bad < 0.06)] = np.nan
+    cut = 0.012
+    sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, kern.BLOCK_STATS))
+    kern._plane_block_sums(depth, xs32, ys, row_step, block, coef, cut, sums)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = 1.0 / depth.astype(float)
+        take = (depth > 0) & np.isfinite(depth) & (np.abs(v - (coef[0] * xn + coef[1] * yn + coef[2])) < cut)
+    v = np.where(take, v, 0.0)
+    take[(np.arange(h) % row_step) != row_step // 2] = False
+    want = np.zeros_like(sums)
+    for j, q in enumerate((np.ones_like(xn), xn, yn, xn * xn, xn * yn, yn * yn, v, xn * v, yn * v)):
+        q = np.where(take, q, 0.0)
+        for by in range(sums.shape[0]):
+            for bx in range(sums.shape[1]):
+                want[by, bx, j] = q[by * block:(by + 1) * block, bx * block:(bx + 1) * block].sum()
+    assert np.array_equal(sums[..., 0], want[..., 0])
+    assert np.allclose(sums, want, rtol=1e-5, atol=1e-5)
+
+
+@settings(max_examples=20)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.sampled_from([0.0, 0.02]))
 def test_seed_plane_kernel_matches_numpy(seed, n_disks, invalid):
     from omniloc.vision import _kernels as kern

@@ -720,6 +720,21 @@ def _quadratic(m, x, y):
 BLOCK_STATS = 9
 
 
+@njit(inline="always", fastmath=_ROW_FASTMATH)
+def _pixel_weight(z, predicted, cut):
+    """(1, 1 / z) for a valid float32 depth ``z`` whose inverse is within ``cut`` of
+    ``predicted``, else (0, 0); branch-free, so the pixel loops vectorise.
+
+    ``1 / z > 0`` holds exactly for 0 < z < inf (z = inf gives 0, z = -0 gives
+    -inf, NaN compares false); z = +0 gives inf, which fails the cut.
+    """
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    v = one / z
+    ok = (v > zero) & (abs(v - predicted) < cut)
+    return (one if ok else zero), (v if ok else zero)
+
+
 @njit(fastmath=_ROW_FASTMATH)
 def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
     """Accumulate, per ``block`` x ``block`` block of the image, the least-squares sums
@@ -731,7 +746,9 @@ def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
     (n_block_rows, n_block_cols, 9) float64 is overwritten.
 
     The rows of a block row are first summed column by column (contiguous,
-    vectorised loops without reductions), then each block's columns once.
+    vectorised loops without reductions), then each block's columns once, in
+    float32 (a block's sums hold at most 256 pixels; float32 rounding of them
+    is ~1e-7 relative, far below depth noise).
     """
     h, w = depth.shape
     nby, nbx, _ = sums.shape
@@ -740,7 +757,6 @@ def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
     cut32 = np.float32(cut)
     one = np.float32(1.0)
     zero = np.float32(0.0)
-    inf = np.float32(np.inf)
     col_m = np.empty(w, np.float32)
     col_v = np.empty(w, np.float32)
     col_ym = np.empty(w, np.float32)
@@ -752,40 +768,63 @@ def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
         col_ym[:] = zero
         col_yv[:] = zero
         col_yym[:] = zero
-        y_first = by * block + (row_step // 2 - by * block) % row_step
-        for y in range(y_first, min(by * block + block, h), row_step):
-            yv = np.float32(ys_row[y])
-            base = np.float32(b * ys_row[y] + c)
+        y_end = min(by * block + block, h)
+        y = by * block + (row_step // 2 - by * block) % row_step
+        # two rows per pass over the column sums (half the loads and stores of
+        # them); an odd last row is paired with itself at weight 0
+        while y < y_end:
+            y2 = y + row_step
+            w2 = one
+            if y2 >= y_end:
+                y2 = y
+                w2 = zero
+            y1v = np.float32(ys_row[y])
+            y2v = np.float32(ys_row[y2])
+            base1 = np.float32(b * ys_row[y] + c)
+            base2 = np.float32(b * ys_row[y2] + c)
             for x in range(w):
-                z = depth[y, x]
-                v = one / z
-                ok = (z > zero) & (z < inf) & (abs(v - (a * xs_col[x] + base)) < cut32)
-                m = one if ok else zero
-                v = v if ok else zero
-                col_m[x] += m
-                col_v[x] += v
-                col_ym[x] += yv * m
-                col_yv[x] += yv * v
-                col_yym[x] += yv * yv * m
+                ax = a * xs_col[x]
+                m1, v1 = _pixel_weight(depth[y, x], ax + base1, cut32)
+                m2, v2 = _pixel_weight(depth[y2, x], ax + base2, cut32)
+                m2 *= w2
+                v2 *= w2
+                col_m[x] += m1 + m2
+                col_v[x] += v1 + v2
+                col_ym[x] += y1v * m1 + y2v * m2
+                col_yv[x] += y1v * v1 + y2v * v2
+                col_yym[x] += y1v * y1v * m1 + y2v * y2v * m2
+            y += 2 * row_step
         for bx in range(nbx):
-            t0 = t1 = t2 = t3 = t4 = t5 = t6 = t7 = t8 = 0.0
-            for x in range(bx * block, min(bx * block + block, w)):
-                xv = np.float64(xs_col[x])
-                m = np.float64(col_m[x])
-                v = np.float64(col_v[x])
-                ym = np.float64(col_ym[x])
-                t0 += m
-                t1 += xv * m
-                t2 += ym
-                t3 += xv * xv * m
-                t4 += xv * ym
-                t5 += col_yym[x]
-                t6 += v
-                t7 += xv * v
-                t8 += col_yv[x]
-            out = sums[by, bx]
-            out[0], out[1], out[2], out[3], out[4] = t0, t1, t2, t3, t4
-            out[5], out[6], out[7], out[8] = t5, t6, t7, t8
+            x0 = bx * block
+            if block == 16 and x0 + 16 <= w:
+                # a literal trip count: LLVM unrolls and vectorises the 16 columns
+                _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, 16, sums[by, bx])
+            else:
+                _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, min(block, w - x0), sums[by, bx])
+
+
+@njit(inline="always", fastmath=_ROW_FASTMATH)
+def _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, n, out):
+    """The nine sums of one block from its ``n`` column sums starting at column ``x0``
+    (float32: at most 16 x 16 pixels per sum), into ``out`` (9,) float64."""
+    t0 = t1 = t2 = t3 = t4 = t5 = t6 = t7 = t8 = np.float32(0.0)
+    for j in range(n):
+        x = x0 + j
+        xv = xs_col[x]
+        m = col_m[x]
+        v = col_v[x]
+        ym = col_ym[x]
+        t0 += m
+        t1 += xv * m
+        t2 += ym
+        t3 += xv * xv * m
+        t4 += xv * ym
+        t5 += col_yym[x]
+        t6 += v
+        t7 += xv * v
+        t8 += col_yv[x]
+    out[0], out[1], out[2], out[3], out[4] = t0, t1, t2, t3, t4
+    out[5], out[6], out[7], out[8] = t5, t6, t7, t8
 
 
 @njit
@@ -811,45 +850,61 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
     Stops early when an iteration takes the same blocks as the one before.
     Returns (coef (3,), pixels used, ok).
     """
-    nby, nbx, _ = sums.shape
+    nb = sums.shape[0] * sums.shape[1]
+    flat = sums.reshape(nb, BLOCK_STATS)
     coef = coef.copy()
     minv = minv.copy()
+    # each block's pixel count, mean position and mean inverse depth, once (the
+    # iterations below are then plain loops over arrays); no pixels: never taken
+    cnt = np.empty(nb)
+    mx = np.empty(nb)
+    my = np.empty(nb)
+    mv = np.empty(nb)
+    inv_n = np.empty(nb)
+    n_live = 0
+    live = np.empty(nb, np.int64)
+    for i in range(nb):
+        n = flat[i, 0]
+        if n >= 1.0:
+            live[n_live] = i
+            r = 1.0 / n
+            cnt[n_live] = n
+            mx[n_live] = flat[i, 1] * r
+            my[n_live] = flat[i, 2] * r
+            mv[n_live] = flat[i, 6] * r
+            inv_n[n_live] = r
+            n_live += 1
+    qs = np.empty(n_live)
+    taken = np.zeros(n_live, np.bool_)
     used = 0
     ok = False
-    qs = np.empty((nby, nbx))
-    taken = np.zeros((nby, nbx), np.bool_)
     for it in range(iterations):
         a, b, c = coef[0], coef[1], coef[2]
         slack = 2e-6 * abs(c)
         # plane uncertainty at each block; at least the best-known block takes part
         reach = np.inf
-        for by in range(nby):
-            for bx in range(nbx):
-                s = sums[by, bx]
-                n = s[0]
-                q = max(_quadratic(minv, s[1] / n, s[2] / n), 0.0) if n >= 1.0 else np.inf
-                qs[by, bx] = q
-                reach = min(reach, q * n)
+        for j in range(n_live):
+            q = max(_quadratic(minv, mx[j], my[j]), 0.0)
+            qs[j] = q
+            reach = min(reach, q * cnt[j])
         reach = max(reach, trust)
         t = np.zeros(BLOCK_STATS)
         changed = False
-        for by in range(nby):
-            for bx in range(nbx):
-                s = sums[by, bx]
-                n = s[0]
-                q = qs[by, bx]
-                take = False
-                # no pixels, or the plane not known well enough here yet: not now
-                if n >= 1.0 and q * n <= reach:
-                    mean_res = (s[6] - (a * s[1] + b * s[2] + c * n)) / n
-                    # the small absolute term covers float32 rounding when there is no noise
-                    take = abs(mean_res) < k_sigma * sigma * math.sqrt(1.0 / n + q) + slack
-                if take:
-                    for j in range(BLOCK_STATS):
-                        t[j] += s[j]
-                if take != taken[by, bx]:
-                    changed = True
-                    taken[by, bx] = take
+        for j in range(n_live):
+            q = qs[j]
+            # the plane not known well enough here yet: not now
+            take = False
+            if q * cnt[j] <= reach:
+                mean_res = mv[j] - (a * mx[j] + b * my[j] + c)
+                # the small absolute term covers float32 rounding when there is no noise
+                take = abs(mean_res) < k_sigma * sigma * math.sqrt(inv_n[j] + q) + slack
+            if take:
+                i = live[j]
+                for m in range(BLOCK_STATS):
+                    t[m] += flat[i, m]
+            if take != taken[j]:
+                changed = True
+                taken[j] = take
         if t[0] < 3.0:
             return coef, 0, False
         if it > 0 and not changed:

@@ -19,7 +19,7 @@ import numpy as np
 from . import _kernels as k
 from .detection import Detection
 from .grouping import GroupingParams, group_beacons
-from .measure import CeilingPlane, bearing, check_K, fit_ceiling_plane, flat_ceiling, point_on_plane
+from .measure import CeilingPlane, _fit_checked, bearing, check_K, fit_ceiling_plane, flat_ceiling, point_on_plane
 from .segmentation import SegmentationParams, check_rgb
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
@@ -149,6 +149,11 @@ def ceiling_plane(depth, K, options: DetectOptions | None = None, seeds=None) ->
     if depth is not None:
         plane = fit_ceiling_plane(depth, K, row_step=options.depth_row_step,
                                   coarse_step=options.depth_coarse_step, seeds=seeds)
+    return _or_flat(plane, options)
+
+
+def _or_flat(plane, options: DetectOptions) -> CeilingPlane | None:
+    """``plane``, or when it is None the assumed flat ceiling of ``options`` (None without one)."""
     if plane is None and options.ceiling_distance_m is not None:
         plane = flat_ceiling(options.ceiling_distance_m)
     return plane
@@ -197,7 +202,10 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         return []
     # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
     seeds = np.array([(b.u, b.v, b.radii_px[0]) for b in beacons], dtype=float)
-    plane = ceiling_plane(depth, K, opts, seeds)
+    plane = None
+    if depth is not None:  # as ceiling_plane, without validating depth, K and seeds again
+        plane = _fit_checked(depth, K, seeds, row_step=opts.depth_row_step, coarse_step=opts.depth_coarse_step)
+    plane = _or_flat(plane, opts)
     out = []
     for b in beacons:
         u, v = b.u, b.v

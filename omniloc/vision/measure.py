@@ -197,6 +197,14 @@ def fit_ceiling_plane(
                         ("min_seed_pixels", min_seed_pixels)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    return _fit_checked(depth, K, seeds, row_step, coarse_step, start_quantile, start_scale, block_px,
+                        min_inliers, min_seed_pixels)
+
+
+def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.15, start_scale=0.1,
+                 block_px=16, min_inliers=50, min_seed_pixels=20):
+    """:func:`fit_ceiling_plane` for arguments already validated: ``depth`` a 2-D array,
+    ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0)."""
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     h, w = depth.shape
     xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
@@ -231,16 +239,16 @@ def _block_fit(depth, xs_col32, ys_row, row_step, block, coef, scale, cut, itera
     grow = minv is not None
     coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv if grow else _ZERO3,
                                       _BLOCK_TRUST, grow)
-    if not ok or n < min_inliers or not np.all(np.isfinite(coef)) or coef[2] <= 0:
+    a, b, c = (float(v) for v in coef)
+    if not ok or n < min_inliers or not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)) or c <= 0:
         return None
     # E[1 / (z + e)] = (1 + var(e / z)) / z to second order: undo that bias of
     # inverse depth, with var(e / z) = (scale / iz)**2 from the robust spread
-    rel_var = (scale / coef[2]) ** 2
-    coef = coef / (1.0 + rel_var)
-    norm = float(np.linalg.norm(coef))
+    shrink = 1.0 / (1.0 + (scale / c) ** 2)
+    norm = shrink * math.sqrt(a * a + b * b + c * c)
     if not norm > 0:
         return None
-    normal = tuple(float(c) / norm for c in coef)
+    normal = (shrink * a / norm, shrink * b / norm, shrink * c / norm)
     if normal[2] < 0.5:  # more than 60 degrees from the optical axis: a wall, not the ceiling
         return None
     return CeilingPlane(normal=normal, distance_m=1.0 / norm, n_inliers=int(n), residual_scale=float(scale))

@@ -136,6 +136,43 @@ def test_disk_rect_area_matches_polygon_and_grid(R, cx, cy, w, h):
 
 
 @settings(max_examples=40)
+@given(R=st.floats(0.5, 20.0), x=st.floats(-25.0, 25.0), y=st.floats(-25.0, 25.0))
+def test_split_quadrant_area_matches_quadrant_area(R, x, y):
+    # the renderer's edge bands evaluate _quadrant_area from per-column and per-row parts
+    X, sqx, ax = _kernels._chord(R, x, R + 1.0)
+    Y, sqy, ay = _kernels._chord(R, y, R + 1.0)
+    sgn = math.copysign(1.0, x) * math.copysign(1.0, y)
+    split = _kernels._quadrant_area_split(R, sgn, X, sqx, ax, Y, sqy, ay)
+    assert split == pytest.approx(_kernels._quadrant_area(R, x, y), abs=1e-9 * R * R)
+
+
+@pytest.mark.parametrize("pose", [(0.02, -0.03, 0.7), (-0.11, 0.05, -2.4)])
+def test_upright_coverage_matches_per_pixel_rectangle_areas(pose):
+    # every pixel of an upright camera's image: the colour from the exact disk/rectangle
+    # areas (_disk_rect_area), evaluated pixel by pixel here and band by band in the renderer
+    world = small_world([Beacon("213", 0.0, 0.0)], width=64, height=48)
+    frame = render(world, pose)
+    cam, T = frame.camera, frame.T_world_camera
+    ub, vb = cam.project(T[:3, :3].T @ (np.array([0.0, 0.0, world.room.height]) - T[:3, 3]))
+    a = world.room.height - T[2, 3]
+    sx, sy = a / cam.K[0, 0], a / cam.K[1, 1]
+    beacon = world.beacons[0]
+    colours = [np.array(CEILING_RGB, float)] + [np.array(DISK_RGB[d], float) for d in beacon.colours]
+    expected = np.zeros(frame.rgb.shape)
+    for v in range(frame.rgb.shape[0]):
+        for u in range(frame.rgb.shape[1]):
+            x0, x1 = (u - 0.5 - ub) * sx, (u + 0.5 - ub) * sx
+            y0, y1 = (v - 0.5 - vb) * sy, (v + 0.5 - vb) * sy
+            cov = [1.0] + [min(max(_kernels._disk_rect_area(R, x0, x1, y0, y1) / (sx * sy), 0.0), 1.0)
+                           for R in beacon.radii] + [0.0]
+            expected[v, u] = sum((cov[k] - cov[k + 1]) * colours[k] for k in range(len(colours)))
+    diff = np.abs(frame.rgb - expected)
+    partial = np.any(np.abs(expected - np.round(expected)) > 1e-6, axis=-1)
+    assert partial.sum() > 50  # the disk edges cross many pixels
+    assert diff.max() <= 0.5 + 1e-6
+
+
+@settings(max_examples=40)
 @given(R=st.floats(0.5, 5.0), cx=st.floats(-6, 6), cy=st.floats(-6, 6), angle=st.floats(0, math.pi),
        shear=st.floats(-0.4, 0.4), size=st.floats(0.3, 2.0))
 def test_disk_quad_area_on_skewed_quads(R, cx, cy, angle, shear, size):

@@ -19,9 +19,12 @@ form (:func:`_disk_rect_area`); otherwise the exact disk/polygon area is used
 (:func:`_disk_quad_area`). Only pixels within a footprint radius of a disk edge
 pay for either.
 
-Rows. Each row is made in small scratch buffers (background, then beacons,
-then noise) that stay in L1 and is then copied out once. Noise. The realistic
-profile is applied to the clean scratch row.
+Rows. Each output row is made in place: background runs, then the beacons
+(solid interiors as plain fills, exact coverage only in the bands of columns a
+disk edge crosses, see :func:`_upright_beacon_row`), then the noise while the
+row is still in cache. The row loop indexes the output arrays directly
+(``flat[v, i]``) and makes no views or temporaries, so it pays no reference
+counting per row. Noise. The realistic profile is applied to the clean row.
 Normal deviates come from a fixed table (see noise.normal_table): each row
 reads a contiguous window of it, placed by a counter-based hash (SplitMix64 of
 ``key + row * golden``, ``key`` drawn from the caller's Generator for every
@@ -85,6 +88,34 @@ def _quadrant_area(R, x, y):
     elif s < -1.0:
         s = -1.0
     return sgn * 0.5 * (y * xc + x * sq + R2 * math.asin(s))
+
+
+@njit(inline="always")
+def _chord(R, x, other):
+    """(X, sqrt(R^2 - X^2), asin(X / R)) for X = min(|x|, R): the parts of _quadrant_area that depend on one coordinate.
+
+    The last two are needed only if the corner (X, other) lies outside the disk; else they are 0
+    (other > R: always computed).
+    """
+    X = min(abs(x), R)
+    if X * X + other * other <= R * R:
+        return X, 0.0, 0.0
+    return X, math.sqrt(max(R * R - X * X, 0.0)), math.asin(min(X / R, 1.0))
+
+
+@njit(inline="always")
+def _quadrant_area_split(R, sgn, X, sqx, ax, Y, sqy, ay):
+    """_quadrant_area(R, x, y) from _chord(R, x) = (X, sqx, ax), _chord(R, y) = (Y, sqy, ay) and sgn = sign(x y).
+
+    Outside the disk the area is the rectangle up to the column X = sqy where the
+    line y = Y leaves the disk, plus the disk between the columns sqy and X:
+    1/2 (Y sqy + X sqx + R^2 (asin(X / R) - asin(sqy / R))), and asin(sqy / R) =
+    pi / 2 - asin(Y / R). Splitting it so lets a row of pixels share each column's
+    square root and arcsine.
+    """
+    if X * X + Y * Y <= R * R:
+        return sgn * X * Y
+    return sgn * 0.5 * (Y * sqy + X * sqx + R * R * (ax - (0.5 * math.pi - ay)))
 
 
 @njit
@@ -247,33 +278,25 @@ def _to_u8(x):
 
 # --------------------------------------------------------------------------- the frame
 #
-# The per-row helpers are inlined into _render_rows (numba IR inlining): a call
-# that passes arrays costs an atomic reference-count update per array, which
-# was a fifth of the frame's time.
+# The per-row helpers are inlined into _render_rows (numba IR inlining) and
+# write straight into the output: a call that passes arrays, or a row view such
+# as rgb[v], costs atomic reference-count updates, once a fifth of the frame's time.
 
-
-#: Scratch rows are padded by one block, so a run's last block may run past the row's end.
-ROW_PAD = 64
 
 
 @njit(inline="always")
-def _background_row(crow, zrow, W, e, f, alo, ahi, templates, breaks):
-    """Fill one row's scratch buffers with the walls, floor and ceiling.
+def _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks):
+    """Fill row v of ``flat`` (H, 3 W) uint8 and ``depth`` (H, W) float32 with the walls, floor and ceiling.
 
-    ``crow`` (3 W + ROW_PAD,) uint8 and ``zrow`` (W + ROW_PAD,) float32; the rays of
-    the row are ``e + u f`` (world directions, third camera coordinate 1);
-    ``templates`` (6, 3 W + ROW_PAD) the faces' colour rows. Returns the
-    ceiling's columns [ceil0, ceil1).
+    The rays of the row are ``e + u f`` (world directions, third camera coordinate 1);
+    ``templates`` (6, 3 W) the faces' colour rows. Returns the ceiling's columns
+    [ceil0, ceil1). Unsigned loop indices spare numba's negative-index checks.
     """
     nb = _row_breaks(alo, ahi, e, f, W, breaks)
-    # Runs of one face between the break points, filled left to right in whole
-    # blocks of 64 bytes / 16 depths: fixed-length inner loops vectorise without a
-    # scalar tail. A block that spills past its run is overwritten by the next
-    # run (or lands in the padding); unsigned indices avoid negative-index checks.
     ceil0 = W
     ceil1 = 0
     start = 0
-    for k in range(nb + 1):
+    for k in range(nb + 1):  # runs of one face between the break points
         stop = W if k == nb else min(int(math.ceil(breaks[k])), W)
         if stop <= start:
             continue
@@ -285,16 +308,13 @@ def _background_row(crow, zrow, W, e, f, alo, ahi, templates, breaks):
         fa = f[axis]
         if fa == 0.0:  # the face's distance is the same along the row (an upright camera's ceiling)
             z = np.float32(a / ea)
-            for u0 in range(np.uint64(start), np.uint64(stop), np.uint64(16)):
-                for u in range(u0, u0 + np.uint64(16)):
-                    zrow[u] = z
+            for u in range(np.uint64(start), np.uint64(stop)):
+                depth[v, u] = z
         else:
-            for u0 in range(np.uint64(start), np.uint64(stop), np.uint64(16)):
-                for u in range(u0, u0 + np.uint64(16)):
-                    zrow[u] = a / (ea + np.float64(u) * fa)
-        for i0 in range(np.uint64(3 * start), np.uint64(3 * stop), np.uint64(64)):
-            for i in range(i0, i0 + np.uint64(64)):
-                crow[i] = templates[face, i]
+            for u in range(np.uint64(start), np.uint64(stop)):
+                depth[v, u] = a / (ea + np.float64(u) * fa)
+        for i in range(np.uint64(3 * start), np.uint64(3 * stop)):
+            flat[v, i] = templates[face, i]
         if face == CEILING:
             ceil0 = min(ceil0, start)
             ceil1 = max(ceil1, stop)
@@ -303,13 +323,173 @@ def _background_row(crow, zrow, W, e, f, alo, ahi, templates, breaks):
 
 
 @njit(inline="always")
-def _beacons_row(
-    v, crow, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
-):
-    """Paint the beacon disks onto the ceiling columns [ceil0, ceil1) of row v (scratch rgb ``crow``).
+def _pixel_colour(b, u, v, qx, qy, h, upright, g, x0, x1, y0, y1, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b,
+                  kk, cov_kk):
+    """Coverage-weighted colour of pixel (u, v) near beacon b.
 
-    A pixel takes the coverage-weighted colour of the disks its footprint overlaps;
-    only pixels within a footprint radius of the outer disk are visited.
+    (qx, qy): the footprint centre relative to the beacon centre [m]; h: the
+    footprint radius [m]; [x0, x1] x [y0, y1]: the footprint (upright camera) [m].
+    colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour;
+    only disks whose edge passes within h of the centre need the exact area, and
+    the caller may pass that of disk ``kk`` as ``cov_kk`` (kk = -1: none).
+    """
+    r2 = qx * qx + qy * qy
+    acc0 = 0.0
+    acc1 = 0.0
+    acc2 = 0.0
+    cov_prev = 1.0
+    for k in range(nr + 1):
+        if k == nr:
+            cov = 0.0
+        else:
+            Rk = radii[b, k]
+            if r2 >= (Rk + h) * (Rk + h):
+                cov = 0.0
+            elif Rk > h and r2 <= (Rk - h) * (Rk - h):
+                cov = 1.0
+            elif k == kk:
+                cov = cov_kk
+            elif upright:
+                cov = _disk_rect_area(Rk, x0, x1, y0, y1) / ((x1 - x0) * (y1 - y0))
+                cov = min(max(cov, 0.0), 1.0)
+            else:
+                cov = _quad_coverage(g, u, v, Rk)
+        wk = cov_prev - cov
+        if wk != 0.0:
+            if k == 0:
+                acc0 += wk * ceil_r
+                acc1 += wk * ceil_g
+                acc2 += wk * ceil_b
+            else:
+                acc0 += wk * ring_rgb[b, k - 1, 0]
+                acc1 += wk * ring_rgb[b, k - 1, 1]
+                acc2 += wk * ring_rgb[b, k - 1, 2]
+        cov_prev = cov
+        if cov == 0.0:  # the smaller disks are not touched either
+            break
+    return _to_u8(acc0), _to_u8(acc1), _to_u8(acc2)
+
+
+#: Margin [px] by which the edge bands of _beacons_row are widened, far above the rounding of their bounds.
+_BAND_EPS = 1e-6
+
+
+@njit(inline="always")
+def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b):
+    """Paint columns [ua, ue) of row v, which disk k's edge crosses, upright camera (see _upright_beacon_row).
+
+    Disk k's area over a pixel's footprint [x0, x1] x [y0, y1] is Q(x1, y1) - Q(x0, y1)
+    - Q(x1, y0) + Q(x0, y0) (:func:`_disk_rect_area`). Neighbours share the corners
+    x = (u +- 1/2 - ub) sx, and each Q splits into parts of x and of y
+    (:func:`_quadrant_area_split`), so a pixel costs at most one square root and one arcsine.
+    """
+    Rk = radii[b, k]
+    # the colours outside and inside disk k, and the squared distances [m^2] from the beacon centre
+    # within which disk k - 1 covers a pixel and beyond which disk k + 1 does not touch it
+    if k == 0:
+        out_r, out_g, out_b = ceil_r, ceil_g, ceil_b
+        lim_in = 0.0
+    else:
+        out_r = np.float64(ring_rgb[b, k - 1, 0])
+        out_g = np.float64(ring_rgb[b, k - 1, 1])
+        out_b = np.float64(ring_rgb[b, k - 1, 2])
+        R_in = radii[b, k - 1]
+        lim_in = (R_in - h) * (R_in - h) if R_in > h else -1.0
+    in_r = np.float64(ring_rgb[b, k, 0])
+    in_g = np.float64(ring_rgb[b, k, 1])
+    in_b = np.float64(ring_rgb[b, k, 2])
+    R_out = radii[b, k + 1] if k + 1 < nr else 0.0
+    lim_out = (R_out + h) * (R_out + h)
+    y0 = qy - hy
+    y1 = qy + hy
+    Y0, sqy0, ay0 = _chord(Rk, y0, Rk + 1.0)
+    Y1, sqy1, ay1 = _chord(Rk, y1, Rk + 1.0)
+    Ymax = max(Y0, Y1)
+    s0 = 1.0 if y0 >= 0.0 else -1.0
+    s1 = 1.0 if y1 >= 0.0 else -1.0
+    x0 = (ua - 0.5 - ub) * sx
+    X, sqx, ax = _chord(Rk, x0, Ymax)
+    sgn = 1.0 if x0 >= 0.0 else -1.0
+    q01 = _quadrant_area_split(Rk, sgn * s1, X, sqx, ax, Y1, sqy1, ay1)
+    q00 = _quadrant_area_split(Rk, sgn * s0, X, sqx, ax, Y0, sqy0, ay0)
+    for u in range(ua, ue):
+        x1 = (u + 0.5 - ub) * sx
+        X, sqx, ax = _chord(Rk, x1, Ymax)
+        sgn = 1.0 if x1 >= 0.0 else -1.0
+        q11 = _quadrant_area_split(Rk, sgn * s1, X, sqx, ax, Y1, sqy1, ay1)
+        q10 = _quadrant_area_split(Rk, sgn * s0, X, sqx, ax, Y0, sqy0, ay0)
+        cov = min(max((q11 - q01 - q10 + q00) / ((x1 - x0) * (y1 - y0)), 0.0), 1.0)
+        qx = (u - ub) * sx
+        r2 = qx * qx + qy * qy
+        if (k == 0 or r2 <= lim_in) and (k + 1 == nr or r2 >= lim_out):
+            # only disk k's edge crosses the pixel: the same sum as _pixel_colour's, in the same order
+            cr = _to_u8((1.0 - cov) * out_r + cov * in_r)
+            cg = _to_u8((1.0 - cov) * out_g + cov * in_g)
+            cb = _to_u8((1.0 - cov) * out_b + cov * in_b)
+        else:
+            cr, cg, cb = _pixel_colour(b, u, v, qx, qy, h, True, (0.0,) * 9, x0, x1, y0, y1,
+                                       radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, k, cov)
+        flat[v, 3 * u] = cr
+        flat[v, 3 * u + 1] = cg
+        flat[v, 3 * u + 2] = cb
+        x0 = x1
+        q01 = q11
+        q00 = q10
+
+
+@njit(inline="always")
+def _upright_beacon_row(flat, v, u0, u1, b, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b):
+    """Paint beacon b (image centre column ub, row offset qy [m]) onto columns [u0, u1) of row v, upright camera.
+
+    The footprint is a rectangle of half-diagonal h [m]; along the row disk k is
+    crossed where (R_k - h)^2 < qx^2 + qy^2 < (R_k + h)^2, i.e. in two short bands of
+    columns (one across the chord near the disk's top and bottom). Between them the
+    pixels are solid colour: fill those plainly, outer disk first, then paint the bands.
+    """
+    qy2 = qy * qy
+    for k in range(nr):  # solid interiors: |qx| <= sqrt((R_k - h)^2 - qy^2)
+        Rk = radii[b, k]
+        c2 = (Rk - h) * (Rk - h) - qy2
+        if Rk <= h or c2 <= 0.0:
+            break
+        half = math.sqrt(c2) / sx
+        cr = ring_rgb[b, k, 0]
+        cg = ring_rgb[b, k, 1]
+        cb = ring_rgb[b, k, 2]
+        for u in range(max(u0, int(math.ceil(ub - half))), min(u1, int(math.floor(ub + half)) + 1)):
+            flat[v, 3 * u] = cr
+            flat[v, 3 * u + 1] = cg
+            flat[v, 3 * u + 2] = cb
+    for k in range(nr):  # edge bands, widened by _BAND_EPS px against rounding
+        Rk = radii[b, k]
+        a2 = (Rk + h) * (Rk + h) - qy2
+        if a2 <= 0.0:
+            break
+        outer = math.sqrt(a2) / sx + _BAND_EPS
+        c2 = (Rk - h) * (Rk - h) - qy2
+        if Rk > h and c2 > 0.0:
+            inner = math.sqrt(c2) / sx - _BAND_EPS
+            _edge_band(flat, v, max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub - inner)) + 1),
+                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+            _edge_band(flat, v, max(u0, int(math.ceil(ub + inner))), min(u1, int(math.floor(ub + outer)) + 1),
+                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+        else:  # one band across the whole chord
+            _edge_band(flat, v, max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub + outer)) + 1),
+                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+
+
+@njit(inline="always")
+def _beacons_row(
+    v, flat, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
+):
+    """Paint the beacon disks onto the ceiling columns [ceil0, ceil1) of row v of ``flat`` (H, 3 W).
+
+    A pixel takes the coverage-weighted colour of the disks its footprint overlaps
+    (:func:`_pixel_colour`). Upright camera: the footprint is a rectangle of
+    half-diagonal h, and along the row a disk of radius R is crossed where
+    (R - h)^2 < r^2 < (R + h)^2, i.e. in two short bands of columns; the columns
+    in between are solid colour and are filled plainly, outer disk first. A
+    tilted camera tests every pixel of the beacon's bounding box.
     """
     if ceil1 <= ceil0:
         return
@@ -326,81 +506,39 @@ def _beacons_row(
         if v < bbox[b, 0] or v >= bbox[b, 1]:
             continue
         nr = nrings[b]
-        R0 = radii[b, 0]
         u0 = max(bbox[b, 2], ceil0)
         u1 = min(bbox[b, 3], ceil1)
         g = (G[b, 0, 0], G[b, 0, 1], G[b, 0, 2], G[b, 1, 0], G[b, 1, 1], G[b, 1, 2],
              G[b, 2, 0], G[b, 2, 1], G[b, 2, 2])
-        qy = (v - centre_px[b, 1]) * sy
-        ub = centre_px[b, 0]
-        if upright:  # only the chord of the outer disk (plus a footprint) can be touched
-            lim = R0 + h_up
-            if qy * qy >= lim * lim:
-                continue
-            half = math.sqrt(lim * lim - qy * qy) / sx
-            u0 = max(u0, int(math.ceil(ub - half)))
-            u1 = min(u1, int(math.floor(ub + half)) + 1)
+        if upright:
+            _upright_beacon_row(flat, v, u0, u1, b, centre_px[b, 0], (v - centre_px[b, 1]) * sy, sx, hx, hy, h_up,
+                                radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+            continue
         for u in range(u0, u1):
-            if upright:
-                qx = (u - ub) * sx
-                h = h_up
-            else:
-                w = g[6] * u + g[7] * v + g[8]
-                if w <= 0.0:
-                    continue
-                qx = (g[0] * u + g[1] * v + g[2]) / w
-                qy = (g[3] * u + g[4] * v + g[5]) / w
-                # footprint radius from the homography's Jacobian, with room for its curvature
-                jux = (g[0] - qx * g[6]) / w
-                juy = (g[3] - qy * g[6]) / w
-                jvx = (g[1] - qx * g[7]) / w
-                jvy = (g[4] - qy * g[7]) / w
-                h = 0.55 * (math.sqrt(jux * jux + juy * juy) + math.sqrt(jvx * jvx + jvy * jvy)) + 1e-12
-            r2 = qx * qx + qy * qy
-            lim = R0 + h
-            if r2 >= lim * lim:
+            w = g[6] * u + g[7] * v + g[8]
+            if w <= 0.0:
                 continue
-            # colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour
-            acc0 = 0.0
-            acc1 = 0.0
-            acc2 = 0.0
-            cov_prev = 1.0
-            for k in range(nr + 1):
-                if k == nr:
-                    cov = 0.0
-                else:
-                    Rk = radii[b, k]
-                    if r2 >= (Rk + h) * (Rk + h):
-                        cov = 0.0
-                    elif Rk > h and r2 <= (Rk - h) * (Rk - h):
-                        cov = 1.0
-                    elif upright:
-                        cov = _disk_rect_area(Rk, qx - hx, qx + hx, qy - hy, qy + hy) / (sx * sy)
-                        cov = min(max(cov, 0.0), 1.0)
-                    else:
-                        cov = _quad_coverage(g, u, v, Rk)
-                wk = cov_prev - cov
-                if wk != 0.0:
-                    if k == 0:
-                        acc0 += wk * ceil_r
-                        acc1 += wk * ceil_g
-                        acc2 += wk * ceil_b
-                    else:
-                        acc0 += wk * ring_rgb[b, k - 1, 0]
-                        acc1 += wk * ring_rgb[b, k - 1, 1]
-                        acc2 += wk * ring_rgb[b, k - 1, 2]
-                cov_prev = cov
-                if cov == 0.0:  # the smaller disks are not touched either
-                    break
-            crow[3 * u] = _to_u8(acc0)
-            crow[3 * u + 1] = _to_u8(acc1)
-            crow[3 * u + 2] = _to_u8(acc2)
-
+            qx = (g[0] * u + g[1] * v + g[2]) / w
+            qy = (g[3] * u + g[4] * v + g[5]) / w
+            # footprint radius from the homography's Jacobian, with room for its curvature
+            jux = (g[0] - qx * g[6]) / w
+            juy = (g[3] - qy * g[6]) / w
+            jvx = (g[1] - qx * g[7]) / w
+            jvy = (g[4] - qy * g[7]) / w
+            h = 0.55 * (math.sqrt(jux * jux + juy * juy) + math.sqrt(jvx * jvx + jvy * jvy)) + 1e-12
+            R0 = radii[b, 0]
+            if qx * qx + qy * qy >= (R0 + h) * (R0 + h):
+                continue
+            cr, cg, cb = _pixel_colour(b, u, v, qx, qy, h, False, g, 0.0, 0.0, 0.0, 0.0,
+                                       radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, -1, 0.0)
+            flat[v, 3 * u] = cr
+            flat[v, 3 * u + 1] = cg
+            flat[v, 3 * u + 2] = cb
 
 
 @njit(fastmath={"contract"})
-def _noise_row(row, zrow, W, table, off, col_du, dv, p):
-    """Apply the camera model (noise.py) to one clean row: rgb bytes ``row[:3 W]``, depths ``zrow[:W]``.
+def _noise_row(flat, depth, v, W, table, off, col_du, dv, p):
+    """Apply the camera model (noise.py) to clean row v: rgb bytes ``flat[v, :3 W]``, depths ``depth[v, :W]``.
 
     ``off``: start of the row's window in ``table`` (3 W colour deviates, then W depth
     deviates, then W dropout deviates); ``col_du``: column offset of every byte from
@@ -426,9 +564,9 @@ def _noise_row(row, zrow, W, table, off, col_du, dv, p):
     oc = off
     for j in range(np.uint64(3 * W)):
         du = col_du[j]
-        s_ = (k0 + du * (k1 + du * (k2 + du * k3))) * np.float32(row[j]) + b5
+        s_ = (k0 + du * (k1 + du * (k2 + du * k3))) * np.float32(flat[v, j]) + b5
         s_ = s_ + (c0 + c1 * s_) * np.float32(table[oc + j])
-        row[j] = np.uint8(min(max(np.int32(s_), 0), 255))  # (negative s_ truncates to 0 as well)
+        flat[v, j] = np.uint8(min(max(np.int32(s_), 0), 255))  # (negative s_ truncates to 0 as well)
     # depth: z + dk z^2 n, quantised to q, dropped (0) where the dropout deviate is below inv_thr
     od = off + np.uint64(3 * W)
     oi = off + np.uint64(4 * W)
@@ -439,17 +577,10 @@ def _noise_row(row, zrow, W, table, off, col_du, dv, p):
     zero = np.float32(0.0)
     thr = np.int16(inv_thr)
     for u in range(np.uint64(W)):
-        z = zrow[u]
+        z = depth[v, u]
         z = z + fdk * z * np.float32(table[od + u]) * z
         zq = np.float32(np.int32(z * finv_q + half)) * fq
-        zrow[u] = zq if (table[oi + u] >= thr and zq > zero) else zero
-
-
-@njit(inline="always")
-def _copy_row(dst, src, n):
-    """dst[:n] = src[:n] for 1-d contiguous arrays (a loop LLVM turns into memcpy)."""
-    for i in range(np.uint64(n)):
-        dst[i] = src[i]
+        depth[v, u] = zq if (table[oi + u] >= thr and zq > zero) else zero
 
 
 @njit
@@ -462,7 +593,7 @@ def _render_rows(
 
     Parameters (all contiguous): M (3, 3) = R_world_camera @ inv(K); c (3,) camera
     centre [m]; lo, hi (3,) room box [m]; templates (6, 3 W) uint8 rows of each
-    face's colour padded by ROW_PAD; upright: the camera's z axis is the world's; bbox (B, 4) rows
+    face's colour; upright: the camera's z axis is the world's; bbox (B, 4) rows
     [v0, v1) and columns [u0, u1) of each beacon; centre_px (B, 2) projected
     centres and scale (2,) ceiling metres per pixel (upright camera); G (B, 3, 3)
     pixel-to-ceiling homographies relative to each beacon centre; radii (B, R)
@@ -481,8 +612,6 @@ def _render_rows(
     ahi = (hi[0] - c[0], hi[1] - c[1], hi[2] - c[2])
     B = bbox.shape[0]
     breaks = np.empty(16)
-    crow = np.empty(3 * W + ROW_PAD, dtype=np.uint8)  # the row being made (stays in L1)
-    zrow = np.empty(W + ROW_PAD, dtype=np.float32)
     noisy = noise.shape[0] == N_PARAMS
     par = np.zeros(N_PARAMS)
     if noisy:
@@ -499,16 +628,13 @@ def _render_rows(
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
-        ceil0, ceil1 = _background_row(crow, zrow, W, e, f, alo, ahi, templates, breaks)
+        ceil0, ceil1 = _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks)
         if B > 0:
-            _beacons_row(v, crow, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb)
+            _beacons_row(v, flat, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb)
         if noisy:
             # this row's window into the table of normal deviates
             off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
-            _noise_row(crow, zrow, W, table, off, col_du, v - ncy, p)
-        # the finished row: each output byte is written once
-        _copy_row(flat[v], crow, 3 * W)
-        _copy_row(depth[v], zrow, W)
+            _noise_row(flat, depth, v, W, table, off, col_du, v - ncy, p)
 
 
 @njit(parallel=True)

@@ -142,8 +142,8 @@ _FACES = (END_WALL_RGB, END_WALL_RGB, SIDE_WALL_RGB, SIDE_WALL_RGB, FLOOR_RGB, C
 
 
 def _templates_of(width: int, faces) -> np.ndarray:
-    """(6, 3 * width + ROW_PAD) rows of each face's colour, faces ordered x-, x+, y-, y+, floor, ceiling."""
-    t = np.array([np.tile(np.array(f, dtype=np.uint8), width + _kernels.ROW_PAD) for f in faces])[:, : 3 * width + _kernels.ROW_PAD]
+    """(6, 3 * width) rows of each face's colour, faces ordered x-, x+, y-, y+, floor, ceiling."""
+    t = np.array([np.tile(np.array(f, dtype=np.uint8), width) for f in faces])
     t = np.ascontiguousarray(t)
     t.setflags(write=False)
     return t

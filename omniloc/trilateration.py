@@ -248,6 +248,17 @@ def _linear_start(a0: np.ndarray, d: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 @njit
+def _range_gradient(px, py, ax, ay):
+    """Range |p - a| [m] and its gradient with respect to p (a unit vector; zero at p = a)."""
+    dx = px - ax
+    dy = py - ay
+    rho = math.sqrt(dx * dx + dy * dy)
+    if rho > 0:
+        return rho, dx / rho, dy / rho
+    return rho, 0.0, 0.0
+
+
+@njit
 def _lm_kernel(a0, d, w, p, scale, max_iter):
     """Levenberg-Marquardt on r_i = |p - a_i| - d_i, in place in ``p``; returns the iterations.
 
@@ -270,14 +281,7 @@ def _lm_kernel(a0, d, w, p, scale, max_iter):
     for it in range(1, max_iter + 1):
         h00 = h01 = h11 = g0 = g1 = 0.0
         for i in range(n):
-            dx = p[0] - a0[i, 0]
-            dy = p[1] - a0[i, 1]
-            rho = math.sqrt(dx * dx + dy * dy)
-            if rho > 0:
-                jx = dx / rho
-                jy = dy / rho
-            else:
-                jx = jy = 0.0
+            rho, jx, jy = _range_gradient(p[0], p[1], a0[i, 0], a0[i, 1])
             r = rho - d[i]
             h00 += w[i] * jx * jx
             h01 += w[i] * jx * jy
@@ -318,14 +322,7 @@ def _sandwich_kernel(a, p, s, w, out):
     n = a.shape[0]
     h00 = h01 = h11 = m00 = m01 = m11 = 0.0
     for i in range(n):
-        dx = p[0] - a[i, 0]
-        dy = p[1] - a[i, 1]
-        rho = math.sqrt(dx * dx + dy * dy)
-        if rho > 0:
-            jx = dx / rho
-            jy = dy / rho
-        else:
-            jx = jy = 0.0
+        _, jx, jy = _range_gradient(p[0], p[1], a[i, 0], a[i, 1])
         h00 += w[i] * jx * jx
         h01 += w[i] * jx * jy
         h11 += w[i] * jy * jy

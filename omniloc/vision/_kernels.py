@@ -172,6 +172,24 @@ def _coloured(rgb, y, x, min_chroma, sat_q, hue_q):
     return _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q) != 0
 
 
+
+@njit
+def _row_coloured(rgb, y, x0, x1, min_chroma, sat_q, hue_q):
+    """True when any pixel of row y, columns x0..x1 (inclusive), is coloured."""
+    for x in range(x0, x1 + 1):
+        if _coloured(rgb, y, x, min_chroma, sat_q, hue_q):
+            return True
+    return False
+
+
+@njit
+def _column_coloured(rgb, x, y0, y1, min_chroma, sat_q, hue_q):
+    """True when any pixel of column x, rows y0..y1 (inclusive), is coloured."""
+    for y in range(y0, y1 + 1):
+        if _coloured(rgb, y, x, min_chroma, sat_q, hue_q):
+            return True
+    return False
+
 @njit
 def _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn):
     """Grow the queued tiles to every tile a coloured blob reaches: a tile whose
@@ -191,27 +209,11 @@ def _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn):
         xs = tx * tile
         ye = min(ys + tile, h) - 1
         xe = min(xs + tile, w) - 1
-        top = bottom = left = right = False
-        if ty > 0:
-            for x in range(xs, xe + 1):
-                if _coloured(rgb, ys, x, min_chroma, sat_q, hue_q):
-                    top = True
-                    break
-        if ty < nty - 1:
-            for x in range(xs, xe + 1):
-                if _coloured(rgb, ye, x, min_chroma, sat_q, hue_q):
-                    bottom = True
-                    break
-        if tx > 0:
-            for y in range(ys, ye + 1):
-                if _coloured(rgb, y, xs, min_chroma, sat_q, hue_q):
-                    left = True
-                    break
-        if tx < ntx - 1:
-            for y in range(ys, ye + 1):
-                if _coloured(rgb, y, xe, min_chroma, sat_q, hue_q):
-                    right = True
-                    break
+        # which edges of the tile hold colour (image borders never need a neighbour)
+        top = ty > 0 and _row_coloured(rgb, ys, xs, xe, min_chroma, sat_q, hue_q)
+        bottom = ty < nty - 1 and _row_coloured(rgb, ye, xs, xe, min_chroma, sat_q, hue_q)
+        left = tx > 0 and _column_coloured(rgb, xs, ys, ye, min_chroma, sat_q, hue_q)
+        right = tx < ntx - 1 and _column_coloured(rgb, xe, ys, ye, min_chroma, sat_q, hue_q)
         for dy in range(-1, 2):
             ny = ty + dy
             if ny < 0 or ny >= nty:

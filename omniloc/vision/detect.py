@@ -57,16 +57,17 @@ class DetectOptions:
         usable ceiling. None: no range then.
     """
 
-    min_chroma: int = 40
-    min_saturation: float = 0.3
-    hue_tolerance_deg: float = 40.0
-    rings: int | tuple[int, ...] = 3
-    min_blob_pixels: int = 12
-    centre_tolerance: float = 0.15
-    centre_tolerance_px: float = 1.0
-    ring_ratio: tuple[float, float] = (0.2, 0.9)
-    fill_range: tuple[float, float] = (0.7, 1.15)
-    border_px: int = 1
+    # Colour and grouping defaults come from their own parameter classes, so they live in one place.
+    min_chroma: int = SegmentationParams.min_chroma
+    min_saturation: float = SegmentationParams.min_saturation
+    hue_tolerance_deg: float = SegmentationParams.hue_tolerance_deg
+    rings: int | tuple[int, ...] = GroupingParams.rings
+    min_blob_pixels: int = GroupingParams.min_blob_pixels
+    centre_tolerance: float = GroupingParams.centre_tolerance
+    centre_tolerance_px: float = GroupingParams.centre_tolerance_px
+    ring_ratio: tuple[float, float] = GroupingParams.ring_ratio
+    fill_range: tuple[float, float] = GroupingParams.fill_range
+    border_px: int = GroupingParams.border_px
     sample_step: int = 4
     tile_px: int = 16
     depth_row_step: int = 1

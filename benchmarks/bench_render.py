@@ -8,7 +8,13 @@ per pixel, every beacon tested at every pixel, no edge coverage), the ratios,
 and the JIT compile time (a fresh process with an empty numba cache) and the
 warm start (a fresh process with the normal cache).
 
-    python benchmarks/bench_render.py [--poses 200] [--repeats 3] [--threads N] [--no-subprocess]
+The default path uses numba's threads when the threading layer is TBB (see
+omniloc/_jit.py); the calling thread (``parallel=False``) is timed too.
+``--load N`` keeps N busy-loop processes running while it times, to show what a
+shared machine does to each path (it then prints means as well: a stalled
+frame moves the mean, not the median).
+
+    python benchmarks/bench_render.py [--poses 200] [--repeats 3] [--threads N] [--load N] [--no-subprocess]
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ import numpy as np
 from numba import njit, prange
 
 from omniloc.render import render
-from omniloc.render.renderer import PARALLEL_MIN_PIXELS
+from omniloc.render.renderer import _use_threads
 from omniloc.world import default_world
 
 _FIRST_CALL = (
@@ -72,14 +78,23 @@ def _naive(rgb, depth, M, c, half_l, half_w, height, bx, by, br, bcol, ceil):
             rgb[v, u, 2] = b
 
 
-def _median_ms(fn, items, repeats):
+def _times_ms(fn, items, repeats) -> np.ndarray:
     times = []
     for _ in range(repeats):
         for item in items:
             t = time.perf_counter()
             fn(item)
             times.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(times))
+    return 1e3 * np.array(times)
+
+
+def _median_ms(fn, items, repeats):
+    return float(np.median(_times_ms(fn, items, repeats)))
+
+
+def _busy_processes(n: int) -> list:
+    """n processes that spin on a core each until terminated."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
 
 
 def _first_call_s(env) -> float:
@@ -92,8 +107,8 @@ def main(argv=None) -> int:
     parser.add_argument("--poses", type=int, default=200)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-subprocess", action="store_true", help="skip the cold-compile and warm-start runs")
-    parser.add_argument("--threads", type=int, default=None,
-                        help="numba threads (default: all cores); 1 is steadier on a busy machine")
+    parser.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
+    parser.add_argument("--load", type=int, default=0, help="busy processes to run while timing")
     args = parser.parse_args(argv)
     if args.threads:
         numba.set_num_threads(args.threads)
@@ -116,13 +131,20 @@ def main(argv=None) -> int:
     for p in poses[:20]:  # warm-up
         render(world, p)
 
-    ms_none = _median_ms(lambda p: render(world, p), poses, args.repeats)
-    ms_real = _median_ms(lambda p: render(world, p, "realistic", noise_rng), poses, args.repeats)
-    threaded = numba.get_num_threads() > 1
-    if threaded:  # the default for a frame this small is the calling thread; time the threaded kernel too
-        render(world, poses[0], parallel=True)
-        ms_none_par = _median_ms(lambda p: render(world, p, parallel=True), poses, args.repeats)
-        ms_real_par = _median_ms(lambda p: render(world, p, "realistic", noise_rng, parallel=True), poses, args.repeats)
+    busy = _busy_processes(args.load)
+    try:
+        time.sleep(0.2 if busy else 0.0)
+        paths = {}
+        for name, parallel in (("default", None), ("calling thread", False)):
+            paths[name] = (
+                _times_ms(lambda p: render(world, p, parallel=parallel), poses, args.repeats),
+                _times_ms(lambda p: render(world, p, "realistic", noise_rng, parallel=parallel), poses, args.repeats),
+            )
+    finally:
+        for proc in busy:
+            proc.terminate()
+    ms_none = float(np.median(paths["default"][0]))
+    ms_real = float(np.median(paths["default"][1]))
 
     rgb_dst = np.empty_like(frame.rgb)
     depth_dst = np.empty_like(frame.depth)
@@ -154,16 +176,18 @@ def main(argv=None) -> int:
     ms_naive = _median_ms(naive, poses, args.repeats)
 
     h, w = frame.depth.shape
+    default_threads = _use_threads(w * h, None)
     print(f"render {w} x {h}, default world, {args.poses} poses x {args.repeats}, medians, "
-          f"{numba.get_num_threads()} numba threads (default path: "
-          f"{'threads' if w * h >= PARALLEL_MIN_PIXELS and numba.get_num_threads() > 1 else 'calling thread'})")
-    print(f"  noise none       {ms_none:8.3f} ms/frame")
-    print(f"  noise realistic  {ms_real:8.3f} ms/frame   realistic / none = {ms_real / ms_none:.2f}  (target <= 2)")
-    if threaded:
-        print(f"  parallel=True    {ms_none_par:8.3f} ms/frame (none)  {ms_real_par:.3f} ms/frame (realistic), "
-              f"{numba.get_num_threads()} threads")
+          f"{numba.get_num_threads()} numba threads, threading layer {numba.threading_layer()}, "
+          f"default path: {'threads' if default_threads else 'calling thread'}"
+          + (f"; {args.load} busy processes running" if args.load else ""))
+    for name, (t_none, t_real) in paths.items():
+        extra = f"   means {t_none.mean():.3f} / {t_real.mean():.3f}" if args.load else ""
+        print(f"  {name + ':':15s} none {np.median(t_none):6.3f} ms/frame   realistic {np.median(t_real):6.3f} ms/frame"
+              f"   realistic / none = {np.median(t_real) / np.median(t_none):.2f}  (target <= 2){extra}")
     print(f"  memory floor     {ms_floor:8.3f} ms  (numpy.copyto of {frame.rgb.nbytes + frame.depth.nbytes} bytes)")
-    print(f"  ratio none / floor = {ms_none / ms_floor:.2f}  (target <= 2.5)")
+    serial = float(np.median(paths["calling thread"][0]))
+    print(f"  ratio none / floor = {ms_none / ms_floor:.2f}  (target <= 2.5; calling thread: {serial / ms_floor:.2f})")
     print(f"  naive numba kernel {ms_naive:6.3f} ms/frame   (naive / omniloc = {ms_naive / ms_none:.1f})")
     print(f"  first call in this process {first:.2f} s (numba cache {'warm' if first < 3 else 'cold'})")
     if not args.no_subprocess:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -322,6 +323,19 @@ def test_threaded_and_serial_kernels_agree():
             assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth)
     with pytest.raises(ValueError, match="parallel"):
         render(WORLD, pose, parallel="yes")
+
+
+def test_default_thread_policy(monkeypatch):
+    from omniloc import _jit
+    from omniloc.render import renderer
+
+    many = numba.get_num_threads() > 1
+    for stealing in (True, False):
+        monkeypatch.setattr(_jit, "work_stealing_threads", lambda: stealing)
+        assert renderer._use_threads(64 * 48, None) is False  # waking threads costs more than the frame
+        assert renderer._use_threads(640 * 480, None) is (many and stealing)
+        assert renderer._use_threads(renderer.PARALLEL_MIN_PIXELS, None) is many
+        assert renderer._use_threads(64 * 48, True) is many and renderer._use_threads(640 * 480, False) is False
 
 
 def test_realistic_noise_statistics():

@@ -23,8 +23,7 @@ Rows. Each output row is made in place: background runs, then the beacons
 (solid interiors as plain fills, exact coverage only in the bands of columns a
 disk edge crosses, see :func:`_upright_beacon_row`), then the noise while the
 row is still in cache. The row loop indexes the output arrays directly
-(``flat[v, i]``) and makes no views or temporaries, so it pays no reference
-counting per row. Noise. The realistic profile is applied to the clean row.
+(``flat[v, i]``) and makes no views or temporaries. Noise. The realistic profile is applied to the clean row.
 Normal deviates come from a fixed table (see noise.normal_table): each row
 reads a contiguous window of it, placed by a counter-based hash (SplitMix64 of
 ``key + row * golden``, ``key`` drawn from the caller's Generator for every
@@ -90,7 +89,7 @@ def _quadrant_area(R, x, y):
     return sgn * 0.5 * (y * xc + x * sq + R2 * math.asin(s))
 
 
-@njit(inline="always")
+@njit
 def _chord(R, x, other):
     """(X, sqrt(R^2 - X^2), asin(X / R)) for X = min(|x|, R): the parts of _quadrant_area that depend on one coordinate.
 
@@ -103,7 +102,7 @@ def _chord(R, x, other):
     return X, math.sqrt(max(R * R - X * X, 0.0)), math.asin(min(X / R, 1.0))
 
 
-@njit(inline="always")
+@njit
 def _quadrant_area_split(R, sgn, X, sqx, ax, Y, sqy, ay):
     """_quadrant_area(R, x, y) from _chord(R, x) = (X, sqx, ax), _chord(R, y) = (Y, sqy, ay) and sgn = sign(x y).
 
@@ -179,7 +178,7 @@ def _disk_quad_area(R, x0, y0, x1, y1, x2, y2, x3, y3):
 # --------------------------------------------------------------------------- noise
 
 
-@njit(inline="always")
+@njit
 def _splitmix64(x):
     z = x
     z = (z ^ (z >> _S30)) * _MIX1
@@ -189,12 +188,10 @@ def _splitmix64(x):
 
 # --------------------------------------------------------------------------- geometry
 #
-# Helpers called per row or per pixel take scalars and tuples only: passing an
-# array to a compiled function costs an atomic reference-count update, which
-# the two threads would fight over.
+# Helpers called per pixel take scalars and tuples only.
 
 
-@njit(inline="always")
+@njit
 def _exit_face(alo, ahi, d):
     """Face index (2 * axis + upper) through which the ray t * d leaves the box.
 
@@ -250,7 +247,7 @@ def _row_breaks(alo, ahi, e, f, width, out):
     return n
 
 
-@njit(inline="always")
+@njit
 def _homog(g, u, v):
     """Ceiling point (x, y) [m] of pixel (u, v) under homography g (9-tuple, row-major)."""
     w = g[6] * u + g[7] * v + g[8]
@@ -271,20 +268,20 @@ def _quad_coverage(g, u, v, R):
     return min(max(cov, 0.0), 1.0)
 
 
-@njit(inline="always")
+@njit
 def _to_u8(x):
     return np.uint8(min(max(x + 0.5, 0.0), 255.0))
 
 
 # --------------------------------------------------------------------------- the frame
 #
-# The per-row helpers are inlined into _render_rows (numba IR inlining) and
-# write straight into the output: a call that passes arrays, or a row view such
-# as rgb[v], costs atomic reference-count updates, once a fifth of the frame's time.
+# The per-row helpers write straight into the output arrays, with no row views
+# (rgb[v]). They are plain compiled calls that LLVM inlines as it sees fit:
+# numba's own IR inlining (inline="always") made the same machine code no
+# faster and the first compile 3-8 times slower (20 s serial, 55 s threaded).
 
 
-
-@njit(inline="always")
+@njit
 def _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks):
     """Fill row v of ``flat`` (H, 3 W) uint8 and ``depth`` (H, W) float32 with the walls, floor and ceiling.
 
@@ -322,7 +319,7 @@ def _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks):
     return ceil0, ceil1
 
 
-@njit(inline="always")
+@njit
 def _pixel_colour(b, u, v, qx, qy, h, upright, g, x0, x1, y0, y1, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b,
                   kk, cov_kk):
     """Coverage-weighted colour of pixel (u, v) near beacon b.
@@ -374,7 +371,7 @@ def _pixel_colour(b, u, v, qx, qy, h, upright, g, x0, x1, y0, y1, radii, nr, rin
 _BAND_EPS = 1e-6
 
 
-@njit(inline="always")
+@njit
 def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b):
     """Paint columns [ua, ue) of row v, which disk k's edge crosses, upright camera (see _upright_beacon_row).
 
@@ -437,7 +434,7 @@ def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb
         q00 = q10
 
 
-@njit(inline="always")
+@njit
 def _upright_beacon_row(flat, v, u0, u1, b, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b):
     """Paint beacon b (image centre column ub, row offset qy [m]) onto columns [u0, u1) of row v, upright camera.
 
@@ -478,7 +475,7 @@ def _upright_beacon_row(flat, v, u0, u1, b, ub, qy, sx, hx, hy, h, radii, nr, ri
                        b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
 
 
-@njit(inline="always")
+@njit
 def _beacons_row(
     v, flat, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
 ):

@@ -21,6 +21,7 @@ from statistics import NormalDist
 import numba
 import numpy as np
 
+from .._jit import threads_pay
 from ..world import CameraParams, World
 from . import _kernels
 from .camera import Camera
@@ -38,11 +39,12 @@ DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
 
 _POLYGON_SIDES = 32
 _ROW_CHUNKS = 16
-#: Frames with fewer pixels are rendered on the calling thread unless asked otherwise: a
-#: 640 x 480 frame takes a fraction of a millisecond, so waking numba's threads gains
-#: little on an idle machine and loses a lot on a busy one (a parallel region waits for
-#: its slowest thread, and a descheduled thread costs a scheduler time slice).
+#: Frames of at least this many pixels use numba's threads by default with any threading
+#: layer; smaller ones only with TBB, where a busy machine cannot make the frame wait for a
+#: descheduled thread (see omniloc._jit), and not below THREADS_MIN_PIXELS, where waking
+#: the threads costs more than they save.
 PARALLEL_MIN_PIXELS = 2_000_000
+THREADS_MIN_PIXELS = 65_536
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,9 +166,14 @@ def _polygon() -> np.ndarray:
     return p
 
 
+# Every array handed to the kernels is read-only (except the outputs and the per-frame noise
+# vector), so every noise profile shares one compiled signature: numba types read-only and
+# writable arrays differently, and each signature costs a full compile.
 _EMPTY = np.zeros(0)
 _NO_TABLE = np.zeros(1, dtype=np.int16)
 _CEILING = np.array(CEILING_RGB, dtype=float)
+for _a in (_NO_TABLE, _CEILING):
+    _a.setflags(write=False)
 
 
 def _check_pose(pose, world: World) -> np.ndarray:
@@ -207,10 +214,31 @@ def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarra
     n[_kernels.N_SD0] = profile.colour_sd
     n[_kernels.N_SD1] = profile.colour_sd_rel
     n[_kernels.N_DEPTH_K] = profile.depth_sd_coeff
-    p = profile.invalid_fraction
-    n[_kernels.N_INVALID] = -32768.0 if p == 0 else round(NormalDist().inv_cdf(p) * _kernels.TABLE_SCALE)
+    n[_kernels.N_INVALID] = _dropout_threshold(profile.invalid_fraction)
     n[_kernels.N_QUANTUM] = profile.depth_quantum
     return n, np.uint64(key)
+
+
+@lru_cache(maxsize=16)
+def _dropout_threshold(fraction: float) -> float:
+    """Table value below which a depth pixel is dropped, so that ``fraction`` of them are."""
+    return -32768.0 if fraction == 0 else round(NormalDist().inv_cdf(fraction) * _kernels.TABLE_SCALE)
+
+
+def _crosstalk_colours(colours: np.ndarray, crosstalk: float) -> np.ndarray:
+    """Disk colours (B, R, 3) uint8 after the camera's crosstalk, cached per scene array."""
+    key = (id(colours), crosstalk)
+    hit = _CROSSTALK.get(key)
+    if hit is None or hit[0] is not colours:
+        mixed = np.clip(np.rint(apply_crosstalk(colours, crosstalk)), 0, 255).astype(np.uint8)
+        mixed.setflags(write=False)
+        if len(_CROSSTALK) > 64:
+            _CROSSTALK.clear()
+        hit = _CROSSTALK[key] = (colours, mixed)
+    return hit[1]
+
+
+_CROSSTALK: dict = {}
 
 
 @lru_cache(maxsize=8)
@@ -225,10 +253,10 @@ def _palette(width: int, crosstalk: float) -> tuple:
 def _use_threads(pixels: int, parallel) -> bool:
     """Whether to render on numba's threads (see PARALLEL_MIN_PIXELS)."""
     if parallel is None:
-        parallel = pixels >= PARALLEL_MIN_PIXELS
-    elif not isinstance(parallel, bool):
-        raise ValueError(f"parallel: expected True, False or None, got {parallel!r}")
-    return parallel and numba.get_num_threads() > 1
+        if pixels >= PARALLEL_MIN_PIXELS:
+            return numba.get_num_threads() > 1
+        return pixels >= THREADS_MIN_PIXELS and threads_pay(None)
+    return threads_pay(parallel)
 
 
 def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None) -> Frame:
@@ -251,9 +279,10 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         Pass e.g. ``camera.with_tilt((0.5, -0.3))`` to simulate a mounting error.
     parallel : bool, optional
         Render the rows on numba's threads (``numba.set_num_threads``). Default:
-        only frames of at least ``PARALLEL_MIN_PIXELS`` pixels; smaller ones are
-        faster on the calling thread when the machine is busy. The frame is the
-        same either way.
+        threads when numba's threading layer is TBB (frames of at least
+        ``THREADS_MIN_PIXELS`` pixels), otherwise only for frames of at least
+        ``PARALLEL_MIN_PIXELS``: OpenMP threads make a small frame wait on a
+        busy machine. The frame is the same either way.
 
     Returns
     -------
@@ -302,7 +331,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             table = normal_table(16 * camera.width)
         if profile.crosstalk:
             templates, ceiling = _palette(camera.width, profile.crosstalk)
-            colours = np.clip(np.rint(apply_crosstalk(colours, profile.crosstalk)), 0, 255).astype(np.uint8)
+            colours = _crosstalk_colours(colours, profile.crosstalk)
     upright = plain and T[2, 0] == 0.0 and T[2, 1] == 0.0 and T[2, 2] > 0.0
     a = room.height - cz
     scale = np.array([a / K[0, 0], a / K[1, 1]])

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import prange
 
 from .._jit import njit
 
@@ -745,64 +746,84 @@ def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
 
     ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row`` (H,)
     float64 are the normalised coordinates of the columns and rows. ``sums``
-    (n_block_rows, n_block_cols, 9) float64 is overwritten.
+    (n_block_rows, n_block_cols, 9) float64 is overwritten. One block row after
+    the other on the calling thread; :func:`_plane_block_sums_parallel` shares
+    them out to numba's threads, with the same result.
+    """
+    w = depth.shape[1]
+    cols = np.empty((5, w), np.float32)
+    for by in range(sums.shape[0]):
+        _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, sums[by])
 
-    The rows of a block row are first summed column by column (contiguous,
-    vectorised loops without reductions), then each block's columns once, in
-    float32 (a block's sums hold at most 256 pixels; float32 rounding of them
-    is ~1e-7 relative, far below depth noise).
+
+@njit(fastmath=_ROW_FASTMATH, parallel=True)
+def _plane_block_sums_parallel(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
+    """:func:`_plane_block_sums` with the block rows shared out to numba's threads."""
+    w = depth.shape[1]
+    for by in prange(sums.shape[0]):
+        cols = np.empty((5, w), np.float32)
+        _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, sums[by])
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, out):
+    """The sums of :func:`_plane_block_sums` for block row ``by`` into ``out`` (n_block_cols, 9).
+
+    The rows of the block row are first summed column by column into the scratch
+    rows of ``cols`` (5, W) (contiguous, vectorised loops without reductions),
+    then each block's columns once, in float32 (a block's sums hold at most 256
+    pixels; float32 rounding of them is ~1e-7 relative, far below depth noise).
     """
     h, w = depth.shape
-    nby, nbx, _ = sums.shape
+    nbx = out.shape[0]
     a = np.float32(coef[0])
     b, c = coef[1], coef[2]
     cut32 = np.float32(cut)
     one = np.float32(1.0)
     zero = np.float32(0.0)
-    col_m = np.empty(w, np.float32)
-    col_v = np.empty(w, np.float32)
-    col_ym = np.empty(w, np.float32)
-    col_yv = np.empty(w, np.float32)
-    col_yym = np.empty(w, np.float32)
-    for by in range(nby):
-        col_m[:] = zero
-        col_v[:] = zero
-        col_ym[:] = zero
-        col_yv[:] = zero
-        col_yym[:] = zero
-        y_end = min(by * block + block, h)
-        y = by * block + (row_step // 2 - by * block) % row_step
-        # two rows per pass over the column sums (half the loads and stores of
-        # them); an odd last row is paired with itself at weight 0
-        while y < y_end:
-            y2 = y + row_step
-            w2 = one
-            if y2 >= y_end:
-                y2 = y
-                w2 = zero
-            y1v = np.float32(ys_row[y])
-            y2v = np.float32(ys_row[y2])
-            base1 = np.float32(b * ys_row[y] + c)
-            base2 = np.float32(b * ys_row[y2] + c)
-            for x in range(w):
-                ax = a * xs_col[x]
-                m1, v1 = _pixel_weight(depth[y, x], ax + base1, cut32)
-                m2, v2 = _pixel_weight(depth[y2, x], ax + base2, cut32)
-                m2 *= w2
-                v2 *= w2
-                col_m[x] += m1 + m2
-                col_v[x] += v1 + v2
-                col_ym[x] += y1v * m1 + y2v * m2
-                col_yv[x] += y1v * v1 + y2v * v2
-                col_yym[x] += y1v * y1v * m1 + y2v * y2v * m2
-            y += 2 * row_step
-        for bx in range(nbx):
-            x0 = bx * block
-            if block == 16 and x0 + 16 <= w:
-                # a literal trip count: LLVM unrolls and vectorises the 16 columns
-                _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, 16, sums[by, bx])
-            else:
-                _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, min(block, w - x0), sums[by, bx])
+    col_m = cols[0]
+    col_v = cols[1]
+    col_ym = cols[2]
+    col_yv = cols[3]
+    col_yym = cols[4]
+    col_m[:] = zero
+    col_v[:] = zero
+    col_ym[:] = zero
+    col_yv[:] = zero
+    col_yym[:] = zero
+    y_end = min(by * block + block, h)
+    y = by * block + (row_step // 2 - by * block) % row_step
+    # two rows per pass over the column sums (half the loads and stores of
+    # them); an odd last row is paired with itself at weight 0
+    while y < y_end:
+        y2 = y + row_step
+        w2 = one
+        if y2 >= y_end:
+            y2 = y
+            w2 = zero
+        y1v = np.float32(ys_row[y])
+        y2v = np.float32(ys_row[y2])
+        base1 = np.float32(b * ys_row[y] + c)
+        base2 = np.float32(b * ys_row[y2] + c)
+        for x in range(w):
+            ax = a * xs_col[x]
+            m1, v1 = _pixel_weight(depth[y, x], ax + base1, cut32)
+            m2, v2 = _pixel_weight(depth[y2, x], ax + base2, cut32)
+            m2 *= w2
+            v2 *= w2
+            col_m[x] += m1 + m2
+            col_v[x] += v1 + v2
+            col_ym[x] += y1v * m1 + y2v * m2
+            col_yv[x] += y1v * v1 + y2v * v2
+            col_yym[x] += y1v * y1v * m1 + y2v * y2v * m2
+        y += 2 * row_step
+    for bx in range(nbx):
+        x0 = bx * block
+        if block == 16 and x0 + 16 <= w:
+            # a literal trip count: LLVM unrolls and vectorises the 16 columns
+            _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, 16, out[bx])
+        else:
+            _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, min(block, w - x0), out[bx])
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)

@@ -282,39 +282,59 @@ def _to_u8(x):
 
 
 @njit
-def _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks):
+def _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks, faces):
     """Fill row v of ``flat`` (H, 3 W) uint8 and ``depth`` (H, W) float32 with the walls, floor and ceiling.
 
     The rays of the row are ``e + u f`` (world directions, third camera coordinate 1);
-    ``templates`` (6, 3 W) the faces' colour rows. Returns the ceiling's columns
-    [ceil0, ceil1). Unsigned loop indices spare numba's negative-index checks.
+    ``templates`` (6, 3 W) the faces' colour rows; ``breaks`` (16,) float and
+    ``faces`` (16,) int64 scratch. Returns the ceiling's columns [ceil0, ceil1).
+    When the ceiling's depth is the same along the row (an upright camera), the
+    whole row is first filled with the ceiling in two full-width loops and only
+    the other faces' runs are written over it: the runs' short loops, not the
+    pixels, are what a row costs. Unsigned loop indices spare numba's
+    negative-index checks.
     """
     nb = _row_breaks(alo, ahi, e, f, W, breaks)
     ceil0 = W
     ceil1 = 0
     start = 0
-    for k in range(nb + 1):  # runs of one face between the break points
+    for k in range(nb + 1):  # the face of each run between the break points (-1: an empty run)
         stop = W if k == nb else min(int(math.ceil(breaks[k])), W)
-        if stop <= start:
+        faces[k] = -1
+        if stop > start:
+            m = 0.5 * (start + stop - 1)
+            faces[k] = _exit_face(alo, ahi, (e[0] + m * f[0], e[1] + m * f[1], e[2] + m * f[2]))
+            if faces[k] == CEILING:
+                ceil0 = min(ceil0, start)
+                ceil1 = max(ceil1, stop)
+            start = stop
+    prefill = ceil1 > ceil0 and f[2] == 0.0
+    if prefill:
+        z = np.float32(ahi[2] / e[2])
+        for u in range(np.uint64(W)):
+            depth[v, u] = z
+        for i in range(np.uint64(3 * W)):
+            flat[v, i] = templates[CEILING, i]
+    start = 0
+    for k in range(nb + 1):
+        face = faces[k]
+        if face < 0:
             continue
-        m = 0.5 * (start + stop - 1)
-        face = _exit_face(alo, ahi, (e[0] + m * f[0], e[1] + m * f[1], e[2] + m * f[2]))
-        axis = face // 2
-        a = ahi[axis] if face % 2 else alo[axis]
-        ea = e[axis]
-        fa = f[axis]
-        if fa == 0.0:  # the face's distance is the same along the row (an upright camera's ceiling)
-            z = np.float32(a / ea)
-            for u in range(np.uint64(start), np.uint64(stop)):
-                depth[v, u] = z
-        else:
-            for u in range(np.uint64(start), np.uint64(stop)):
-                depth[v, u] = a / (ea + np.float64(u) * fa)
-        for i in range(np.uint64(3 * start), np.uint64(3 * stop)):
-            flat[v, i] = templates[face, i]
-        if face == CEILING:
-            ceil0 = min(ceil0, start)
-            ceil1 = max(ceil1, stop)
+        stop = W if k == nb else min(int(math.ceil(breaks[k])), W)
+        if not (prefill and face == CEILING):
+            axis = face // 2
+            a = ahi[axis] if face % 2 else alo[axis]
+            ea = e[axis]
+            fa = f[axis]
+            if fa == 0.0:  # the face's distance is the same along the row
+                z = np.float32(a / ea)
+                for u in range(np.uint64(start), np.uint64(stop)):
+                    depth[v, u] = z
+            else:
+                for u in range(np.uint64(start), np.uint64(stop)):
+                    depth[v, u] = a / (ea + np.float64(u) * fa)
+            for i in range(np.uint64(3 * start), np.uint64(3 * stop)):
+                flat[v, i] = templates[face, i]
         start = stop
     return ceil0, ceil1
 
@@ -372,13 +392,15 @@ _BAND_EPS = 1e-6
 
 
 @njit
-def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b):
+def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords):
     """Paint columns [ua, ue) of row v, which disk k's edge crosses, upright camera (see _upright_beacon_row).
 
     Disk k's area over a pixel's footprint [x0, x1] x [y0, y1] is Q(x1, y1) - Q(x0, y1)
     - Q(x1, y0) + Q(x0, y0) (:func:`_disk_rect_area`). Neighbours share the corners
     x = (u +- 1/2 - ub) sx, and each Q splits into parts of x and of y
     (:func:`_quadrant_area_split`), so a pixel costs at most one square root and one arcsine.
+    ``ychords``: :func:`_chord` of disk k at the footprint's rows y0 = qy - hy and
+    y1 = qy + hy, shared by the row's two bands of the disk.
     """
     Rk = radii[b, k]
     # the colours outside and inside disk k, and the squared distances [m^2] from the beacon centre
@@ -399,8 +421,7 @@ def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb
     lim_out = (R_out + h) * (R_out + h)
     y0 = qy - hy
     y1 = qy + hy
-    Y0, sqy0, ay0 = _chord(Rk, y0, Rk + 1.0)
-    Y1, sqy1, ay1 = _chord(Rk, y1, Rk + 1.0)
+    Y0, sqy0, ay0, Y1, sqy1, ay1 = ychords
     Ymax = max(Y0, Y1)
     s0 = 1.0 if y0 >= 0.0 else -1.0
     s1 = 1.0 if y1 >= 0.0 else -1.0
@@ -464,15 +485,16 @@ def _upright_beacon_row(flat, v, u0, u1, b, ub, qy, sx, hx, hy, h, radii, nr, ri
             break
         outer = math.sqrt(a2) / sx + _BAND_EPS
         c2 = (Rk - h) * (Rk - h) - qy2
+        ychords = _chord(Rk, qy - hy, Rk + 1.0) + _chord(Rk, qy + hy, Rk + 1.0)
         if Rk > h and c2 > 0.0:
             inner = math.sqrt(c2) / sx - _BAND_EPS
             _edge_band(flat, v, max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub - inner)) + 1),
-                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords)
             _edge_band(flat, v, max(u0, int(math.ceil(ub + inner))), min(u1, int(math.floor(ub + outer)) + 1),
-                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords)
         else:  # one band across the whole chord
             _edge_band(flat, v, max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub + outer)) + 1),
-                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords)
 
 
 @njit
@@ -609,6 +631,7 @@ def _render_rows(
     ahi = (hi[0] - c[0], hi[1] - c[1], hi[2] - c[2])
     B = bbox.shape[0]
     breaks = np.empty(16)
+    faces = np.empty(16, np.int64)
     noisy = noise.shape[0] == N_PARAMS
     par = np.zeros(N_PARAMS)
     if noisy:
@@ -625,7 +648,7 @@ def _render_rows(
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
-        ceil0, ceil1 = _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks)
+        ceil0, ceil1 = _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks, faces)
         if B > 0:
             _beacons_row(v, flat, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb)
         if noisy:

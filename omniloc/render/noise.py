@@ -161,10 +161,13 @@ def noise_profile(noise) -> NoiseProfile:
 def normal_table(length: int = _TABLE_LENGTH) -> np.ndarray:
     """Read-only int16 table of ``round(4096 * N(0, 1))`` draws (clipped to +-8 sd), seed TABLE_SEED."""
     gen = np.random.default_rng(TABLE_SEED)
-    t = np.clip(np.rint(gen.standard_normal(length, dtype=np.float32) * _TABLE_SCALE), -32767, 32767)
-    t = t.astype(np.int16)
-    t.setflags(write=False)
-    return t
+    t = gen.standard_normal(length, dtype=np.float32)
+    t *= _TABLE_SCALE  # in place: this runs once per process, and a start-up cost users feel
+    np.clip(t, -32767, 32767, out=t)
+    np.rint(t, out=t)
+    out = t.astype(np.int16)
+    out.setflags(write=False)
+    return out
 
 
 def apply_crosstalk(rgb, crosstalk: float) -> np.ndarray:

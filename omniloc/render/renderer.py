@@ -38,7 +38,7 @@ SIDE_WALL_RGB = (170, 170, 170)  # the walls y = +-width / 2
 DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
 
 _POLYGON_SIDES = 32
-_ROW_CHUNKS = 16
+_ROW_CHUNKS = 8
 #: Frames of at least this many pixels use numba's threads by default with any threading
 #: layer; smaller ones only with TBB, where a busy machine cannot make the frame wait for a
 #: descheduled thread (see omniloc._jit), and not below THREADS_MIN_PIXELS, where waking

@@ -11,8 +11,15 @@ Each camera frame, at time ``t_k``:
    (:class:`omniloc.control.Drive`); odometry from the encoder rotations
    (with slip noise) carries the estimate forward to the next frame.
 
-Frames are processed without latency (the fix of frame k acts at t_k). The
-run ends when the controller holds still and the *true* pose has been within
+Latency (``latency_frames``). With 1 (the default) the fix of frame k steers
+the robot from t_{k+1}, one camera period after the frame was taken, as on a
+real robot whose camera and vision take time: the command for [t_k, t_{k+1})
+comes from the fixes of frames up to k - 1, carried forward by odometry. The
+estimator still fuses each fix at the time its frame was taken (the state at
+t_k, before odometry moves it on), so only the control sees the delay. This
+lets the next frame be rendered while frame k is detected, on a second
+thread: the two stages overlap. With 0 the fix of frame k acts at t_k and the
+stages run one after the other. The run ends when the controller holds still and the *true* pose has been within
 tolerance of the target for ``settle_s``, at ``max_time_s``, or with a failure
 when there has been no beacon fix for ``lost_limit_s``. Randomness (image
 noise, slip) comes from ``numpy.random.SeedSequence(seed)``: the same seed
@@ -24,6 +31,7 @@ from __future__ import annotations
 import csv
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,6 +108,9 @@ class SimConfig:
         assumes the nominal camera.
     slip_std : float or None
         Odometry slip (fraction, 1 sigma); None: 0.01 with realistic noise, 0 without.
+    latency_frames : int
+        Camera periods between taking a frame and its fix steering the robot:
+        1 (default; detection overlaps the next frame's rendering) or 0.
     """
 
     target: tuple[float, float, float]
@@ -118,6 +129,7 @@ class SimConfig:
     checkpoint_every_s: float = 10.0
     tilt_error_deg: tuple[float, float] = (0.0, 0.0)
     slip_std: float | None = None
+    latency_frames: int = 1
 
     def __post_init__(self):
         from .control.controllers import CONTROLLERS
@@ -145,6 +157,9 @@ class SimConfig:
         if len(tilt) != 2 or not all(math.isfinite(t) and abs(t) < 45 for t in tilt):
             raise ValueError(f"tilt_error: expected (roll, pitch), each within +-45 degrees, got {self.tilt_error_deg!r}")
         object.__setattr__(self, "tilt_error_deg", tilt)
+        if isinstance(self.latency_frames, bool) or self.latency_frames not in (0, 1):
+            raise ValueError(f"latency_frames: expected 0 or 1 camera periods, got {self.latency_frames!r}")
+        object.__setattr__(self, "latency_frames", int(self.latency_frames))
         if self.slip_std is not None:
             s = float(self.slip_std)
             if not (s >= 0 and math.isfinite(s)):
@@ -403,86 +418,116 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     status, reason = "max_time", ""
     step = 0
     clock = time.perf_counter
-    spent = [0.0, 0.0, 0.0]  # render, detect, estimate [s]
-    drive.run(np.zeros(3), 0)  # load the compiled kernels before the clock starts
-    odometry.delta(np.zeros((0, 3)))
-    wall0 = time.perf_counter()
+    spent = [0.0, 0.0, 0.0, 0.0]  # render, detect, estimate, waiting for the vision thread [s]
+    pipelined = config.latency_frames == 1
+    if pipelined:  # the two stages take a core each: no numba threads inside them
+        render_options.setdefault("parallel", False)
+        detect_options.setdefault("parallel", False)
 
-    for k in range(n_frames_max):
-        t = step / config.physics_rate
-        pose = drive.state[:3].copy()
+    def look(frame, prior):
+        """Detections and fix of one frame, and the seconds each took."""
+        c0 = clock()
+        detections = detect(frame.rgb, frame.depth, K, **detect_options)
+        c1 = clock()
+        fix = estimate_pose(detections, world, camera, method="best", prior=prior)
+        return detections, fix, c1 - c0, clock() - c1
+
+    def take(pose):
         c0 = clock()
         frame = render(world, pose, noise=config.noise, rng=render_rng, camera=true_camera, **render_options)
-        c1 = clock()
-        detections = detect(frame.rgb, frame.depth, K, **detect_options)
-        c2 = clock()
-        prior = estimator.pose if estimator.initialized else None
-        fix = estimate_pose(detections, world, camera, method="best", prior=prior)
-        c3 = clock()
-        spent[0] += c1 - c0
-        spent[1] += c2 - c1
-        spent[2] += c3 - c2
-        if fix.ok:
-            fixes += 1
-            last_fix_t = t
-            estimator.update(fix)
-        stage_before = controller.stage
-        twist = controller.command(estimator.x) if estimator.initialized else np.zeros(3)
-        est = tuple(float(v) for v in estimator.x) if estimator.initialized else nan3
+        spent[0] += clock() - c0
+        return frame
 
-        t_list.append(t)
-        true_l.append(pose)
-        est_l.append(est)
-        fix_l.append((fix.x, fix.y, fix.theta) if fix.ok else nan3)
-        wheel_l.append(drive.state[3:6].copy())
-        twist_l.append(twist)
-        seen_l.append(len(detections))
-        codes_l.append(tuple(fix.codes_used) if fix.ok else ())
-        dets_l.append(tuple((d.code, float(d.u), float(d.v), float(d.radii_px[0]) if d.radii_px else 0.0)
-                           for d in detections))
-        stage_l.append(controller.stage)
+    drive.run(np.zeros(3), 0)  # load the compiled kernels before the clock starts
+    odometry.delta(np.zeros((0, 3)))
+    vision = ThreadPoolExecutor(max_workers=1, thread_name_prefix="omniloc-vision") if pipelined else None
+    wall0 = time.perf_counter()
+    frame = take(drive.state[:3].copy()) if pipelined else None
 
-        true_t = tuple(float(v) for v in pose)
-        if k == 0:
-            checkpoints.append(Checkpoint(next(labels), "start", t, true_t, est, target))
-        elif controller.stage != stage_before and estimator.initialized:
-            checkpoints.append(Checkpoint(next(labels), f"end of {stage_before}", t, true_t, est, target))
-        elif t >= next_interval - 1e-9:
-            checkpoints.append(Checkpoint(next(labels), f"t = {next_interval:g} s", t, true_t, est, target))
-        while next_interval <= t + 1e-9:
-            next_interval += config.checkpoint_every_s
+    try:
+        for k in range(n_frames_max):
+            t = step / config.physics_rate
+            pose = drive.state[:3].copy()
+            wheels = drive.state[3:6].copy()
+            prior = estimator.pose if estimator.initialized else None
+            if not pipelined:  # the fix of this frame steers from now on
+                detections, fix, dt_detect, dt_estimate = look(take(pose), prior)
+                if fix.ok:
+                    estimator.update(fix)
+            stage_before = controller.stage
+            twist = controller.command(estimator.x) if estimator.initialized else np.zeros(3)
+            if pipelined:  # look at this frame while the robot moves on and the next frame is taken
+                job = vision.submit(look, frame, prior)
+            next_step = int(math.floor((k + 1) * per_frame + 1e-9))
+            increments = drive.run(W @ twist, next_step - step)
+            if pipelined:
+                if k < n_frames_max - 1:
+                    frame = take(drive.state[:3].copy())
+                c0 = clock()
+                detections, fix, dt_detect, dt_estimate = job.result()
+                spent[3] += clock() - c0
+            spent[1] += dt_detect
+            spent[2] += dt_estimate
+            if fix.ok:
+                fixes += 1
+                last_fix_t = t
+                if pipelined:  # fused at t_k, the time of its frame: the estimator has not moved on yet
+                    estimator.update(fix)
+            est = tuple(float(v) for v in estimator.x) if estimator.initialized else nan3
 
-        # --- how the run ends
-        if last_fix_t is None and t >= config.lost_limit_s:
-            status = "no_fix"
-            reason = (f"no beacon fix in the first {t:.2f} s (beacons detected in the last frame: "
-                      f"{len(detections)}; fix: {fix.reason or 'none'})")
-            break
-        if last_fix_t is not None and t - last_fix_t > config.lost_limit_s:
-            status = "lost_fix"
-            reason = (f"lost the beacon fix for more than {config.lost_limit_s:g} s at t = {t:.2f} s "
-                      f"(last fix at {last_fix_t:.2f} s, true pose {pose[0]:.3f}, {pose[1]:.3f} m)")
-            break
-        on_target = (math.hypot(pose[0] - target[0], pose[1] - target[1]) <= pos_tol
-                     and abs(_wrap(pose[2] - target[2])) <= head_tol and controller.done)
-        if on_target:
-            settled_since = t if settled_since is None else settled_since
-            if t - settled_since >= config.settle_s - 1e-9:
-                status = "reached"
-                reason = f"reached the target at t = {t:.2f} s"
+            t_list.append(t)
+            true_l.append(pose)
+            est_l.append(est)
+            fix_l.append((fix.x, fix.y, fix.theta) if fix.ok else nan3)
+            wheel_l.append(wheels)
+            twist_l.append(twist)
+            seen_l.append(len(detections))
+            codes_l.append(tuple(fix.codes_used) if fix.ok else ())
+            dets_l.append(tuple((d.code, float(d.u), float(d.v), float(d.radii_px[0]) if d.radii_px else 0.0)
+                               for d in detections))
+            stage_l.append(controller.stage)
+
+            true_t = tuple(float(v) for v in pose)
+            if k == 0:
+                checkpoints.append(Checkpoint(next(labels), "start", t, true_t, est, target))
+            elif controller.stage != stage_before and estimator.initialized:
+                checkpoints.append(Checkpoint(next(labels), f"end of {stage_before}", t, true_t, est, target))
+            elif t >= next_interval - 1e-9:
+                checkpoints.append(Checkpoint(next(labels), f"t = {next_interval:g} s", t, true_t, est, target))
+            while next_interval <= t + 1e-9:
+                next_interval += config.checkpoint_every_s
+
+            # --- how the run ends (the robot has already been moved on speculatively: that is discarded)
+            if last_fix_t is None and t >= config.lost_limit_s:
+                status = "no_fix"
+                reason = (f"no beacon fix in the first {t:.2f} s (beacons detected in the last frame: "
+                          f"{len(detections)}; fix: {fix.reason or 'none'})")
                 break
-        else:
-            settled_since = None
-        if k == n_frames_max - 1:
-            reason = f"target not reached within max time {config.max_time_s:g} s"
-            break
+            if last_fix_t is not None and t - last_fix_t > config.lost_limit_s:
+                status = "lost_fix"
+                reason = (f"lost the beacon fix for more than {config.lost_limit_s:g} s at t = {t:.2f} s "
+                          f"(last fix at {last_fix_t:.2f} s, true pose {pose[0]:.3f}, {pose[1]:.3f} m)")
+                break
+            on_target = (math.hypot(pose[0] - target[0], pose[1] - target[1]) <= pos_tol
+                         and abs(_wrap(pose[2] - target[2])) <= head_tol and controller.done)
+            if on_target:
+                settled_since = t if settled_since is None else settled_since
+                if t - settled_since >= config.settle_s - 1e-9:
+                    status = "reached"
+                    reason = f"reached the target at t = {t:.2f} s"
+                    break
+            else:
+                settled_since = None
+            if k == n_frames_max - 1:
+                reason = f"target not reached within max time {config.max_time_s:g} s"
+                break
 
-        # --- advance the true robot and the odometry to the next frame
-        next_step = int(math.floor((k + 1) * per_frame + 1e-9))
-        increments = drive.run(W @ twist, next_step - step)
-        step = next_step
-        estimator.predict(odometry.delta(increments))
-
+            # --- the odometry of the step the robot has made carries the estimate to the next frame
+            step = next_step
+            estimator.predict(odometry.delta(increments))
+    finally:
+        if vision is not None:
+            vision.shutdown()
     wall = time.perf_counter() - wall0
     final_est = est_l[-1]
     checkpoints.append(Checkpoint("target", "end", t_list[-1], tuple(float(v) for v in true_l[-1]), final_est, target))
@@ -498,8 +543,10 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
         detections=tuple(dets_l),
         stage=tuple(stage_l),
     )
+    # detect and estimate overlap the next render when pipelined: "loop" is the rest of the wall
+    # time (EKF, controller, wheels, records), with the time spent waiting for the vision thread excluded
     timing = {"render": spent[0], "detect": spent[1], "estimate": spent[2],
-              "loop": max(0.0, wall - sum(spent))}
+              "loop": max(0.0, wall - spent[0] - spent[3] - (0.0 if pipelined else spent[1] + spent[2]))}
     return SimResult(config, status, reason, tuple(checkpoints), trace, float(t_list[-1]), wall,
                      len(t_list), fixes, world, timing)
 
@@ -542,6 +589,7 @@ def result_to_dict(result: SimResult) -> dict:
         "controller": c.controller,
         "noise": c.noise,
         "seed": int(c.seed),
+        "latency_frames": c.latency_frames,
         "reached": result.reached,
     }
 

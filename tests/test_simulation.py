@@ -120,6 +120,27 @@ def test_config_validation():
         SimConfig(target=(1, float("nan"), 0))
     with pytest.raises(ValueError, match="target"):
         simulate(WORLD, SimConfig(target=(3.9, 0, 0)))
+    for bad in (2, -1, True, 0.5):
+        with pytest.raises(ValueError, match="latency_frames"):
+            SimConfig(target=(1, 0, 0), latency_frames=bad)
+
+
+def test_latency_delays_only_the_control():
+    """With one frame of latency the fix of frame k steers from frame k + 1: the first
+    command is zero, and every command equals the controller's output for the estimate
+    of the frame before, carried forward by odometry. Without latency the first fix
+    steers at once. Both reach the target."""
+    cfg = dict(target=(0.6, 0.3, 0.5), controller="holonomic", seed=2, max_time_s=20.0)
+    runs = {lat: simulate(SMALL, SimConfig(**cfg, latency_frames=lat)) for lat in (0, 1)}
+    delayed, direct = runs[1].trace.twist, runs[0].trace.twist
+    assert np.all(delayed[0] == 0.0) and np.any(direct[0] != 0.0)
+    for r in runs.values():
+        assert r.reached, r.reason
+        assert r.final_distance_error_m <= 3e-3 and r.final_heading_error_deg <= 0.3
+    # the same seed gives the same run, thread or not
+    again = simulate(SMALL, SimConfig(**cfg, latency_frames=1))
+    assert np.array_equal(again.trace.true, runs[1].trace.true)
+    assert np.array_equal(again.trace.estimate, runs[1].trace.estimate, equal_nan=True)
 
 
 # ----------------------------------------------------------------------------- the paper's scenarios
@@ -191,7 +212,7 @@ def test_same_seed_same_json(tmp_path, capsys):
     a, b = outs
     assert a.keys() == {"target", "start", "final", "final_distance_error_m", "final_heading_error_deg",
                         "localization_rms_m", "localization_max_m", "checkpoints", "sim_time_s", "wall_time_s",
-                        "frames", "fixes", "controller", "noise", "seed", "reached"}
+                        "frames", "fixes", "controller", "noise", "seed", "latency_frames", "reached"}
     assert set(a["checkpoints"][0]) == {"label", "t_s", "true", "estimate", "distance_error_m"}
     assert set(a["final"]["true"]) == {"x", "y", "theta_deg"}
     a.pop("wall_time_s"), b.pop("wall_time_s")
@@ -233,6 +254,7 @@ def test_table_log_plot_and_animation(tmp_path, capsys):
         (["--target", "1,0,0", "--plot", "out.jpg"], "--plot"),
         (["--target", "1,0,0", "--tolerance", "0,0.3"], "--tolerance"),
         (["--target", "1,0,0", "--estimator", "ukf"], "estimator"),
+        (["--target", "1,0,0", "--latency", "2"], "--latency"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(argv, word, capsys):

@@ -22,6 +22,9 @@ def add_arguments(parser) -> None:
                         help="paper (default: rotate, drive, rotate) | holonomic (translate and rotate at once)")
     parser.add_argument("--estimator", default="ekf", help="ekf (default: odometry fused with fixes) | raw (latest fix)")
     parser.add_argument("--camera-rate", default="30", metavar="HZ", help="camera frames per second (default 30)")
+    parser.add_argument("--latency", default="1", metavar="FRAMES",
+                        help="camera periods before a frame's fix steers the robot: 1 (default; detection "
+                             "overlaps the next frame) or 0")
     parser.add_argument("--max-time", default="120", metavar="S", help="simulated time limit [s] (default 120)")
     parser.add_argument("--tolerance", default="3,0.3", metavar="MM,DEG",
                         help="the true pose counts as on target within these (default 3 mm, 0.3 degrees)")
@@ -47,6 +50,12 @@ def _seed(text: str) -> int:
     return seed
 
 
+def _latency(text: str) -> int:
+    if str(text).strip() not in ("0", "1"):
+        raise CLIError(f"--latency: expected 0 or 1 camera periods, got {text!r}")
+    return int(text)
+
+
 def _suffix(path: str | None, suffix: str, name: str) -> None:
     if path is not None and not path.lower().endswith(suffix):
         raise CLIError(f"{name}: expected a {suffix} file name, got {path!r}")
@@ -68,6 +77,7 @@ def config_from_args(args):
             noise=args.noise,
             seed=_seed(args.seed),
             camera_rate=_number(args.camera_rate, "--camera-rate"),
+            latency_frames=_latency(args.latency),
             max_time_s=_number(args.max_time, "--max-time"),
             tilt_error_deg=parse_vector(args.tilt_error, 2, "--tilt-error"),
             position_tol_m=tol_mm / 1000.0,
@@ -126,7 +136,8 @@ def _f(v: float, digits: int = 4) -> str:
 def format_report(result) -> str:
     """The table laid out like the paper's Tables 2 and 3, then a summary."""
     c = result.config
-    head = (f"omniloc simulate: {c.controller} controller, {c.estimator} estimator, {c.noise} noise, seed {c.seed}; "
+    head = (f"omniloc simulate: {c.controller} controller, {c.estimator} estimator, {c.noise} noise, seed {c.seed}, "
+            f"latency {c.latency_frames} frame{'s' if c.latency_frames != 1 else ''}; "
             f"start ({c.start[0]:g}, {c.start[1]:g}, {math.degrees(c.start[2]):g} deg) -> "
             f"target ({c.target[0]:g}, {c.target[1]:g}, {math.degrees(c.target[2]):g} deg)")
     cols = ("point", "t [s]", "x true", "x est.", "y true", "y est.", "distance error [m]", "loc. error [mm]", "")
@@ -155,7 +166,8 @@ def format_report(result) -> str:
         f"frames processed          {result.frames} ({result.fixes} with a fix)",
         f"real-time factor          {result.real_time_factor:.1f}",
         "time per frame            " + ", ".join(
-            f"{k} {1e3 * v / max(result.frames, 1):.3f} ms" for k, v in result.timing_s.items()),
+            f"{k} {1e3 * v / max(result.frames, 1):.3f} ms" for k, v in result.timing_s.items())
+        + (" (detect and estimate beside the next render)" if c.latency_frames else ""),
         f"result                    {result.reason}",
     ]
     return "\n".join(lines)

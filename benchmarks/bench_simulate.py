@@ -5,7 +5,9 @@ Prints
   warm numba cache (median of several runs) and with an empty cache;
 - the loop's real-time factor (simulated seconds per wall second), median of
   several in-process runs, and where a frame's time goes (render, detect,
-  estimate, the rest of the loop);
+  estimate, the rest of the loop), with the default one frame of latency
+  (detection of a frame on a second thread beside the next render) and with
+  ``--latency 0`` (one stage after the other);
 - the 1 kHz wheel loop between two frames (33 steps) as one compiled call
   against a reference that steps it in Python with numpy calls, and the JIT
   compile time of that kernel.
@@ -106,17 +108,26 @@ def main() -> None:
 
     simulate(world, config)  # JIT warm-up in this process
     runs = [simulate(world, config) for _ in range(args.runs)]
+    sequential = [simulate(world, SimConfig(target=config.target, latency_frames=0)) for _ in range(args.runs)]
     rtf = statistics.median(r.real_time_factor for r in runs)
     r = runs[0]
     print(f"closed loop, 640 x 480 at 30 Hz, realistic noise: {r.frames} frames, {r.sim_time_s:.1f} s simulated")
     print(f"  loop wall time median {statistics.median(x.wall_time_s for x in runs):.3f} s, "
           f"real-time factor median {rtf:.1f} (target >= 25)")
-    per_frame = statistics.median(x.wall_time_s / x.frames for x in runs)
 
     # where a frame goes, as the loop measured it
-    parts = {k: statistics.median(x.timing_s[k] / x.frames for x in runs) for k in runs[0].timing_s}
-    print(f"  per frame: total {1e3 * per_frame:.3f} ms = " + " + ".join(f"{k} {1e3 * v:.3f}" for k, v in parts.items())
-          + " ms  (loop: EKF, controller, 1 kHz wheels, odometry, records)")
+    def parts(rs):
+        return {k: 1e3 * statistics.median(x.timing_s[k] / x.frames for x in rs) for k in rs[0].timing_s}
+
+    p = parts(runs)
+    per_frame = 1e3 * statistics.median(x.wall_time_s / x.frames for x in runs)
+    print(f"  per frame {per_frame:.3f} ms: main thread render {p['render']:.3f} + loop {p['loop']:.3f} "
+          f"+ waiting {p['wait']:.3f} ms; vision thread detect {p['detect']:.3f} + estimate {p['estimate']:.3f} ms "
+          "(loop: EKF, controller, 1 kHz wheels, odometry, records)")
+    p = parts(sequential)
+    print(f"  --latency 0 (one stage after the other): real-time factor median "
+          f"{statistics.median(x.real_time_factor for x in sequential):.1f}, per frame render {p['render']:.3f} "
+          f"+ detect {p['detect']:.3f} + estimate {p['estimate']:.3f} + loop {p['loop']:.3f} ms")
 
     # the 1 kHz wheel loop between two frames
     robot = world.robot

@@ -265,8 +265,11 @@ class SimResult:
     world : World
         The world the run used.
     timing_s : dict
-        Wall time of the loop by part [s]: ``render``, ``detect``, ``estimate``
-        and ``loop`` (everything else: estimator, controller, wheels, records).
+        Wall time of the loop by part [s]: ``render``, ``detect``, ``estimate``,
+        ``loop`` (everything else: estimator, controller, wheels, records) and
+        ``wait`` (for the vision thread). With one frame of latency detect and
+        estimate run beside render on a second thread, so render + loop + wait
+        is the wall time; without, render + detect + estimate + loop is.
     """
 
     config: SimConfig
@@ -544,9 +547,10 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
         stage=tuple(stage_l),
     )
     # detect and estimate overlap the next render when pipelined: "loop" is the rest of the wall
-    # time (EKF, controller, wheels, records), with the time spent waiting for the vision thread excluded
+    # time (EKF, controller, wheels, records) and "wait" the time spent waiting for the vision thread
     timing = {"render": spent[0], "detect": spent[1], "estimate": spent[2],
-              "loop": max(0.0, wall - spent[0] - spent[3] - (0.0 if pipelined else spent[1] + spent[2]))}
+              "loop": max(0.0, wall - spent[0] - spent[3] - (0.0 if pipelined else spent[1] + spent[2])),
+              "wait": spent[3]}
     return SimResult(config, status, reason, tuple(checkpoints), trace, float(t_list[-1]), wall,
                      len(t_list), fixes, world, timing)
 

@@ -75,3 +75,6 @@ def test_python_dash_m_works():
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith("omniloc world: error:") and "Traceback" not in proc.stderr
+    # the executable's quick exit (omniloc.cli.console) still flushes what it printed and keeps the status
+    proc = subprocess.run([sys.executable, "-m", "omniloc", "world", "--json", "-"], capture_output=True, text=True)
+    assert proc.returncode == 0 and json.loads(proc.stdout)["room"]

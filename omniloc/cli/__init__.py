@@ -8,11 +8,12 @@ of any kind exits with status 2 and one line on stderr, never a traceback.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import importlib.util
 import sys
 
-__all__ = ["main", "CLIError"]
+__all__ = ["main", "console", "CLIError"]
 
 # Subcommands in the order ``omniloc --help`` lists them.
 _COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout")
@@ -70,3 +71,18 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"{prefix}: interrupted", file=sys.stderr)
         return 130
+
+
+def console() -> int:
+    """The ``omniloc`` executable: :func:`main`, then a quick exit.
+
+    The process is about to end, so the interpreter's last garbage collection
+    over every object numba and llvmlite made (compiled functions, LLVM
+    modules) is skipped by freezing them: files are closed and exit handlers
+    run as usual, and a run ends 0.15-0.2 s sooner. Only the executable does
+    this; :func:`main` called from Python leaves the collector alone.
+    """
+    status = main()
+    gc.freeze()
+    return status
+

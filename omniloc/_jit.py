@@ -13,8 +13,9 @@ parallel frame is never much slower than a serial one. numba's OpenMP and
 workqueue layers make the caller wait for every worker: on a 2-core machine
 with both cores busy, a 640 x 480 frame took 5.0 ms on average with two OpenMP
 threads against 1.3 ms with TBB and 1.3 ms on one thread
-(``python benchmarks/bench_render.py --load``). So small kernels use threads by
-default only on TBB: :func:`threads_pay`.
+(``python benchmarks/bench_render.py --load 2``). So the renderer uses threads by
+default only on TBB (:func:`threads_pay`); the detector's depth pass can (its
+``parallel`` option) but does not by default.
 """
 
 import functools

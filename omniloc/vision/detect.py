@@ -58,8 +58,12 @@ class DetectOptions:
         usable ceiling. None: no range then.
     parallel : bool or None
         Run the ceiling-plane fit's pass over the depth image on numba's
-        threads. None: when numba's threading layer is TBB (see
-        ``omniloc._jit``). The detections are the same either way.
+        threads (None: when numba's threading layer is TBB, see
+        ``omniloc._jit``). Default False: the pass is short and mostly waits
+        for memory, so threads pay only when the frame is still in cache and a
+        core is idle (0.05 against 0.095 ms); on frames out of cache they lost
+        (0.81 against 0.70 ms per detect in ``benchmarks/bench_detect.py``'s
+        setting). The detections are the same either way.
     """
 
     # Colour and grouping defaults come from their own parameter classes, so they live in one place.
@@ -79,7 +83,7 @@ class DetectOptions:
     depth_coarse_step: int = 24
     refine_centre: bool = True
     ceiling_distance_m: float | None = None
-    parallel: bool | None = None
+    parallel: bool | None = False
 
     def __post_init__(self):
         object.__setattr__(self, "_segmentation", SegmentationParams(

@@ -140,7 +140,7 @@ def fit_ceiling_plane(
     min_inliers: int = 50,
     seeds=None,
     min_seed_pixels: int = 20,
-    parallel=None,
+    parallel=False,
 ) -> CeilingPlane | None:
     """Fit the ceiling plane to a depth image, robust to walls, holes and noise.
 
@@ -178,8 +178,9 @@ def fit_ceiling_plane(
     min_seed_pixels : int
         Fewest valid depth pixels on the seed disks for them to start the fit.
     parallel : bool or None
-        Sum the dense pass on numba's threads; None: when the threading layer
-        is TBB (see ``omniloc._jit.threads_pay``). The plane is the same either way.
+        Sum the dense pass on numba's threads (None: when the threading layer
+        is TBB, see ``omniloc._jit.threads_pay``); see ``DetectOptions.parallel``
+        for why the default is False. The plane is the same either way.
 
     Returns
     -------

@@ -24,3 +24,21 @@ def test_threads_pay_follows_the_layer_and_the_thread_count(monkeypatch):
 def test_one_numba_thread_means_the_calling_thread(monkeypatch):
     monkeypatch.setattr(numba, "get_num_threads", lambda: 1)
     assert _jit.threads_pay(None) is False and _jit.threads_pay(True) is False
+
+
+def test_prefetch_compiles_and_changes_nothing():
+    import numpy as np
+
+    @numba.njit
+    def touch(a):
+        total = 0.0
+        for i in range(a.shape[0]):
+            _jit.prefetch(a, min(i + 4, a.shape[0] - 1), np.int32(0))
+            for j in range(a.shape[1]):
+                total += a[i, j]
+        return total
+
+    a = np.arange(12.0, dtype=np.float32).reshape(3, 4)
+    before = a.copy()
+    assert touch(a) == a.sum() and np.array_equal(a, before)
+    assert touch(np.asfortranarray(a)) == a.sum()

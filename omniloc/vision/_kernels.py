@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import prange
 
-from .._jit import njit
+from .._jit import njit, prefetch
 
 #: Columns of a statistics row.
 AREA, SUM_X, SUM_Y, X_MIN, Y_MIN, X_MAX, Y_MAX, CLASS = range(8)
@@ -721,6 +721,8 @@ def _quadratic(m, x, y):
 
 # Block statistics: per block [n, sx, sy, sxx, sxy, syy, sv, sxv, syv].
 BLOCK_STATS = 9
+#: How far ahead [rows] the depth pass asks for the image (see omniloc._jit.prefetch).
+PREFETCH_ROWS = 4
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)
@@ -805,6 +807,12 @@ def _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols,
         y2v = np.float32(ys_row[y2])
         base1 = np.float32(b * ys_row[y] + c)
         base2 = np.float32(b * ys_row[y2] + c)
+        # start loading the rows PREFETCH_ROWS ahead (one request per 64-byte line)
+        ya = min(y + PREFETCH_ROWS, h - 1)
+        yb = min(y2 + PREFETCH_ROWS, h - 1)
+        for xp in range(0, w, 16):
+            prefetch(depth, ya, xp)
+            prefetch(depth, yb, xp)
         for x in range(w):
             ax = a * xs_col[x]
             m1, v1 = _pixel_weight(depth[y, x], ax + base1, cut32)

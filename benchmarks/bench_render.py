@@ -8,8 +8,9 @@ per pixel, every beacon tested at every pixel, no edge coverage), the ratios,
 and the JIT compile time (a fresh process with an empty numba cache) and the
 warm start (a fresh process with the normal cache).
 
-The default path uses numba's threads when the threading layer is TBB (see
-omniloc/_jit.py); the calling thread (``parallel=False``) is timed too.
+Both paths are timed: numba's threads (``parallel=True``) and the calling
+thread (``parallel=False``); the default is threads when the threading layer is
+TBB (see omniloc/_jit.py), and ``NUMBA_THREADING_LAYER=omp`` shows OpenMP's.
 ``--load N`` keeps N busy-loop processes running while it times, to show what a
 shared machine does to each path (it then prints means as well: a stalled
 frame moves the mean, not the median).
@@ -135,7 +136,7 @@ def main(argv=None) -> int:
     try:
         time.sleep(0.2 if busy else 0.0)
         paths = {}
-        for name, parallel in (("default", None), ("calling thread", False)):
+        for name, parallel in (("threads", True), ("calling thread", False)):
             paths[name] = (
                 _times_ms(lambda p: render(world, p, parallel=parallel), poses, args.repeats),
                 _times_ms(lambda p: render(world, p, "realistic", noise_rng, parallel=parallel), poses, args.repeats),
@@ -143,8 +144,9 @@ def main(argv=None) -> int:
     finally:
         for proc in busy:
             proc.terminate()
-    ms_none = float(np.median(paths["default"][0]))
-    ms_real = float(np.median(paths["default"][1]))
+    default = "threads" if _use_threads(frame.depth.size, None) else "calling thread"
+    ms_none = float(np.median(paths[default][0]))
+    ms_real = float(np.median(paths[default][1]))
 
     rgb_dst = np.empty_like(frame.rgb)
     depth_dst = np.empty_like(frame.depth)
@@ -176,18 +178,17 @@ def main(argv=None) -> int:
     ms_naive = _median_ms(naive, poses, args.repeats)
 
     h, w = frame.depth.shape
-    default_threads = _use_threads(w * h, None)
     print(f"render {w} x {h}, default world, {args.poses} poses x {args.repeats}, medians, "
           f"{numba.get_num_threads()} numba threads, threading layer {numba.threading_layer()}, "
-          f"default path: {'threads' if default_threads else 'calling thread'}"
+          f"default path: {default}"
           + (f"; {args.load} busy processes running" if args.load else ""))
     for name, (t_none, t_real) in paths.items():
         extra = f"   means {t_none.mean():.3f} / {t_real.mean():.3f}" if args.load else ""
         print(f"  {name + ':':15s} none {np.median(t_none):6.3f} ms/frame   realistic {np.median(t_real):6.3f} ms/frame"
               f"   realistic / none = {np.median(t_real) / np.median(t_none):.2f}  (target <= 2){extra}")
     print(f"  memory floor     {ms_floor:8.3f} ms  (numpy.copyto of {frame.rgb.nbytes + frame.depth.nbytes} bytes)")
-    serial = float(np.median(paths["calling thread"][0]))
-    print(f"  ratio none / floor = {ms_none / ms_floor:.2f}  (target <= 2.5; calling thread: {serial / ms_floor:.2f})")
+    print(f"  ratio none / floor = {ms_none / ms_floor:.2f} on the default path  (target <= 2.5; "
+          + ", ".join(f"{n}: {np.median(t[0]) / ms_floor:.2f}" for n, t in paths.items()) + ")")
     print(f"  naive numba kernel {ms_naive:6.3f} ms/frame   (naive / omniloc = {ms_naive / ms_none:.1f})")
     print(f"  first call in this process {first:.2f} s (numba cache {'warm' if first < 3 else 'cold'})")
     if not args.no_subprocess:

@@ -10,12 +10,13 @@ worth it if a busy machine cannot make it wait. With numba's TBB threading
 layer (the ``tbb`` package, which omniloc depends on where wheels exist) the
 calling thread takes whatever work a descheduled worker has not started, so a
 parallel frame is never much slower than a serial one. numba's OpenMP and
-workqueue layers make the caller wait for every worker: on a 2-core machine
-with both cores busy, a 640 x 480 frame took 5.0 ms on average with two OpenMP
-threads against 1.3 ms with TBB and 1.3 ms on one thread
-(``python benchmarks/bench_render.py --load 2``). So the renderer uses threads by
-default only on TBB (:func:`threads_pay`); the detector's depth pass can (its
-``parallel`` option) but does not by default.
+workqueue layers make the caller wait for every worker: with two other
+processes spinning on this 2-core machine, a 640 x 480 frame took 1.51 ms on
+average on two OpenMP threads against 0.70 ms on one, and 0.81 ms on two TBB
+threads against 0.80 ms on one (``python benchmarks/bench_render.py --load 2``,
+noise none, with ``NUMBA_THREADING_LAYER=omp`` for OpenMP). So the renderer
+uses threads by default only on TBB (:func:`threads_pay`); the detector's
+depth pass can (its ``parallel`` option) but does not by default.
 """
 
 import functools

@@ -60,10 +60,11 @@ class DetectOptions:
         Run the ceiling-plane fit's pass over the depth image on numba's
         threads (None: when numba's threading layer is TBB, see
         ``omniloc._jit``). Default False: the pass is short and mostly waits
-        for memory, so threads pay only when the frame is still in cache and a
-        core is idle (0.05 against 0.095 ms); on frames out of cache they lost
-        (0.81 against 0.70 ms per detect in ``benchmarks/bench_detect.py``'s
-        setting). The detections are the same either way.
+        for memory, so threads gain little (0.79 against 0.86 ms per detect in
+        one run of ``benchmarks/bench_detect.py``, a loss in another), and
+        the second core stays free for the caller (``omniloc simulate``
+        detects one frame while it renders the next). The detections are the
+        same either way.
     """
 
     # Colour and grouping defaults come from their own parameter classes, so they live in one place.

@@ -767,7 +767,7 @@ def _plane_block_sums_parallel(depth, xs_col, ys_row, row_step, block, coef, cut
         _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, sums[by])
 
 
-@njit(fastmath=_ROW_FASTMATH)
+@njit(inline="always", fastmath=_ROW_FASTMATH)
 def _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, out):
     """The sums of :func:`_plane_block_sums` for block row ``by`` into ``out`` (n_block_cols, 9).
 
@@ -775,6 +775,10 @@ def _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols,
     rows of ``cols`` (5, W) (contiguous, vectorised loops without reductions),
     then each block's columns once, in float32 (a block's sums hold at most 256
     pixels; float32 rounding of them is ~1e-7 relative, far below depth noise).
+    Inlined into its two callers: compiled as a separate function (it has
+    fastmath), a freshly compiled caller and the same caller loaded from
+    numba's cache summed in different orders, so a process's first run and
+    the later ones differed in the last bits.
     """
     h, w = depth.shape
     nbx = out.shape[0]

@@ -441,8 +441,12 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
         spent[0] += clock() - c0
         return frame
 
-    drive.run(np.zeros(3), 0)  # load the compiled kernels before the clock starts
+    # load the compiled kernels (and build the noise table) before the clock starts, on a frame
+    # of its own: the run's random streams are not touched
+    drive.run(np.zeros(3), 0)
     odometry.delta(np.zeros((0, 3)))
+    look(render(world, config.start, noise=config.noise, rng=np.random.default_rng(0), camera=true_camera,
+                **render_options), None)
     vision = ThreadPoolExecutor(max_workers=1, thread_name_prefix="omniloc-vision") if pipelined else None
     wall0 = time.perf_counter()
     frame = take(drive.state[:3].copy()) if pipelined else None

@@ -387,6 +387,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     from .ekf import make_estimator
     from .localization import estimate_pose
     from .render.camera import Camera
+    from .render.noise import normal_table
     from .render.renderer import render
     from .vision.detect import detect
 
@@ -441,17 +442,20 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
         spent[0] += clock() - c0
         return frame
 
-    # load the compiled kernels (and build the noise table) before the clock starts, on a frame
-    # of its own: the run's random streams are not touched
-    drive.run(np.zeros(3), 0)
-    odometry.delta(np.zeros((0, 3)))
-    look(render(world, config.start, noise=config.noise, rng=np.random.default_rng(0), camera=true_camera,
-                **render_options), None)
     vision = ThreadPoolExecutor(max_workers=1, thread_name_prefix="omniloc-vision") if pipelined else None
-    wall0 = time.perf_counter()
-    frame = take(drive.state[:3].copy()) if pipelined else None
-
+    # Before the clock starts: build the noise table (on the vision thread, if there is one:
+    # numpy draws it without the GIL) while the compiled kernels load, on a noise-free frame of
+    # its own (the same compiled code as a noisy one), so the run's random streams are not touched.
     try:
+        table = vision.submit(normal_table) if pipelined else None
+        drive.run(np.zeros(3), 0)
+        odometry.delta(np.zeros((0, 3)))
+        look(render(world, config.start, camera=true_camera, **render_options), None)
+        if table is not None:
+            table.result()
+        wall0 = time.perf_counter()
+        frame = take(drive.state[:3].copy()) if pipelined else None
+
         for k in range(n_frames_max):
             t = step / config.physics_rate
             pose = drive.state[:3].copy()

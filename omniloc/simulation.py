@@ -387,7 +387,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     from .ekf import make_estimator
     from .localization import estimate_pose
     from .render.camera import Camera
-    from .render.noise import normal_table
+    from .render.noise import noise_profile, normal_table
     from .render.renderer import render
     from .vision.detect import detect
 
@@ -447,11 +447,13 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     # numpy draws it without the GIL) while the compiled kernels load, on a noise-free frame of
     # its own (the same compiled code as a noisy one), so the run's random streams are not touched.
     try:
-        table = vision.submit(normal_table) if pipelined else None
+        table = None
+        if not noise_profile(config.noise).is_exact:
+            table = vision.submit(normal_table) if pipelined else normal_table()
         drive.run(np.zeros(3), 0)
         odometry.delta(np.zeros((0, 3)))
         look(render(world, config.start, camera=true_camera, **render_options), None)
-        if table is not None:
+        if pipelined and table is not None:
             table.result()
         wall0 = time.perf_counter()
         frame = take(drive.state[:3].copy()) if pipelined else None

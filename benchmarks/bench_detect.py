@@ -6,7 +6,7 @@ frame of:
 
 - omniloc ``detect`` with depth (segmentation, blobs, grouping, decoding,
   sub-pixel centres, ceiling-plane fit, ranges), the same with the depth pass
-  on two threads (``parallel=True``) and on every 4th row, and without depth;
+  on every 4th row, and without depth;
 - OpenCV: three ``cv2.inRange`` plus three ``cv2.connectedComponentsWithStats``,
   with the default algorithm and with ``cv2.CCL_BBDT``, with 1 and 2 threads
   (segmentation and blobs only: no grouping, no depth);
@@ -139,7 +139,6 @@ def main(argv=None) -> int:
         cv2 = None
     fns = {
         "omniloc detect (with depth)": lambda f: detect(f.rgb, f.depth, K),
-        "omniloc detect (with depth, parallel=True)": lambda f: detect(f.rgb, f.depth, K, parallel=True),
         "omniloc detect (with depth, depth_row_step=4)": lambda f: detect(f.rgb, f.depth, K, depth_row_step=4),
         "omniloc detect (no depth)": lambda f: detect(f.rgb, None, K),
     }

@@ -15,8 +15,7 @@ processes spinning on this 2-core machine, a 640 x 480 frame took 1.51 ms on
 average on two OpenMP threads against 0.70 ms on one, and 0.81 ms on two TBB
 threads against 0.80 ms on one (``python benchmarks/bench_render.py --load 2``,
 noise none, with ``NUMBA_THREADING_LAYER=omp`` for OpenMP). So the renderer
-uses threads by default only on TBB (:func:`threads_pay`); the detector's
-depth pass can (its ``parallel`` option) but does not by default.
+uses threads by default only on TBB (:func:`threads_pay`).
 """
 
 import functools

@@ -426,7 +426,6 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     pipelined = config.latency_frames == 1
     if pipelined:  # the two stages take a core each: no numba threads inside them
         render_options.setdefault("parallel", False)
-        detect_options.setdefault("parallel", False)
 
     def look(frame, prior):
         """Detections and fix of one frame, and the seconds each took."""

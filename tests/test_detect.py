@@ -198,8 +198,6 @@ def test_inputs_are_validated_and_never_modified():
         detect(img, depth, K, ceiling_distance_m=-1.0)
     with pytest.raises(ValueError, match="sample_step"):
         DetectOptions(sample_step=0)
-    with pytest.raises(ValueError, match="parallel"):
-        detect(img, depth, K, parallel="yes")
 
 
 # ---------------------------------------------------------------- rendered frames
@@ -374,18 +372,6 @@ def test_walls_filling_the_view_with_realistic_noise():
         assert np.allclose(fix.tilt_deg, tilt, atol=0.15), (pose, tilt, fix.tilt_deg)
 
 
-def test_threaded_and_serial_detection_agree():
-    world = default_world()
-    rng = np.random.default_rng(5)
-    for pose in [(0.3, -0.2, 0.4), (3.4, 1.1, 2.0)]:  # the second sees the end and side walls
-        frame = render(world, pose, noise="realistic", rng=rng)
-        threaded = detect(frame.rgb, frame.depth, frame.camera.K, parallel=True)
-        serial = detect(frame.rgb, frame.depth, frame.camera.K, parallel=False)
-        assert threaded and threaded == serial
-        plane_t = fit_ceiling_plane(frame.depth, frame.camera.K, parallel=True)
-        assert plane_t == fit_ceiling_plane(frame.depth, frame.camera.K, parallel=False)
-
-
 def naive_disk_plane(depth, K, disks):
     """Least squares of 1 / z = a xn + b yn + c over the valid pixels within each disk
     (a pixel in two disks counts twice), with numpy."""
@@ -445,9 +431,6 @@ def test_block_sums_kernel_matches_numpy(seed, shape, row_step, block):
                 want[by, bx, j] = q[by * block:(by + 1) * block, bx * block:(bx + 1) * block].sum()
     assert np.array_equal(sums[..., 0], want[..., 0])
     assert np.allclose(sums, want, rtol=1e-5, atol=1e-5)
-    threaded = np.full_like(sums, np.nan)  # the threaded kernel gives the same sums, bit for bit
-    kern._plane_block_sums_parallel(depth, xs32, ys, row_step, block, coef, cut, threaded)
-    assert np.array_equal(threaded, sums)
 
 
 @settings(max_examples=20)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import prange
 
 from .._jit import njit, prefetch
 
@@ -748,22 +747,11 @@ def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
 
     ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row`` (H,)
     float64 are the normalised coordinates of the columns and rows. ``sums``
-    (n_block_rows, n_block_cols, 9) float64 is overwritten. One block row after
-    the other on the calling thread; :func:`_plane_block_sums_parallel` shares
-    them out to numba's threads, with the same result.
+    (n_block_rows, n_block_cols, 9) float64 is overwritten.
     """
     w = depth.shape[1]
     cols = np.empty((5, w), np.float32)
     for by in range(sums.shape[0]):
-        _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, sums[by])
-
-
-@njit(fastmath=_ROW_FASTMATH, parallel=True)
-def _plane_block_sums_parallel(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
-    """:func:`_plane_block_sums` with the block rows shared out to numba's threads."""
-    w = depth.shape[1]
-    for by in prange(sums.shape[0]):
-        cols = np.empty((5, w), np.float32)
         _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, sums[by])
 
 
@@ -775,10 +763,10 @@ def _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols,
     rows of ``cols`` (5, W) (contiguous, vectorised loops without reductions),
     then each block's columns once, in float32 (a block's sums hold at most 256
     pixels; float32 rounding of them is ~1e-7 relative, far below depth noise).
-    Inlined into its two callers: compiled as a separate function (it has
-    fastmath), a freshly compiled caller and the same caller loaded from
-    numba's cache summed in different orders, so a process's first run and
-    the later ones differed in the last bits.
+    Inlined: compiled as a separate function (it has fastmath), a freshly
+    compiled caller and the same caller loaded from numba's cache summed in
+    different orders, so a process's first run and the later ones differed in
+    the last bits.
     """
     h, w = depth.shape
     nbx = out.shape[0]

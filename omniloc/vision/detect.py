@@ -16,7 +16,6 @@ from functools import lru_cache
 
 import numpy as np
 
-from .._jit import threads_pay
 from . import _kernels as k
 from .detection import Detection
 from .grouping import GroupingParams, group_beacons
@@ -56,15 +55,6 @@ class DetectOptions:
         Distance from the optical centre to the ceiling [m], perpendicular to
         the optical axis, used when there is no depth image or it holds no
         usable ceiling. None: no range then.
-    parallel : bool or None
-        Run the ceiling-plane fit's pass over the depth image on numba's
-        threads (None: when numba's threading layer is TBB, see
-        ``omniloc._jit``). Default False: the pass is short and mostly waits
-        for memory, so threads gain little (0.79 against 0.86 ms per detect in
-        one run of ``benchmarks/bench_detect.py``, a loss in another), and
-        the second core stays free for the caller (``omniloc simulate``
-        detects one frame while it renders the next). The detections are the
-        same either way.
     """
 
     # Colour and grouping defaults come from their own parameter classes, so they live in one place.
@@ -84,7 +74,6 @@ class DetectOptions:
     depth_coarse_step: int = 24
     refine_centre: bool = True
     ceiling_distance_m: float | None = None
-    parallel: bool | None = False
 
     def __post_init__(self):
         object.__setattr__(self, "_segmentation", SegmentationParams(
@@ -102,8 +91,6 @@ class DetectOptions:
             raise ValueError(f"refine_centre: expected True or False, got {self.refine_centre!r}")
         if self.ceiling_distance_m is not None:
             flat_ceiling(self.ceiling_distance_m)  # validates
-        if self.parallel is not None and not isinstance(self.parallel, bool):
-            raise ValueError(f"parallel: expected True, False or None, got {self.parallel!r}")
 
     @property
     def segmentation(self) -> SegmentationParams:
@@ -162,7 +149,7 @@ def ceiling_plane(depth, K, options: DetectOptions | None = None, seeds=None) ->
     plane = None
     if depth is not None:
         plane = fit_ceiling_plane(depth, K, row_step=options.depth_row_step,
-                                  coarse_step=options.depth_coarse_step, seeds=seeds, parallel=options.parallel)
+                                  coarse_step=options.depth_coarse_step, seeds=seeds)
     return _or_flat(plane, options)
 
 
@@ -218,8 +205,7 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     seeds = np.array([(b.u, b.v, b.radii_px[0]) for b in beacons], dtype=float)
     plane = None
     if depth is not None:  # as ceiling_plane, without validating depth, K and seeds again
-        plane = _fit_checked(depth, K, seeds, row_step=opts.depth_row_step, coarse_step=opts.depth_coarse_step,
-                             threads=threads_pay(opts.parallel))
+        plane = _fit_checked(depth, K, seeds, row_step=opts.depth_row_step, coarse_step=opts.depth_coarse_step)
     plane = _or_flat(plane, opts)
     out = []
     for b in beacons:

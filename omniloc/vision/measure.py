@@ -32,7 +32,6 @@ from functools import lru_cache
 
 import numpy as np
 
-from .._jit import threads_pay
 from . import _kernels as k
 
 __all__ = [
@@ -140,7 +139,6 @@ def fit_ceiling_plane(
     min_inliers: int = 50,
     seeds=None,
     min_seed_pixels: int = 20,
-    parallel=False,
 ) -> CeilingPlane | None:
     """Fit the ceiling plane to a depth image, robust to walls, holes and noise.
 
@@ -177,10 +175,6 @@ def fit_ceiling_plane(
         filling a large part of the view can pull degrees off.
     min_seed_pixels : int
         Fewest valid depth pixels on the seed disks for them to start the fit.
-    parallel : bool or None
-        Sum the dense pass on numba's threads (None: when the threading layer
-        is TBB, see ``omniloc._jit.threads_pay``); see ``DetectOptions.parallel``
-        for why the default is False. The plane is the same either way.
 
     Returns
     -------
@@ -203,16 +197,14 @@ def fit_ceiling_plane(
                         ("min_seed_pixels", min_seed_pixels)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name}: expected a positive integer, got {value!r}")
-    threads = threads_pay(parallel)
     return _fit_checked(depth, K, seeds, row_step, coarse_step, start_quantile, start_scale, block_px,
-                        min_inliers, min_seed_pixels, threads)
+                        min_inliers, min_seed_pixels)
 
 
 def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.15, start_scale=0.1,
-                 block_px=16, min_inliers=50, min_seed_pixels=20, threads=False):
+                 block_px=16, min_inliers=50, min_seed_pixels=20):
     """:func:`fit_ceiling_plane` for arguments already validated: ``depth`` a 2-D array,
-    ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0),
-    ``threads`` a bool."""
+    ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0)."""
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     h, w = depth.shape
     xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
@@ -224,7 +216,7 @@ def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.1
         # samples can let a robust fit tilt towards the wall's edge
         coef, scale, seed_se, minv = seed
         plane = _block_fit(depth, xs_col32, ys_row, row_step, block_px, coef, scale,
-                           6.0 * math.hypot(scale, seed_se), 30, minv, min_inliers, threads)
+                           6.0 * math.hypot(scale, seed_se), 30, minv, min_inliers)
     if plane is None:
         xn, yn, iz = k._depth_samples(depth, xs_col, ys_row, int(coarse_step))
         if iz.shape[0] < 3:
@@ -232,20 +224,18 @@ def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.1
         coef, scale, ok = k._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
         if ok:
             plane = _block_fit(depth, xs_col32, ys_row, row_step, block_px, coef, scale, 6.0 * scale, 3, None,
-                               min_inliers, threads)
+                               min_inliers)
     return plane
 
 
-def _block_fit(depth, xs_col32, ys_row, row_step, block, coef, scale, cut, iterations, minv, min_inliers, threads):
+def _block_fit(depth, xs_col32, ys_row, row_step, block, coef, scale, cut, iterations, minv, min_inliers):
     """The dense pass from the start plane ``coef`` (inverse-depth spread ``scale``, inverse
     normal matrix ``minv``, or None for a start fitted to very many pixels): per-block sums
     of the pixels within ``cut`` of it (not gross outliers), then a fit over the blocks
-    that agree with the plane (this drops walls), growing from the start's pixels; the sums
-    on numba's threads if ``threads``."""
+    that agree with the plane (this drops walls), growing from the start's pixels."""
     h, w = depth.shape
     sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
-    block_sums = k._plane_block_sums_parallel if threads else k._plane_block_sums
-    block_sums(depth, xs_col32, ys_row, int(row_step), int(block), coef, cut, sums)
+    k._plane_block_sums(depth, xs_col32, ys_row, int(row_step), int(block), coef, cut, sums)
     grow = minv is not None
     coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv if grow else _ZERO3,
                                       _BLOCK_TRUST, grow)

@@ -29,6 +29,8 @@ N_STATS = 8
 
 #: Fixed-point scale of the saturation and hue thresholds.
 FIXED_ONE = 1024
+#: How far ahead [rows] the depth passes ask for the image (see omniloc._jit.prefetch).
+PREFETCH_ROWS = 4
 
 
 # --------------------------------------------------------------------------- pixels
@@ -647,6 +649,9 @@ def _disk_plane(depth, xs_col, ys_row, disks):
         for y in range(max(0, int(math.ceil(v0 - r))), min(h - 1, int(math.floor(v0 + r))) + 1):
             x0, x1 = _row_interval(u0, r2, (y - v0) * (y - v0), w)
             yv = ys_row[y]
+            # the disk's rows are short and scattered: ask for the one PREFETCH_ROWS below now
+            for xp in range(x0, x1 + 1, 16):
+                prefetch(depth, min(y + PREFETCH_ROWS, h - 1), xp)
             # row sums first: x and x^2 of the row's pixels, the rest per pixel
             rn = rx = rxx = rv = rxv = rvv = 0.0
             for x in range(x0, x1 + 1):
@@ -720,8 +725,6 @@ def _quadratic(m, x, y):
 
 # Block statistics: per block [n, sx, sy, sxx, sxy, syy, sv, sxv, syv].
 BLOCK_STATS = 9
-#: How far ahead [rows] the depth pass asks for the image (see omniloc._jit.prefetch).
-PREFETCH_ROWS = 4
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)

@@ -138,6 +138,7 @@ def _world_constants(world: World) -> tuple:
 
 _scene_of = _IdentityCache(_world_constants)
 _camera_of = _IdentityCache(_camera_constants)
+_crosstalk_of = _IdentityCache(lambda colours: {})  # scene colours -> {crosstalk: mixed colours}
 
 
 _FACES = (END_WALL_RGB, END_WALL_RGB, SIDE_WALL_RGB, SIDE_WALL_RGB, FLOOR_RGB, CEILING_RGB)
@@ -227,18 +228,13 @@ def _dropout_threshold(fraction: float) -> float:
 
 def _crosstalk_colours(colours: np.ndarray, crosstalk: float) -> np.ndarray:
     """Disk colours (B, R, 3) uint8 after the camera's crosstalk, cached per scene array."""
-    key = (id(colours), crosstalk)
-    hit = _CROSSTALK.get(key)
-    if hit is None or hit[0] is not colours:
+    by_crosstalk = _crosstalk_of(colours)
+    mixed = by_crosstalk.get(crosstalk)
+    if mixed is None:
         mixed = np.clip(np.rint(apply_crosstalk(colours, crosstalk)), 0, 255).astype(np.uint8)
         mixed.setflags(write=False)
-        if len(_CROSSTALK) > 64:
-            _CROSSTALK.clear()
-        hit = _CROSSTALK[key] = (colours, mixed)
-    return hit[1]
-
-
-_CROSSTALK: dict = {}
+        by_crosstalk[crosstalk] = mixed
+    return mixed
 
 
 @lru_cache(maxsize=8)

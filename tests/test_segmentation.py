@@ -6,7 +6,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from naive_vision import classify_hsv
+from numba import njit
 from omniloc.vision import SegmentationParams, colour_masks, segment
+from omniloc.vision import _kernels as kernels
 
 
 def classes_of(pixels, **kw):
@@ -108,3 +110,37 @@ def test_bad_thresholds_are_rejected(kwargs, match):
 def test_bad_images_are_rejected(img, match):
     with pytest.raises(ValueError, match=match):
         segment(img)
+
+
+@njit(cache=False)
+def _scalar_classes(rgb, a, b, c, out):
+    """Every pixel through the single-pixel classifier of the detector's tile search."""
+    for y in range(rgb.shape[0]):
+        for x in range(rgb.shape[1]):
+            out[y, x] = kernels._classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], a, b, c)
+
+
+def _fixed_point_classes(rgb, min_chroma, sat_q, hue_q):
+    """The integer rule of the kernels (``_kernels._classify``), written with numpy."""
+    r, g, b = (rgb[..., i].astype(np.int32) for i in range(3))
+    mx = np.maximum(r, np.maximum(g, b))
+    c = mx - np.minimum(r, np.minimum(g, b))
+    is_r, is_g = r == mx, g == mx
+    off = np.where(is_r, np.abs(g - b), np.where(is_g, np.abs(r - b), np.abs(r - g)))
+    k = np.where(is_r, 1, np.where(is_g, 2, 3))
+    ok = (c >= min_chroma) & (c * 1024 >= sat_q * mx) & (off * (60 * 1024) <= hue_q * c)
+    return np.where(ok, k, 0).astype(np.uint8)
+
+
+@pytest.mark.parametrize("params", [SegmentationParams(), SegmentationParams(1, 1.0, 59.99),
+                                    SegmentationParams(255, 0.0, 0.01), SegmentationParams(17, 0.61, 12.3)])
+def test_every_24_bit_colour_gets_the_integer_rule(params):
+    # the row loops classify in float32 without branches (so they vectorise), single
+    # pixels with integer branches: both must be the same rule on every colour
+    cube = np.stack(np.meshgrid(np.arange(256), np.arange(256), np.arange(256), indexing="ij"), -1)
+    cube = cube.reshape(4096, 4096, 3).astype(np.uint8)
+    want = _fixed_point_classes(cube, *params.kernel_args())
+    assert np.array_equal(segment(cube, params), want)
+    scalar = np.empty_like(want)
+    _scalar_classes(cube, *params.kernel_args(), scalar)
+    assert np.array_equal(scalar, want)

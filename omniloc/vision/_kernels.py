@@ -44,6 +44,7 @@ def _classify(r, g, b, min_chroma, sat_q, hue_q):
     its saturation chroma / max at least ``sat_q / FIXED_ONE`` and its hue within
     ``hue_q / FIXED_ONE`` degrees of the dominant primary. In the sector of a
     primary the hue offset is 60 * |other1 - other2| / chroma degrees.
+    For single pixels; loops over a row use :func:`_classify_span`.
     """
     r = np.int32(r)
     g = np.int32(g)
@@ -66,13 +67,51 @@ def _classify(r, g, b, min_chroma, sat_q, hue_q):
     return np.uint8(k)
 
 
+@njit(inline="always")
+def _classify_vec(r, g, b, min_chroma, sat_q, hue_q):
+    """:func:`_classify` without branches, in float32, for loops that vectorise.
+
+    Every product is an integer below 2**24 (hue_q < 60 * FIXED_ONE), which
+    float32 holds exactly, so the tests and the classes are the same as the
+    integer ones (tests/test_segmentation.py checks all 2**24 colours).
+    """
+    r = np.float32(r)
+    g = np.float32(g)
+    b = np.float32(b)
+    mx = max(r, max(g, b))
+    c = mx - min(r, min(g, b))
+    is_r = r == mx
+    is_g = g == mx
+    off = abs(g - b) if is_r else (abs(r - b) if is_g else abs(r - g))
+    k = np.uint8(1) if is_r else (np.uint8(2) if is_g else np.uint8(3))
+    ok = ((c >= np.float32(min_chroma))
+          & (c * np.float32(FIXED_ONE) >= np.float32(sat_q) * mx)
+          & (off * np.float32(60 * FIXED_ONE) <= np.float32(hue_q) * c))
+    return k if ok else np.uint8(0)
+
+
+@njit(inline="always")
+def _classify_span(flat, y, xs, xe, min_chroma, sat_q, hue_q, out):
+    """Classes of pixels xs..xe-1 of row y of ``flat`` (H, 3 W) uint8 into ``out[xs:xe]``.
+
+    ``flat`` is the image as rows of bytes: the constant stride of 3 and unsigned
+    indices (no negative-index checks) let LLVM vectorise the loop, which it
+    cannot do on ``rgb[y, x, c]`` (its strides are only known at run time).
+    """
+    yy = np.uint64(y)
+    for x in range(np.uint64(xs), np.uint64(xe)):
+        i = np.uint64(3) * x
+        out[x] = _classify_vec(flat[yy, i], flat[yy, i + np.uint64(1)], flat[yy, i + np.uint64(2)],
+                               min_chroma, sat_q, hue_q)
+
+
 @njit
 def _segment_image(rgb, min_chroma, sat_q, hue_q, out):
     """Classify every pixel of ``rgb`` (H, W, 3) uint8 into ``out`` (H, W) uint8."""
     h, w = out.shape
+    flat = rgb.reshape(h, 3 * w)
     for y in range(h):
-        for x in range(w):
-            out[y, x] = _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q)
+        _classify_span(flat, y, 0, w, min_chroma, sat_q, hue_q, out[y])
 
 
 # --------------------------------------------------------------------------- runs
@@ -237,13 +276,26 @@ def _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn):
     return qn
 
 
-@njit
-def _span_runs(rgb, min_chroma, sat_q, hue_q, y, xs, xe, row, x0, x1, cls, n):
-    """Classify pixels xs..xe-1 of row y and append their runs; returns the new run count."""
+#: A uint64 word of eight equal class bytes is class * _BYTES_ONE.
+_BYTES_ONE = np.uint64(0x0101010101010101)
+
+
+@njit(inline="always")
+def _span_runs(classes, words, y, xs, xe, row, x0, x1, cls, n):
+    """Append the runs of the classes ``classes[xs:xe]`` of row y; returns the new run count.
+
+    ``words`` is ``classes`` seen as uint64: eight pixels of the class of the
+    current run are passed over at once (most of a span is ceiling or the inside
+    of a ring), the others one by one.
+    """
     cur = np.uint8(0)
     start = 0
-    for x in range(xs, xe):
-        c = _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q)
+    x = xs
+    while x < xe:
+        if x % 8 == 0 and x + 8 <= xe and words[x // 8] == np.uint64(cur) * _BYTES_ONE:
+            x += 8
+            continue
+        c = classes[x]
         if c != cur:
             if cur != 0:
                 row[n] = y
@@ -253,6 +305,7 @@ def _span_runs(rgb, min_chroma, sat_q, hue_q, y, xs, xe, row, x0, x1, cls, n):
                 n += 1
             cur = c
             start = x
+        x += 1
     if cur != 0:
         row[n] = y
         x0[n] = start
@@ -262,12 +315,23 @@ def _span_runs(rgb, min_chroma, sat_q, hue_q, y, xs, xe, row, x0, x1, cls, n):
     return n
 
 
+@njit(inline="always")
+def _prefetch_spans(flat, y, span_s, span_e, n_spans):
+    """Start loading the bytes of columns [span_s[k], span_e[k]) of row y of ``flat`` (H, 3 W)."""
+    for k in range(n_spans):
+        for i in range(3 * span_s[k], 3 * span_e[k], 64):
+            prefetch(flat, y, i)
+        prefetch(flat, y, 3 * span_e[k] - 1)
+
+
 @njit
 def _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state):
     """Classify the pixels of the marked tiles and run-length encode them in raster
-    order: (row, x0, x1, cls, n). Consecutive marked tiles of a tile row form one span."""
+    order: (row, x0, x1, cls, n). Consecutive marked tiles of a tile row form one
+    span, classified a row at a time (vectorised) before its runs are read off."""
     h = rgb.shape[0]
     w = rgb.shape[1]
+    flat = rgb.reshape(h, 3 * w)
     nty, ntx = state.shape
     row = np.empty(1024, np.int32)
     x0 = np.empty(1024, np.int32)
@@ -275,6 +339,8 @@ def _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state):
     cls = np.empty(1024, np.uint8)
     span_s = np.empty(ntx, np.int64)
     span_e = np.empty(ntx, np.int64)
+    classes = np.empty((w + 7) // 8 * 8, np.uint8)
+    words = classes.view(np.uint64)
     n = 0
     for ty in range(nty):
         n_spans = 0
@@ -291,7 +357,12 @@ def _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state):
                 tx += 1
         if n_spans == 0:
             continue
-        for y in range(ty * tile, min(ty * tile + tile, h)):
+        y_end = min(ty * tile + tile, h)
+        for y in range(ty * tile, min(ty * tile + PREFETCH_ROWS, y_end)):
+            _prefetch_spans(flat, y, span_s, span_e, n_spans)
+        for y in range(ty * tile, y_end):
+            if y + PREFETCH_ROWS < y_end:  # the span rows are scattered lines: ask for them ahead
+                _prefetch_spans(flat, y + PREFETCH_ROWS, span_s, span_e, n_spans)
             need = n + w + 1
             if need > row.shape[0]:
                 row = _grow(row, n, need)
@@ -299,7 +370,8 @@ def _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state):
                 x1 = _grow(x1, n, need)
                 cls = _grow(cls, n, need)
             for k in range(n_spans):
-                n = _span_runs(rgb, min_chroma, sat_q, hue_q, y, span_s[k], span_e[k], row, x0, x1, cls, n)
+                _classify_span(flat, y, span_s[k], span_e[k], min_chroma, sat_q, hue_q, classes)
+                n = _span_runs(classes, words, y, span_s[k], span_e[k], row, x0, x1, cls, n)
     return row, x0, x1, cls, n
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import colorsys
+import math
 from collections import deque
 
 import numpy as np
@@ -91,3 +92,97 @@ def paint_beacon(rgb, centre, radii, code, colours=PRIMARIES, supersample=4):
         acc[inside] = colours[int(digit)]
     rgb[y0:y1, x0:x1] = np.clip(np.round(acc.mean(axis=(2, 3))), 0, 255).astype(np.uint8)
     return rgb
+
+
+def group_beacons_reference(stats, image_shape, params):
+    """omniloc.vision.group_beacons in plain Python on lists (the pipeline before it was compiled).
+
+    Parameters
+    ----------
+    stats : ndarray (N, 8) int64
+        ``[area, sum_x, sum_y, x_min, y_min, x_max, y_max, class]`` per blob.
+    image_shape : tuple
+        (H, W, ...) of the image [pixels].
+    params : GroupingParams
+
+    Returns
+    -------
+    list of BeaconBlobs
+    """
+    height, width = int(image_shape[0]), int(image_shape[1])
+    keep = np.flatnonzero(stats[:, 0] >= params.min_blob_pixels)
+    if keep.size < min(params.rings):
+        return []
+    blobs = []
+    for idx, (area, sx, sy, x0, y0, x1, y1, cls) in zip(keep.tolist(), stats[keep].tolist()):
+        blobs.append((idx, area, sx / area, sy / area, x0, y0, x1, y1, cls, 0.5 * ((x1 - x0 + 1) + (y1 - y0 + 1))))
+    blobs.sort(key=lambda b: -b[9])  # largest extent first; ties keep raster order
+    used = [False] * len(blobs)
+    found = []
+    for i, (_, _, cx, cy, ox0, oy0, ox1, oy1, _, ext) in enumerate(blobs):
+        if used[i]:
+            continue
+        tol = params.centre_tolerance * 0.5 * ext + params.centre_tolerance_px
+        tol2 = tol * tol
+        chosen = [i]
+        for j in range(i + 1, len(blobs)):
+            b = blobs[j]
+            if (
+                not used[j]
+                and b[4] >= ox0 and b[5] >= oy0 and b[6] <= ox1 and b[7] <= oy1
+                and (b[2] - cx) ** 2 + (b[3] - cy) ** 2 <= tol2
+            ):
+                chosen.append(j)
+        if len(chosen) == 1:
+            continue
+        for j in chosen:
+            used[j] = True
+        beacon = _decode_reference([blobs[j] for j in chosen], height, width, params)
+        if beacon is not None:
+            found.append(beacon)
+    found.sort(key=lambda b: b.members[0])
+    return found
+
+
+def _decode_reference(members, height, width, params):
+    """The beacon made of ``members`` (largest extent first), or None if it is not a valid one."""
+    if len(members) not in params.rings:
+        return None
+    outer = members[0]
+    b = params.border_px
+    if outer[4] < b or outer[5] < b or outer[6] > width - 1 - b or outer[7] > height - 1 - b:
+        return None
+    lo, hi = params.ring_ratio
+    for out, inn in zip(members, members[1:]):
+        if out[8] == inn[8]:
+            return None  # adjacent rings of one colour
+        if not (out[4] < inn[4] and out[5] < inn[5] and inn[6] < out[6] and inn[7] < out[7]):
+            return None  # not strictly nested
+        if not lo <= inn[9] / out[9] <= hi:
+            return None
+    # every disk (a ring and all inside it) must fill its bounding box like an ellipse
+    f_lo, f_hi = params.fill_range
+    cumulative = 0
+    radii = []
+    for m in reversed(members):
+        cumulative += m[1]
+        w = m[6] - m[4] + 1
+        h = m[7] - m[5] + 1
+        fill = cumulative / (0.25 * math.pi * w * h)
+        if not f_lo <= fill <= f_hi:
+            return None
+        radii.append(math.sqrt(cumulative / math.pi))
+    total = cumulative
+    u = sum(m[1] * m[2] for m in members) / total
+    v = sum(m[1] * m[3] for m in members) / total
+    code = "".join(str(m[8]) for m in members)
+    from omniloc.vision import BeaconBlobs
+
+    return BeaconBlobs(
+        code=code,
+        members=tuple(m[0] for m in members),
+        u=u,
+        v=v,
+        radii_px=tuple(reversed(radii)),
+        n_pixels=int(total),
+    )

@@ -1,5 +1,8 @@
-"""find_blobs against a plain breadth-first reference and OpenCV's SAUF, and the sparse
-tile labelling of the detector against find_blobs on full masks."""
+"""find_blobs against a plain breadth-first reference and OpenCV's SAUF, the sparse
+tile labelling of the detector against find_blobs on full masks, and the compiled
+concentric grouping against the plain Python rules."""
+
+import math
 
 import numpy as np
 import pytest
@@ -7,10 +10,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from naive_vision import PRIMARIES, label_bfs, label_image_bfs
-from omniloc.vision import find_blobs, segment
+from naive_vision import PRIMARIES, group_beacons_reference, label_bfs, label_image_bfs
+from omniloc.render import render
+from omniloc.vision import GroupingParams, find_blobs, group_beacons, segment
 from omniloc.vision import _kernels as k
 from omniloc.vision.segmentation import SegmentationParams
+from omniloc.world import default_world
 
 
 def assert_matches_reference(mask):
@@ -158,3 +163,52 @@ def test_sparse_labelling_finds_exactly_the_blobs_that_hold_a_grid_pixel(params,
             if (grid & (labels == i)).any():
                 x, y, bw, bh = map(int, b["bbox"])
                 assert (b["area"], x, y, x + bw - 1, y + bh - 1, c) in {r[:6] for r in rows}
+
+
+# --------------------------------------------------------------------------- grouping
+
+
+def _blob_row(rng, cx, cy, rx, ry, cls):
+    """A statistics row of a blob with centroid near (cx, cy) and half extents (rx, ry)."""
+    area = max(1, int(math.pi * rx * ry * rng.uniform(0.6, 1.2)))
+    x0, x1 = int(cx - rx), int(cx + rx)
+    y0, y1 = int(cy - ry), int(cy + ry)
+    return [area, round(area * cx), round(area * cy), x0, y0, x1, y1, cls]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 12), st.sampled_from([3, (2, 3), (3, 4)]))
+def test_group_beacons_matches_the_plain_python_rules(seed, n_beacons, rings):
+    # concentric blob sets, some perturbed until a rule rejects them, plus stray blobs,
+    # in raster order: the compiled grouping gives what the plain rules give
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(n_beacons):
+        cx, cy = rng.uniform(0, 200, 2)
+        r = rng.uniform(3, 40)
+        n = int(rng.integers(2, 5))
+        for k in range(n):
+            rr = r * rng.uniform(0.35, 1.0) ** k
+            rows.append(_blob_row(rng, cx + rng.normal(0, 0.5), cy + rng.normal(0, 0.5), rr,
+                                  rr * rng.uniform(0.8, 1.25), int(rng.integers(1, 4))))
+    for _ in range(int(rng.integers(0, 20))):
+        rows.append(_blob_row(rng, *rng.uniform(0, 200, 2), *rng.uniform(0.5, 15, 2), int(rng.integers(1, 4))))
+    rows.sort(key=lambda r: (r[4], r[3]))
+    stats = np.array(rows, dtype=np.int64).reshape(-1, 8)
+    params = GroupingParams(rings=rings, min_blob_pixels=int(rng.integers(1, 15)))
+    for shape in ((200, 200), (120, 260)):
+        assert group_beacons(stats, shape, params) == group_beacons_reference(stats, shape, params)
+
+
+def test_group_beacons_on_rendered_frames_matches_the_plain_python_rules():
+    world = default_world()
+    rng = np.random.default_rng(3)
+    found = 0
+    for _ in range(12):
+        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-np.pi, np.pi))
+        frame = render(world, pose, noise="realistic", rng=rng)
+        stats, _ = k._detect_blobs(frame.rgb, *SegmentationParams().kernel_args(), 4, 16)
+        got = group_beacons(stats, frame.rgb.shape, GroupingParams())
+        assert got == group_beacons_reference(stats, frame.rgb.shape, GroupingParams())
+        found += len(got)
+    assert found >= 24

@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from . import _kernels as k
+from .._jit import njit
+from ._kernels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
 
 __all__ = ["GroupingParams", "BeaconBlobs", "group_beacons"]
 
@@ -149,79 +151,142 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
     -------
     list of BeaconBlobs
     """
-    height, width = int(image_shape[0]), int(image_shape[1])
-    keep = np.flatnonzero(stats[:, k.AREA] >= params.min_blob_pixels)
-    if keep.size < min(params.rings):
-        return []
-    # a frame holds a few dozen blobs: plain Python on lists is faster than numpy here
-    blobs = []
-    for idx, (area, sx, sy, x0, y0, x1, y1, cls) in zip(keep.tolist(), stats[keep].tolist()):
-        blobs.append((idx, area, sx / area, sy / area, x0, y0, x1, y1, cls, 0.5 * ((x1 - x0 + 1) + (y1 - y0 + 1))))
-    blobs.sort(key=lambda b: -b[9])  # largest extent first; ties keep raster order
-    used = [False] * len(blobs)
-    found = []
-    for i, (_, _, cx, cy, ox0, oy0, ox1, oy1, _, ext) in enumerate(blobs):
-        if used[i]:
+    found = _group_arrays(np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]),
+                          params)
+    n, members, n_members, u, v, radii, n_pixels, classes = found
+    out = []
+    for i in range(n):
+        m = int(n_members[i])
+        out.append(BeaconBlobs(
+            code="".join(str(c) for c in classes[i, :m].tolist()),
+            members=tuple(members[i, :m].tolist()),
+            u=float(u[i]),
+            v=float(v[i]),
+            radii_px=tuple(radii[i, :m].tolist()),
+            n_pixels=int(n_pixels[i]),
+        ))
+    return out
+
+
+def _group_arrays(stats, height, width, params: GroupingParams):
+    """:func:`_group` with the rules of ``params``."""
+    return _group(stats, height, width, _allowed_rings(params.rings), params.min_blob_pixels,
+                  params.centre_tolerance, params.centre_tolerance_px, params.ring_ratio[0], params.ring_ratio[1],
+                  params.fill_range[0], params.fill_range[1], params.border_px)
+
+
+@lru_cache(maxsize=16)
+def _allowed_rings(rings: tuple) -> np.ndarray:
+    """Boolean table: allowed[k] is True when a beacon may have k disks."""
+    allowed = np.zeros(max(rings) + 1, dtype=np.bool_)
+    allowed[list(rings)] = True
+    allowed.setflags(write=False)
+    return allowed
+
+
+@njit
+def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi, fill_lo, fill_hi, border):
+    """The grouping and the rules of the module docstring on blob statistics (N, 8).
+
+    Blobs of at least ``min_px`` pixels are taken in order of decreasing extent
+    (ties in raster order); each one not yet used gathers the unused smaller
+    blobs inside its bounding box whose centroids lie within its tolerance,
+    and that candidate is decoded (:func:`_decode`). Returns (n, members (n, R)
+    stats rows, outer first, n_members (n,), u (n,), v (n,) centroid [pixels],
+    radii (n, R) disk radii, largest first [pixels], n_pixels (n,), classes (n, R)
+    code digits), the beacons in raster order of their outer rings.
+    """
+    max_rings = allowed.shape[0] - 1
+    keep = np.flatnonzero(stats[:, AREA] >= min_px)
+    nb = keep.shape[0]
+    members = np.full((nb, max_rings), -1, np.int64)
+    n_members = np.zeros(nb, np.int64)
+    u = np.zeros(nb)
+    v = np.zeros(nb)
+    radii = np.zeros((nb, max_rings))
+    n_pixels = np.zeros(nb, np.int64)
+    classes = np.zeros((nb, max_rings), np.uint8)
+    cx = np.empty(nb)
+    cy = np.empty(nb)
+    ext = np.empty(nb)
+    for i in range(nb):
+        r = stats[keep[i]]
+        cx[i] = r[SUM_X] / r[AREA]
+        cy[i] = r[SUM_Y] / r[AREA]
+        ext[i] = 0.5 * ((r[X_MAX] - r[X_MIN] + 1) + (r[Y_MAX] - r[Y_MIN] + 1))
+    order = np.argsort(-ext, kind="mergesort")  # largest extent first; ties keep raster order
+    used = np.zeros(nb, np.bool_)
+    chosen = np.empty(nb, np.int64)
+    n = 0
+    for ii in range(nb):
+        if used[ii]:
             continue
-        tol = params.centre_tolerance * 0.5 * ext + params.centre_tolerance_px
+        i = order[ii]
+        o = stats[keep[i]]
+        tol = tol_rel * 0.5 * ext[i] + tol_px
         tol2 = tol * tol
-        chosen = [i]
-        for j in range(i + 1, len(blobs)):
-            b = blobs[j]
-            if (
-                not used[j]
-                and b[4] >= ox0 and b[5] >= oy0 and b[6] <= ox1 and b[7] <= oy1
-                and (b[2] - cx) ** 2 + (b[3] - cy) ** 2 <= tol2
-            ):
-                chosen.append(j)
-        if len(chosen) == 1:
+        nc = 1
+        chosen[0] = i
+        for jj in range(ii + 1, nb):
+            j = order[jj]
+            b = stats[keep[j]]
+            if (not used[jj]
+                    and b[X_MIN] >= o[X_MIN] and b[Y_MIN] >= o[Y_MIN] and b[X_MAX] <= o[X_MAX] and b[Y_MAX] <= o[Y_MAX]
+                    and (cx[j] - cx[i]) ** 2 + (cy[j] - cy[i]) ** 2 <= tol2):
+                chosen[nc] = j
+                nc += 1
+                used[jj] = True
+        if nc == 1:
             continue
-        for j in chosen:
-            used[j] = True
-        beacon = _decode([blobs[j] for j in chosen], height, width, params)
-        if beacon is not None:
-            found.append(beacon)
-    found.sort(key=lambda b: b.members[0])
-    return found
+        used[ii] = True
+        if _decode(stats, keep, cx, cy, ext, chosen[:nc], height, width, allowed, ratio_lo, ratio_hi,
+                   fill_lo, fill_hi, border, n, members, u, v, radii, n_pixels, classes):
+            n_members[n] = nc
+            n += 1
+    by_raster = np.argsort(members[:n, 0])
+    return (n, members[by_raster], n_members[by_raster], u[by_raster], v[by_raster], radii[by_raster],
+            n_pixels[by_raster], classes[by_raster])
 
 
-def _decode(members, height, width, params: GroupingParams) -> BeaconBlobs | None:
-    """The beacon made of ``members`` (largest extent first), or None if it is not a valid one."""
-    if len(members) not in params.rings:
-        return None
-    outer = members[0]
-    b = params.border_px
-    if outer[4] < b or outer[5] < b or outer[6] > width - 1 - b or outer[7] > height - 1 - b:
-        return None
-    lo, hi = params.ring_ratio
-    for out, inn in zip(members, members[1:]):
-        if out[8] == inn[8]:
-            return None  # adjacent rings of one colour
-        if not (out[4] < inn[4] and out[5] < inn[5] and inn[6] < out[6] and inn[7] < out[7]):
-            return None  # not strictly nested
-        if not lo <= inn[9] / out[9] <= hi:
-            return None
+@njit
+def _decode(stats, keep, cx, cy, ext, chosen, height, width, allowed, ratio_lo, ratio_hi, fill_lo, fill_hi, border,
+            n, members, u, v, radii, n_pixels, classes):
+    """Decode the candidate ``chosen`` (blob indices, largest extent first) into row ``n``
+    of the output arrays; False when it is not a valid beacon."""
+    nc = chosen.shape[0]
+    if nc >= allowed.shape[0] or not allowed[nc]:
+        return False
+    o = stats[keep[chosen[0]]]
+    if o[X_MIN] < border or o[Y_MIN] < border or o[X_MAX] > width - 1 - border or o[Y_MAX] > height - 1 - border:
+        return False
+    for m in range(nc - 1):
+        a = stats[keep[chosen[m]]]
+        b = stats[keep[chosen[m + 1]]]
+        if a[CLASS] == b[CLASS]:
+            return False  # adjacent rings of one colour
+        if not (a[X_MIN] < b[X_MIN] and a[Y_MIN] < b[Y_MIN] and b[X_MAX] < a[X_MAX] and b[Y_MAX] < a[Y_MAX]):
+            return False  # not strictly nested
+        if not ratio_lo <= ext[chosen[m + 1]] / ext[chosen[m]] <= ratio_hi:
+            return False
     # every disk (a ring and all inside it) must fill its bounding box like an ellipse
-    f_lo, f_hi = params.fill_range
     cumulative = 0
-    radii = []
-    for m in reversed(members):
-        cumulative += m[1]
-        w = m[6] - m[4] + 1
-        h = m[7] - m[5] + 1
-        fill = cumulative / (0.25 * math.pi * w * h)
-        if not f_lo <= fill <= f_hi:
-            return None
-        radii.append(math.sqrt(cumulative / math.pi))
-    total = cumulative
-    u = sum(m[1] * m[2] for m in members) / total
-    v = sum(m[1] * m[3] for m in members) / total
-    code = "".join(str(m[8]) for m in members)
-    return BeaconBlobs(
-        code=code,
-        members=tuple(m[0] for m in members),
-        u=u,
-        v=v,
-        radii_px=tuple(reversed(radii)),
-        n_pixels=int(total),
-    )
+    for m in range(nc - 1, -1, -1):
+        b = stats[keep[chosen[m]]]
+        cumulative += b[AREA]
+        fill = cumulative / (0.25 * math.pi * (b[X_MAX] - b[X_MIN] + 1) * (b[Y_MAX] - b[Y_MIN] + 1))
+        if not fill_lo <= fill <= fill_hi:
+            return False
+        radii[n, m] = math.sqrt(cumulative / math.pi)
+    su = 0.0
+    sv = 0.0
+    for m in range(nc):
+        j = chosen[m]
+        area = stats[keep[j], AREA]
+        su += area * cx[j]
+        sv += area * cy[j]
+        members[n, m] = keep[j]
+        classes[n, m] = stats[keep[j], CLASS]
+    u[n] = su / cumulative
+    v[n] = sv / cumulative
+    n_pixels[n] = cumulative
+    return True

@@ -16,9 +16,20 @@ average on two OpenMP threads against 0.70 ms on one, and 0.81 ms on two TBB
 threads against 0.80 ms on one (``python benchmarks/bench_render.py --load 2``,
 noise none, with ``NUMBA_THREADING_LAYER=omp`` for OpenMP). So the renderer
 uses threads by default only on TBB (:func:`threads_pay`).
+
+Finding TBB. pip's ``tbb`` wheel puts ``libtbb.so.12`` in ``<prefix>/lib``, where
+the dynamic loader does not look for a virtual environment's Python (conda's
+Python has that directory in its run path, a venv's does not), so numba's
+``CDLL("libtbb.so.12")`` fails and numba quietly takes OpenMP. Importing this
+module loads the library by its full path first (:func:`_load_tbb`); numba's
+lookup by name then finds the loaded copy.
 """
 
+import ctypes
 import functools
+import os
+import site
+import sys
 
 import numba
 from llvmlite import ir
@@ -27,6 +38,29 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+def _load_tbb() -> str | None:
+    """Load pip's ``libtbb.so.12`` by full path on Linux, so numba's threading layer can be TBB.
+
+    Returns the path loaded, or None (not Linux, no such file in this
+    environment's or the user's ``lib``, or it would not load: numba then
+    chooses another layer, as it would have anyway).
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    for prefix in (sys.prefix, site.getuserbase()):
+        path = os.path.join(prefix, "lib", "libtbb.so.12")
+        if os.path.exists(path):
+            try:
+                ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+            except OSError:
+                return None
+            return path
+    return None
+
+
+TBB_LIBRARY = _load_tbb()
 
 
 def njit(*args, parallel: bool = False, **kwargs):

@@ -395,10 +395,9 @@ def naive_disk_plane(depth, K, disks):
 @given(st.integers(0, 2**32 - 1), st.sampled_from([(48, 64), (61, 83), (17, 16)]), st.integers(1, 3),
        st.sampled_from([16, 7]))
 def test_block_sums_kernel_matches_numpy(seed, shape, row_step, block):
-    """Per-block sums of the pixels within the cut, for sizes that are not multiples of the
-    block, odd numbers of rows per block and invalid depth (0, -1, inf, NaN)."""
-    from omniloc.vision import _kernels as kern
-    from omniloc.vision.measure import _pixel_coordinates
+    """Per-block sums of the valid pixels, for sizes that are not multiples of the
+    block, odd numbers of rows per block and invalid depth (0, -0, -1, inf, NaN)."""
+    from omniloc.vision.measure import _pixel_coordinates, block_sums
 
     rng = np.random.default_rng(seed)
     h, w = shape
@@ -407,20 +406,19 @@ def test_block_sums_kernel_matches_numpy(seed, shape, row_step, block):
     coef = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), 0.25])
     yn, xn = np.meshgrid(ys, xs32.astype(float), indexing="ij")
     iz = coef[0] * xn + coef[1] * yn + coef[2] + rng.normal(0, 0.004, (h, w))
-    iz[rng.random((h, w)) < 0.05] += 0.05  # beyond the cut
+    iz[rng.random((h, w)) < 0.05] += 0.05  # a wall, say: counted like the rest
     depth = (1.0 / iz).astype(np.float32)
     bad = rng.random((h, w))
     depth[bad < 0.03] = 0.0
     depth[(bad >= 0.03) & (bad < 0.04)] = -1.0
     depth[(bad >= 0.04) & (bad < 0.05)] = np.inf
     depth[(bad >= 0.05) & (bad < 0.06)] = np.nan
-    cut = 0.012
-    sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, kern.BLOCK_STATS))
-    kern._plane_block_sums(depth, xs32, ys, row_step, block, coef, cut, sums)
+    depth[(bad >= 0.06) & (bad < 0.07)] = -0.0
+    sums = block_sums(depth, xs32, ys, row_step, block)
 
     with np.errstate(divide="ignore", invalid="ignore"):
         v = 1.0 / depth.astype(float)
-        take = (depth > 0) & np.isfinite(depth) & (np.abs(v - (coef[0] * xn + coef[1] * yn + coef[2])) < cut)
+    take = (depth > 0) & np.isfinite(depth)
     v = np.where(take, v, 0.0)
     take[(np.arange(h) % row_step) != row_step // 2] = False
     want = np.zeros_like(sums)

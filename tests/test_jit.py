@@ -1,5 +1,7 @@
 """The thread policy of omniloc._jit."""
 
+import os
+
 import numba
 import pytest
 
@@ -42,3 +44,24 @@ def test_prefetch_compiles_and_changes_nothing():
     before = a.copy()
     assert touch(a) == a.sum() and np.array_equal(a, before)
     assert touch(np.asfortranarray(a)) == a.sum()
+
+
+def test_the_tbb_package_gives_numba_the_tbb_layer():
+    # pip's tbb wheel puts libtbb.so.12 in <prefix>/lib, which a venv's Python does not
+    # search: without omniloc._jit loading it by path, numba silently falls back to OpenMP
+    import importlib.metadata
+    import platform
+    import subprocess
+    import sys
+
+    try:
+        importlib.metadata.version("tbb")
+    except importlib.metadata.PackageNotFoundError:
+        pytest.skip("the tbb package is not installed (not a platform it has wheels for)")
+    if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
+        pytest.skip("the TBB loading is for Linux x86-64")
+    code = ("import omniloc._jit as j, numba; print(j.TBB_LIBRARY is not None, j.work_stealing_threads(), "
+            "numba.threading_layer())")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert out.stdout.split() == ["True", "True", "tbb"], out.stdout + out.stderr

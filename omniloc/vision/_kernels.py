@@ -800,54 +800,53 @@ BLOCK_STATS = 9
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)
-def _pixel_weight(z, predicted, cut):
-    """(1, 1 / z) for a valid float32 depth ``z`` whose inverse is within ``cut`` of
-    ``predicted``, else (0, 0); branch-free, so the pixel loops vectorise.
+def _pixel_weight(z):
+    """(1, 1 / z) for a valid float32 depth ``z`` (0 < z < inf), else (0, 0);
+    branch-free, so the pixel loops vectorise.
 
-    ``1 / z > 0`` holds exactly for 0 < z < inf (z = inf gives 0, z = -0 gives
-    -inf, NaN compares false); z = +0 gives inf, which fails the cut.
+    ``1 / z > 0`` holds exactly for 0 < z <= inf (z = -0 gives -inf, NaN compares
+    false); z = inf gives 0 and z = +0 gives inf, which the second test drops.
     """
     one = np.float32(1.0)
     zero = np.float32(0.0)
     v = one / z
-    ok = (v > zero) & (abs(v - predicted) < cut)
+    ok = (v > zero) & (v < np.float32(np.inf))
     return (one if ok else zero), (v if ok else zero)
 
 
-@njit(fastmath=_ROW_FASTMATH)
-def _plane_block_sums(depth, xs_col, ys_row, row_step, block, coef, cut, sums):
+@njit(inline="always", fastmath=_ROW_FASTMATH)
+def _block_sums(depth, xs_col, ys_row, row_step, block, sums):
     """Accumulate, per ``block`` x ``block`` block of the image, the least-squares sums
-    of iz = a xn + b yn + c over every pixel of every ``row_step``-th row that is
-    valid and within ``cut`` (gross outliers) of the plane ``coef``.
+    of iz = a xn + b yn + c over the valid pixels of every ``row_step``-th row.
 
-    ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row`` (H,)
-    float64 are the normalised coordinates of the columns and rows. ``sums``
+    No plane is needed, so this pass can run before (or beside) the blob pass; the
+    block fit (:func:`_fit_plane_blocks`) then tells ceiling blocks from walls by their
+    mean. ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row``
+    (H,) float64 are the normalised coordinates of the columns and rows. ``sums``
     (n_block_rows, n_block_cols, 9) float64 is overwritten.
+
+    Inlined into each kernel that calls it: compiled as a separate function (it has
+    fastmath), a freshly compiled caller and the same caller loaded from numba's
+    cache summed in different orders, so a process's first run and the later ones
+    differed in the last bits.
     """
     w = depth.shape[1]
     cols = np.empty((5, w), np.float32)
     for by in range(sums.shape[0]):
-        _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, sums[by])
+        _block_row_sums(depth, xs_col, ys_row, row_step, block, by, cols, sums[by])
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)
-def _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols, out):
-    """The sums of :func:`_plane_block_sums` for block row ``by`` into ``out`` (n_block_cols, 9).
+def _block_row_sums(depth, xs_col, ys_row, row_step, block, by, cols, out):
+    """The sums of :func:`_block_sums` for block row ``by`` into ``out`` (n_block_cols, 9).
 
     The rows of the block row are first summed column by column into the scratch
     rows of ``cols`` (5, W) (contiguous, vectorised loops without reductions),
     then each block's columns once, in float32 (a block's sums hold at most 256
     pixels; float32 rounding of them is ~1e-7 relative, far below depth noise).
-    Inlined: compiled as a separate function (it has fastmath), a freshly
-    compiled caller and the same caller loaded from numba's cache summed in
-    different orders, so a process's first run and the later ones differed in
-    the last bits.
     """
     h, w = depth.shape
     nbx = out.shape[0]
-    a = np.float32(coef[0])
-    b, c = coef[1], coef[2]
-    cut32 = np.float32(cut)
     one = np.float32(1.0)
     zero = np.float32(0.0)
     col_m = cols[0]
@@ -862,36 +861,42 @@ def _block_row_sums(depth, xs_col, ys_row, row_step, block, coef, cut, by, cols,
     col_yym[:] = zero
     y_end = min(by * block + block, h)
     y = by * block + (row_step // 2 - by * block) % row_step
-    # two rows per pass over the column sums (half the loads and stores of
-    # them); an odd last row is paired with itself at weight 0
+    # four rows per pass over the column sums (a quarter of the loads and stores
+    # of them); rows past the block's end repeat its last row at weight 0
     while y < y_end:
-        y2 = y + row_step
-        w2 = one
-        if y2 >= y_end:
-            y2 = y
-            w2 = zero
-        y1v = np.float32(ys_row[y])
-        y2v = np.float32(ys_row[y2])
-        base1 = np.float32(b * ys_row[y] + c)
-        base2 = np.float32(b * ys_row[y2] + c)
+        last = y + (y_end - 1 - y) // row_step * row_step
+        y2 = min(y + row_step, last)
+        y3 = min(y + 2 * row_step, last)
+        y4 = min(y + 3 * row_step, last)
+        w2 = one if y + row_step <= last else zero
+        w3 = one if y + 2 * row_step <= last else zero
+        w4 = one if y + 3 * row_step <= last else zero
+        f1 = np.float32(ys_row[y])
+        f2 = np.float32(ys_row[y2])
+        f3 = np.float32(ys_row[y3])
+        f4 = np.float32(ys_row[y4])
         # start loading the rows PREFETCH_ROWS ahead (one request per 64-byte line)
-        ya = min(y + PREFETCH_ROWS, h - 1)
-        yb = min(y2 + PREFETCH_ROWS, h - 1)
-        for xp in range(0, w, 16):
-            prefetch(depth, ya, xp)
-            prefetch(depth, yb, xp)
-        for x in range(w):
-            ax = a * xs_col[x]
-            m1, v1 = _pixel_weight(depth[y, x], ax + base1, cut32)
-            m2, v2 = _pixel_weight(depth[y2, x], ax + base2, cut32)
+        for yp in (y, y2, y3, y4):
+            ya = min(yp + PREFETCH_ROWS * row_step, h - 1)
+            for xp in range(0, w, 16):
+                prefetch(depth, ya, xp)
+        for x in range(np.uint64(w)):
+            m1, v1 = _pixel_weight(depth[y, x])
+            m2, v2 = _pixel_weight(depth[y2, x])
+            m3, v3 = _pixel_weight(depth[y3, x])
+            m4, v4 = _pixel_weight(depth[y4, x])
             m2 *= w2
             v2 *= w2
-            col_m[x] += m1 + m2
-            col_v[x] += v1 + v2
-            col_ym[x] += y1v * m1 + y2v * m2
-            col_yv[x] += y1v * v1 + y2v * v2
-            col_yym[x] += y1v * y1v * m1 + y2v * y2v * m2
-        y += 2 * row_step
+            m3 *= w3
+            v3 *= w3
+            m4 *= w4
+            v4 *= w4
+            col_m[x] += (m1 + m2) + (m3 + m4)
+            col_v[x] += (v1 + v2) + (v3 + v4)
+            col_ym[x] += (f1 * m1 + f2 * m2) + (f3 * m3 + f4 * m4)
+            col_yv[x] += (f1 * v1 + f2 * v2) + (f3 * v3 + f4 * v4)
+            col_yym[x] += (f1 * f1 * m1 + f2 * f2 * m2) + (f3 * f3 * m3 + f4 * f4 * m4)
+        y += 4 * row_step
     for bx in range(nbx):
         x0 = bx * block
         if block == 16 and x0 + 16 <= w:
@@ -923,6 +928,16 @@ def _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, n, out):
         t8 += col_yv[x]
     out[0], out[1], out[2], out[3], out[4] = t0, t1, t2, t3, t4
     out[5], out[6], out[7], out[8] = t5, t6, t7, t8
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _block_sums_kernel(depth, xs_col, ys_row, row_step, block, sums):
+    """:func:`_block_sums` on its own (``fit_ceiling_plane``; ``detect`` runs it beside the blob pass).
+
+    Every kernel that inlines :func:`_block_sums` must have its fastmath flags:
+    numba compiles inlined code with the caller's (without them the pass is 40 %
+    slower, and two callers with different flags would sum differently)."""
+    _block_sums(depth, xs_col, ys_row, row_step, block, sums)
 
 
 @njit
@@ -1021,11 +1036,37 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
 
 
 @njit(inline="always")
-def _chroma(rgb, y, x):
-    r = np.int32(rgb[y, x, 0])
-    g = np.int32(rgb[y, x, 1])
-    b = np.int32(rgb[y, x, 2])
-    return np.float64(max(r, max(g, b)) - min(r, min(g, b)))
+def _chroma(flat, y, x):
+    """max - min of the channels of pixel (x, y) of ``flat`` (H, 3 W) uint8, as int64 (unsigned indices)."""
+    i = np.uint64(3) * np.uint64(x)
+    yy = np.uint64(y)
+    r = np.int64(flat[yy, i])
+    g = np.int64(flat[yy, i + np.uint64(1)])
+    b = np.int64(flat[yy, i + np.uint64(2)])
+    return max(r, max(g, b)) - min(r, min(g, b))
+
+
+@njit(inline="always")
+def _chroma_sums(flat, y, x0, x1):
+    """(sum of chroma, sum of x * chroma) over columns x0..x1 of row y: exact integers."""
+    sc = 0
+    sxc = 0
+    for x in range(x0, x1 + 1):
+        c = _chroma(flat, y, x)
+        sc += c
+        sxc += x * c
+    return sc, sxc
+
+
+@njit(inline="always")
+def _segment_moments(x0, x1, u0):
+    """(n, sum of dx, sum of dx^2) over the columns x0..x1 with dx = x - u0, in closed form."""
+    n = x1 - x0 + 1
+    if n <= 0:
+        return 0.0, 0.0, 0.0
+    nf = np.float64(n)
+    dm = 0.5 * (x0 + x1) - u0  # mean offset of the segment
+    return nf, nf * dm, nf * dm * dm + nf * (nf * nf - 1.0) / 12.0
 
 
 @njit(inline="always")
@@ -1052,9 +1093,13 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
     just outside. Pixels well inside weigh 1 and are counted row by row in
     closed form. The weighted centroid is the centre of the disk's area, free
     of the pixel-grid quantisation of a thresholded blob.
+
+    The plane's sums of positions are closed forms per row segment and its
+    sums of chroma exact integers, so only the edge band costs float work per pixel.
     """
     h = rgb.shape[0]
     w = rgb.shape[1]
+    flat = rgb.reshape(h, 3 * w)
     rho_in = r_out - 1.5
     rho_edge = r_out + 1.5
     rho_bg = r_out + 3.5
@@ -1067,7 +1112,7 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
     # ring chroma as a plane c0 + c1 dx + c2 dy over the ring interior, and the
     # ceiling's mean chroma in the band just outside the edge
     s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = 0.0
-    bg = 0.0
+    bg = 0
     n_bg = 0
     for y in range(ya, yb + 1):
         dy = y - v0
@@ -1077,29 +1122,31 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
         if ib < ia:
             ia, ib = ob + 1, ob  # no hole in this row: one segment
         for x0, x1 in ((oa, min(ia - 1, ob)), (max(ib + 1, oa), ob)):
-            for x in range(x0, x1 + 1):
-                dx = x - u0
-                c = _chroma(rgb, y, x)
-                s_xx += dx * dx
-                s_xy += dx * dy
-                s_x += dx
-                s_yy += dy2
-                s_y += dy
-                s_1 += 1.0
-                r_x += dx * c
-                r_y += dy * c
-                r_1 += c
+            if x1 < x0:
+                continue
+            n, sdx, sdx2 = _segment_moments(x0, x1, u0)
+            sc, sxc = _chroma_sums(flat, y, x0, x1)
+            s_xx += sdx2
+            s_xy += sdx * dy
+            s_x += sdx
+            s_yy += n * dy2
+            s_y += n * dy
+            s_1 += n
+            r_x += np.float64(sxc) - u0 * np.float64(sc)
+            r_y += dy * np.float64(sc)
+            r_1 += np.float64(sc)
         ba, bb = _row_interval(u0, bg2, dy2, w)
         ea, eb = _row_interval(u0, edge2, dy2, w)
         if eb < ea:
             ea, eb = bb + 1, bb
         for x0, x1 in ((ba, min(ea - 1, bb)), (max(eb + 1, ba), bb)):
-            for x in range(x0, x1 + 1):
-                bg += _chroma(rgb, y, x)
-                n_bg += 1
+            if x1 >= x0:
+                sc, _ = _chroma_sums(flat, y, x0, x1)
+                bg += sc
+                n_bg += x1 - x0 + 1
     if s_1 < 3.0 or n_bg == 0:
         return u0, v0, False
-    bg /= n_bg
+    bgf = bg / n_bg
     plane, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
     if not ok:
         plane[0] = 0.0
@@ -1123,10 +1170,10 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
         for x0, x1 in ((ea, min(ia - 1, eb)), (max(ib + 1, ea), eb)):
             for x in range(x0, x1 + 1):
                 dx = x - u0
-                full = plane[0] * dx + plane[1] * dy + plane[2] - bg
+                full = plane[0] * dx + plane[1] * dy + plane[2] - bgf
                 if not full > 0.0:
                     return u0, v0, False
-                wt = min(1.0, max(0.0, (_chroma(rgb, y, x) - bg) / full))
+                wt = min(1.0, max(0.0, (np.float64(_chroma(flat, y, x)) - bgf) / full))
                 sw += wt
                 swx += wt * dx
                 swy += wt * dy

@@ -14,12 +14,16 @@ import math
 from dataclasses import dataclass, fields
 from functools import lru_cache
 
+import numba
 import numpy as np
 
+from .._jit import threads_pay
 from . import _kernels as k
+from . import _passes
 from .detection import Detection
-from .grouping import GroupingParams, group_beacons
-from .measure import CeilingPlane, _fit_checked, bearing, check_K, fit_ceiling_plane, flat_ceiling, point_on_plane
+from .grouping import GroupingParams, _allowed_rings, _group_arrays
+from .measure import (CeilingPlane, _fit_checked, _pixel_coordinates, bearing, check_K, fit_ceiling_plane,
+                      flat_ceiling, point_on_plane)
 from .segmentation import SegmentationParams, check_rgb
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
@@ -55,6 +59,11 @@ class DetectOptions:
         Distance from the optical centre to the ceiling [m], perpendicular to
         the optical axis, used when there is no depth image or it holds no
         usable ceiling. None: no range then.
+    parallel : bool or None
+        Run the blob pass and the depth image's block sums on two numba threads
+        (True), on the calling thread (False), or on threads when they pay
+        (None: more than one numba thread and the TBB threading layer, see
+        ``omniloc._jit.threads_pay``). The detections are the same either way.
     """
 
     # Colour and grouping defaults come from their own parameter classes, so they live in one place.
@@ -74,6 +83,7 @@ class DetectOptions:
     depth_coarse_step: int = 24
     refine_centre: bool = True
     ceiling_distance_m: float | None = None
+    parallel: bool | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "_segmentation", SegmentationParams(
@@ -91,6 +101,8 @@ class DetectOptions:
             raise ValueError(f"refine_centre: expected True or False, got {self.refine_centre!r}")
         if self.ceiling_distance_m is not None:
             flat_ceiling(self.ceiling_distance_m)  # validates
+        if self.parallel is not None and not isinstance(self.parallel, (bool, np.bool_)):
+            raise ValueError(f"parallel: expected True, False or None, got {self.parallel!r}")
 
     @property
     def segmentation(self) -> SegmentationParams:
@@ -100,6 +112,14 @@ class DetectOptions:
     def grouping(self) -> GroupingParams:
         return self._grouping
 
+
+#: Stand-ins for the depth pass's arrays when there is no depth image.
+_NO_DEPTH = np.zeros((0, 0), np.float32)
+_NO_X32 = np.zeros(0, np.float32)
+_NO_Y = np.zeros(0)
+_NO_SUMS = np.zeros((0, 0, k.BLOCK_STATS))
+#: Code digit of each pixel class.
+_DIGITS = ("0", "1", "2", "3")
 
 _OPTION_NAMES = frozenset(f.name for f in fields(DetectOptions))
 _DEFAULT_OPTIONS = DetectOptions()
@@ -196,36 +216,71 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     rgb = check_rgb(rgb)
     depth = _check_depth(depth, rgb.shape[:2])
     K = check_K(K)
-
-    stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
-    beacons = group_beacons(stats, rgb.shape, opts.grouping)
-    if not beacons:
+    h, w = rgb.shape[:2]
+    g = opts.grouping
+    allowed = _allowed_rings(g.rings)
+    members = np.empty((_passes.MAX_BEACONS, allowed.shape[0] - 1), np.int64)
+    n_members = np.empty(_passes.MAX_BEACONS, np.int64)
+    u_c, v_c, n_pixels = np.empty(_passes.MAX_BEACONS), np.empty(_passes.MAX_BEACONS), n_members.copy()
+    radii, classes = np.empty(members.shape), np.empty(members.shape, np.uint8)
+    count = np.zeros(1, np.int64)
+    if depth is not None:
+        depth = np.ascontiguousarray(depth, dtype=np.float32)
+        xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
+                                                      float(K[1, 2]))
+        block = 16
+        sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
+        depth_args = (depth, xs_col32, ys_row, int(opts.depth_row_step), block, sums)
+    else:
+        depth_args = (_NO_DEPTH, _NO_X32, _NO_Y, 1, 16, _NO_SUMS)
+    args = (rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px), allowed,
+            g.min_blob_pixels, g.centre_tolerance, g.centre_tolerance_px, g.ring_ratio[0], g.ring_ratio[1],
+            g.fill_range[0], g.fill_range[1], g.border_px, members, n_members, u_c, v_c, radii, n_pixels,
+            classes, count, *depth_args)
+    if threads_pay(opts.parallel):
+        _passes._frame_parallel(*args)
+    else:  # the same kernel on this thread alone (numba's thread count is per calling thread)
+        threads = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            _passes._frame_parallel(*args)
+        finally:
+            numba.set_num_threads(threads)
+    n = int(count[0])
+    if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
+        stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
+        n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, g)
+    if n == 0:
         return []
-    # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
-    seeds = np.array([(b.u, b.v, b.radii_px[0]) for b in beacons], dtype=float)
     plane = None
-    if depth is not None:  # as ceiling_plane, without validating depth, K and seeds again
-        plane = _fit_checked(depth, K, seeds, row_step=opts.depth_row_step, coarse_step=opts.depth_coarse_step)
+    if depth is not None:
+        # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
+        seeds = np.column_stack((u_c[:n], v_c[:n], radii[:n, 0]))
+        plane = _fit_checked(depth, K, seeds, row_step=opts.depth_row_step, coarse_step=opts.depth_coarse_step,
+                             sums=sums)
     plane = _or_flat(plane, opts)
+    normal = plane.normal if plane is not None and plane.measured else None
     out = []
-    for b in beacons:
-        u, v = b.u, b.v
+    for i in range(n):
+        m = int(n_members[i])
+        r = radii[i, :m].tolist()
+        u, v = float(u_c[i]), float(v_c[i])
         if opts.refine_centre:
-            u, v, _ = k._refine_centre(rgb, u, v, b.radii_px[0], b.radii_px[1])
+            u, v, _ = k._refine_centre(rgb, u, v, r[0], r[1])
         point = range_m = None
         if plane is not None:
             point = point_on_plane(u, v, K, plane)
             if point is not None:
                 range_m = math.sqrt(point[0] ** 2 + point[1] ** 2 + point[2] ** 2)
         out.append(Detection(
-            code=b.code,
+            code="".join(_DIGITS[c] for c in classes[i, :m].tolist()),
             u=float(u),
             v=float(v),
-            radii_px=tuple(float(r) for r in b.radii_px),
+            radii_px=tuple(r),
             bearing=bearing(u, v, K),
             point_camera=point,
             range_m=range_m,
-            normal_camera=plane.normal if plane is not None and plane.measured else None,
-            n_pixels=b.n_pixels,
+            normal_camera=normal,
+            n_pixels=int(n_pixels[i]),
         ))
     return out

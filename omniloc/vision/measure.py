@@ -202,40 +202,47 @@ def fit_ceiling_plane(
 
 
 def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.15, start_scale=0.1,
-                 block_px=16, min_inliers=50, min_seed_pixels=20):
+                 block_px=16, min_inliers=50, min_seed_pixels=20, sums=None):
     """:func:`fit_ceiling_plane` for arguments already validated: ``depth`` a 2-D array,
-    ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0)."""
+    ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0);
+    ``sums``: the block sums of ``depth`` (:func:`block_sums`) when already made."""
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     h, w = depth.shape
     xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
+    if sums is None:
+        sums = block_sums(depth, xs_col32, ys_row, row_step, block_px)
     plane = None
     seed = _seed_plane(depth, xs_col, ys_row, seeds, min_seed_pixels) if seeds.shape[0] else None
     if seed is not None:
         # no robust pass over the sparse grid: the plane of thousands of pixels on
         # the beacons is the better start, and near a wall the grid's few ceiling
         # samples can let a robust fit tilt towards the wall's edge
-        coef, scale, seed_se, minv = seed
-        plane = _block_fit(depth, xs_col32, ys_row, row_step, block_px, coef, scale,
-                           6.0 * math.hypot(scale, seed_se), 30, minv, min_inliers)
+        coef, scale, minv = seed
+        plane = _block_fit(sums, coef, scale, 30, minv, min_inliers)
     if plane is None:
         xn, yn, iz = k._depth_samples(depth, xs_col, ys_row, int(coarse_step))
         if iz.shape[0] < 3:
             return None
         coef, scale, ok = k._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
         if ok:
-            plane = _block_fit(depth, xs_col32, ys_row, row_step, block_px, coef, scale, 6.0 * scale, 3, None,
-                               min_inliers)
+            plane = _block_fit(sums, coef, scale, 3, None, min_inliers)
     return plane
 
 
-def _block_fit(depth, xs_col32, ys_row, row_step, block, coef, scale, cut, iterations, minv, min_inliers):
-    """The dense pass from the start plane ``coef`` (inverse-depth spread ``scale``, inverse
-    normal matrix ``minv``, or None for a start fitted to very many pixels): per-block sums
-    of the pixels within ``cut`` of it (not gross outliers), then a fit over the blocks
-    that agree with the plane (this drops walls), growing from the start's pixels."""
+def block_sums(depth, xs_col32, ys_row, row_step=1, block=16):
+    """Per-block least-squares sums of the valid pixels of ``depth`` (float32, C order) for the
+    block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_kernels._block_sums``)."""
     h, w = depth.shape
     sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
-    k._plane_block_sums(depth, xs_col32, ys_row, int(row_step), int(block), coef, cut, sums)
+    k._block_sums_kernel(depth, xs_col32, ys_row, int(row_step), int(block), sums)
+    return sums
+
+
+def _block_fit(sums, coef, scale, iterations, minv, min_inliers):
+    """The dense fit from the start plane ``coef`` (inverse-depth spread ``scale``, inverse
+    normal matrix ``minv``, or None for a start fitted to very many pixels) over the
+    per-block sums ``sums``: a fit over the blocks whose mean agrees with the plane
+    (this drops walls), growing from the start's pixels."""
     grow = minv is not None
     coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv if grow else _ZERO3,
                                       _BLOCK_TRUST, grow)
@@ -255,15 +262,14 @@ def _block_fit(depth, xs_col32, ys_row, row_step, block, coef, scale, cut, itera
 
 
 def _seed_plane(depth, xs_col, ys_row, seeds, min_pixels):
-    """Plane through the valid depth pixels of the seed disks: (coef, pixel spread, largest
-    standard error at the image corners [1/m], inverse normal matrix), or None when they
-    give no plane facing the camera."""
-    coef, sigma, se, minv, n, ok = k._disk_plane(depth, xs_col, ys_row, seeds)
+    """Plane through the valid depth pixels of the seed disks: (coef, pixel spread [1/m],
+    inverse normal matrix), or None when they give no plane facing the camera."""
+    coef, sigma, _, minv, n, ok = k._disk_plane(depth, xs_col, ys_row, seeds)
     # facing the camera within 60 degrees, as the ceiling does (a wall's normal is near perpendicular to the axis)
     a, b, c = coef
     if not (ok and n >= min_pixels and c > 0 and 3.0 * c * c >= a * a + b * b):
         return None
-    return coef, max(sigma, 1e-6 * c + 1e-12), se, minv
+    return coef, max(sigma, 1e-6 * c + 1e-12), minv
 
 
 def _check_seeds(seeds) -> np.ndarray:

@@ -1,0 +1,63 @@
+"""The detector's first pass over a frame: blobs and beacons from the colour image,
+block sums from the depth image, side by side (private; see ``detect``).
+
+The two halves read different images and share nothing until the plane fit, so
+:func:`_frame_parallel` gives them to two numba threads: the blob pass (branchy
+integer work on the RGB bytes) and the depth pass (vectorised float work on the
+depth image) also use different parts of a core. On the calling thread alone
+the same kernel runs under ``numba.set_num_threads(1)`` (see ``detect``): one
+compiled copy of the depth pass, so both ways give the same bits. (A second,
+serial kernel inlining the same fastmath code summed differently in the last
+bits.)
+
+A numba thread that has slept (TBB puts idle workers to sleep within a few
+milliseconds) takes 0.1-0.2 ms to wake on this 2-core VM; the calling thread
+then does both tasks itself, so the pair costs what the serial pass costs.
+
+A numba thread cannot hand back arrays of a size it finds out, so the beacons
+go into buffers of :data:`MAX_BEACONS` rows; the caller finds out from the count
+when a frame held more and then runs the blob pass again on its own thread.
+"""
+
+from __future__ import annotations
+
+from numba import prange
+
+from .._jit import njit
+from ._kernels import _ROW_FASTMATH, _block_sums, _detect_blobs
+from .grouping import _group
+
+#: Rows of the beacon buffers of the parallel pass (a frame with more beacons takes the slow path).
+MAX_BEACONS = 128
+
+
+@njit
+def _beacon_task(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
+                 fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count):
+    """Blobs (``_kernels._detect_blobs``) and beacons (``grouping._group``) of ``rgb`` into the
+    buffers (rows up to their length; ``count[0]``: how many beacons there were)."""
+    stats, _ = _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile)
+    n, m_, nm_, u_, v_, r_, np_, c_ = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px,
+                                             ratio_lo, ratio_hi, fill_lo, fill_hi, border)
+    count[0] = n
+    k = min(n, u.shape[0])
+    members[:k] = m_[:k]
+    n_members[:k] = nm_[:k]
+    u[:k] = u_[:k]
+    v[:k] = v_[:k]
+    radii[:k] = r_[:k]
+    n_pixels[:k] = np_[:k]
+    classes[:k] = c_[:k]
+
+
+@njit(parallel=True, fastmath=_ROW_FASTMATH)  # the flags of the inlined _block_sums
+def _frame_parallel(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
+                    fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
+                    depth, xs_col32, ys_row, row_step, block, sums):
+    """:func:`_beacon_task` and, when ``depth`` is not empty, ``_kernels._block_sums`` into ``sums``, on two threads."""
+    for task in prange(2):
+        if task == 0:
+            _beacon_task(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
+                         ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count)
+        elif depth.shape[0] > 0:
+            _block_sums(depth, xs_col32, ys_row, row_step, block, sums)

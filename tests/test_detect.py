@@ -448,7 +448,7 @@ def test_seed_plane_kernel_matches_numpy(seed, n_disks, invalid):
     disks = np.column_stack([rng.uniform(-5, w + 5, n_disks), rng.uniform(-5, h + 5, n_disks),
                              rng.uniform(3, 15, n_disks)])
     xs, _, ys = _pixel_coordinates(w, h, Kq[0, 0], Kq[1, 1], Kq[0, 2], Kq[1, 2])
-    coef, sigma, se, minv, n, ok = kern._disk_plane(depth, xs, ys, disks)
+    coef, sigma, se, minv, n, ok = kern._disk_plane_kernel(depth, xs, ys, disks)
     want_coef, want_sigma, want_minv, want_n = naive_disk_plane(depth, Kq, disks)
     assert n == want_n
     if n < 30:

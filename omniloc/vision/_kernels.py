@@ -699,7 +699,7 @@ def _tukey_plane(xn, yn, iz, start, start_scale, min_iterations, max_iterations)
     return coef, scale, ok
 
 
-@njit(fastmath=_ROW_FASTMATH)
+@njit(inline="always", fastmath=_ROW_FASTMATH)
 def _disk_plane(depth, xs_col, ys_row, disks):
     """Least-squares plane iz = a xn + b yn + c over the valid depth pixels within the
     disks ``disks`` (N, 3), rows (u, v, radius) [pixels]: surfaces known to lie on
@@ -1030,6 +1030,35 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
             minv, _ = _inverse_normal(t[3], t[4], t[1], t[5], t[2], t[0])
         used = int(t[0])
     return coef, used, ok
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _disk_plane_kernel(depth, xs_col, ys_row, disks):
+    """:func:`_disk_plane` on its own (inlined there, so it takes this kernel's fastmath flags)."""
+    return _disk_plane(depth, xs_col, ys_row, disks)
+
+
+@njit(inline="always", fastmath=_ROW_FASTMATH)
+def _seeded_fit(depth, xs_col, ys_row, disks, min_pixels, sums, iterations, trust):
+    """The ceiling plane grown over the block sums ``sums`` from the plane through the seed
+    disks (:func:`_disk_plane`, :func:`_fit_plane_blocks`): (coef (3,), pixel spread, pixels
+    used, ok). Not ok when the disks hold fewer than ``min_pixels`` valid depth pixels or
+    their plane is more than 60 degrees from facing the camera (a wall's normal is near
+    perpendicular to the optical axis), or the block fit fails.
+    """
+    coef, sigma, _, minv, n, ok = _disk_plane(depth, xs_col, ys_row, disks)
+    a, b, c = coef[0], coef[1], coef[2]
+    if not (ok and n >= min_pixels and c > 0.0 and 3.0 * c * c >= a * a + b * b):
+        return coef, 0.0, 0, False
+    scale = max(sigma, 1e-6 * c + 1e-12)
+    coef, used, ok = _fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv, trust, True)
+    return coef, scale, used, ok
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _seeded_fit_kernel(depth, xs_col, ys_row, disks, min_pixels, sums, iterations, trust):
+    """:func:`_seeded_fit` on its own (``fit_ceiling_plane``; ``detect`` runs it beside the centre refinement)."""
+    return _seeded_fit(depth, xs_col, ys_row, disks, min_pixels, sums, iterations, trust)
 
 
 # --------------------------------------------------------------------------- sub-pixel centre

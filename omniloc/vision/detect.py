@@ -22,8 +22,8 @@ from . import _kernels as k
 from . import _passes
 from .detection import Detection
 from .grouping import GroupingParams, _allowed_rings, _group_arrays
-from .measure import (CeilingPlane, _fit_checked, _pixel_coordinates, bearing, check_K, fit_ceiling_plane,
-                      flat_ceiling, point_on_plane)
+from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, CeilingPlane, _pixel_coordinates, _plane_of, _unseeded_fit,
+                      bearing, check_K, fit_ceiling_plane, flat_ceiling, point_on_plane)
 from .segmentation import SegmentationParams, check_rgb
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
@@ -118,6 +118,10 @@ _NO_DEPTH = np.zeros((0, 0), np.float32)
 _NO_X32 = np.zeros(0, np.float32)
 _NO_Y = np.zeros(0)
 _NO_SUMS = np.zeros((0, 0, k.BLOCK_STATS))
+#: Side of the blocks of the ceiling-plane fit [pixels].
+_BLOCK = 16
+#: Fewest valid depth pixels on the beacons' disks for them to start the plane fit.
+_MIN_SEED_PIXELS = 20
 #: Code digit of each pixel class.
 _DIGITS = ("0", "1", "2", "3")
 
@@ -228,45 +232,35 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
                                                       float(K[1, 2]))
-        block = 16
-        sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
-        depth_args = (depth, xs_col32, ys_row, int(opts.depth_row_step), block, sums)
-    else:
-        depth_args = (_NO_DEPTH, _NO_X32, _NO_Y, 1, 16, _NO_SUMS)
+        sums = np.empty(((h + _BLOCK - 1) // _BLOCK, (w + _BLOCK - 1) // _BLOCK, k.BLOCK_STATS))
+    else:  # empty stand-ins: the kernels skip the depth tasks
+        depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
     args = (rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px), allowed,
             g.min_blob_pixels, g.centre_tolerance, g.centre_tolerance_px, g.ring_ratio[0], g.ring_ratio[1],
             g.fill_range[0], g.fill_range[1], g.border_px, members, n_members, u_c, v_c, radii, n_pixels,
-            classes, count, *depth_args)
-    if threads_pay(opts.parallel):
-        _passes._frame_parallel(*args)
-    else:  # the same kernel on this thread alone (numba's thread count is per calling thread)
-        threads = numba.get_num_threads()
-        numba.set_num_threads(1)
-        try:
-            _passes._frame_parallel(*args)
-        finally:
-            numba.set_num_threads(threads)
+            classes, count, depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, sums)
+    threads = threads_pay(opts.parallel)
+    _run(_passes._frame_parallel, args, threads)
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
         stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
         n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, g)
     if n == 0:
         return []
+    # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
+    u_r, v_r, fit = np.empty(n), np.empty(n), np.zeros(6)
+    _run(_passes._measure_parallel, (rgb, n, u_c, v_c, radii, bool(opts.refine_centre), u_r, v_r, depth, xs_col,
+                                     ys_row, _MIN_SEED_PIXELS, sums, _SEEDED_ITERATIONS, _BLOCK_TRUST, fit), threads)
     plane = None
-    if depth is not None:
-        # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
-        seeds = np.column_stack((u_c[:n], v_c[:n], radii[:n, 0]))
-        plane = _fit_checked(depth, K, seeds, row_step=opts.depth_row_step, coarse_step=opts.depth_coarse_step,
-                             sums=sums)
+    if depth.shape[0]:
+        plane = _plane_of(fit[:3], fit[3], int(fit[4]), fit[5] > 0)
+        if plane is None:  # the disks gave no ceiling: a robust start over the whole image
+            plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, opts.depth_coarse_step)
     plane = _or_flat(plane, opts)
     normal = plane.normal if plane is not None and plane.measured else None
     out = []
-    for i in range(n):
+    for i, (u, v) in enumerate(zip(u_r.tolist(), v_r.tolist())):
         m = int(n_members[i])
-        r = radii[i, :m].tolist()
-        u, v = float(u_c[i]), float(v_c[i])
-        if opts.refine_centre:
-            u, v, _ = k._refine_centre(rgb, u, v, r[0], r[1])
         point = range_m = None
         if plane is not None:
             point = point_on_plane(u, v, K, plane)
@@ -274,9 +268,9 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
                 range_m = math.sqrt(point[0] ** 2 + point[1] ** 2 + point[2] ** 2)
         out.append(Detection(
             code="".join(_DIGITS[c] for c in classes[i, :m].tolist()),
-            u=float(u),
-            v=float(v),
-            radii_px=tuple(r),
+            u=u,
+            v=v,
+            radii_px=tuple(radii[i, :m].tolist()),
             bearing=bearing(u, v, K),
             point_camera=point,
             range_m=range_m,
@@ -284,3 +278,17 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
             n_pixels=int(n_pixels[i]),
         ))
     return out
+
+
+def _run(kernel, args, threads: bool) -> None:
+    """``kernel(*args)`` on numba's threads, or on the calling thread alone (numba's thread
+    count is per calling thread): the same compiled code either way."""
+    if threads:
+        kernel(*args)
+        return
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        kernel(*args)
+    finally:
+        numba.set_num_threads(before)

@@ -115,6 +115,8 @@ _ZERO3 = np.zeros((3, 3))  # no plane uncertainty: the block test on the mean al
 #: many times the noise variance of the block's mean; 16 reaches the four neighbours of a
 #: plane fitted to one block, so a fit started from one beacon's disk grows over the ceiling.
 _BLOCK_TRUST = 16.0
+#: Most refits of the block fit grown from the beacons' disks.
+_SEEDED_ITERATIONS = 30
 
 
 @lru_cache(maxsize=8)
@@ -212,21 +214,30 @@ def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.1
     if sums is None:
         sums = block_sums(depth, xs_col32, ys_row, row_step, block_px)
     plane = None
-    seed = _seed_plane(depth, xs_col, ys_row, seeds, min_seed_pixels) if seeds.shape[0] else None
-    if seed is not None:
+    if seeds.shape[0]:
         # no robust pass over the sparse grid: the plane of thousands of pixels on
         # the beacons is the better start, and near a wall the grid's few ceiling
         # samples can let a robust fit tilt towards the wall's edge
-        coef, scale, minv = seed
-        plane = _block_fit(sums, coef, scale, 30, minv, min_inliers)
+        coef, scale, n, ok = k._seeded_fit_kernel(depth, xs_col, ys_row, seeds, int(min_seed_pixels), sums,
+                                                  _SEEDED_ITERATIONS, _BLOCK_TRUST)
+        plane = _plane_of(coef, scale, n, ok, min_inliers)
     if plane is None:
-        xn, yn, iz = k._depth_samples(depth, xs_col, ys_row, int(coarse_step))
-        if iz.shape[0] < 3:
-            return None
-        coef, scale, ok = k._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
-        if ok:
-            plane = _block_fit(sums, coef, scale, 3, None, min_inliers)
+        plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step, start_quantile, start_scale,
+                              min_inliers)
     return plane
+
+
+def _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step=24, start_quantile=0.15, start_scale=0.1,
+                  min_inliers=50):
+    """The block fit from a robust plane through a sparse grid of the smallest inverse depths."""
+    xn, yn, iz = k._depth_samples(depth, xs_col, ys_row, int(coarse_step))
+    if iz.shape[0] < 3:
+        return None
+    coef, scale, ok = k._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
+    if not ok:
+        return None
+    coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, 3, _ZERO3, _BLOCK_TRUST, False)
+    return _plane_of(coef, scale, n, ok, min_inliers)
 
 
 def block_sums(depth, xs_col32, ys_row, row_step=1, block=16):
@@ -238,14 +249,9 @@ def block_sums(depth, xs_col32, ys_row, row_step=1, block=16):
     return sums
 
 
-def _block_fit(sums, coef, scale, iterations, minv, min_inliers):
-    """The dense fit from the start plane ``coef`` (inverse-depth spread ``scale``, inverse
-    normal matrix ``minv``, or None for a start fitted to very many pixels) over the
-    per-block sums ``sums``: a fit over the blocks whose mean agrees with the plane
-    (this drops walls), growing from the start's pixels."""
-    grow = minv is not None
-    coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv if grow else _ZERO3,
-                                      _BLOCK_TRUST, grow)
+def _plane_of(coef, scale, n, ok, min_inliers=50) -> CeilingPlane | None:
+    """The CeilingPlane of a block fit's inverse-depth plane ``coef`` (spread ``scale``,
+    ``n`` pixels, ``ok``), or None when it failed, holds too few pixels or is a wall."""
     a, b, c = (float(v) for v in coef)
     if not ok or n < min_inliers or not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)) or c <= 0:
         return None
@@ -259,17 +265,6 @@ def _block_fit(sums, coef, scale, iterations, minv, min_inliers):
     if normal[2] < 0.5:  # more than 60 degrees from the optical axis: a wall, not the ceiling
         return None
     return CeilingPlane(normal=normal, distance_m=1.0 / norm, n_inliers=int(n), residual_scale=float(scale))
-
-
-def _seed_plane(depth, xs_col, ys_row, seeds, min_pixels):
-    """Plane through the valid depth pixels of the seed disks: (coef, pixel spread [1/m],
-    inverse normal matrix), or None when they give no plane facing the camera."""
-    coef, sigma, _, minv, n, ok = k._disk_plane(depth, xs_col, ys_row, seeds)
-    # facing the camera within 60 degrees, as the ceiling does (a wall's normal is near perpendicular to the axis)
-    a, b, c = coef
-    if not (ok and n >= min_pixels and c > 0 and 3.0 * c * c >= a * a + b * b):
-        return None
-    return coef, max(sigma, 1e-6 * c + 1e-12), minv
 
 
 def _check_seeds(seeds) -> np.ndarray:

@@ -23,7 +23,7 @@ from . import _passes
 from .detection import Detection
 from .grouping import GroupingParams, _allowed_rings, _group_arrays
 from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, CeilingPlane, _pixel_coordinates, _plane_of, _unseeded_fit,
-                      bearing, check_K, fit_ceiling_plane, flat_ceiling, point_on_plane)
+                      check_K, fit_ceiling_plane, flat_ceiling, rays)
 from .segmentation import SegmentationParams, check_rgb
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
@@ -103,6 +103,12 @@ class DetectOptions:
             flat_ceiling(self.ceiling_distance_m)  # validates
         if self.parallel is not None and not isinstance(self.parallel, (bool, np.bool_)):
             raise ValueError(f"parallel: expected True, False or None, got {self.parallel!r}")
+        g = self._grouping
+        # the colour and grouping arguments of the first pass, made once per set of options
+        object.__setattr__(self, "_pass_args", (
+            *self._segmentation.kernel_args(), int(self.sample_step), int(self.tile_px), _allowed_rings(g.rings),
+            g.min_blob_pixels, g.centre_tolerance, g.centre_tolerance_px, g.ring_ratio[0], g.ring_ratio[1],
+            g.fill_range[0], g.fill_range[1], g.border_px))
 
     @property
     def segmentation(self) -> SegmentationParams:
@@ -158,7 +164,7 @@ def _check_depth(depth, shape) -> np.ndarray | None:
     if depth.shape != tuple(shape):
         raise ValueError(f"depth: size {depth.shape[1]} x {depth.shape[0]} does not match the "
                          f"rgb image's {shape[1]} x {shape[0]}")
-    if not np.issubdtype(depth.dtype, np.floating):
+    if depth.dtype.kind != "f":
         raise ValueError(f"depth: expected floating-point metres, got dtype {depth.dtype} "
                          "(convert a 16-bit PNG with its depth scale first)")
     return depth
@@ -221,9 +227,7 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     depth = _check_depth(depth, rgb.shape[:2])
     K = check_K(K)
     h, w = rgb.shape[:2]
-    g = opts.grouping
-    allowed = _allowed_rings(g.rings)
-    members = np.empty((_passes.MAX_BEACONS, allowed.shape[0] - 1), np.int64)
+    members = np.empty((_passes.MAX_BEACONS, max(opts.grouping.rings)), np.int64)
     n_members = np.empty(_passes.MAX_BEACONS, np.int64)
     u_c, v_c, n_pixels = np.empty(_passes.MAX_BEACONS), np.empty(_passes.MAX_BEACONS), n_members.copy()
     radii, classes = np.empty(members.shape), np.empty(members.shape, np.uint8)
@@ -235,16 +239,14 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         sums = np.empty(((h + _BLOCK - 1) // _BLOCK, (w + _BLOCK - 1) // _BLOCK, k.BLOCK_STATS))
     else:  # empty stand-ins: the kernels skip the depth tasks
         depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
-    args = (rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px), allowed,
-            g.min_blob_pixels, g.centre_tolerance, g.centre_tolerance_px, g.ring_ratio[0], g.ring_ratio[1],
-            g.fill_range[0], g.fill_range[1], g.border_px, members, n_members, u_c, v_c, radii, n_pixels,
-            classes, count, depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, sums)
+    args = (rgb, *opts._pass_args, members, n_members, u_c, v_c, radii, n_pixels, classes, count,
+            depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, sums)
     threads = threads_pay(opts.parallel)
     _run(_passes._frame_parallel, args, threads)
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
         stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
-        n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, g)
+        n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, opts.grouping)
     if n == 0:
         return []
     # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
@@ -259,23 +261,20 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     plane = _or_flat(plane, opts)
     normal = plane.normal if plane is not None and plane.measured else None
     out = []
-    for i, (u, v) in enumerate(zip(u_r.tolist(), v_r.tolist())):
-        m = int(n_members[i])
-        point = range_m = None
-        if plane is not None:
-            point = point_on_plane(u, v, K, plane)
-            if point is not None:
-                range_m = math.sqrt(point[0] ** 2 + point[1] ** 2 + point[2] ** 2)
+    counts, codes, areas = n_members[:n].tolist(), classes[:n].tolist(), n_pixels[:n].tolist()
+    disk_radii, us, vs = radii[:n].tolist(), u_r.tolist(), v_r.tolist()
+    for i, (bearing_i, point) in enumerate(rays(us, vs, K, plane)):
+        m = counts[i]
         out.append(Detection(
-            code="".join(_DIGITS[c] for c in classes[i, :m].tolist()),
-            u=u,
-            v=v,
-            radii_px=tuple(radii[i, :m].tolist()),
-            bearing=bearing(u, v, K),
+            code="".join([_DIGITS[c] for c in codes[i][:m]]),
+            u=us[i],
+            v=vs[i],
+            radii_px=tuple(disk_radii[i][:m]),
+            bearing=bearing_i,
             point_camera=point,
-            range_m=range_m,
+            range_m=None if point is None else math.sqrt(point[0] ** 2 + point[1] ** 2 + point[2] ** 2),
             normal_camera=normal,
-            n_pixels=int(n_pixels[i]),
+            n_pixels=areas[i],
         ))
     return out
 

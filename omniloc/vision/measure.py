@@ -42,6 +42,7 @@ __all__ = [
     "fit_ceiling_plane",
     "flat_ceiling",
     "point_on_plane",
+    "rays",
 ]
 
 
@@ -78,7 +79,24 @@ class CeilingPlane:
 
 
 def check_K(K) -> np.ndarray:
-    """``K`` as a finite float (3, 3) pinhole matrix; ValueError naming what is wrong."""
+    """``K`` as a finite float (3, 3) pinhole matrix; ValueError naming what is wrong.
+
+    A float64 (3, 3) array is checked once per distinct value (``detect`` gets the
+    same camera matrix every frame); the result is then a read-only copy.
+    """
+    if isinstance(K, np.ndarray) and K.dtype == np.float64 and K.shape == (3, 3):
+        return _checked_K_bytes(K.tobytes())
+    return _checked_K(K)
+
+
+@lru_cache(maxsize=16)
+def _checked_K_bytes(raw: bytes) -> np.ndarray:
+    K = _checked_K(np.frombuffer(raw, dtype=np.float64).reshape(3, 3))
+    K.setflags(write=False)
+    return K
+
+
+def _checked_K(K) -> np.ndarray:
     try:
         K = np.array(K, dtype=float)
     except (TypeError, ValueError):
@@ -103,10 +121,32 @@ def normalised(u, v, K) -> tuple[np.ndarray, np.ndarray]:
 
 def bearing(u: float, v: float, K) -> tuple[float, float, float]:
     """Unit vector in the camera frame from the optical centre through pixel (u, v) [pixels]."""
-    xn = (u - float(K[0, 2])) / float(K[0, 0])
-    yn = (v - float(K[1, 2])) / float(K[1, 1])
-    norm = math.sqrt(xn * xn + yn * yn + 1.0)
-    return (xn / norm, yn / norm, 1.0 / norm)
+    return rays([u], [v], K)[0][0]
+
+
+def rays(us, vs, K, plane: CeilingPlane | None = None) -> list:
+    """For each pixel (us[i], vs[i]) [pixels]: (bearing, point), the unit vector from the
+    optical centre through it (camera frame) and where that ray meets ``plane`` [m]
+    (None without a plane or when the ray does not meet it). One pass for a whole
+    frame's beacons: :func:`bearing` and :func:`point_on_plane` are this for one pixel.
+    """
+    fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
+    a = b = c = 0.0
+    if plane is not None:
+        a, b, c = plane.coefficients
+    out = []
+    for u, v in zip(us, vs):
+        xn = (u - cx) / fx
+        yn = (v - cy) / fy
+        norm = math.sqrt(xn * xn + yn * yn + 1.0)
+        point = None
+        if plane is not None:
+            inv_z = a * xn + b * yn + c
+            if inv_z > 0:
+                z = 1.0 / inv_z
+                point = (xn * z, yn * z, z)
+        out.append(((xn / norm, yn / norm, 1.0 / norm), point))
+    return out
 
 
 _ZERO3 = np.zeros((3, 3))  # no plane uncertainty: the block test on the mean alone
@@ -295,11 +335,4 @@ def flat_ceiling(distance_m: float) -> CeilingPlane:
 
 def point_on_plane(u: float, v: float, K, plane: CeilingPlane) -> tuple[float, float, float] | None:
     """Where the ray through pixel (u, v) meets ``plane``: camera-frame point [m], or None if it does not."""
-    xn = (u - float(K[0, 2])) / float(K[0, 0])
-    yn = (v - float(K[1, 2])) / float(K[1, 1])
-    a, b, c = plane.coefficients
-    inv_z = a * xn + b * yn + c
-    if not inv_z > 0:
-        return None
-    z = 1.0 / inv_z
-    return (xn * z, yn * z, z)
+    return rays([u], [v], K, plane)[0][1]

@@ -197,8 +197,12 @@ def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, rat
     code digits), the beacons in raster order of their outer rings.
     """
     max_rings = allowed.shape[0] - 1
-    keep = np.flatnonzero(stats[:, AREA] >= min_px)
-    nb = keep.shape[0]
+    keep = np.empty(stats.shape[0], np.int64)
+    nb = 0
+    for i in range(stats.shape[0]):
+        if stats[i, AREA] >= min_px:
+            keep[nb] = i
+            nb += 1
     members = np.full((nb, max_rings), -1, np.int64)
     n_members = np.zeros(nb, np.int64)
     u = np.zeros(nb)
@@ -214,7 +218,7 @@ def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, rat
         cx[i] = r[SUM_X] / r[AREA]
         cy[i] = r[SUM_Y] / r[AREA]
         ext[i] = 0.5 * ((r[X_MAX] - r[X_MIN] + 1) + (r[Y_MAX] - r[Y_MIN] + 1))
-    order = np.argsort(-ext, kind="mergesort")  # largest extent first; ties keep raster order
+    order = _stable_order(-ext)  # largest extent first; ties keep raster order
     used = np.zeros(nb, np.bool_)
     chosen = np.empty(nb, np.int64)
     n = 0
@@ -243,9 +247,62 @@ def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, rat
                    fill_lo, fill_hi, border, n, members, u, v, radii, n_pixels, classes):
             n_members[n] = nc
             n += 1
-    by_raster = np.argsort(members[:n, 0])
-    return (n, members[by_raster], n_members[by_raster], u[by_raster], v[by_raster], radii[by_raster],
-            n_pixels[by_raster], classes[by_raster])
+    # raster order of the outer rings
+    outer = np.empty(n)
+    for i in range(n):
+        outer[i] = members[i, 0]
+    by_raster = _stable_order(outer)
+    out_members = np.empty((n, max_rings), np.int64)
+    out_radii = np.empty((n, max_rings))
+    out_classes = np.empty((n, max_rings), np.uint8)
+    out_n_members = np.empty(n, np.int64)
+    out_u = np.empty(n)
+    out_v = np.empty(n)
+    out_n_pixels = np.empty(n, np.int64)
+    for i in range(n):
+        j = by_raster[i]
+        out_members[i, :] = members[j, :]
+        out_radii[i, :] = radii[j, :]
+        out_classes[i, :] = classes[j, :]
+        out_n_members[i] = n_members[j]
+        out_u[i] = u[j]
+        out_v[i] = v[j]
+        out_n_pixels[i] = n_pixels[j]
+    return n, out_members, out_n_members, out_u, out_v, out_radii, out_n_pixels, out_classes
+
+
+@njit
+def _stable_order(keys):
+    """Indices that sort ``keys`` (float64) ascending, equal keys in their given order:
+    a bottom-up merge sort (plain loops, which numba compiles faster than ``np.argsort``)."""
+    n = keys.shape[0]
+    a = np.arange(n)
+    b = np.empty(n, np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if keys[a[j]] < keys[a[i]]:
+                    b[k] = a[j]
+                    j += 1
+                else:
+                    b[k] = a[i]
+                    i += 1
+                k += 1
+            while i < mid:
+                b[k] = a[i]
+                i += 1
+                k += 1
+            while j < hi:
+                b[k] = a[j]
+                j += 1
+                k += 1
+        a, b = b, a
+        width *= 2
+    return a
 
 
 @njit

@@ -799,7 +799,7 @@ def _quadratic(m, x, y):
 BLOCK_STATS = 9
 
 
-@njit(inline="always", fastmath=_ROW_FASTMATH)
+@njit(inline="always")
 def _pixel_weight(z):
     """(1, 1 / z) for a valid float32 depth ``z`` (0 < z < inf), else (0, 0);
     branch-free, so the pixel loops vectorise.
@@ -814,39 +814,54 @@ def _pixel_weight(z):
     return (one if ok else zero), (v if ok else zero)
 
 
-@njit(inline="always", fastmath=_ROW_FASTMATH)
-def _block_sums(depth, xs_col, ys_row, row_step, block, sums):
-    """Accumulate, per ``block`` x ``block`` block of the image, the least-squares sums
-    of iz = a xn + b yn + c over the valid pixels of every ``row_step``-th row.
+@njit
+def _column_sums(depth, xs_col, ys_row, row_step, block, colsums, by0, by1):
+    """First half of the block sums of the ceiling-plane fit: for block rows by0 .. by1 - 1,
+    the per-column sums over the block row's rows into ``colsums[by]`` (5, W) float32:
+    valid pixels m, inverse depths v, and y m, y v, y^2 m, with y the normalised row
+    coordinate; every ``row_step``-th row, valid meaning 0 < depth < inf.
+    :func:`_fold_blocks` then sums each block's columns.
 
     No plane is needed, so this pass can run before (or beside) the blob pass; the
     block fit (:func:`_fit_plane_blocks`) then tells ceiling blocks from walls by their
     mean. ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row``
-    (H,) float64 are the normalised coordinates of the columns and rows. ``sums``
-    (n_block_rows, n_block_cols, 9) float64 is overwritten.
+    (H,) float64 are the normalised coordinates of the columns and rows.
 
-    Inlined into each kernel that calls it: compiled as a separate function (it has
-    fastmath), a freshly compiled caller and the same caller loaded from numba's
-    cache summed in different orders, so a process's first run and the later ones
-    differed in the last bits.
+    Strict floating point (no fastmath), so every kernel that calls it gets the
+    same bits whether it was compiled in this process or loaded from numba's cache
+    (with fastmath, the parallel detector pass summed differently when freshly
+    compiled than when loaded: the Dask test on an empty cache caught it). Its
+    loops need no reordering to vectorise; the block sums, which do, are a
+    separate fastmath kernel that nothing else calls.
     """
-    w = depth.shape[1]
-    cols = np.empty((5, w), np.float32)
+    for by in range(by0, by1):
+        _column_sums_row(depth, xs_col, ys_row, row_step, block, by, colsums[by])
+
+
+@njit(fastmath=_ROW_FASTMATH)
+def _fold_blocks(colsums, xs_col, block, sums):
+    """Second half of the block sums: the nine least-squares sums of every ``block`` x
+    ``block`` block from the column sums of :func:`_column_sums`, into ``sums``
+    (n_block_rows, n_block_cols, BLOCK_STATS) float64 (float32 inside a block: at most
+    256 pixels per sum, rounding ~1e-7 relative, far below depth noise). Called only
+    from Python, never from another kernel, so its fastmath code is compiled alone."""
+    w = colsums.shape[2]
     for by in range(sums.shape[0]):
-        _block_row_sums(depth, xs_col, ys_row, row_step, block, by, cols, sums[by])
+        c = colsums[by]
+        for bx in range(sums.shape[1]):
+            x0 = bx * block
+            if block == 16 and x0 + 16 <= w:
+                # a literal trip count: LLVM unrolls and vectorises the 16 columns
+                _column_block(xs_col, c[0], c[1], c[2], c[3], c[4], x0, 16, sums[by, bx])
+            else:
+                _column_block(xs_col, c[0], c[1], c[2], c[3], c[4], x0, min(block, w - x0), sums[by, bx])
 
 
-@njit(inline="always", fastmath=_ROW_FASTMATH)
-def _block_row_sums(depth, xs_col, ys_row, row_step, block, by, cols, out):
-    """The sums of :func:`_block_sums` for block row ``by`` into ``out`` (n_block_cols, 9).
-
-    The rows of the block row are first summed column by column into the scratch
-    rows of ``cols`` (5, W) (contiguous, vectorised loops without reductions),
-    then each block's columns once, in float32 (a block's sums hold at most 256
-    pixels; float32 rounding of them is ~1e-7 relative, far below depth noise).
-    """
+@njit(inline="always")
+def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols):
+    """The column sums of :func:`_column_sums` for block row ``by`` into ``cols`` (5, W)
+    (contiguous, vectorised loops without reductions)."""
     h, w = depth.shape
-    nbx = out.shape[0]
     one = np.float32(1.0)
     zero = np.float32(0.0)
     col_m = cols[0]
@@ -897,13 +912,6 @@ def _block_row_sums(depth, xs_col, ys_row, row_step, block, by, cols, out):
             col_yv[x] += (f1 * v1 + f2 * v2) + (f3 * v3 + f4 * v4)
             col_yym[x] += (f1 * f1 * m1 + f2 * f2 * m2) + (f3 * f3 * m3 + f4 * f4 * m4)
         y += 4 * row_step
-    for bx in range(nbx):
-        x0 = bx * block
-        if block == 16 and x0 + 16 <= w:
-            # a literal trip count: LLVM unrolls and vectorises the 16 columns
-            _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, 16, out[bx])
-        else:
-            _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, min(block, w - x0), out[bx])
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)
@@ -928,16 +936,6 @@ def _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, n, out):
         t8 += col_yv[x]
     out[0], out[1], out[2], out[3], out[4] = t0, t1, t2, t3, t4
     out[5], out[6], out[7], out[8] = t5, t6, t7, t8
-
-
-@njit(fastmath=_ROW_FASTMATH)
-def _block_sums_kernel(depth, xs_col, ys_row, row_step, block, sums):
-    """:func:`_block_sums` on its own (``fit_ceiling_plane``; ``detect`` runs it beside the blob pass).
-
-    Every kernel that inlines :func:`_block_sums` must have its fastmath flags:
-    numba compiles inlined code with the caller's (without them the pass is 40 %
-    slower, and two callers with different flags would sum differently)."""
-    _block_sums(depth, xs_col, ys_row, row_step, block, sums)
 
 
 @njit
@@ -1106,6 +1104,14 @@ def _row_interval(u0, t2, dy2, w):
         return 0, -1
     q = math.sqrt(q2)
     return max(0, int(math.ceil(u0 - q))), min(w - 1, int(math.floor(u0 + q)))
+
+
+@njit
+def _refine_centres(rgb, n, u_c, v_c, radii, u_out, v_out):
+    """:func:`_refine_centre` of each of the ``n`` beacons (centroids ``u_c``, ``v_c``, disk
+    radii ``radii`` (n, R) largest first) into ``u_out``, ``v_out`` [pixels]."""
+    for i in range(n):
+        u_out[i], v_out[i], _ = _refine_centre(rgb, u_c[i], v_c[i], radii[i, 0], radii[i, 1])
 
 
 @njit

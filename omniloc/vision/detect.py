@@ -11,6 +11,7 @@ plane fitted to the depth image, started from the depth on the beacons' disks
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, fields
 from functools import lru_cache
 
@@ -23,7 +24,7 @@ from . import _passes
 from .detection import Detection
 from .grouping import GroupingParams, _allowed_rings, _group_arrays
 from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, CeilingPlane, _pixel_coordinates, _plane_of, _unseeded_fit,
-                      check_K, fit_ceiling_plane, flat_ceiling, rays)
+                      block_sums, check_K, fit_ceiling_plane, flat_ceiling, rays)
 from .segmentation import SegmentationParams, check_rgb
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
@@ -123,7 +124,7 @@ class DetectOptions:
 _NO_DEPTH = np.zeros((0, 0), np.float32)
 _NO_X32 = np.zeros(0, np.float32)
 _NO_Y = np.zeros(0)
-_NO_SUMS = np.zeros((0, 0, k.BLOCK_STATS))
+_NO_COLSUMS = np.zeros((0, 5, 0), np.float32)
 #: Side of the blocks of the ceiling-plane fit [pixels].
 _BLOCK = 16
 #: Fewest valid depth pixels on the beacons' disks for them to start the plane fit.
@@ -227,35 +228,34 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     depth = _check_depth(depth, rgb.shape[:2])
     K = check_K(K)
     h, w = rgb.shape[:2]
-    members = np.empty((_passes.MAX_BEACONS, max(opts.grouping.rings)), np.int64)
-    n_members = np.empty(_passes.MAX_BEACONS, np.int64)
-    u_c, v_c, n_pixels = np.empty(_passes.MAX_BEACONS), np.empty(_passes.MAX_BEACONS), n_members.copy()
-    radii, classes = np.empty(members.shape), np.empty(members.shape, np.uint8)
-    count = np.zeros(1, np.int64)
+    members, n_members, u_c, v_c, radii, n_pixels, classes, count = _beacon_buffers(max(opts.grouping.rings))
     if depth is not None:
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
                                                       float(K[1, 2]))
-        sums = np.empty(((h + _BLOCK - 1) // _BLOCK, (w + _BLOCK - 1) // _BLOCK, k.BLOCK_STATS))
+        colsums = np.empty(((h + _BLOCK - 1) // _BLOCK, 5, w), np.float32)
     else:  # empty stand-ins: the kernels skip the depth tasks
-        depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
+        depth, xs_col, xs_col32, ys_row, colsums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_COLSUMS
     args = (rgb, *opts._pass_args, members, n_members, u_c, v_c, radii, n_pixels, classes, count,
-            depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, sums)
-    threads = threads_pay(opts.parallel)
-    _run(_passes._frame_parallel, args, threads)
+            depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, colsums)
+    _run(_passes._frame_parallel, args, threads_pay(opts.parallel))
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
         stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
         n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, opts.grouping)
     if n == 0:
         return []
-    # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
-    u_r, v_r, fit = np.empty(n), np.empty(n), np.zeros(6)
-    _run(_passes._measure_parallel, (rgb, n, u_c, v_c, radii, bool(opts.refine_centre), u_r, v_r, depth, xs_col,
-                                     ys_row, _MIN_SEED_PIXELS, sums, _SEEDED_ITERATIONS, _BLOCK_TRUST, fit), threads)
+    u_r, v_r = u_c[:n].copy(), v_c[:n].copy()
+    if opts.refine_centre:
+        k._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
     plane = None
     if depth.shape[0]:
-        plane = _plane_of(fit[:3], fit[3], int(fit[4]), fit[5] > 0)
+        sums = block_sums(depth, xs_col32, ys_row, block=_BLOCK, colsums=colsums)
+        # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
+        seeds = np.empty((n, 3))
+        seeds[:, 0], seeds[:, 1], seeds[:, 2] = u_c[:n], v_c[:n], radii[:n, 0]
+        plane = _plane_of(*k._seeded_fit_kernel(depth, xs_col, ys_row, seeds, _MIN_SEED_PIXELS, sums,
+                                                _SEEDED_ITERATIONS, _BLOCK_TRUST))
         if plane is None:  # the disks gave no ceiling: a robust start over the whole image
             plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, opts.depth_coarse_step)
     plane = _or_flat(plane, opts)
@@ -279,11 +279,31 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     return out
 
 
+_BUFFERS = threading.local()
+
+
+def _beacon_buffers(max_rings: int) -> tuple:
+    """This thread's output buffers of the first pass (members, n_members, u, v, radii, n_pixels,
+    classes, count), made once per thread and ring count: ``detect`` copies what it needs out
+    of them before it returns, and numba's threads write them only inside the pass."""
+    cache = getattr(_BUFFERS, "by_rings", None)
+    if cache is None:
+        cache = _BUFFERS.by_rings = {}
+    bufs = cache.get(max_rings)
+    if bufs is None:
+        m = _passes.MAX_BEACONS
+        bufs = cache[max_rings] = (np.empty((m, max_rings), np.int64), np.empty(m, np.int64), np.empty(m),
+                                   np.empty(m), np.empty((m, max_rings)), np.empty(m, np.int64),
+                                   np.empty((m, max_rings), np.uint8), np.zeros(1, np.int64))
+    return bufs
+
+
 def _run(kernel, args, threads: bool) -> None:
     """``kernel(*args)`` on numba's threads, or on the calling thread alone (numba's thread
     count is per calling thread): the same compiled code either way."""
     if threads:
-        kernel(*args)
+        with numba.parallel_chunksize(1):  # tasks one at a time to whichever thread is free
+            kernel(*args)
         return
     before = numba.get_num_threads()
     numba.set_num_threads(1)

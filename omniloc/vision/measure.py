@@ -280,12 +280,17 @@ def _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step=24, start_q
     return _plane_of(coef, scale, n, ok, min_inliers)
 
 
-def block_sums(depth, xs_col32, ys_row, row_step=1, block=16):
+def block_sums(depth, xs_col32, ys_row, row_step=1, block=16, colsums=None):
     """Per-block least-squares sums of the valid pixels of ``depth`` (float32, C order) for the
-    block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_kernels._block_sums``)."""
+    block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_kernels._column_sums``
+    and ``_kernels._fold_blocks``). ``colsums``: the column sums when already made."""
     h, w = depth.shape
-    sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
-    k._block_sums_kernel(depth, xs_col32, ys_row, int(row_step), int(block), sums)
+    nby = (h + block - 1) // block
+    if colsums is None:
+        colsums = np.empty((nby, 5, w), np.float32)
+        k._column_sums(depth, xs_col32, ys_row, int(row_step), int(block), colsums, 0, nby)
+    sums = np.empty((nby, (w + block - 1) // block, k.BLOCK_STATS))
+    k._fold_blocks(colsums, xs_col32, int(block), sums)
     return sums
 
 

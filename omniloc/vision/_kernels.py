@@ -815,51 +815,43 @@ def _pixel_weight(z):
 
 
 @njit
-def _column_sums(depth, xs_col, ys_row, row_step, block, colsums, by0, by1):
-    """First half of the block sums of the ceiling-plane fit: for block rows by0 .. by1 - 1,
-    the per-column sums over the block row's rows into ``colsums[by]`` (5, W) float32:
-    valid pixels m, inverse depths v, and y m, y v, y^2 m, with y the normalised row
-    coordinate; every ``row_step``-th row, valid meaning 0 < depth < inf.
-    :func:`_fold_blocks` then sums each block's columns.
+def _block_sums_rows(depth, xs_col, ys_row, row_step, block, sums, by0, by1):
+    """Per ``block`` x ``block`` block of block rows by0 .. by1 - 1, the nine least-squares
+    sums of iz = a xn + b yn + c over the valid pixels (0 < depth < inf) of every
+    ``row_step``-th row, into ``sums[by0:by1]`` ((n_block_rows, n_block_cols, 9) float64;
+    the other rows are left as they are).
 
     No plane is needed, so this pass can run before (or beside) the blob pass; the
     block fit (:func:`_fit_plane_blocks`) then tells ceiling blocks from walls by their
     mean. ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row``
-    (H,) float64 are the normalised coordinates of the columns and rows.
+    (H,) float64 are the normalised coordinates of the columns and rows. Each block
+    row's rows are first summed column by column (:func:`_column_sums_row`), then each
+    block's columns (:func:`_column_block`), in float32 (at most 256 pixels per sum:
+    rounding ~1e-7 relative, far below depth noise).
 
     Strict floating point (no fastmath), so every kernel that calls it gets the
     same bits whether it was compiled in this process or loaded from numba's cache
     (with fastmath, the parallel detector pass summed differently when freshly
-    compiled than when loaded: the Dask test on an empty cache caught it). Its
-    loops need no reordering to vectorise; the block sums, which do, are a
-    separate fastmath kernel that nothing else calls.
+    compiled than when loaded: the Dask test on an empty cache caught it). The
+    strict sums over each block's 16 columns cost about 0.04 ms a frame.
     """
+    w = depth.shape[1]
+    cols = np.empty((5, w), np.float32)
     for by in range(by0, by1):
-        _column_sums_row(depth, xs_col, ys_row, row_step, block, by, colsums[by])
-
-
-@njit(fastmath=_ROW_FASTMATH)
-def _fold_blocks(colsums, xs_col, block, sums):
-    """Second half of the block sums: the nine least-squares sums of every ``block`` x
-    ``block`` block from the column sums of :func:`_column_sums`, into ``sums``
-    (n_block_rows, n_block_cols, BLOCK_STATS) float64 (float32 inside a block: at most
-    256 pixels per sum, rounding ~1e-7 relative, far below depth noise). Called only
-    from Python, never from another kernel, so its fastmath code is compiled alone."""
-    w = colsums.shape[2]
-    for by in range(sums.shape[0]):
-        c = colsums[by]
+        _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols)
         for bx in range(sums.shape[1]):
             x0 = bx * block
-            if block == 16 and x0 + 16 <= w:
-                # a literal trip count: LLVM unrolls and vectorises the 16 columns
-                _column_block(xs_col, c[0], c[1], c[2], c[3], c[4], x0, 16, sums[by, bx])
+            if block == 16 and x0 + 16 <= w:  # a literal trip count: LLVM unrolls the 16 columns
+                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, sums[by, bx])
             else:
-                _column_block(xs_col, c[0], c[1], c[2], c[3], c[4], x0, min(block, w - x0), sums[by, bx])
+                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, min(block, w - x0),
+                              sums[by, bx])
 
 
 @njit(inline="always")
 def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols):
-    """The column sums of :func:`_column_sums` for block row ``by`` into ``cols`` (5, W)
+    """The column sums of block row ``by`` into ``cols`` (5, W) float32: valid pixels m,
+    inverse depths v, and y m, y v, y^2 m with y the normalised row coordinate
     (contiguous, vectorised loops without reductions)."""
     h, w = depth.shape
     one = np.float32(1.0)
@@ -914,7 +906,7 @@ def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols):
         y += 4 * row_step
 
 
-@njit(inline="always", fastmath=_ROW_FASTMATH)
+@njit(inline="always")
 def _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, n, out):
     """The nine sums of one block from its ``n`` column sums starting at column ``x0``
     (float32: at most 16 x 16 pixels per sum), into ``out`` (9,) float64."""
@@ -1037,26 +1029,24 @@ def _disk_plane_kernel(depth, xs_col, ys_row, disks):
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)
-def _seeded_fit(depth, xs_col, ys_row, disks, min_pixels, sums, iterations, trust):
-    """The ceiling plane grown over the block sums ``sums`` from the plane through the seed
-    disks (:func:`_disk_plane`, :func:`_fit_plane_blocks`): (coef (3,), pixel spread, pixels
-    used, ok). Not ok when the disks hold fewer than ``min_pixels`` valid depth pixels or
-    their plane is more than 60 degrees from facing the camera (a wall's normal is near
-    perpendicular to the optical axis), or the block fit fails.
-    """
+def _disk_seed(depth, xs_col, ys_row, disks, min_pixels):
+    """The start of the ceiling-plane fit from the seed disks (:func:`_disk_plane`):
+    (coef (3,), pixel spread, inverse normal matrix, ok). Not ok when the disks hold
+    fewer than ``min_pixels`` valid depth pixels or their plane is more than 60
+    degrees from facing the camera (a wall's normal is near perpendicular to the
+    optical axis)."""
     coef, sigma, _, minv, n, ok = _disk_plane(depth, xs_col, ys_row, disks)
     a, b, c = coef[0], coef[1], coef[2]
     if not (ok and n >= min_pixels and c > 0.0 and 3.0 * c * c >= a * a + b * b):
-        return coef, 0.0, 0, False
-    scale = max(sigma, 1e-6 * c + 1e-12)
-    coef, used, ok = _fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv, trust, True)
-    return coef, scale, used, ok
+        return coef, 0.0, minv, False
+    return coef, max(sigma, 1e-6 * c + 1e-12), minv, True
 
 
 @njit(fastmath=_ROW_FASTMATH)
-def _seeded_fit_kernel(depth, xs_col, ys_row, disks, min_pixels, sums, iterations, trust):
-    """:func:`_seeded_fit` on its own (``fit_ceiling_plane``; ``detect`` runs it beside the centre refinement)."""
-    return _seeded_fit(depth, xs_col, ys_row, disks, min_pixels, sums, iterations, trust)
+def _disk_seed_kernel(depth, xs_col, ys_row, disks, min_pixels):
+    """:func:`_disk_seed` on its own. The block fit that grows it (:func:`_fit_plane_blocks`)
+    is a separate call: strict code linked into a fastmath kernel gave other bits."""
+    return _disk_seed(depth, xs_col, ys_row, disks, min_pixels)
 
 
 # --------------------------------------------------------------------------- sub-pixel centre

@@ -1,11 +1,14 @@
-"""The detector's first pass over a frame: blobs and beacons from the colour image,
-column sums from the depth image, side by side (private; see ``detect``).
+"""The detector's compiled passes over a frame, two tasks side by side in each (private; see ``detect``).
 
-The two halves read different images and share nothing until the plane fit, so
+First pass (:func:`_frame_parallel`): blobs and beacons from the colour image,
+block sums from the depth image. Second pass (:func:`_measure_parallel`), after
+the start plane from the beacons' disks: their sub-pixel centres beside the
+block fit grown from that start.
+
+In the first pass the two halves read different images and share nothing, so
 :func:`_frame_parallel` gives them to two numba threads: the blob pass (branchy
 integer work on the RGB bytes) and the depth pass (vectorised float work on the
-depth image) also use different parts of a core. ``detect`` then sums the columns
-into blocks (``_kernels._fold_blocks``) on its own thread. On the calling thread alone
+depth image) also use different parts of a core. On the calling thread alone
 the same kernel runs under ``numba.set_num_threads(1)`` (see ``detect``).
 
 Everything the kernel calls is strict floating point: fastmath code inside a
@@ -26,7 +29,7 @@ from __future__ import annotations
 from numba import prange
 
 from .._jit import njit
-from ._kernels import _column_sums, _detect_blobs
+from ._kernels import _block_sums_rows, _detect_blobs, _fit_plane_blocks, _refine_centre
 from .grouping import _group
 
 #: Rows of the beacon buffers of the parallel pass (a frame with more beacons takes the slow path).
@@ -59,17 +62,38 @@ DEPTH_TASKS = 6
 @njit(parallel=True)
 def _frame_parallel(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
                     fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
-                    depth, xs_col32, ys_row, row_step, block, colsums):
-    """:func:`_beacon_task` and, when ``depth`` is not empty, ``_kernels._column_sums`` into ``colsums``,
+                    depth, xs_col32, ys_row, row_step, block, sums):
+    """:func:`_beacon_task` and, when ``depth`` is not empty, ``_kernels._block_sums_rows`` into ``sums``,
     on numba's threads: the beacons as one task, the block rows as :data:`DEPTH_TASKS` tasks,
     which with numba's chunk size 1 (``detect`` sets it) go one at a time to whichever thread
     is free. (``numba.set_parallel_chunksize`` inside the kernel would stop numba caching it.)"""
-    n_rows = colsums.shape[0] if depth.shape[0] > 0 else 0
+    n_rows = sums.shape[0] if depth.shape[0] > 0 else 0
     n_depth = min(DEPTH_TASKS, n_rows)
     for task in prange(1 + n_depth):
         if task == 0:
             _beacon_task(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
                          ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count)
         else:
-            _column_sums(depth, xs_col32, ys_row, row_step, block, colsums, (task - 1) * n_rows // n_depth,
-                         task * n_rows // n_depth)
+            _block_sums_rows(depth, xs_col32, ys_row, row_step, block, sums, (task - 1) * n_rows // n_depth,
+                             task * n_rows // n_depth)
+
+
+@njit(parallel=True)
+def _measure_parallel(rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv, trust,
+                      fit):
+    """The second pass, two tasks: the sub-pixel centres of the ``n`` beacons
+    (``_kernels._refine_centre`` when ``refine``, else the blob centroids) into ``u_out``,
+    ``v_out``; and, when ``sums`` is not empty, the block fit grown from the start plane
+    ``coef`` (spread ``scale``, inverse normal matrix ``minv``; ``_kernels._fit_plane_blocks``)
+    into ``fit`` (5,) = (a, b, c, pixels used, ok). Both strict floating point."""
+    for task in prange(2):
+        if task == 0:
+            for i in range(n):
+                u_out[i], v_out[i] = u_c[i], v_c[i]
+                if refine:
+                    u_out[i], v_out[i], _ = _refine_centre(rgb, u_c[i], v_c[i], radii[i, 0], radii[i, 1])
+        elif sums.shape[0] > 0:
+            c, used, ok = _fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv, trust, True)
+            fit[0], fit[1], fit[2] = c[0], c[1], c[2]
+            fit[3] = used
+            fit[4] = 1.0 if ok else 0.0

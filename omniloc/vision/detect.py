@@ -24,7 +24,7 @@ from . import _passes
 from .detection import Detection
 from .grouping import GroupingParams, _allowed_rings, _group_arrays
 from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, CeilingPlane, _pixel_coordinates, _plane_of, _unseeded_fit,
-                      block_sums, check_K, fit_ceiling_plane, flat_ceiling, rays)
+                      check_K, fit_ceiling_plane, flat_ceiling, rays)
 from .segmentation import SegmentationParams, check_rgb
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
@@ -124,7 +124,7 @@ class DetectOptions:
 _NO_DEPTH = np.zeros((0, 0), np.float32)
 _NO_X32 = np.zeros(0, np.float32)
 _NO_Y = np.zeros(0)
-_NO_COLSUMS = np.zeros((0, 5, 0), np.float32)
+_NO_SUMS = np.zeros((0, 0, k.BLOCK_STATS))
 #: Side of the blocks of the ceiling-plane fit [pixels].
 _BLOCK = 16
 #: Fewest valid depth pixels on the beacons' disks for them to start the plane fit.
@@ -233,12 +233,13 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
                                                       float(K[1, 2]))
-        colsums = np.empty(((h + _BLOCK - 1) // _BLOCK, 5, w), np.float32)
+        sums = np.empty(((h + _BLOCK - 1) // _BLOCK, (w + _BLOCK - 1) // _BLOCK, k.BLOCK_STATS))
     else:  # empty stand-ins: the kernels skip the depth tasks
-        depth, xs_col, xs_col32, ys_row, colsums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_COLSUMS
+        depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
     args = (rgb, *opts._pass_args, members, n_members, u_c, v_c, radii, n_pixels, classes, count,
-            depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, colsums)
-    _run(_passes._frame_parallel, args, threads_pay(opts.parallel))
+            depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, sums)
+    threads = threads_pay(opts.parallel)
+    _run(_passes._frame_parallel, args, threads)
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
         stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
@@ -246,18 +247,23 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     if n == 0:
         return []
     u_r, v_r = u_c[:n].copy(), v_c[:n].copy()
-    if opts.refine_centre:
-        k._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
+    refine = bool(opts.refine_centre)
     plane = None
+    seed_ok = False
     if depth.shape[0]:
-        sums = block_sums(depth, xs_col32, ys_row, block=_BLOCK, colsums=colsums)
         # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
         seeds = np.empty((n, 3))
         seeds[:, 0], seeds[:, 1], seeds[:, 2] = u_c[:n], v_c[:n], radii[:n, 0]
-        plane = _plane_of(*k._seeded_fit_kernel(depth, xs_col, ys_row, seeds, _MIN_SEED_PIXELS, sums,
-                                                _SEEDED_ITERATIONS, _BLOCK_TRUST))
-        if plane is None:  # the disks gave no ceiling: a robust start over the whole image
-            plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, opts.depth_coarse_step)
+        coef, scale, minv, seed_ok = k._disk_seed_kernel(depth, xs_col, ys_row, seeds, _MIN_SEED_PIXELS)
+    if seed_ok:  # the centres beside the block fit grown from the disks' plane
+        fit = np.zeros(5)
+        _run(_passes._measure_parallel, (rgb, n, u_c, v_c, radii, refine, u_r, v_r, sums, coef, scale,
+                                         _SEEDED_ITERATIONS, minv, _BLOCK_TRUST, fit), threads)
+        plane = _plane_of(fit[:3], scale, int(fit[3]), fit[4] > 0)
+    elif refine:
+        k._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
+    if depth.shape[0] and plane is None:  # the disks gave no ceiling: a robust start over the whole image
+        plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, opts.depth_coarse_step)
     plane = _or_flat(plane, opts)
     normal = plane.normal if plane is not None and plane.measured else None
     out = []

@@ -258,9 +258,10 @@ def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.1
         # no robust pass over the sparse grid: the plane of thousands of pixels on
         # the beacons is the better start, and near a wall the grid's few ceiling
         # samples can let a robust fit tilt towards the wall's edge
-        coef, scale, n, ok = k._seeded_fit_kernel(depth, xs_col, ys_row, seeds, int(min_seed_pixels), sums,
-                                                  _SEEDED_ITERATIONS, _BLOCK_TRUST)
-        plane = _plane_of(coef, scale, n, ok, min_inliers)
+        coef, scale, minv, ok = k._disk_seed_kernel(depth, xs_col, ys_row, seeds, int(min_seed_pixels))
+        if ok:
+            coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, _SEEDED_ITERATIONS, minv, _BLOCK_TRUST, True)
+            plane = _plane_of(coef, scale, n, ok, min_inliers)
     if plane is None:
         plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step, start_quantile, start_scale,
                               min_inliers)
@@ -280,17 +281,12 @@ def _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step=24, start_q
     return _plane_of(coef, scale, n, ok, min_inliers)
 
 
-def block_sums(depth, xs_col32, ys_row, row_step=1, block=16, colsums=None):
+def block_sums(depth, xs_col32, ys_row, row_step=1, block=16):
     """Per-block least-squares sums of the valid pixels of ``depth`` (float32, C order) for the
-    block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_kernels._column_sums``
-    and ``_kernels._fold_blocks``). ``colsums``: the column sums when already made."""
+    block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_kernels._block_sums_rows``)."""
     h, w = depth.shape
-    nby = (h + block - 1) // block
-    if colsums is None:
-        colsums = np.empty((nby, 5, w), np.float32)
-        k._column_sums(depth, xs_col32, ys_row, int(row_step), int(block), colsums, 0, nby)
-    sums = np.empty((nby, (w + block - 1) // block, k.BLOCK_STATS))
-    k._fold_blocks(colsums, xs_col32, int(block), sums)
+    sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
+    k._block_sums_rows(depth, xs_col32, ys_row, int(row_step), int(block), sums, 0, sums.shape[0])
     return sums
 
 

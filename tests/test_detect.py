@@ -566,3 +566,34 @@ def test_cli_detect_bad_input_exits_2_with_one_line(frame_files, capsys, change)
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("omniloc detect: error:") and "\n" not in err
+
+
+def test_threads_and_calling_thread_give_the_same_detections():
+    # one compiled kernel for both ways, strict floating point inside it
+    world = default_world()
+    rng = np.random.default_rng(21)
+    for _ in range(6):
+        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-np.pi, np.pi))
+        frame = render(world, pose, noise="realistic", rng=rng)
+        K = frame.camera.K
+        on_threads = detect(frame.rgb, frame.depth, K, parallel=True)
+        assert on_threads and on_threads == detect(frame.rgb, frame.depth, K, parallel=False)
+        assert on_threads == detect(frame.rgb, frame.depth, K)
+    with pytest.raises(ValueError, match="parallel"):
+        detect(frame.rgb, frame.depth, K, parallel="yes")
+
+
+def test_more_beacons_than_the_pass_buffers_hold():
+    # 12 x 12 small beacons: more than _passes.MAX_BEACONS, so the blob pass runs again on its own
+    from omniloc.vision import _passes
+
+    n_side = 12
+    assert n_side * n_side > _passes.MAX_BEACONS
+    img = blank(h=n_side * 44, w=n_side * 44)
+    for i in range(n_side):
+        for j in range(n_side):
+            paint_beacon(img, (22.3 + 44 * j, 22.6 + 44 * i), (18.0, 11.0, 5.5), "123", supersample=2)
+    K = intrinsics(img.shape[1], img.shape[0], 70.0)
+    found = detect(img, flat_depth(h=img.shape[0], w=img.shape[1]), K)
+    assert len(found) == n_side * n_side and {d.code for d in found} == {"123"}
+    assert found == detect(img, flat_depth(h=img.shape[0], w=img.shape[1]), K, parallel=False)

@@ -556,25 +556,19 @@ def _beacons_row(
 
 
 @njit(fastmath={"contract"})
-def _noise_row(flat, depth, v, W, table, off, col_du, dv, p):
+def _noise_row(flat, depth, v, W, table, off, col_x, dv, p):
     """Apply the camera model (noise.py) to clean row v: rgb bytes ``flat[v, :3 W]``, depths ``depth[v, :W]``.
 
     ``off``: start of the row's window in ``table`` (3 W colour deviates, then W depth
-    deviates, then W dropout deviates); ``col_du``: column offset of every byte from
-    the principal point [px]; ``dv``: the row's offset [px]; ``p``: the parameters
-    (see _render_rows). Multiply-adds may be fused (``contract``), which only
-    changes the noise's last bits.
+    deviates, then W dropout deviates); ``col_x``: the illumination's column factor
+    X(du) of every byte (see noise.py); ``dv``: the row's offset from the principal
+    point [px]; ``p``: the parameters (see _render_rows). Multiply-adds may be fused
+    (``contract``), which only changes the noise's last bits.
     """
     gain, gx, gy, vig, black, sd0, sd1, dk, inv_q, q, inv_thr = p
     ts = 1.0 / TABLE_SCALE  # table entries are deviates times TABLE_SCALE
-    # Along the row the illumination (gain * (1 + gx du + gy dv) * (1 - vig (du^2 + dv^2)))
-    # is a cubic in du: k0 + du (k1 + du (k2 + du k3)).
-    r = 1.0 + gy * dv
-    a = 1.0 - vig * dv * dv
-    k0 = np.float32(gain * r * a)
-    k1 = np.float32(gain * gx * a)
-    k2 = np.float32(-gain * r * vig)
-    k3 = np.float32(-gain * gx * vig)
+    # the illumination is separable: gain * Y(dv) * X(du), one product per byte
+    kv = np.float32(gain * (1.0 + gy * dv) * (1.0 - vig * dv * dv))
     # out = s + (sd0 + sd1 s) n + 1/2 with s = illumination * clean + black, written
     # with s' = s + 1/2 (the rounding offset) as s' + (sd0 - sd1 / 2 + sd1 s') n.
     b5 = np.float32(black + 0.5)
@@ -582,8 +576,7 @@ def _noise_row(flat, depth, v, W, table, off, col_du, dv, p):
     c1 = np.float32(sd1 * ts)
     oc = off
     for j in range(np.uint64(3 * W)):
-        du = col_du[j]
-        s_ = (k0 + du * (k1 + du * (k2 + du * k3))) * np.float32(flat[v, j]) + b5
+        s_ = (kv * col_x[j]) * np.float32(flat[v, j]) + b5
         s_ = s_ + (c0 + c1 * s_) * np.float32(table[oc + j])
         flat[v, j] = np.uint8(min(max(np.int32(s_), 0), 255))  # (negative s_ truncates to 0 as well)
     # depth: z + dk z^2 n, quantised to q, dropped (0) where the dropout deviate is below inv_thr
@@ -642,9 +635,11 @@ def _render_rows(
          par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
     ncy = par[N_CY]
     # column offset from the principal point of every byte of a row
-    col_du = np.empty(3 * W if noisy else 0, dtype=np.float32)
-    for j in range(col_du.shape[0]):
-        col_du[j] = np.float32(j // 3 - par[N_CX])
+    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2) of every byte of a row
+    col_x = np.empty(3 * W if noisy else 0, dtype=np.float32)
+    for j in range(col_x.shape[0]):
+        du = j // 3 - par[N_CX]
+        col_x[j] = np.float32((1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du))
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
@@ -654,7 +649,7 @@ def _render_rows(
         if noisy:
             # this row's window into the table of normal deviates
             off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
-            _noise_row(flat, depth, v, W, table, off, col_du, v - ncy, p)
+            _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
 
 
 @njit(parallel=True)

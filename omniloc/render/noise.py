@@ -6,7 +6,9 @@ what it sees (8-bit, pure (255, 0, 0) red etc.) and the exact planar depth. A
 
 Colour, per pixel (u, v) and channel k, with clean value ``c_k`` in levels 0..255::
 
-    g(u, v)  = gain * (1 + gradient * <n, (p - p0)> / rho) * (1 - vignetting * |p - p0|^2 / rho^2)
+    g(u, v)  = gain * X(du) * Y(dv),   (du, dv) = p - p0
+    X(du)    = (1 + gradient * n_x * du / rho) * (1 - vignetting * du^2 / rho^2)
+    Y(dv)    = (1 + gradient * n_y * dv / rho) * (1 - vignetting * dv^2 / rho^2)
     m_k      = (1 - crosstalk) * c_k + crosstalk * mean(c_0, c_1, c_2)
     s_k      = g(u, v) * m_k + black_level
     out_k    = round(s_k + (colour_sd + colour_sd_rel * s_k) * N(0, 1)), clipped to 0..255
@@ -16,6 +18,12 @@ corner [pixels] and ``n`` a unit vector drawn uniformly for every frame (the
 direction of the light's fall-off is not known to the camera). Uneven
 illumination and vignetting therefore make a red disk darker towards the
 image corners and on one side, and crosstalk makes it never exactly (255, 0, 0).
+The illumination is separable in du and dv (a product of a column and a row
+factor, one multiplication per byte): next to the radial fall-off
+1 - vignetting * |p - p0|^2 / rho^2 it leaves the corners brighter by at most
+vignetting^2 / 4 (1.6 % with the realistic profile), and the linear gradient
+gains a cross term of at most gradient^2 / 4 (0.4 %), far inside what real
+lenses and lights vary by.
 
 Depth, per pixel with clean planar depth ``z`` [m]::
 

@@ -1,11 +1,18 @@
 """``detect``: find and decode the ceiling beacons in an RGB-D frame and measure where they are.
 
-The pipeline is one compiled pass that classifies pixels and run-length
-encodes only the coloured ones (see ``_kernels._sparse_runs``), labelling on
-the runs, then concentric grouping and decoding (``grouping``), then the
-sub-pixel centre, bearing and the intersection of the bearing with the ceiling
-plane fitted to the depth image, started from the depth on the beacons' disks
-(``measure``).
+Two compiled passes (``_passes``), each of two tasks that numba's threads share
+when threads pay (``omniloc._jit.threads_pay``; ``parallel=False`` keeps them on
+the calling thread, with the same results):
+
+1. the colour image's blobs, which one loop classifies and run-length encodes
+   only in the tiles that hold colour (``_kernels._sparse_runs``), labelled on
+   the runs and grouped into decoded beacons (``grouping``); beside them, the
+   depth image's per-block least-squares sums (``_kernels._block_sums_rows``);
+2. after the start plane through the depth pixels of the beacons' disks: the
+   beacons' sub-pixel centres beside the block fit of the ceiling plane grown
+   from that start (``measure``).
+
+Then each beacon's bearing and its point where the bearing meets the plane.
 """
 
 from __future__ import annotations

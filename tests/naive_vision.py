@@ -95,20 +95,8 @@ def paint_beacon(rgb, centre, radii, code, colours=PRIMARIES, supersample=4):
 
 
 def group_beacons_reference(stats, image_shape, params):
-    """omniloc.vision.group_beacons in plain Python on lists (the pipeline before it was compiled).
-
-    Parameters
-    ----------
-    stats : ndarray (N, 8) int64
-        ``[area, sum_x, sum_y, x_min, y_min, x_max, y_max, class]`` per blob.
-    image_shape : tuple
-        (H, W, ...) of the image [pixels].
-    params : GroupingParams
-
-    Returns
-    -------
-    list of BeaconBlobs
-    """
+    """``omniloc.vision.group_beacons`` (same arguments and result) in plain Python on lists:
+    the pipeline before the grouping was compiled."""
     height, width = int(image_shape[0]), int(image_shape[1])
     keep = np.flatnonzero(stats[:, 0] >= params.min_blob_pixels)
     if keep.size < min(params.rings):

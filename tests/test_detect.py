@@ -597,3 +597,25 @@ def test_more_beacons_than_the_pass_buffers_hold():
     found = detect(img, flat_depth(h=img.shape[0], w=img.shape[1]), K)
     assert len(found) == n_side * n_side and {d.code for d in found} == {"123"}
     assert found == detect(img, flat_depth(h=img.shape[0], w=img.shape[1]), K, parallel=False)
+
+
+def test_ceiling_plane_is_the_plane_detect_uses():
+    from omniloc.vision.detect import ceiling_plane
+
+    world = default_world()
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-np.pi, np.pi))
+        frame = render(world, pose, noise="realistic", rng=rng)
+        found = detect(frame.rgb, frame.depth, frame.camera.K)
+        plane = ceiling_plane(frame.depth, frame.camera.K, seeds=_blob_seeds(frame))
+        assert found and all(d.normal_camera == plane.normal for d in found)
+
+
+def _blob_seeds(frame):
+    """The beacons' disks as detect seeds the plane fit: blob centroid and outer radius."""
+    from omniloc.vision import DetectOptions, _kernels, grouping
+
+    opts = DetectOptions()
+    stats, _ = _kernels._detect_blobs(frame.rgb, *opts.segmentation.kernel_args(), opts.sample_step, opts.tile_px)
+    return [(b.u, b.v, b.radii_px[0]) for b in grouping.group_beacons(stats, frame.rgb.shape, opts.grouping)]

@@ -5,19 +5,23 @@ block sums from the depth image. Second pass (:func:`_measure_parallel`), after
 the start plane from the beacons' disks: their sub-pixel centres beside the
 block fit grown from that start.
 
-In the first pass the two halves read different images and share nothing, so
-:func:`_frame_parallel` gives them to two numba threads: the blob pass (branchy
-integer work on the RGB bytes) and the depth pass (vectorised float work on the
-depth image) also use different parts of a core. On the calling thread alone
-the same kernel runs under ``numba.set_num_threads(1)`` (see ``detect``).
+The two tasks of a pass read different data and share nothing, so they go to
+numba's threads: in the first pass the blob pass (branchy integer work on the
+RGB bytes) and the depth pass (vectorised float work on the depth image), cut
+into :data:`DEPTH_TASKS` pieces, also use different parts of a core. On the
+calling thread alone the same kernels run under ``numba.set_num_threads(1)``
+(see ``detect``), so both ways give the same bits.
 
-Everything the kernel calls is strict floating point: fastmath code inside a
-parallel kernel gave other bits when the kernel was freshly compiled than when
-it was loaded from numba's cache, and runs must not depend on that.
+Everything these kernels call is strict floating point: fastmath code inside a
+parallel kernel (and strict code linked into a fastmath one) gave other bits
+when freshly compiled than when loaded from numba's cache, and a run must not
+depend on that. The fastmath start plane (``_kernels._disk_seed_kernel``) is a
+kernel of its own between the two passes.
 
 A numba thread that has slept (TBB puts idle workers to sleep within a few
 milliseconds) takes 0.1-0.2 ms to wake on this 2-core VM; the calling thread
-then does both tasks itself, so the pair costs what the serial pass costs.
+meanwhile takes the tasks nobody has started, so a pass never costs much more
+than on one thread.
 
 A numba thread cannot hand back arrays of a size it finds out, so the beacons
 go into buffers of :data:`MAX_BEACONS` rows; the caller finds out from the count

@@ -41,13 +41,10 @@ MAX_BEACONS = 128
 
 
 @njit
-def _beacon_task(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
-                 fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count):
-    """Blobs (``_kernels._detect_blobs``) and beacons (``grouping._group``) of ``rgb`` into the
-    buffers (rows up to their length; ``count[0]``: how many beacons there were)."""
-    stats, _ = _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile)
-    n, m_, nm_, u_, v_, r_, np_, c_ = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px,
-                                             ratio_lo, ratio_hi, fill_lo, fill_hi, border)
+def _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count):
+    """``grouping._group``'s result ``found`` into the buffers (rows up to their length;
+    ``count[0]``: how many beacons there were)."""
+    n, m_, nm_, u_, v_, r_, np_, c_ = found
     count[0] = n
     k = min(n, u.shape[0])
     members[:k] = m_[:k]
@@ -67,7 +64,8 @@ DEPTH_TASKS = 6
 def _frame_parallel(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
                     fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
                     depth, xs_col32, ys_row, row_step, block, sums):
-    """:func:`_beacon_task` and, when ``depth`` is not empty, ``_kernels._block_sums_rows`` into ``sums``,
+    """The blobs (``_kernels._detect_blobs``) and beacons (``grouping._group``) of ``rgb``
+    into the buffers (:func:`_store_beacons`) and, when ``depth`` is not empty, ``_kernels._block_sums_rows`` into ``sums``,
     on numba's threads: the beacons as one task, the block rows as :data:`DEPTH_TASKS` tasks,
     which with numba's chunk size 1 (``detect`` sets it) go one at a time to whichever thread
     is free. (``numba.set_parallel_chunksize`` inside the kernel would stop numba caching it.)"""
@@ -75,8 +73,10 @@ def _frame_parallel(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, 
     n_depth = min(DEPTH_TASKS, n_rows)
     for task in prange(1 + n_depth):
         if task == 0:
-            _beacon_task(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
-                         ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count)
+            stats, _ = _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile)
+            found = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
+                           fill_lo, fill_hi, border)
+            _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count)
         else:
             _block_sums_rows(depth, xs_col32, ys_row, row_step, block, sums, (task - 1) * n_rows // n_depth,
                              task * n_rows // n_depth)

@@ -568,13 +568,18 @@ def test_cli_detect_bad_input_exits_2_with_one_line(frame_files, capsys, change)
     assert err.startswith("omniloc detect: error:") and "\n" not in err
 
 
+def _random_frames(seed, n):
+    """``n`` realistic frames of the default world at random poses."""
+    world = default_world()
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-np.pi, np.pi))
+        yield render(world, pose, noise="realistic", rng=rng)
+
+
 def test_threads_and_calling_thread_give_the_same_detections():
     # one compiled kernel for both ways, strict floating point inside it
-    world = default_world()
-    rng = np.random.default_rng(21)
-    for _ in range(6):
-        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-np.pi, np.pi))
-        frame = render(world, pose, noise="realistic", rng=rng)
+    for frame in _random_frames(21, 6):
         K = frame.camera.K
         on_threads = detect(frame.rgb, frame.depth, K, parallel=True)
         assert on_threads and on_threads == detect(frame.rgb, frame.depth, K, parallel=False)
@@ -602,11 +607,7 @@ def test_more_beacons_than_the_pass_buffers_hold():
 def test_ceiling_plane_is_the_plane_detect_uses():
     from omniloc.vision.detect import ceiling_plane
 
-    world = default_world()
-    rng = np.random.default_rng(5)
-    for _ in range(3):
-        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-np.pi, np.pi))
-        frame = render(world, pose, noise="realistic", rng=rng)
+    for frame in _random_frames(5, 3):
         found = detect(frame.rgb, frame.depth, frame.camera.K)
         plane = ceiling_plane(frame.depth, frame.camera.K, seeds=_blob_seeds(frame))
         assert found and all(d.normal_camera == plane.normal for d in found)

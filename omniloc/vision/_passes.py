@@ -9,8 +9,10 @@ The two tasks of a pass read different data and share nothing, so they go to
 numba's threads: in the first pass the blob pass (branchy integer work on the
 RGB bytes) and the depth pass (vectorised float work on the depth image), cut
 into :data:`DEPTH_TASKS` pieces, also use different parts of a core. On the
-calling thread alone the same kernels run under ``numba.set_num_threads(1)``
-(see ``detect``), so both ways give the same bits.
+calling thread alone the twins :func:`_frame_serial` and :func:`_measure_serial`
+run the same tasks one after the other: the same strict code, so the same bits
+(and no parallel launch, which numba's workqueue layer, where there is neither
+TBB nor OpenMP, cannot take from two threads at once).
 
 Everything these kernels call is strict floating point: fastmath code inside a
 parallel kernel (and strict code linked into a fastmath one) gave other bits
@@ -60,44 +62,84 @@ def _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, co
 DEPTH_TASKS = 6
 
 
+@njit
+def _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
+                ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
+                depth, xs_col32, ys_row, row_step, block, sums):
+    """Task ``task`` of the first pass: 0 the blobs (``_kernels._detect_blobs``) and beacons
+    (``grouping._group``) of ``rgb`` into the buffers (:func:`_store_beacons`); 1 .. n_depth a
+    share of the block rows of ``_kernels._block_sums_rows`` into ``sums``."""
+    if task == 0:
+        stats, _ = _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile)
+        found = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
+                       fill_lo, fill_hi, border)
+        _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count)
+    else:
+        n_rows = sums.shape[0]
+        _block_sums_rows(depth, xs_col32, ys_row, row_step, block, sums, (task - 1) * n_rows // n_depth,
+                         task * n_rows // n_depth)
+
+
+@njit
+def _depth_tasks(depth, sums):
+    """How many tasks the block rows are cut into (0 without a depth image)."""
+    return min(DEPTH_TASKS, sums.shape[0]) if depth.shape[0] > 0 else 0
+
+
 @njit(parallel=True)
 def _frame_parallel(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
                     fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
                     depth, xs_col32, ys_row, row_step, block, sums):
-    """The blobs (``_kernels._detect_blobs``) and beacons (``grouping._group``) of ``rgb``
-    into the buffers (:func:`_store_beacons`) and, when ``depth`` is not empty, ``_kernels._block_sums_rows`` into ``sums``,
-    on numba's threads: the beacons as one task, the block rows as :data:`DEPTH_TASKS` tasks,
-    which with numba's chunk size 1 (``detect`` sets it) go one at a time to whichever thread
-    is free. (``numba.set_parallel_chunksize`` inside the kernel would stop numba caching it.)"""
-    n_rows = sums.shape[0] if depth.shape[0] > 0 else 0
-    n_depth = min(DEPTH_TASKS, n_rows)
+    """The first pass (:func:`_frame_task`) on numba's threads: the beacons as one task, the
+    block rows as :data:`DEPTH_TASKS` tasks, which with numba's chunk size 1 (``detect`` sets
+    it) go one at a time to whichever thread is free. (``numba.set_parallel_chunksize``
+    inside the kernel would stop numba caching it.)"""
+    n_depth = _depth_tasks(depth, sums)
     for task in prange(1 + n_depth):
-        if task == 0:
-            stats, _ = _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile)
-            found = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
-                           fill_lo, fill_hi, border)
-            _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count)
-        else:
-            _block_sums_rows(depth, xs_col32, ys_row, row_step, block, sums, (task - 1) * n_rows // n_depth,
-                             task * n_rows // n_depth)
+        _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px,
+                    ratio_lo, ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes,
+                    count, depth, xs_col32, ys_row, row_step, block, sums)
+
+
+@njit
+def _frame_serial(*args):
+    """:func:`_frame_parallel` on the calling thread (the same strict code, so the same bits)."""
+    n_depth = _depth_tasks(args[23], args[28])  # depth and sums in _frame_parallel's argument list
+    for task in range(1 + n_depth):
+        _frame_task(task, n_depth, *args)
+
+
+@njit
+def _measure_task(task, rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv, trust,
+                  fit):
+    """Task ``task`` of the second pass: 0 the sub-pixel centres of the ``n`` beacons
+    (``_kernels._refine_centre`` when ``refine``, else the blob centroids) into ``u_out``,
+    ``v_out``; 1 (when ``sums`` is not empty) the block fit grown from the start plane
+    ``coef`` (spread ``scale``, inverse normal matrix ``minv``; ``_kernels._fit_plane_blocks``)
+    into ``fit`` (5,) = (a, b, c, pixels used, ok)."""
+    if task == 0:
+        for i in range(n):
+            u_out[i], v_out[i] = u_c[i], v_c[i]
+            if refine:
+                u_out[i], v_out[i], _ = _refine_centre(rgb, u_c[i], v_c[i], radii[i, 0], radii[i, 1])
+    elif sums.shape[0] > 0:
+        c, used, ok = _fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv, trust, True)
+        fit[0], fit[1], fit[2] = c[0], c[1], c[2]
+        fit[3] = used
+        fit[4] = 1.0 if ok else 0.0
 
 
 @njit(parallel=True)
 def _measure_parallel(rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv, trust,
                       fit):
-    """The second pass, two tasks: the sub-pixel centres of the ``n`` beacons
-    (``_kernels._refine_centre`` when ``refine``, else the blob centroids) into ``u_out``,
-    ``v_out``; and, when ``sums`` is not empty, the block fit grown from the start plane
-    ``coef`` (spread ``scale``, inverse normal matrix ``minv``; ``_kernels._fit_plane_blocks``)
-    into ``fit`` (5,) = (a, b, c, pixels used, ok). Both strict floating point."""
+    """The second pass (:func:`_measure_task`), its two tasks on numba's threads."""
     for task in prange(2):
-        if task == 0:
-            for i in range(n):
-                u_out[i], v_out[i] = u_c[i], v_c[i]
-                if refine:
-                    u_out[i], v_out[i], _ = _refine_centre(rgb, u_c[i], v_c[i], radii[i, 0], radii[i, 1])
-        elif sums.shape[0] > 0:
-            c, used, ok = _fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv, trust, True)
-            fit[0], fit[1], fit[2] = c[0], c[1], c[2]
-            fit[3] = used
-            fit[4] = 1.0 if ok else 0.0
+        _measure_task(task, rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv,
+                      trust, fit)
+
+
+@njit
+def _measure_serial(*args):
+    """:func:`_measure_parallel` on the calling thread."""
+    for task in range(2):
+        _measure_task(task, *args)

@@ -246,7 +246,7 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     args = (rgb, *opts._pass_args, members, n_members, u_c, v_c, radii, n_pixels, classes, count,
             depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, sums)
     threads = threads_pay(opts.parallel)
-    _run(_passes._frame_parallel, args, threads)
+    _run(_passes._frame_parallel, _passes._frame_serial, args, threads)
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
         stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
@@ -264,8 +264,9 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         coef, scale, minv, seed_ok = k._disk_seed_kernel(depth, xs_col, ys_row, seeds, _MIN_SEED_PIXELS)
     if seed_ok:  # the centres beside the block fit grown from the disks' plane
         fit = np.zeros(5)
-        _run(_passes._measure_parallel, (rgb, n, u_c, v_c, radii, refine, u_r, v_r, sums, coef, scale,
-                                         _SEEDED_ITERATIONS, minv, _BLOCK_TRUST, fit), threads)
+        _run(_passes._measure_parallel, _passes._measure_serial,
+             (rgb, n, u_c, v_c, radii, refine, u_r, v_r, sums, coef, scale, _SEEDED_ITERATIONS, minv, _BLOCK_TRUST,
+              fit), threads)
         plane = _plane_of(fit[:3], scale, int(fit[3]), fit[4] > 0)
     elif refine:
         k._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
@@ -311,16 +312,11 @@ def _beacon_buffers(max_rings: int) -> tuple:
     return bufs
 
 
-def _run(kernel, args, threads: bool) -> None:
-    """``kernel(*args)`` on numba's threads, or on the calling thread alone (numba's thread
-    count is per calling thread): the same compiled code either way."""
+def _run(parallel_kernel, serial_kernel, args, threads: bool) -> None:
+    """A pass on numba's threads (tasks handed out one at a time), or its serial twin on the
+    calling thread: the same strict code, so the same result."""
     if threads:
         with numba.parallel_chunksize(1):  # tasks one at a time to whichever thread is free
-            kernel(*args)
-        return
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        kernel(*args)
-    finally:
-        numba.set_num_threads(before)
+            parallel_kernel(*args)
+    else:
+        serial_kernel(*args)

@@ -634,7 +634,6 @@ def _render_rows(
     p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
          par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
     ncy = par[N_CY]
-    # column offset from the principal point of every byte of a row
     # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2) of every byte of a row
     col_x = np.empty(3 * W if noisy else 0, dtype=np.float32)
     for j in range(col_x.shape[0]):

@@ -1078,10 +1078,7 @@ def _chroma_sums(flat, y, x0, x1):
 @njit(inline="always")
 def _segment_moments(x0, x1, u0):
     """(n, sum of dx, sum of dx^2) over the columns x0..x1 with dx = x - u0, in closed form."""
-    n = x1 - x0 + 1
-    if n <= 0:
-        return 0.0, 0.0, 0.0
-    nf = np.float64(n)
+    nf = np.float64(x1 - x0 + 1)
     dm = 0.5 * (x0 + x1) - u0  # mean offset of the segment
     return nf, nf * dm, nf * dm * dm + nf * (nf * nf - 1.0) / 12.0
 

@@ -113,14 +113,13 @@ def _frame_serial(*args):
 def _measure_task(task, rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv, trust,
                   fit):
     """Task ``task`` of the second pass: 0 the sub-pixel centres of the ``n`` beacons
-    (``_kernels._refine_centre`` when ``refine``, else the blob centroids) into ``u_out``,
-    ``v_out``; 1 (when ``sums`` is not empty) the block fit grown from the start plane
+    (``_kernels._refine_centre``) into ``u_out``, ``v_out`` when ``refine`` (else they keep
+    what the caller put there: the blob centroids); 1 (when ``sums`` is not empty) the block fit grown from the start plane
     ``coef`` (spread ``scale``, inverse normal matrix ``minv``; ``_kernels._fit_plane_blocks``)
     into ``fit`` (5,) = (a, b, c, pixels used, ok)."""
     if task == 0:
-        for i in range(n):
-            u_out[i], v_out[i] = u_c[i], v_c[i]
-            if refine:
+        if refine:
+            for i in range(n):
                 u_out[i], v_out[i], _ = _refine_centre(rgb, u_c[i], v_c[i], radii[i, 0], radii[i, 1])
     elif sums.shape[0] > 0:
         c, used, ok = _fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv, trust, True)

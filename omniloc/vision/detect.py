@@ -29,9 +29,9 @@ from .._jit import threads_pay
 from . import _kernels as k
 from . import _passes
 from .detection import Detection
-from .grouping import GroupingParams, _allowed_rings, _group_arrays
-from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, CeilingPlane, _pixel_coordinates, _plane_of, _unseeded_fit,
-                      check_K, fit_ceiling_plane, flat_ceiling, rays)
+from .grouping import GroupingParams, _allowed_rings, _code, _group_arrays
+from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, BLOCK_PX, MIN_SEED_PIXELS, CeilingPlane, _pixel_coordinates,
+                      _plane_of, _unseeded_fit, check_K, fit_ceiling_plane, flat_ceiling, rays)
 from .segmentation import SegmentationParams, check_rgb
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
@@ -132,12 +132,6 @@ _NO_DEPTH = np.zeros((0, 0), np.float32)
 _NO_X32 = np.zeros(0, np.float32)
 _NO_Y = np.zeros(0)
 _NO_SUMS = np.zeros((0, 0, k.BLOCK_STATS))
-#: Side of the blocks of the ceiling-plane fit [pixels].
-_BLOCK = 16
-#: Fewest valid depth pixels on the beacons' disks for them to start the plane fit.
-_MIN_SEED_PIXELS = 20
-#: Code digit of each pixel class.
-_DIGITS = ("0", "1", "2", "3")
 
 _OPTION_NAMES = frozenset(f.name for f in fields(DetectOptions))
 _DEFAULT_OPTIONS = DetectOptions()
@@ -236,15 +230,16 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     K = check_K(K)
     h, w = rgb.shape[:2]
     members, n_members, u_c, v_c, radii, n_pixels, classes, count = _beacon_buffers(max(opts.grouping.rings))
-    if depth is not None:
+    has_depth = depth is not None
+    if has_depth:
         depth = np.ascontiguousarray(depth, dtype=np.float32)
         xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
                                                       float(K[1, 2]))
-        sums = np.empty(((h + _BLOCK - 1) // _BLOCK, (w + _BLOCK - 1) // _BLOCK, k.BLOCK_STATS))
+        sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, k.BLOCK_STATS))
     else:  # empty stand-ins: the kernels skip the depth tasks
         depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
     args = (rgb, *opts._pass_args, members, n_members, u_c, v_c, radii, n_pixels, classes, count,
-            depth, xs_col32, ys_row, int(opts.depth_row_step), _BLOCK, sums)
+            depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums)
     threads = threads_pay(opts.parallel)
     _run(_passes._frame_parallel, _passes._frame_serial, args, threads)
     n = int(count[0])
@@ -257,11 +252,11 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     refine = bool(opts.refine_centre)
     plane = None
     seed_ok = False
-    if depth.shape[0]:
+    if has_depth:
         # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
         seeds = np.empty((n, 3))
         seeds[:, 0], seeds[:, 1], seeds[:, 2] = u_c[:n], v_c[:n], radii[:n, 0]
-        coef, scale, minv, seed_ok = k._disk_seed_kernel(depth, xs_col, ys_row, seeds, _MIN_SEED_PIXELS)
+        coef, scale, minv, seed_ok = k._disk_seed_kernel(depth, xs_col, ys_row, seeds, MIN_SEED_PIXELS)
     if seed_ok:  # the centres beside the block fit grown from the disks' plane
         fit = np.zeros(5)
         _run(_passes._measure_parallel, _passes._measure_serial,
@@ -270,7 +265,7 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         plane = _plane_of(fit[:3], scale, int(fit[3]), fit[4] > 0)
     elif refine:
         k._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
-    if depth.shape[0] and plane is None:  # the disks gave no ceiling: a robust start over the whole image
+    if has_depth and plane is None:  # the disks gave no ceiling: a robust start over the whole image
         plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, opts.depth_coarse_step)
     plane = _or_flat(plane, opts)
     normal = plane.normal if plane is not None and plane.measured else None
@@ -280,7 +275,7 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     for i, (bearing_i, point) in enumerate(rays(us, vs, K, plane)):
         m = counts[i]
         out.append(Detection(
-            code="".join([_DIGITS[c] for c in codes[i][:m]]),
+            code=_code(codes[i][:m]),
             u=us[i],
             v=vs[i],
             radii_px=tuple(disk_radii[i][:m]),

@@ -158,7 +158,7 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
     for i in range(n):
         m = int(n_members[i])
         out.append(BeaconBlobs(
-            code="".join(str(c) for c in classes[i, :m].tolist()),
+            code=_code(classes[i, :m].tolist()),
             members=tuple(members[i, :m].tolist()),
             u=float(u[i]),
             v=float(v[i]),
@@ -166,6 +166,15 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
             n_pixels=int(n_pixels[i]),
         ))
     return out
+
+
+#: Code digit of each pixel class.
+_DIGITS = ("0", "1", "2", "3")
+
+
+def _code(classes) -> str:
+    """The code string of a beacon's ring classes (a list of ints, largest disk first)."""
+    return "".join([_DIGITS[c] for c in classes])
 
 
 def _group_arrays(stats, height, width, params: GroupingParams):

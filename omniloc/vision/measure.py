@@ -157,6 +157,10 @@ _ZERO3 = np.zeros((3, 3))  # no plane uncertainty: the block test on the mean al
 _BLOCK_TRUST = 16.0
 #: Most refits of the block fit grown from the beacons' disks.
 _SEEDED_ITERATIONS = 30
+#: Side of the blocks of the block fit [pixels], the default of ``fit_ceiling_plane`` and what ``detect`` uses.
+BLOCK_PX = 16
+#: Fewest valid depth pixels on the seed disks for them to start the fit (the same default for both).
+MIN_SEED_PIXELS = 20
 
 
 @lru_cache(maxsize=8)
@@ -177,10 +181,10 @@ def fit_ceiling_plane(
     coarse_step: int = 24,
     start_quantile: float = 0.15,
     start_scale: float = 0.1,
-    block_px: int = 16,
+    block_px: int = BLOCK_PX,
     min_inliers: int = 50,
     seeds=None,
-    min_seed_pixels: int = 20,
+    min_seed_pixels: int = MIN_SEED_PIXELS,
 ) -> CeilingPlane | None:
     """Fit the ceiling plane to a depth image, robust to walls, holes and noise.
 
@@ -244,15 +248,13 @@ def fit_ceiling_plane(
 
 
 def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.15, start_scale=0.1,
-                 block_px=16, min_inliers=50, min_seed_pixels=20, sums=None):
+                 block_px=BLOCK_PX, min_inliers=50, min_seed_pixels=MIN_SEED_PIXELS):
     """:func:`fit_ceiling_plane` for arguments already validated: ``depth`` a 2-D array,
-    ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0);
-    ``sums``: the block sums of ``depth`` (:func:`block_sums`) when already made."""
+    ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0)."""
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     h, w = depth.shape
     xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
-    if sums is None:
-        sums = block_sums(depth, xs_col32, ys_row, row_step, block_px)
+    sums = block_sums(depth, xs_col32, ys_row, row_step, block_px)
     plane = None
     if seeds.shape[0]:
         # no robust pass over the sparse grid: the plane of thousands of pixels on
@@ -281,7 +283,7 @@ def _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step=24, start_q
     return _plane_of(coef, scale, n, ok, min_inliers)
 
 
-def block_sums(depth, xs_col32, ys_row, row_step=1, block=16):
+def block_sums(depth, xs_col32, ys_row, row_step=1, block=BLOCK_PX):
     """Per-block least-squares sums of the valid pixels of ``depth`` (float32, C order) for the
     block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_kernels._block_sums_rows``)."""
     h, w = depth.shape

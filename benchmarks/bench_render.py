@@ -89,6 +89,24 @@ def _times_ms(fn, items, repeats) -> np.ndarray:
     return 1e3 * np.array(times)
 
 
+def _interleaved_ms(fns, items, repeats, block=20) -> list:
+    """Per-call times [ms] of each of ``fns``, taken in turns over blocks of ``block`` items.
+
+    Alternating the functions every few calls puts them all in the same stretches of time,
+    so the slow drifts of a shared machine move their ratios far less than timing one after
+    the other would.
+    """
+    times = [[] for _ in fns]
+    for _ in range(repeats):
+        for start in range(0, len(items), block):
+            for fn, out in zip(fns, times):
+                for item in items[start:start + block]:
+                    t = time.perf_counter()
+                    fn(item)
+                    out.append(time.perf_counter() - t)
+    return [1e3 * np.array(t) for t in times]
+
+
 def _median_ms(fn, items, repeats):
     return float(np.median(_times_ms(fn, items, repeats)))
 
@@ -137,9 +155,10 @@ def main(argv=None) -> int:
         time.sleep(0.2 if busy else 0.0)
         paths = {}
         for name, parallel in (("threads", True), ("calling thread", False)):
-            paths[name] = (
-                _times_ms(lambda p: render(world, p, parallel=parallel), poses, args.repeats),
-                _times_ms(lambda p: render(world, p, "realistic", noise_rng, parallel=parallel), poses, args.repeats),
+            paths[name] = _interleaved_ms(
+                (lambda p: render(world, p, parallel=parallel),
+                 lambda p: render(world, p, "realistic", noise_rng, parallel=parallel)),
+                poses, args.repeats,
             )
     finally:
         for proc in busy:

@@ -476,11 +476,18 @@ def test_fit_ceiling_plane_seeds():
     def angle(plane):
         return math.acos(min(1.0, float(np.dot(plane.normal, normal))))
 
-    # without seeds the wall pulls the fit off; with all, one, or one small disk it is noise-limited
-    assert angle(fit_ceiling_plane(frame.depth, camera.K)) > 0.05
-    for seeds in (disks, disks[:1], [(disks[-1][0], disks[-1][1], 6.0)]):
-        plane = fit_ceiling_plane(frame.depth, camera.K, seeds=seeds)
-        assert angle(plane) < 1e-3, seeds
+    # Without seeds the wall pulls the fit off (on exact depth; with noise it depends on the
+    # draw). With all disks or one it is exact on exact depth and noise-limited with noise; one
+    # small disk is checked with noise only (on exact depth, float32 rounding in the block sums
+    # tilts the first one-block refit more than the noise-free tolerance lets the fit grow by).
+    clean = render(world, (-2.75, -0.05, 0.0), camera=camera)
+    assert angle(fit_ceiling_plane(clean.depth, camera.K)) > 0.05
+    cases = [(depth, seeds, tol) for seeds in (disks, disks[:1])
+             for depth, tol in ((clean.depth, 1e-6), (frame.depth, 1e-3))]
+    cases.append((frame.depth, [(disks[-1][0], disks[-1][1], 6.0)], 1e-3))
+    for depth, seeds, tol in cases:
+        plane = fit_ceiling_plane(depth, camera.K, seeds=seeds)
+        assert angle(plane) < tol, seeds
         assert plane.distance_m == pytest.approx(world.room.height - frame.T_world_camera[2, 3], abs=2e-3)
     # seeds that give no ceiling-like plane (no valid depth there) fall back to the unseeded fit
     depth = frame.depth.copy()

@@ -371,6 +371,39 @@ def test_realistic_noise_statistics():
     assert 2.0 < f.rgb[patch][..., 1].astype(float).std() < 12.0
 
 
+def test_noise_is_uncorrelated_across_pixels_channels_and_frames():
+    # Colour and depth noise only, so noisy - clean is the noise itself (rounded to levels / 1 mm).
+    # The deviates come from a fixed table read in windows placed at random per row and frame
+    # (noise.py): neighbouring pixels, rows, channels and frames must still be uncorrelated.
+    # With n pixels the sampling sd of a correlation is 1 / sqrt(n) (n >= 2e5 here: 0.002).
+    profile = NoiseProfile(colour_sd=4.0, depth_sd_coeff=0.01, depth_quantum=0.0)
+    pose = (0.3, -0.2, 0.4)
+    clean = render(WORLD, pose)
+    a, b = (render(WORLD, pose, profile, np.random.default_rng(s)) for s in (21, 22))
+    res = [f.rgb.astype(float) - clean.rgb for f in (a, b)]
+    dz = [f.depth.astype(float) - clean.depth for f in (a, b)]
+    inside = (clean.rgb > 20).all(-1) & (clean.rgb < 235).all(-1)  # no clipping at 0 or 255
+    assert inside.mean() > 0.9
+
+    def corr(x, y, mask):
+        x, y = x[mask], y[mask]
+        return np.corrcoef(x, y)[0, 1]
+
+    r, g = res[0][..., 0], res[0][..., 1]
+    assert np.std(r[inside]) == pytest.approx(4.0, rel=0.03)
+    pairs = [
+        (r[:, :-1], r[:, 1:], inside[:, :-1] & inside[:, 1:]),  # horizontal neighbours
+        (r[:-1], r[1:], inside[:-1] & inside[1:]),  # vertical neighbours
+        (r, g, inside),  # channels of one pixel
+        (r, res[1][..., 0], inside),  # the same pixel in two frames
+        (dz[0], res[0][..., 2], np.ones_like(inside)),  # depth and colour noise
+        (dz[0], dz[1], np.ones_like(inside)),  # depth in two frames
+        (dz[0][:-1], dz[0][1:], np.ones_like(inside[1:])),  # depth, vertical neighbours
+    ]
+    for x, y, mask in pairs:
+        assert abs(corr(x, y, mask)) < 0.01
+
+
 def test_custom_noise_profile_and_none_object():
     gen = np.random.default_rng(0)
     exact = NoiseProfile(name="exact")

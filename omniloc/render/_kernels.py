@@ -634,11 +634,14 @@ def _render_rows(
     p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
          par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
     ncy = par[N_CY]
-    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2) of every byte of a row
+    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2), for each byte of a row
     col_x = np.empty(3 * W if noisy else 0, dtype=np.float32)
-    for j in range(col_x.shape[0]):
-        du = j // 3 - par[N_CX]
-        col_x[j] = np.float32((1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du))
+    for u in range(col_x.shape[0] // 3):
+        du = u - par[N_CX]
+        x = np.float32((1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du))
+        col_x[3 * u] = x
+        col_x[3 * u + 1] = x
+        col_x[3 * u + 2] = x
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])

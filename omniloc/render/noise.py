@@ -35,15 +35,19 @@ With the realistic defaults the depth sd is 0.003 * 16 = 0.048 m (1.2 %) at 4 m
 and 0.5 % of the pixels are invalid.
 
 Random numbers. The N(0, 1) deviates are read from :func:`normal_table`, a
-fixed table of 2**22 standard normal draws (resolution 1/4096 sd). For every
+fixed table of 2**19 standard normal draws (resolution 1/4096 sd). For every
 frame a key is drawn from the caller's ``numpy.random.Generator``; each image
 row reads contiguous windows of the table (colour, depth, dropouts) that start
 at a position given by hashing (key, row), so rows and frames get independent
-windows and the same Generator state gives the same frame, bit for bit. (Two
-windows can overlap by chance; that repeats a run of deviates at another
-pixel, which nothing downstream can notice.) Crosstalk is linear, so it is
-applied to the scene's colours before rendering, which is the same as applying
-it to every pixel.
+windows and the same Generator state gives the same frame, bit for bit. The
+table is 1 MB so that it stays in a core's L2 cache: read from a bigger table's
+L3 or memory, the deviates cost more than all the arithmetic of the noise.
+A 640 x 480 frame reads 1.5 M deviates, so a table value turns up about three
+times in a frame, at unrelated pixels (rows' windows overlap at random shifts);
+neighbouring pixels, the channels of a pixel, depth and colour, and the same
+pixel in two frames stay uncorrelated (tests/test_render.py checks them to 0.01).
+Crosstalk is linear, so it is applied to the scene's colours before rendering,
+which is the same as applying it to every pixel.
 """
 
 from __future__ import annotations
@@ -58,7 +62,7 @@ __all__ = ["NoiseProfile", "NONE", "REALISTIC", "PROFILES", "noise_profile", "no
 
 #: Seed of the fixed table of normal deviates.
 TABLE_SEED = 20240611
-_TABLE_LENGTH = 2**22
+_TABLE_LENGTH = 2**19
 _TABLE_SCALE = 4096.0
 
 

@@ -6,7 +6,9 @@ median time of writing the same number of bytes with ``numpy.copyto`` into
 preallocated arrays (the memory floor), a naive numba kernel for scale (one ray
 per pixel, every beacon tested at every pixel, no edge coverage), the ratios,
 and the JIT compile time (a fresh process with an empty numba cache) and the
-warm start (a fresh process with the normal cache).
+warm start (a fresh process with the normal cache). The frames of "none" and
+"realistic" and the floor's copies are timed in turns, 20 poses at a time, so
+the slow drifts of a shared machine move their ratios little.
 
 Both paths are timed: numba's threads (``parallel=True``) and the calling
 thread (``parallel=False``); the default is threads when the threading layer is
@@ -150,23 +152,6 @@ def main(argv=None) -> int:
     for p in poses[:20]:  # warm-up
         render(world, p)
 
-    busy = _busy_processes(args.load)
-    try:
-        time.sleep(0.2 if busy else 0.0)
-        paths = {}
-        for name, parallel in (("threads", True), ("calling thread", False)):
-            paths[name] = _interleaved_ms(
-                (lambda p: render(world, p, parallel=parallel),
-                 lambda p: render(world, p, "realistic", noise_rng, parallel=parallel)),
-                poses, args.repeats,
-            )
-    finally:
-        for proc in busy:
-            proc.terminate()
-    default = "threads" if _use_threads(frame.depth.size, None) else "calling thread"
-    ms_none = float(np.median(paths[default][0]))
-    ms_real = float(np.median(paths[default][1]))
-
     rgb_dst = np.empty_like(frame.rgb)
     depth_dst = np.empty_like(frame.depth)
     rgb_src = np.array(frame.rgb)
@@ -176,7 +161,26 @@ def main(argv=None) -> int:
         np.copyto(rgb_dst, rgb_src)
         np.copyto(depth_dst, depth_src)
 
-    ms_floor = _median_ms(floor, poses, args.repeats)
+    # none, realistic and the floor in turns, so that the machine's drifts move their ratios little
+    busy = _busy_processes(args.load)
+    try:
+        time.sleep(0.2 if busy else 0.0)
+        paths = {}
+        for name, parallel in (("threads", True), ("calling thread", False)):
+            paths[name] = _interleaved_ms(
+                (lambda p: render(world, p, parallel=parallel),
+                 lambda p: render(world, p, "realistic", noise_rng, parallel=parallel),
+                 floor),
+                poses, args.repeats,
+            )
+    finally:
+        for proc in busy:
+            proc.terminate()
+    default = "threads" if _use_threads(frame.depth.size, None) else "calling thread"
+    ms_none = float(np.median(paths[default][0]))
+    ms_real = float(np.median(paths[default][1]))
+    ms_floor = float(np.median(paths[default][2]))
+
 
     # naive baseline
     bx = np.array([b.x for b in world.beacons])
@@ -201,13 +205,13 @@ def main(argv=None) -> int:
           f"{numba.get_num_threads()} numba threads, threading layer {numba.threading_layer()}, "
           f"default path: {default}"
           + (f"; {args.load} busy processes running" if args.load else ""))
-    for name, (t_none, t_real) in paths.items():
+    for name, (t_none, t_real, _) in paths.items():
         extra = f"   means {t_none.mean():.3f} / {t_real.mean():.3f}" if args.load else ""
         print(f"  {name + ':':15s} none {np.median(t_none):6.3f} ms/frame   realistic {np.median(t_real):6.3f} ms/frame"
               f"   realistic / none = {np.median(t_real) / np.median(t_none):.2f}  (target <= 2){extra}")
     print(f"  memory floor     {ms_floor:8.3f} ms  (numpy.copyto of {frame.rgb.nbytes + frame.depth.nbytes} bytes)")
     print(f"  ratio none / floor = {ms_none / ms_floor:.2f} on the default path  (target <= 2.5; "
-          + ", ".join(f"{n}: {np.median(t[0]) / ms_floor:.2f}" for n, t in paths.items()) + ")")
+          + ", ".join(f"{n}: {np.median(t[0]) / np.median(t[2]):.2f}" for n, t in paths.items()) + ")")
     print(f"  naive numba kernel {ms_naive:6.3f} ms/frame   (naive / omniloc = {ms_naive / ms_none:.1f})")
     print(f"  first call in this process {first:.2f} s (numba cache {'warm' if first < 3 else 'cold'})")
     if not args.no_subprocess:

@@ -201,13 +201,20 @@ def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarra
             f"(e.g. numpy.random.default_rng(0)), got {rng!r}"
         )
     key = rng.integers(0, 2**63, dtype=np.int64)
-    phi = rng.uniform(0.0, 2.0 * math.pi)
-    cx, cy = camera.K[0, 2], camera.K[1, 2]
-    rho = math.hypot(max(cx, camera.width - 1 - cx, 1.0), max(cy, camera.height - 1 - cy, 1.0))
+    phi = 2.0 * math.pi * rng.random()  # the same draw as rng.uniform(0, 2 pi), in half the time
+    base, gradient = _noise_base(profile, float(camera.K[0, 2]), float(camera.K[1, 2]), camera.width, camera.height)
+    n = base.copy()
+    n[_kernels.N_GX] = gradient * math.cos(phi)
+    n[_kernels.N_GY] = gradient * math.sin(phi)
+    return n, np.uint64(key)
+
+
+@lru_cache(maxsize=16)
+def _noise_base(profile: NoiseProfile, cx: float, cy: float, width: int, height: int) -> tuple[np.ndarray, float]:
+    """The kernel parameters that do not change from frame to frame, and the gradient per pixel [1/px]."""
+    rho = math.hypot(max(cx, width - 1 - cx, 1.0), max(cy, height - 1 - cy, 1.0))
     n = np.zeros(_kernels.N_PARAMS)
     n[_kernels.N_GAIN] = profile.gain
-    n[_kernels.N_GX] = profile.gradient * math.cos(phi) / rho
-    n[_kernels.N_GY] = profile.gradient * math.sin(phi) / rho
     n[_kernels.N_VIG] = profile.vignetting / rho**2
     n[_kernels.N_CX] = cx
     n[_kernels.N_CY] = cy
@@ -217,7 +224,8 @@ def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarra
     n[_kernels.N_DEPTH_K] = profile.depth_sd_coeff
     n[_kernels.N_INVALID] = _dropout_threshold(profile.invalid_fraction)
     n[_kernels.N_QUANTUM] = profile.depth_quantum
-    return n, np.uint64(key)
+    n.setflags(write=False)
+    return n, profile.gradient / rho
 
 
 @lru_cache(maxsize=16)

@@ -431,6 +431,35 @@ def test_block_sums_kernel_matches_numpy(seed, shape, row_step, block):
     assert np.allclose(sums, want, rtol=1e-5, atol=1e-5)
 
 
+def test_block_sums_keep_each_blocks_own_plane():
+    """The plane of one block's sums matches numpy's least squares over its pixels. The
+    float32 sums are taken about each block's centre: raw sums lost the block's small
+    spread to rounding (slopes off by 9e-5, and a fit grown from one small seed on
+    noise-free depth stopped there)."""
+    from omniloc.vision.measure import _pixel_coordinates, block_sums
+
+    h, w = 120, 160
+    Kq = intrinsics(w, h, 60.0)
+    xs, xs32, ys = _pixel_coordinates(w, h, Kq[0, 0], Kq[1, 1], Kq[0, 2], Kq[1, 2])
+    yn, xn = np.meshgrid(ys, xs32.astype(float), indexing="ij")
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(3):
+        iz = rng.uniform(-0.05, 0.05) * xn + rng.uniform(-0.05, 0.05) * yn + 0.25
+        depth = (1.0 / iz).astype(np.float32)
+        v = 1.0 / depth.astype(float)
+        sums = block_sums(depth, xs32, ys, 1, 16)
+        for by in range(sums.shape[0]):
+            for bx in range(sums.shape[1]):
+                n, sx, sy, sxx, sxy, syy, sv, sxv, syv = sums[by, bx]
+                got = np.linalg.solve([[sxx, sxy, sx], [sxy, syy, sy], [sx, sy, n]], [sxv, syv, sv])
+                sl = np.s_[by * 16:(by + 1) * 16, bx * 16:(bx + 1) * 16]
+                A = np.stack([xn[sl].ravel(), yn[sl].ravel(), np.ones(xn[sl].size)], 1)
+                want = np.linalg.lstsq(A, v[sl].ravel(), rcond=None)[0]
+                worst = max(worst, float(np.abs(got[:2] - want[:2]).max()))
+    assert worst < 2e-5
+
+
 @settings(max_examples=20)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.sampled_from([0.0, 0.02]))
 def test_seed_plane_kernel_matches_numpy(seed, n_disks, invalid):
@@ -477,18 +506,15 @@ def test_fit_ceiling_plane_seeds():
         return math.acos(min(1.0, float(np.dot(plane.normal, normal))))
 
     # Without seeds the wall pulls the fit off (on exact depth; with noise it depends on the
-    # draw). With all disks or one it is exact on exact depth and noise-limited with noise; one
-    # small disk is checked with noise only (on exact depth, float32 rounding in the block sums
-    # tilts the first one-block refit more than the noise-free tolerance lets the fit grow by).
+    # draw). With all disks, one, or one small disk it is exact on exact depth and
+    # noise-limited with noise.
     clean = render(world, (-2.75, -0.05, 0.0), camera=camera)
     assert angle(fit_ceiling_plane(clean.depth, camera.K)) > 0.05
-    cases = [(depth, seeds, tol) for seeds in (disks, disks[:1])
-             for depth, tol in ((clean.depth, 1e-6), (frame.depth, 1e-3))]
-    cases.append((frame.depth, [(disks[-1][0], disks[-1][1], 6.0)], 1e-3))
-    for depth, seeds, tol in cases:
-        plane = fit_ceiling_plane(depth, camera.K, seeds=seeds)
-        assert angle(plane) < tol, seeds
-        assert plane.distance_m == pytest.approx(world.room.height - frame.T_world_camera[2, 3], abs=2e-3)
+    for seeds in (disks, disks[:1], [(d[0], d[1], 6.0) for d in disks[-1:]], [(d[0], d[1], 6.0) for d in disks[:1]]):
+        for depth, tol in ((clean.depth, 1e-6), (frame.depth, 1e-3)):
+            plane = fit_ceiling_plane(depth, camera.K, seeds=seeds)
+            assert angle(plane) < tol, seeds
+            assert plane.distance_m == pytest.approx(world.room.height - frame.T_world_camera[2, 3], abs=2e-3)
     # seeds that give no ceiling-like plane (no valid depth there) fall back to the unseeded fit
     depth = frame.depth.copy()
     depth[:60, :60] = 0.0

@@ -826,8 +826,10 @@ def _block_sums_rows(depth, xs_col, ys_row, row_step, block, sums, by0, by1):
     mean. ``depth`` (H, W) float32 C order; ``xs_col`` (W,) float32 and ``ys_row``
     (H,) float64 are the normalised coordinates of the columns and rows. Each block
     row's rows are first summed column by column (:func:`_column_sums_row`), then each
-    block's columns (:func:`_column_block`), in float32 (at most 256 pixels per sum:
-    rounding ~1e-7 relative, far below depth noise).
+    block's columns (:func:`_column_block`), in float32 (at most 256 pixels per sum)
+    and about the block's centre, so that rounding does not swamp the block's own
+    spread: a plane fitted to one block of noise-free depth is then right to ~1e-6
+    in slope (with raw float32 sums it was off by ~1e-4).
 
     Strict floating point (no fastmath), so every kernel that calls it gets the
     same bits whether it was compiled in this process or loaded from numba's cache
@@ -835,24 +837,25 @@ def _block_sums_rows(depth, xs_col, ys_row, row_step, block, sums, by0, by1):
     compiled than when loaded: the Dask test on an empty cache caught it). The
     strict sums over each block's 16 columns cost about 0.04 ms a frame.
     """
-    w = depth.shape[1]
+    h, w = depth.shape
     cols = np.empty((5, w), np.float32)
     for by in range(by0, by1):
-        _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols)
+        yc = ys_row[min(by * block + block // 2, h - 1)]  # the block row's centre
+        _column_sums_row(depth, xs_col, ys_row, row_step, block, by, yc, cols)
         for bx in range(sums.shape[1]):
             x0 = bx * block
             if block == 16 and x0 + 16 <= w:  # a literal trip count: LLVM unrolls the 16 columns
-                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, sums[by, bx])
+                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, yc, sums[by, bx])
             else:
-                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, min(block, w - x0),
+                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, min(block, w - x0), yc,
                               sums[by, bx])
 
 
 @njit(inline="always")
-def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols):
+def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, yc, cols):
     """The column sums of block row ``by`` into ``cols`` (5, W) float32: valid pixels m,
-    inverse depths v, and y m, y v, y^2 m with y the normalised row coordinate
-    (contiguous, vectorised loops without reductions)."""
+    inverse depths v, and y m, y v, y^2 m with y the normalised row coordinate minus
+    ``yc`` (contiguous, vectorised loops without reductions)."""
     h, w = depth.shape
     one = np.float32(1.0)
     zero = np.float32(0.0)
@@ -878,10 +881,10 @@ def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols):
         w2 = one if y + row_step <= last else zero
         w3 = one if y + 2 * row_step <= last else zero
         w4 = one if y + 3 * row_step <= last else zero
-        f1 = np.float32(ys_row[y])
-        f2 = np.float32(ys_row[y2])
-        f3 = np.float32(ys_row[y3])
-        f4 = np.float32(ys_row[y4])
+        f1 = np.float32(ys_row[y] - yc)
+        f2 = np.float32(ys_row[y2] - yc)
+        f3 = np.float32(ys_row[y3] - yc)
+        f4 = np.float32(ys_row[y4] - yc)
         # start loading the rows PREFETCH_ROWS ahead (one request per 64-byte line)
         for yp in (y, y2, y3, y4):
             ya = min(yp + PREFETCH_ROWS * row_step, h - 1)
@@ -907,27 +910,39 @@ def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, cols):
 
 
 @njit(inline="always")
-def _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, n, out):
+def _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, n, yc, out):
     """The nine sums of one block from its ``n`` column sums starting at column ``x0``
-    (float32: at most 16 x 16 pixels per sum), into ``out`` (9,) float64."""
+    into ``out`` (9,) float64. The column sums hold y about ``yc``; here x is taken
+    about the block's middle column xc, in float32 (at most 16 x 16 pixels per sum),
+    and the sums about (0, 0) follow in float64: sum x m = sum dx m + xc sum m, etc."""
+    xc = xs_col[x0 + n // 2]
     t0 = t1 = t2 = t3 = t4 = t5 = t6 = t7 = t8 = np.float32(0.0)
     for j in range(n):
         x = x0 + j
-        xv = xs_col[x]
+        dx = xs_col[x] - xc
         m = col_m[x]
         v = col_v[x]
         ym = col_ym[x]
         t0 += m
-        t1 += xv * m
+        t1 += dx * m
         t2 += ym
-        t3 += xv * xv * m
-        t4 += xv * ym
+        t3 += dx * dx * m
+        t4 += dx * ym
         t5 += col_yym[x]
         t6 += v
-        t7 += xv * v
+        t7 += dx * v
         t8 += col_yv[x]
-    out[0], out[1], out[2], out[3], out[4] = t0, t1, t2, t3, t4
-    out[5], out[6], out[7], out[8] = t5, t6, t7, t8
+    a = np.float64(xc)
+    n_, sx, sy, sv = np.float64(t0), np.float64(t1), np.float64(t2), np.float64(t6)
+    out[0] = n_
+    out[1] = sx + a * n_
+    out[2] = sy + yc * n_
+    out[3] = np.float64(t3) + a * (2.0 * sx + a * n_)
+    out[4] = np.float64(t4) + a * sy + yc * sx + a * yc * n_
+    out[5] = np.float64(t5) + yc * (2.0 * sy + yc * n_)
+    out[6] = sv
+    out[7] = np.float64(t7) + a * sv
+    out[8] = np.float64(t8) + yc * sv
 
 
 @njit

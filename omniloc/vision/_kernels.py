@@ -839,16 +839,21 @@ def _block_sums_rows(depth, xs_col, ys_row, row_step, block, sums, by0, by1):
     """
     h, w = depth.shape
     cols = np.empty((5, w), np.float32)
+    # each column's x about the middle column of its block
+    dxs = np.empty(w, np.float32)
+    for x in range(w):
+        dxs[x] = xs_col[x] - xs_col[min(x // block * block + block // 2, w - 1)]
     for by in range(by0, by1):
         yc = ys_row[min(by * block + block // 2, h - 1)]  # the block row's centre
         _column_sums_row(depth, xs_col, ys_row, row_step, block, by, yc, cols)
         for bx in range(sums.shape[1]):
             x0 = bx * block
-            if block == 16 and x0 + 16 <= w:  # a literal trip count: LLVM unrolls the 16 columns
-                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, yc, sums[by, bx])
+            n = min(block, w - x0)
+            xc = xs_col[min(x0 + block // 2, w - 1)]
+            if block == 16 and n == 16:  # a literal trip count: LLVM unrolls the 16 columns
+                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, xc, yc, sums[by, bx])
             else:
-                _column_block(xs_col, cols[0], cols[1], cols[2], cols[3], cols[4], x0, min(block, w - x0), yc,
-                              sums[by, bx])
+                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, n, xc, yc, sums[by, bx])
 
 
 @njit(inline="always")
@@ -910,16 +915,16 @@ def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, yc, cols):
 
 
 @njit(inline="always")
-def _column_block(xs_col, col_m, col_v, col_ym, col_yv, col_yym, x0, n, yc, out):
+def _column_block(dxs, col_m, col_v, col_ym, col_yv, col_yym, x0, n, xc, yc, out):
     """The nine sums of one block from its ``n`` column sums starting at column ``x0``
-    into ``out`` (9,) float64. The column sums hold y about ``yc``; here x is taken
-    about the block's middle column xc, in float32 (at most 16 x 16 pixels per sum),
-    and the sums about (0, 0) follow in float64: sum x m = sum dx m + xc sum m, etc."""
-    xc = xs_col[x0 + n // 2]
+    into ``out`` (9,) float64. The sums are taken about the block's middle (xc, yc),
+    in float32 (at most 16 x 16 pixels per sum): the column sums hold y - yc, ``dxs``
+    the columns' x - xc. The sums about (0, 0) follow in float64:
+    sum x m = sum dx m + xc sum m, etc."""
     t0 = t1 = t2 = t3 = t4 = t5 = t6 = t7 = t8 = np.float32(0.0)
     for j in range(n):
         x = x0 + j
-        dx = xs_col[x] - xc
+        dx = dxs[x]
         m = col_m[x]
         v = col_v[x]
         ym = col_ym[x]

@@ -81,16 +81,6 @@ def _naive(rgb, depth, M, c, half_l, half_w, height, bx, by, br, bcol, ceil):
             rgb[v, u, 2] = b
 
 
-def _times_ms(fn, items, repeats) -> np.ndarray:
-    times = []
-    for _ in range(repeats):
-        for item in items:
-            t = time.perf_counter()
-            fn(item)
-            times.append(time.perf_counter() - t)
-    return 1e3 * np.array(times)
-
-
 def _interleaved_ms(fns, items, repeats, block=20) -> list:
     """Per-call times [ms] of each of ``fns``, taken in turns over blocks of ``block`` items.
 
@@ -110,7 +100,7 @@ def _interleaved_ms(fns, items, repeats, block=20) -> list:
 
 
 def _median_ms(fn, items, repeats):
-    return float(np.median(_times_ms(fn, items, repeats)))
+    return float(np.median(_interleaved_ms((fn,), items, repeats)[0]))
 
 
 def _busy_processes(n: int) -> list:

@@ -839,21 +839,23 @@ def _block_sums_rows(depth, xs_col, ys_row, row_step, block, sums, by0, by1):
     """
     h, w = depth.shape
     cols = np.empty((5, w), np.float32)
-    # each column's x about the middle column of its block
+    # each block column's middle x, and each column's x about it
+    xcs = np.empty(sums.shape[1], np.float32)
+    for bx in range(sums.shape[1]):
+        xcs[bx] = xs_col[min(bx * block + block // 2, w - 1)]
     dxs = np.empty(w, np.float32)
     for x in range(w):
-        dxs[x] = xs_col[x] - xs_col[min(x // block * block + block // 2, w - 1)]
+        dxs[x] = xs_col[x] - xcs[x // block]
     for by in range(by0, by1):
         yc = ys_row[min(by * block + block // 2, h - 1)]  # the block row's centre
         _column_sums_row(depth, xs_col, ys_row, row_step, block, by, yc, cols)
         for bx in range(sums.shape[1]):
             x0 = bx * block
             n = min(block, w - x0)
-            xc = xs_col[min(x0 + block // 2, w - 1)]
             if block == 16 and n == 16:  # a literal trip count: LLVM unrolls the 16 columns
-                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, xc, yc, sums[by, bx])
+                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, xcs[bx], yc, sums[by, bx])
             else:
-                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, n, xc, yc, sums[by, bx])
+                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, n, xcs[bx], yc, sums[by, bx])
 
 
 @njit(inline="always")

@@ -62,6 +62,11 @@ def _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, co
 DEPTH_TASKS = 6
 
 
+def depth_tasks(n_block_rows: int) -> int:
+    """How many tasks the first pass cuts ``n_block_rows`` block rows into (0: no depth image)."""
+    return min(DEPTH_TASKS, n_block_rows)
+
+
 @njit
 def _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
                 ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
@@ -80,21 +85,14 @@ def _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowe
                          task * n_rows // n_depth)
 
 
-@njit
-def _depth_tasks(depth, sums):
-    """How many tasks the block rows are cut into (0 without a depth image)."""
-    return min(DEPTH_TASKS, sums.shape[0]) if depth.shape[0] > 0 else 0
-
-
 @njit(parallel=True)
-def _frame_parallel(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
-                    fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
+def _frame_parallel(n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
+                    ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
                     depth, xs_col32, ys_row, row_step, block, sums):
     """The first pass (:func:`_frame_task`) on numba's threads: the beacons as one task, the
-    block rows as :data:`DEPTH_TASKS` tasks, which with numba's chunk size 1 (``detect`` sets
-    it) go one at a time to whichever thread is free. (``numba.set_parallel_chunksize``
-    inside the kernel would stop numba caching it.)"""
-    n_depth = _depth_tasks(depth, sums)
+    block rows as ``n_depth`` tasks (:func:`depth_tasks`), which with numba's chunk size 1
+    (``detect`` sets it) go one at a time to whichever thread is free.
+    (``numba.set_parallel_chunksize`` inside the kernel would stop numba caching it.)"""
     for task in prange(1 + n_depth):
         _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px,
                     ratio_lo, ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes,
@@ -102,9 +100,8 @@ def _frame_parallel(rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, 
 
 
 @njit
-def _frame_serial(*args):
+def _frame_serial(n_depth, *args):
     """:func:`_frame_parallel` on the calling thread (the same strict code, so the same bits)."""
-    n_depth = _depth_tasks(args[23], args[28])  # depth and sums in _frame_parallel's argument list
     for task in range(1 + n_depth):
         _frame_task(task, n_depth, *args)
 

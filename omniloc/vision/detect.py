@@ -238,8 +238,8 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, k.BLOCK_STATS))
     else:  # empty stand-ins: the kernels skip the depth tasks
         depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
-    args = (rgb, *opts._pass_args, members, n_members, u_c, v_c, radii, n_pixels, classes, count,
-            depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums)
+    args = (_passes.depth_tasks(sums.shape[0]), rgb, *opts._pass_args, members, n_members, u_c, v_c, radii,
+            n_pixels, classes, count, depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums)
     threads = threads_pay(opts.parallel)
     _run(_passes._frame_parallel, _passes._frame_serial, args, threads)
     n = int(count[0])

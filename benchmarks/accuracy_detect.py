@@ -18,11 +18,11 @@ import time
 
 import numpy as np
 
-from omniloc.coverage import visible_mask
-from omniloc.render.camera import Camera
+from omniloc.world.coverage import visible_mask
+from omniloc.geometry.camera import Camera
 from omniloc.render.renderer import render
 from omniloc.vision import detect, fit_ceiling_plane
-from omniloc.world import Beacon, CameraParams, Room, World, default_world, valid_codes
+from omniloc.world.model import Beacon, CameraParams, Room, World, default_world, valid_codes
 
 
 def other_world() -> World:

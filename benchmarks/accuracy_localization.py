@@ -111,12 +111,12 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default="pose,lsq,paper")
     args = ap.parse_args(argv)
 
-    from omniloc.coverage import visible_mask
-    from omniloc.localization import estimate_pose
-    from omniloc.render.camera import Camera
+    from omniloc.world.coverage import visible_mask
+    from omniloc.localize.estimate import estimate_pose
+    from omniloc.geometry.camera import Camera
     from omniloc.render.renderer import render
     from omniloc.vision.detect import detect
-    from omniloc.world import default_world
+    from omniloc.world.model import default_world
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     world = default_world()

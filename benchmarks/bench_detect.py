@@ -34,7 +34,7 @@ import numpy as np
 
 from omniloc.render.renderer import render
 from omniloc.vision import detect, find_blobs, segment
-from omniloc.world import default_world
+from omniloc.world.model import default_world
 
 # RGB ranges for the OpenCV / scipy pipelines (work on realistic renders)
 LOWER = [(100, 0, 0), (0, 100, 0), (0, 0, 100)]

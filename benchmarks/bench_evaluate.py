@@ -22,14 +22,14 @@ import time
 
 import numpy as np
 
-from omniloc.evaluate import EvalConfig, evaluate, evaluate_poses
-from omniloc.world import default_world
+from omniloc.sim.evaluate import EvalConfig, evaluate, evaluate_poses
+from omniloc.world.model import default_world
 
 
 def frame_times(world, config, n=300):
     """(first evaluate_poses call [s], median of one render + detect + localize [s])."""
-    from omniloc.localization import estimate_pose
-    from omniloc.render.camera import Camera
+    from omniloc.localize.estimate import estimate_pose
+    from omniloc.geometry.camera import Camera
     from omniloc.render.renderer import render
     from omniloc.vision.detect import detect
 

@@ -36,7 +36,7 @@ from numba import njit, prange
 
 from omniloc.render import render
 from omniloc.render.renderer import _use_threads
-from omniloc.world import default_world
+from omniloc.world.model import default_world
 
 _FIRST_CALL = (
     "import time; t = time.perf_counter(); "

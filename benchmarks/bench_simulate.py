@@ -40,7 +40,7 @@ def process_time(env=None) -> float:
 
 def python_wheel_loop(state, ref, n, dt, robot, B):
     """Reference: the same PI + motor + arc model, one Python step at a time with numpy calls."""
-    from omniloc.geometry import integrate_twist
+    from omniloc.geometry.se2 import integrate_twist
 
     alpha = 1.0 - math.exp(-dt / robot.motor_time_constant)
     lim = robot.motor_command_limit
@@ -89,8 +89,8 @@ def main() -> None:
 
     from omniloc.control.kinematics import wheel_matrix
     from omniloc.control.motors import Drive
-    from omniloc.simulation import SimConfig, simulate
-    from omniloc.world import default_world
+    from omniloc.sim.simulation import SimConfig, simulate
+    from omniloc.world.model import default_world
 
     world = default_world()
     config = SimConfig(target=(3.0, 1.0, math.radians(-11.6)))

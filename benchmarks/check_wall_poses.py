@@ -33,11 +33,11 @@ import time
 
 import numpy as np
 
-from omniloc.localization import estimate_pose
-from omniloc.render.camera import Camera
+from omniloc.localize.estimate import estimate_pose
+from omniloc.geometry.camera import Camera
 from omniloc.render.renderer import render
 from omniloc.vision import detect, fit_ceiling_plane
-from omniloc.world import default_world
+from omniloc.world.model import default_world
 
 
 def grid_poses(world, step: float, headings: int) -> np.ndarray:

@@ -14,8 +14,8 @@ import sys
 
 import numpy as np
 
-from omniloc.coverage import coverage
-from omniloc.world import Beacon, World, default_world, valid_codes
+from omniloc.world.coverage import coverage
+from omniloc.world.model import Beacon, World, default_world, valid_codes
 
 
 def layout(params, base: World) -> World:

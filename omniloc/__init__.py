@@ -1,7 +1,9 @@
 """omniloc: design and test ceiling-beacon localization for an omni-wheel robot with an RGB-D camera.
 
-Subpackages: ``omniloc.render`` (camera model, ``render``), ``omniloc.vision`` (``detect``),
-``omniloc.control`` (kinematics, motors, controllers); ``omniloc.coverage`` (visibility).
+Packages, in the order data flows through them (``docs/architecture.md``):
+``omniloc.world`` (world files, coverage, layout), ``omniloc.geometry`` (poses,
+camera model), ``omniloc.render``, ``omniloc.vision``, ``omniloc.localize``,
+``omniloc.control``, ``omniloc.sim``, ``omniloc.io``, ``omniloc.cli``.
 The names below are imported lazily, so ``import omniloc`` stays fast and a
 command pays only for what it uses.
 """
@@ -14,40 +16,40 @@ __version__ = "0.1.0"
 
 # public name -> module that defines it
 _EXPORTS = {
-    "World": "world",
-    "Beacon": "world",
-    "Room": "world",
-    "CameraParams": "world",
-    "RobotParams": "world",
-    "WorldError": "world",
-    "default_world": "world",
-    "load_world": "world",
-    "valid_codes": "world",
-    "code_reuse_spacing": "world",
-    "EvalConfig": "evaluate",
-    "Evaluation": "evaluate",
-    "propose_layout": "layout",
-    "LayoutConfig": "layout",
-    "Layout": "layout",
-    "run_sweep": "sweep",
-    "simulate": "simulation",
-    "SimConfig": "simulation",
-    "SimResult": "simulation",
-    "Sweep": "sweep",
-    "Camera": "render.camera",
+    "World": "world.model",
+    "Beacon": "world.model",
+    "Room": "world.model",
+    "CameraParams": "world.model",
+    "RobotParams": "world.model",
+    "WorldError": "world.model",
+    "default_world": "world.model",
+    "load_world": "world.model",
+    "valid_codes": "world.model",
+    "code_reuse_spacing": "world.model",
+    "EvalConfig": "sim.evaluate",
+    "Evaluation": "sim.evaluate",
+    "propose_layout": "world.layout",
+    "LayoutConfig": "world.layout",
+    "Layout": "world.layout",
+    "run_sweep": "sim.sweep",
+    "simulate": "sim.simulation",
+    "SimConfig": "sim.simulation",
+    "SimResult": "sim.simulation",
+    "Sweep": "sim.sweep",
+    "Camera": "geometry.camera",
     "Frame": "render.renderer",
     "NoiseProfile": "render.noise",
     "detect": "vision.detect",
     "find_blobs": "vision.blobs",
     "Detection": "vision.detection",
-    "trilaterate": "trilateration",
-    "multilaterate": "trilateration",
-    "dop": "trilateration",
-    "DegenerateGeometryError": "trilateration",
-    "estimate_pose": "localization",
-    "PoseFix": "localization",
-    "LocalizerConfig": "localization",
-    "multilaterate_with_covariance": "trilateration",
+    "trilaterate": "localize.trilateration",
+    "multilaterate": "localize.trilateration",
+    "dop": "localize.trilateration",
+    "DegenerateGeometryError": "localize.trilateration",
+    "estimate_pose": "localize.estimate",
+    "PoseFix": "localize.estimate",
+    "LocalizerConfig": "localize.estimate",
+    "multilaterate_with_covariance": "localize.trilateration",
 }
 
 __all__ = sorted(_EXPORTS)

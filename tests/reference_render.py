@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from omniloc.render.camera import Camera
+from omniloc.geometry.camera import Camera
 from omniloc.render.renderer import CEILING_RGB, DISK_RGB, END_WALL_RGB, FLOOR_RGB, SIDE_WALL_RGB
 
 FACE_NAMES = ("x-", "x+", "y-", "y+", "floor", "ceiling")

@@ -15,7 +15,7 @@ from omniloc.render import render
 from omniloc.vision import GroupingParams, find_blobs, group_beacons, segment
 from omniloc.vision import _kernels as k
 from omniloc.vision.segmentation import SegmentationParams
-from omniloc.world import default_world
+from omniloc.world.model import default_world
 
 
 def assert_matches_reference(mask):

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from omniloc.cli import main
-from omniloc.world import default_world, world_to_toml
+from omniloc.world.model import default_world, world_to_toml
 
 
 def test_help_lists_subcommands(capsys):

@@ -7,7 +7,7 @@ import pytest
 
 from omniloc.control import Drive, HolonomicController, PaperController, make_controller, wheel_speeds
 from omniloc.control.controllers import PaperGains
-from omniloc.world import RobotParams
+from omniloc.world.model import RobotParams
 
 ROBOT = RobotParams()
 RATE = 30.0

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from omniloc.coverage import coverage, pose_grid, spread_m, visible_beacons, visible_mask
-from omniloc.render.camera import Camera
-from omniloc.world import Beacon, CameraParams, Room, World, default_world
+from omniloc.world.coverage import coverage, pose_grid, spread_m, visible_beacons, visible_mask
+from omniloc.geometry.camera import Camera
+from omniloc.world.model import Beacon, CameraParams, Room, World, default_world
 
 
 def single(x, y, r=0.1, height=4.0, camera=CameraParams()):

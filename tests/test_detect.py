@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from naive_vision import paint_beacon
-from omniloc.coverage import visible_mask
-from omniloc.render.camera import intrinsics
+from omniloc.world.coverage import visible_mask
+from omniloc.geometry.camera import intrinsics
 from omniloc.vision import DetectOptions, detect, fit_ceiling_plane
-from omniloc.world import Beacon, CameraParams, Room, World, default_world, valid_codes
+from omniloc.world.model import Beacon, CameraParams, Room, World, default_world, valid_codes
 
 K = intrinsics(640, 480, 60.0)
 RADII = (28.4, 18.5, 8.5)
@@ -253,7 +253,7 @@ def test_accuracy_on_rendered_frames(world, noise, centre_px, range_m):
 
 
 def test_ceiling_plane_is_exact_without_noise_even_beside_walls():
-    from omniloc.render.camera import Camera
+    from omniloc.geometry.camera import Camera
 
     world = default_world()
     rng = np.random.default_rng(8)
@@ -276,7 +276,7 @@ def test_ceiling_normal_and_range_near_walls_with_tilt():
     world = default_world()
     rng = np.random.default_rng(2)
     for pose, tilt in [((3.7, 1.2, 0.3), (1.5, -1.0)), ((-3.75, -1.25, 2.0), (-2.0, 0.5)), ((0.0, 1.25, 1.0), (0.0, 2.0))]:
-        from omniloc.render.camera import Camera
+        from omniloc.geometry.camera import Camera
 
         camera = Camera.from_params(world.camera).with_tilt(tilt)
         frame = render(world, pose, noise="realistic", rng=rng, camera=camera)
@@ -329,8 +329,8 @@ def true_ceiling(world, frame):
 
 @pytest.mark.parametrize("pose, tilt", WALL_POSES)
 def test_walls_filling_the_view_leave_normal_ranges_and_pose_exact(pose, tilt):
-    from omniloc.localization import estimate_pose
-    from omniloc.render.camera import Camera
+    from omniloc.localize.estimate import estimate_pose
+    from omniloc.geometry.camera import Camera
 
     world = default_world()
     camera = Camera.from_params(world.camera).with_tilt(tilt)
@@ -351,8 +351,8 @@ def test_walls_filling_the_view_leave_normal_ranges_and_pose_exact(pose, tilt):
 
 
 def test_walls_filling_the_view_with_realistic_noise():
-    from omniloc.localization import estimate_pose
-    from omniloc.render.camera import Camera
+    from omniloc.localize.estimate import estimate_pose
+    from omniloc.geometry.camera import Camera
 
     world = default_world()
     rng = np.random.default_rng(12)
@@ -493,7 +493,7 @@ def test_seed_plane_kernel_matches_numpy(seed, n_disks, invalid):
 
 
 def test_fit_ceiling_plane_seeds():
-    from omniloc.render.camera import Camera
+    from omniloc.geometry.camera import Camera
 
     world = default_world()
     camera = Camera.from_params(world.camera)
@@ -532,7 +532,7 @@ def test_fit_ceiling_plane_seeds():
 
 @pytest.fixture
 def frame_files(tmp_path):
-    imageio = pytest.importorskip("omniloc.imageio")
+    imageio = pytest.importorskip("omniloc.io.files")
     world = default_world()
     frame = render(world, (0.5, 0.2, math.radians(30)), noise="realistic", rng=np.random.default_rng(4))
     imageio.write_rgb(tmp_path / "rgb.png", frame.rgb)
@@ -558,7 +558,7 @@ def test_cli_detect_json_matches_the_api(frame_files, capsys):
     for b, w in zip(data["beacons"], want):
         assert set(b) >= {"code", "u", "v", "radii_px", "point_camera", "range_m", "n_pixels"}
         assert b["u"] == pytest.approx(w.u) and b["range_m"] == pytest.approx(w.range_m)
-    overlay = pytest.importorskip("omniloc.imageio").read_rgb(d / "overlay.png")
+    overlay = pytest.importorskip("omniloc.io.files").read_rgb(d / "overlay.png")
     assert overlay.shape == frame.rgb.shape and not np.array_equal(overlay, frame.rgb)
 
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from omniloc.cli import main
-from omniloc.evaluate import EvalConfig, aggregate, evaluate, evaluate_poses, make_tasks, plot_evaluation
-from omniloc.world import Beacon, World, default_world
+from omniloc.sim.evaluate import EvalConfig, aggregate, evaluate, evaluate_poses, make_tasks, plot_evaluation
+from omniloc.world.model import Beacon, World, default_world
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +128,7 @@ def test_plot_writes_a_png(small_world, tmp_path):
 
 
 def _world_file(tmp_path, world) -> str:
-    from omniloc.world import world_to_toml
+    from omniloc.world.model import world_to_toml
 
     path = tmp_path / "small.toml"
     path.write_text(world_to_toml(world))

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from omniloc.geometry import apply, compose, integrate_twist, inverse, matrix_to_xyt, wrap_angle, xyt_to_matrix
+from omniloc.geometry.se2 import apply, compose, integrate_twist, inverse, matrix_to_xyt, wrap_angle, xyt_to_matrix
 
 coord = st.floats(-10, 10, allow_nan=False)
 angle = st.floats(-10, 10, allow_nan=False)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from PIL import Image
 
-from omniloc.imageio import (
+from omniloc.io.files import (
     ImageFileError,
     read_camera_json,
     read_depth,
@@ -22,7 +22,7 @@ from omniloc.imageio import (
     write_rgb,
 )
 from omniloc.render import Camera
-from omniloc.world import CameraParams
+from omniloc.world.model import CameraParams
 
 GEN = np.random.default_rng(3)
 RGB = GEN.integers(0, 256, (6, 9, 3), dtype=np.uint8)

@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from omniloc.control import body_twist, saturate_twist, wheel_speeds
-from omniloc.world import RobotParams
+from omniloc.world.model import RobotParams
 
 ROBOT = RobotParams()
 R, L = ROBOT.wheel_radius, ROBOT.wheel_distance

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from omniloc.cli import main
-from omniloc.coverage import coverage, pose_grid, spread_m, visible_mask
-from omniloc.layout import (LayoutConfig, _margins, _score_kernel, _view, default_radii, grid_coverage,
+from omniloc.world.coverage import coverage, pose_grid, spread_m, visible_mask
+from omniloc.world.layout import (LayoutConfig, _margins, _score_kernel, _view, default_radii, grid_coverage,
                             plot_layout, propose_layout)
-from omniloc.render.camera import Camera
-from omniloc.world import (Beacon, CameraParams, Room, World, WorldError, code_reuse_spacing, default_world,
+from omniloc.geometry.camera import Camera
+from omniloc.world.model import (Beacon, CameraParams, Room, World, WorldError, code_reuse_spacing, default_world,
                            load_world, valid_codes, world_from_dict, world_to_dict, world_to_toml)
 
 FAST = LayoutConfig(step=0.3, headings=8, check_step=0.2, check_headings=8, iterations=200)
@@ -185,7 +185,7 @@ def test_cli_bad_input_exits_2(tmp_path, argv, text, capsys):
 
 def test_plot_layout_marks_uncovered_poses(tmp_path):
     world = World(room=Room(3.0, 2.0, 3.0), beacons=(Beacon("121", 0.0, 0.0),))
-    from omniloc.layout import Layout
+    from omniloc.world.layout import Layout
 
     layout = Layout(world, grid_coverage(world, 0.5, 4, 0.25), lattice_beacons=1)
     assert not layout.complete

@@ -10,12 +10,12 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import omniloc
-from omniloc.alignment import align_2d, alignment_residuals, refine_alignment
-from omniloc.localization import LocalizerConfig, PoseFix, estimate_pose
-from omniloc.render.camera import Camera
-from omniloc.trilateration import DegenerateGeometryError
+from omniloc.localize.alignment import align_2d, alignment_residuals, refine_alignment
+from omniloc.localize.estimate import LocalizerConfig, PoseFix, estimate_pose
+from omniloc.geometry.camera import Camera
+from omniloc.localize.trilateration import DegenerateGeometryError
 from omniloc.vision.detection import Detection
-from omniloc.world import Beacon, World, default_world
+from omniloc.world.model import Beacon, World, default_world
 
 from synthetic import synthetic_detections
 
@@ -175,7 +175,7 @@ def test_every_method_recovers_the_pose_from_exact_detections(pose, method):
 
 def test_other_world_and_camera():
     """A bigger room, other beacon positions, a different camera."""
-    from omniloc.world import CameraParams, Room
+    from omniloc.world.model import CameraParams, Room
 
     room = Room(length=12.0, width=6.0, height=3.0)
     rng = np.random.default_rng(8)
@@ -400,7 +400,7 @@ def _write_frame(tmp_path, pose, tilt=(0.0, 0.0)):
 
 
 def test_cli_locate_prints_the_pose_and_writes_json(tmp_path, capsys):
-    pytest.importorskip("omniloc.imageio")
+    pytest.importorskip("omniloc.io.files")
     from omniloc.cli import main
 
     pose = (1.3, 0.3, math.radians(-11.6))
@@ -419,7 +419,7 @@ def test_cli_locate_prints_the_pose_and_writes_json(tmp_path, capsys):
 
 
 def test_cli_locate_no_fix_and_bad_input(tmp_path, capsys):
-    pytest.importorskip("omniloc.imageio")
+    pytest.importorskip("omniloc.io.files")
     from omniloc.cli import main
 
     rgb, depth, camjs = _write_frame(tmp_path, (1.3, 0.3, 0.4))

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from omniloc.control import Drive, Odometry, advance, body_twist, dead_reckon, wheel_speeds
-from omniloc.geometry import integrate_twist
-from omniloc.world import RobotParams
+from omniloc.geometry.se2 import integrate_twist
+from omniloc.world.model import RobotParams
 
 ROBOT = RobotParams()
 
@@ -119,7 +119,7 @@ def test_odometry_without_slip_equals_truth():
     state = np.concatenate([start, np.zeros(6)])
     odo = Odometry()
     pose = start.copy()
-    from omniloc.geometry import compose
+    from omniloc.geometry.se2 import compose
 
     for ref in ([5.0, -3.0, 1.0], [10.0, 10.0, 10.0], [-8.0, 4.0, 4.0]):
         state, inc = advance(state, ref, 333)

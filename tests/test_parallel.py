@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omniloc.parallel import available_cores, run_tasks, split
-from omniloc.progress import Progress
+from omniloc.sim.parallel import available_cores, run_tasks, split
+from omniloc.sim.progress import Progress
 
 
 @dataclass(frozen=True)
@@ -91,8 +91,8 @@ def test_bad_workers_are_rejected():
 
 def test_dask_local_cluster_gives_the_serial_numbers_for_an_evaluation():
     distributed = pytest.importorskip("distributed")
-    from omniloc.evaluate import EvalConfig, evaluate
-    from omniloc.world import default_world
+    from omniloc.sim.evaluate import EvalConfig, evaluate
+    from omniloc.world.model import default_world
 
     world = default_world()
     world = replace(world, camera=replace(world.camera, width=320, height=240))

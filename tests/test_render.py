@@ -11,12 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from omniloc.cli import main
-from omniloc.coverage import visible_mask
-from omniloc.imageio import read_camera_json, read_depth, read_frame_files, read_rgb
+from omniloc.world.coverage import visible_mask
+from omniloc.io.files import read_camera_json, read_depth, read_frame_files, read_rgb
 from omniloc.render import Camera, Frame, NoiseProfile, render
 from omniloc.render import _kernels
 from omniloc.render.renderer import CEILING_RGB, DISK_RGB
-from omniloc.world import Beacon, CameraParams, World, default_world
+from omniloc.world.model import Beacon, CameraParams, World, default_world
 
 from reference_render import reference_render
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from omniloc.cli import main
-from omniloc.ekf import EKFParams, PoseEKF, RawEstimator, make_estimator
-from omniloc.geometry import compose
-from omniloc.simulation import SimConfig, result_to_dict, simulate
-from omniloc.world import CameraParams, Beacon, default_world, world_to_toml
+from omniloc.localize.ekf import EKFParams, PoseEKF, RawEstimator, make_estimator
+from omniloc.geometry.se2 import compose
+from omniloc.sim.simulation import SimConfig, result_to_dict, simulate
+from omniloc.world.model import CameraParams, Beacon, default_world, world_to_toml
 
 WORLD = default_world()
 SMALL = dataclasses.replace(WORLD, camera=CameraParams(width=320, height=240))  # same view, 4x fewer pixels

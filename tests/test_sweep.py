@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from omniloc.cli import main
-from omniloc.evaluate import EvalConfig
-from omniloc.sweep import PARAMETERS, apply_parameter, load_sweep_file, parse_value, plot_sweep, run_sweep
-from omniloc.world import default_world, world_to_toml
+from omniloc.sim.evaluate import EvalConfig
+from omniloc.sim.sweep import PARAMETERS, apply_parameter, load_sweep_file, parse_value, plot_sweep, run_sweep
+from omniloc.world.model import default_world, world_to_toml
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_apply_parameter_names_the_value_that_breaks_the_world(small_world):
 
 
 def test_noise_scale_reaches_the_renderer(small_world):
-    from omniloc.evaluate import _noise_profile
+    from omniloc.sim.evaluate import _noise_profile
     from omniloc.render.noise import REALISTIC
 
     p = _noise_profile(EvalConfig(noise="realistic", depth_noise_scale=2.0, colour_noise_scale=0.0))
@@ -158,7 +158,7 @@ def test_cli_sweep_bad_input(argv, text, capsys):
 
 
 def test_every_parameter_is_documented():
-    from omniloc import sweep
+    from omniloc.sim import sweep
 
     for name in PARAMETERS:
         assert f"``{name}``" in sweep.__doc__

@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omniloc.localization import estimate_pose
-from omniloc.render.camera import Camera
-from omniloc.tilt import estimate_up, levelling_rotation, plane_normal, tilt_from_up
-from omniloc.world import CameraParams, World, default_world
+from omniloc.localize.estimate import estimate_pose
+from omniloc.geometry.camera import Camera
+from omniloc.localize.tilt import estimate_up, levelling_rotation, plane_normal, tilt_from_up
+from omniloc.world.model import CameraParams, World, default_world
 
 from synthetic import synthetic_detections
 

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from omniloc.trilateration import (
+from omniloc.localize.trilateration import (
     DegenerateGeometryError,
     dop,
     flatness,

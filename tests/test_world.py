@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from omniloc.world import (
+from omniloc.world.model import (
     Beacon,
     CameraParams,
     RobotParams,

@@ -41,7 +41,7 @@ def add_world_argument(parser) -> None:
 
 def load_world_arg(path):
     """The world named by ``--world`` (a WorldError propagates as exit 2), or the default."""
-    from ..world import default_world, load_world
+    from ..world.model import default_world, load_world
 
     return default_world() if path is None else load_world(path)
 

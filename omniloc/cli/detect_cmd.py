@@ -56,7 +56,7 @@ def _options(args) -> dict:
 
 
 def _read(args):
-    from .. import imageio
+    from ..io import files as imageio
 
     if args.depth is not None:
         return imageio.read_frame_files(args.rgb, args.depth, args.camera)
@@ -75,8 +75,8 @@ def run(args) -> int:
     rgb, depth, camera = _read(args)
     detections = detect(rgb, depth, camera.K, **options)
     if args.overlay:
-        from .. import imageio
-        from ..overlay import draw_detections
+        from ..io import files as imageio
+        from ..io.overlay import draw_detections
 
         imageio.write_rgb(args.overlay, draw_detections(rgb, detections))
     if args.json:

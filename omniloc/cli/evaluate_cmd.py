@@ -13,7 +13,7 @@ HELP = "render, detect and localize over a grid of poses; report fix rate and er
 
 def add_eval_arguments(parser, grid_default: float = 0.25) -> None:
     """The options ``evaluate`` and ``sweep`` share."""
-    from ..localization import METHODS
+    from ..localize.estimate import METHODS
 
     add_world_argument(parser)
     parser.add_argument("--noise", choices=("none", "realistic"), default="none", help="sensor noise (default none)")
@@ -36,7 +36,7 @@ def add_eval_arguments(parser, grid_default: float = 0.25) -> None:
 
 def config_from_args(args, **overrides):
     """EvalConfig from the shared options; a bad value becomes one-line CLI error."""
-    from ..evaluate import EvalConfig
+    from ..sim.evaluate import EvalConfig
 
     if args.workers is not None and args.workers < 1:
         raise CLIError(f"--workers: must be >= 1, got {args.workers}")
@@ -61,7 +61,7 @@ def config_from_args(args, **overrides):
 
 def check_grid(world, config) -> int:
     """Poses on the grid; CLIError when the margin leaves no floor."""
-    from ..coverage import pose_grid
+    from ..world.coverage import pose_grid
 
     try:
         return pose_grid(world, config.step, config.headings, config.margin)[3].reshape(-1, 3).shape[0]
@@ -71,7 +71,7 @@ def check_grid(world, config) -> int:
 
 def make_progress(args, total: int, label: str):
     """A progress bar on stderr: only when stdout and stderr are terminals and the JSON does not go to stdout."""
-    from ..progress import Progress
+    from ..sim.progress import Progress
 
     enabled = args.json != "-" and _isatty(sys.stdout) and _isatty(sys.stderr)
     return Progress(total, label=label, enabled=enabled, stream=sys.stderr)
@@ -92,7 +92,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..evaluate import evaluate, plot_evaluation
+    from ..sim.evaluate import evaluate, plot_evaluation
 
     check_plot_path(args.plot)
     world = load_world_arg(args.world)

@@ -31,8 +31,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..layout import LayoutConfig, plot_layout, propose_layout
-    from ..world import CameraParams, Room, load_world, world_to_dict, world_to_toml
+    from ..world.layout import LayoutConfig, plot_layout, propose_layout
+    from ..world.model import CameraParams, Room, load_world, world_to_dict, world_to_toml
 
     length, width, height = parse_vector(args.room, 3, "--room")
     room = Room(length, width, height)

@@ -31,8 +31,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..imageio import read_frame_files
-    from ..localization import estimate_pose
+    from ..io.files import read_frame_files
+    from ..localize.estimate import estimate_pose
     from ..vision.detect import detect
 
     world = load_world_arg(args.world)

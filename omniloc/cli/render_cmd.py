@@ -52,7 +52,7 @@ def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> 
 
 
 def run(args) -> int:
-    from ..imageio import write_camera_json, write_depth, write_rgb
+    from ..io.files import write_camera_json, write_depth, write_rgb
     from ..render import render
 
     pose = parse_pose_deg(args.pose, "--pose")

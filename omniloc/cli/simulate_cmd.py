@@ -63,7 +63,7 @@ def _suffix(path: str | None, suffix: str, name: str) -> None:
 
 def config_from_args(args):
     """The SimConfig the command line describes (CLIError / ValueError on bad input)."""
-    from ..simulation import SimConfig
+    from ..sim.simulation import SimConfig
 
     _suffix(args.plot, ".png", "--plot")
     _suffix(args.animate, ".gif", "--animate")
@@ -98,7 +98,7 @@ def config_from_args(args):
 
 
 def run(args) -> int:
-    from ..simulation import result_to_dict, simulate, write_log_csv
+    from ..sim.simulation import result_to_dict, simulate, write_log_csv
 
     config = config_from_args(args)
     world = load_world_arg(args.world)
@@ -117,7 +117,7 @@ def run(args) -> int:
     if args.log:
         write_log_csv(result, args.log)
     if args.plot or args.animate:
-        from .. import plots
+        from ..io import plots
 
         if args.plot:
             plots.plot_run(result, args.plot)

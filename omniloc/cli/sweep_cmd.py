@@ -14,7 +14,7 @@ HELP = "vary one parameter (noise, hfov, image size, heights, disk radii, tilt) 
 
 
 def add_arguments(parser) -> None:
-    from ..sweep import PARAMETERS
+    from ..sim.sweep import PARAMETERS
 
     parser.add_argument("param", metavar="PARAM|FILE.toml",
                         help="one of: " + ", ".join(PARAMETERS) + "; or a TOML sweep file")
@@ -26,7 +26,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..sweep import load_sweep_file, parse_value, plot_sweep, run_sweep
+    from ..sim.sweep import load_sweep_file, parse_value, plot_sweep, run_sweep
 
     check_plot_path(args.plot)
     if args.param.lower().endswith(".toml"):

@@ -17,13 +17,13 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..world import load_world, world_to_dict
+    from ..world.model import load_world, world_to_dict
 
     if args.check:
         world = load_world(args.check)
         print(f"{args.check}: ok ({len(world.beacons)} beacons, room {world.room.length} x {world.room.width} x {world.room.height} m)")
         return 0
-    from ..coverage import coverage
+    from ..world.coverage import coverage
 
     if not args.step > 0:
         raise ValueError(f"--step: must be > 0 metres, got {args.step}")

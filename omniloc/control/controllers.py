@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..world import RobotParams
+from ..world.model import RobotParams
 from .kinematics import wheel_matrix
 
 __all__ = ["PaperGains", "HolonomicGains", "Controller", "PaperController", "HolonomicController",

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ..world import RobotParams
+from ..world.model import RobotParams
 
 __all__ = ["wheel_matrix", "wheel_speeds", "body_twist", "saturate_twist", "max_wheel_ratio"]
 

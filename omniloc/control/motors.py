@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ..world import RobotParams
+from ..world.model import RobotParams
 from .kinematics import wheel_matrix
 from .odometry import _arc_step
 

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ..world import RobotParams
+from ..world.model import RobotParams
 from .kinematics import wheel_matrix
 
 __all__ = ["Odometry", "dead_reckon"]

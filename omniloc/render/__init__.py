@@ -1,6 +1,6 @@
 """Camera model and the ray-cast renderer of RGB and depth frames."""
 
-from .camera import Camera, intrinsics, mount_transform
+from ..geometry.camera import Camera, intrinsics, mount_transform
 from .noise import NONE, REALISTIC, NoiseProfile
 from .renderer import Frame, render
 

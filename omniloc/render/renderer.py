@@ -22,9 +22,9 @@ import numba
 import numpy as np
 
 from .._jit import threads_pay
-from ..world import CameraParams, World
+from ..world.model import CameraParams, World
 from . import _kernels
-from .camera import Camera
+from ..geometry.camera import Camera
 from .noise import NoiseProfile, apply_crosstalk, noise_profile, normal_table
 
 __all__ = ["Frame", "render", "CEILING_RGB", "FLOOR_RGB", "END_WALL_RGB", "SIDE_WALL_RGB", "DISK_RGB"]

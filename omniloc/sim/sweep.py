@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .evaluate import EvalConfig, Evaluation, evaluate
-from .world import World, WorldError
+from ..world.model import World, WorldError
 
 __all__ = ["PARAMETERS", "SweepFile", "SweepPoint", "Sweep", "parse_value", "apply_parameter", "run_sweep",
            "load_sweep_file", "plot_sweep"]

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .render.camera import Camera
+from ..geometry.camera import Camera
 
 __all__ = [
     "ImageFileError",

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .world import World
+from ..world.model import World
 
 __all__ = ["SimConfig", "Checkpoint", "SimResult", "simulate", "result_to_dict", "write_log_csv",
            "WALL_MARGIN_M", "NOISE_LEVELS"]
@@ -132,8 +132,8 @@ class SimConfig:
     latency_frames: int = 1
 
     def __post_init__(self):
-        from .control.controllers import CONTROLLERS
-        from .ekf import ESTIMATORS
+        from ..control.controllers import CONTROLLERS
+        from ..localize.ekf import ESTIMATORS
 
         object.__setattr__(self, "target", _pose3(self.target, "target"))
         object.__setattr__(self, "start", _pose3(self.start, "start"))
@@ -380,16 +380,16 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     """
     _check_pose_in_room(world, config.target, "target")
     _check_pose_in_room(world, config.start, "start")
-    from .control.controllers import make_controller
-    from .control.kinematics import wheel_matrix
-    from .control.motors import Drive
-    from .control.odometry import Odometry
-    from .ekf import make_estimator
-    from .localization import estimate_pose
-    from .render.camera import Camera
-    from .render.noise import noise_profile, normal_table
-    from .render.renderer import render
-    from .vision.detect import detect
+    from ..control.controllers import make_controller
+    from ..control.kinematics import wheel_matrix
+    from ..control.motors import Drive
+    from ..control.odometry import Odometry
+    from ..localize.ekf import make_estimator
+    from ..localize.estimate import estimate_pose
+    from ..geometry.camera import Camera
+    from ..render.noise import noise_profile, normal_table
+    from ..render.renderer import render
+    from ..vision.detect import detect
 
     render_options = dict(render_options or {})
     detect_options = dict(detect_options or {})

@@ -76,7 +76,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._jit import njit
+from .._jit import njit
 from .alignment import _align, _refine_kernel, wrap
 from .tilt import plane_normal
 from .trilateration import (

@@ -62,7 +62,7 @@ def _pose_marker(ax, pose, colour, label, size=0.25):
 
 
 def _cameras(result):
-    from .render.camera import Camera
+    from ..geometry.camera import Camera
 
     camera = Camera.from_params(result.world.camera)
     tilt = result.config.tilt_error_deg
@@ -162,7 +162,7 @@ def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
     plt = _pyplot()
     from matplotlib.patches import Circle, Polygon
 
-    from .render.renderer import render
+    from ..render.renderer import render
 
     tr, cfg, world = result.trace, result.config, result.world
     _, true_camera = _cameras(result)

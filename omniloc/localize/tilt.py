@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .render.camera import rotation_x, rotation_y
+from ..geometry.camera import rotation_x, rotation_y
 
 __all__ = ["estimate_up", "plane_normal", "tilt_from_up", "levelling_rotation"]
 

@@ -27,10 +27,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ._jit import njit
+from .._jit import njit
 from .coverage import Coverage, pose_grid, visible_mask
-from .render.camera import Camera
-from .world import DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
+from ..geometry.camera import Camera
+from .model import DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
 __all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "grid_coverage", "draw_layout",
            "plot_layout"]

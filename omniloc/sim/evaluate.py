@@ -17,10 +17,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .coverage import pose_grid, visible_mask
-from .geometry import wrap_angle
-from .render.camera import Camera
-from .world import World
+from ..world.coverage import pose_grid, visible_mask
+from ..geometry.se2 import wrap_angle
+from ..geometry.camera import Camera
+from ..world.model import World
 
 __all__ = ["EvalConfig", "EvalTask", "Evaluation", "evaluate", "evaluate_poses", "make_tasks", "aggregate",
            "plot_evaluation", "NOISE_LEVELS"]
@@ -86,7 +86,7 @@ class EvalConfig:
         if len(tilt) != 2 or not all(math.isfinite(t) and abs(t) < 45 for t in tilt):
             raise ValueError(f"tilt_deg: expected (roll, pitch), each within +-45 degrees, got {self.tilt_deg!r}")
         object.__setattr__(self, "tilt_deg", tilt)
-        from .localization import METHODS
+        from ..localize.estimate import METHODS
 
         if self.method not in METHODS:
             raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
@@ -115,7 +115,7 @@ def _noise_profile(config: EvalConfig):
         return "none"
     from dataclasses import replace
 
-    from .render.noise import REALISTIC
+    from ..render.noise import REALISTIC
 
     if config.depth_noise_scale == 1.0 and config.colour_noise_scale == 1.0:
         return REALISTIC
@@ -152,10 +152,10 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig) -> dict:
         NaN without a fix; ``detected`` (P, T) beacons detected; ``visible`` (P,)
         beacons completely in view; ``dop`` (P,) range DOP of those (inf below 3).
     """
-    from .localization import estimate_pose
-    from .render.renderer import render
-    from .trilateration import dop
-    from .vision.detect import detect
+    from ..localize.estimate import estimate_pose
+    from ..render.renderer import render
+    from ..localize.trilateration import dop
+    from ..vision.detect import detect
 
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     nominal = Camera.from_params(world.camera)
@@ -474,7 +474,7 @@ def plot_evaluation(ev: Evaluation, world: World, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .layout import draw_layout
+    from ..world.layout import draw_layout
 
     maps = [
         (ev.cell_position_error_m() * 1000, "worst position error [mm]", "magma"),

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .render.camera import Camera
-from .world import World
+from ..geometry.camera import Camera
+from .model import World
 
 __all__ = ["visible_mask", "visible_beacons", "Coverage", "coverage", "pose_grid", "spread_m"]
 

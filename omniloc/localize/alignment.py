@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit
+from .._jit import njit
 from .trilateration import DegenerateGeometryError
 
 __all__ = ["align_2d", "refine_alignment", "alignment_residuals"]

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry import pose_to_T
-from ..world import CameraParams
+from .se2 import pose_to_T
+from ..world.model import CameraParams
 
 __all__ = [
     "Camera",

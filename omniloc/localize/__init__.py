@@ -1,0 +1,8 @@
+"""Localization from detected beacons.
+
+``trilateration`` (the paper's closed form, least-squares multilateration, DOP),
+``alignment`` (2-D point-set alignment for the heading), ``tilt`` (camera
+levelling from the ceiling plane), ``estimate`` (``estimate_pose``: association
+with the map and the estimators), ``ekf`` (the constant-velocity filter that
+fuses odometry and fixes). Import the submodule you need.
+"""

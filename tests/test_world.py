@@ -54,7 +54,7 @@ def write(tmp_path, text, name="world.toml"):
     return path
 
 
-@pytest.mark.parametrize("rings, count", [(1, 3), (2, 6), (3, 12), (4, 24), (5, 48)])
+@pytest.mark.parametrize("rings, count", [(2, 6), (3, 12), (4, 24), (5, 48), (6, 96)])
 def test_valid_codes_count_and_rule(rings, count):
     codes = valid_codes(rings)
     assert len(codes) == count == 3 * 2 ** (rings - 1)
@@ -62,6 +62,15 @@ def test_valid_codes_count_and_rule(rings, count):
     for code in codes:
         assert len(code) == rings and is_valid_code(code)
         assert all(a != b for a, b in zip(code, code[1:]))
+
+
+@pytest.mark.parametrize("code", ["1", "2", "1212121", "12121212"])
+def test_codes_outside_ring_counts_are_rejected(code):
+    from omniloc.world.model import RING_COUNTS
+
+    assert not is_valid_code(code)
+    with pytest.raises(WorldError, match=f"{RING_COUNTS[0]} to {RING_COUNTS[-1]} digits"):
+        Beacon(code, 0.0, 0.0, radii=tuple(0.2 - 0.02 * i for i in range(len(code))))
 
 
 def test_is_valid_code_rejects():

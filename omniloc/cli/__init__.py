@@ -13,13 +13,15 @@ import importlib
 import importlib.util
 import sys
 
+from ..errors import InputError
+
 __all__ = ["main", "console", "CLIError"]
 
 # Subcommands in the order ``omniloc --help`` lists them.
 _COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout")
 
 
-class CLIError(ValueError):
+class CLIError(InputError):
     """Bad command-line input: printed as one line, exit status 2."""
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry.camera import Camera
 
 __all__ = [
@@ -36,7 +37,7 @@ _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _CAMERA_KEYS = {"width", "height", "K", "depth_scale", "T_robot_camera", "T_world_camera"}
 
 
-class ImageFileError(ValueError):
+class ImageFileError(InputError):
     """An image or camera file is missing, unreadable or not in the expected format."""
 
 

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .._jit import njit
+from ..errors import InputError
 
 __all__ = [
     "DegenerateGeometryError",
@@ -32,7 +33,7 @@ __all__ = [
 MIN_FLATNESS = 1e-6
 
 
-class DegenerateGeometryError(ValueError):
+class DegenerateGeometryError(InputError):
     """The anchors are collinear (or so nearly that the position is meaningless)."""
 
 

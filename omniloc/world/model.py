@@ -14,6 +14,8 @@ import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+from ..errors import InputError
+
 __all__ = [
     "Room",
     "Beacon",
@@ -39,8 +41,13 @@ COLOUR_NAMES = {"1": "red", "2": "green", "3": "blue"}
 #: Default disk radii of a beacon [m], outer ring first.
 DEFAULT_RADII = (0.20, 0.13, 0.06)
 
+# Ring (disk) counts a beacon may have: the one definition that world files,
+# ``omniloc layout --rings`` and the detector's default search share. Two disks
+# are the fewest the detector can tell from a lone blob; six give 96 codes.
+RING_COUNTS = (2, 3, 4, 5, 6)
 
-class WorldError(ValueError):
+
+class WorldError(InputError):
     """A world description (file or arguments) is invalid.
 
     The message names the file (when there is one), the key path and the value.
@@ -66,10 +73,10 @@ def valid_codes(rings: int = 3) -> list[str]:
 
 
 def is_valid_code(code: object) -> bool:
-    """True when ``code`` is a string of digits 1-3 with no two adjacent alike."""
+    """True when ``code`` is a string of digits 1-3 with no two adjacent alike, of a length in ``RING_COUNTS``."""
     return (
         isinstance(code, str)
-        and len(code) >= 1
+        and len(code) in RING_COUNTS
         and all(c in COLOUR_NAMES for c in code)
         and all(a != b for a, b in zip(code, code[1:]))
     )
@@ -146,8 +153,8 @@ class Beacon:
     def __post_init__(self):
         if not is_valid_code(self.code):
             raise WorldError(
-                f"beacon code: {self.code!r} is not valid; use digits 1 (red), 2 (green), "
-                "3 (blue), adjacent digits different, e.g. '121'"
+                f"beacon code: {self.code!r} is not valid; use {RING_COUNTS[0]} to {RING_COUNTS[-1]} digits "
+                "1 (red), 2 (green), 3 (blue), adjacent digits different, e.g. '121'"
             )
         object.__setattr__(self, "x", _finite("beacon x", self.x))
         object.__setattr__(self, "y", _finite("beacon y", self.y))
@@ -308,6 +315,11 @@ class World:
     def codes(self) -> tuple[str, ...]:
         """The beacons' codes, in map order."""
         return tuple(b.code for b in self.beacons)
+
+    @property
+    def ring_counts(self) -> tuple[int, ...]:
+        """The distinct numbers of disks of this world's beacons, ascending (what a detector must look for)."""
+        return tuple(sorted({len(b.code) for b in self.beacons}))
 
 
 def _check_world(world: World, where: str = "") -> None:

@@ -70,7 +70,7 @@ def test_multilaterate_with_three_anchors_equals_trilaterate(anchors, p):
 
 @given(st.lists(point, min_size=3, max_size=3), point, st.floats(0.1, 50.0))
 def test_3d_ranges_at_one_height_give_the_horizontal_answer(anchors, p, height):
-    """PAPER-NOTES: the common vertical term cancels in the closed form."""
+    """docs/paper.md: the common vertical term cancels in the closed form."""
     a, p, scale = _scene(anchors, p)
     assume(_well_conditioned(a, scale))
     d = np.linalg.norm(a - p, axis=1)

@@ -26,7 +26,7 @@ class CLIError(InputError):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, status 2, as CONVENTIONS asks
+    def error(self, message):  # one line, status 2 (docs/conventions.md)
         raise CLIError(message)
 
 

@@ -1,6 +1,6 @@
 """Pinhole camera model: intrinsics, mounting on the robot, projection.
 
-Frames follow CONVENTIONS: the camera frame C has x right in the image, y down,
+Frames follow docs/conventions.md: the camera frame C has x right in the image, y down,
 z along the optical axis; pixel (u, v) = (column, row) with the centre of the
 top-left pixel at (0, 0). ``T_a_b`` is the 4 x 4 pose of frame b in frame a.
 The default camera looks straight up with the image top towards the robot's

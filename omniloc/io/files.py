@@ -1,6 +1,6 @@
 """Read and write RGB-D frames: ``rgb.png``, ``depth.png`` / ``depth.npy`` and ``camera.json``.
 
-Formats (CONVENTIONS): RGB is an 8-bit PNG in RGB order, H x W x 3 uint8 in
+Formats (docs/conventions.md): RGB is an 8-bit PNG in RGB order, H x W x 3 uint8 in
 memory. Depth is float32 metres in ``.npy`` or a 16-bit PNG in depth units
 (``depth_scale`` metres per unit, 0.001 = millimetres, 0 = invalid), as
 RealSense tools write it. ``camera.json`` holds width, height, K, depth_scale,
@@ -226,7 +226,7 @@ def _matrix(data: dict, key: str, shape, path) -> np.ndarray:
 
 
 def write_camera_json(path, camera: Camera, T_world_camera=None) -> None:
-    """Write ``camera.json`` (CONVENTIONS format); ``T_world_camera`` (4 x 4) [m] when the pose is known."""
+    """Write ``camera.json`` (docs/conventions.md format); ``T_world_camera`` (4 x 4) [m] when the pose is known."""
     data = {
         "width": camera.width,
         "height": camera.height,

@@ -38,7 +38,7 @@ Pipeline of :func:`estimate_pose`:
    ``"paper"``
        The triple of beacons with ranges with the smallest DOP, the paper's
        closed form (:func:`omniloc.trilateration.trilaterate`) on their 3-D
-       ranges (equal to horizontal ranges, PAPER-NOTES), heading from the
+       ranges (equal to horizontal ranges, docs/paper.md), heading from the
        triple's bearings. Needs 3.
    ``"best"`` (default)
        ``"pose"``, the most accurate in position and heading, measured with

@@ -2,7 +2,7 @@
 
 All positions are metres in a common 2-D frame (for omniloc: the floor plane of
 the world frame). Distances are horizontal unless a function says otherwise;
-PAPER-NOTES explains why 3-D ranges to anchors that all hang at one height give
+docs/paper.md explains why 3-D ranges to anchors that all hang at one height give
 the same answer in :func:`trilaterate` (the common vertical term cancels).
 """
 
@@ -121,7 +121,7 @@ def _triangle_flatness(a: np.ndarray) -> np.ndarray:
 
 
 def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.ndarray:
-    """Position from three distances: the paper's closed form (PAPER-NOTES eqs. 6-13).
+    """Position from three distances: the paper's closed form (docs/paper.md, eqs. 6-13).
 
     Subtracting the circle equations pairwise gives two linear equations
     ``A x + B y = C`` and ``D x + E y = F`` solved by Cramer's rule. The anchors

@@ -3,7 +3,7 @@
 Everything is in SI units (metres, seconds, radians) except the few fields
 whose names say otherwise (``hfov_deg``, ``wheel_angles_deg``, ``tilt_deg``).
 The room is centred on the origin of the world frame: x along its length,
-y across its width, z up from the floor (see CONVENTIONS).
+y across its width, z up from the floor (see docs/conventions.md).
 """
 
 from __future__ import annotations
@@ -408,7 +408,7 @@ def _table(cls, data: object, path: str, where: str):
 
 
 def world_from_dict(data: dict, source: str | None = None) -> World:
-    """Build a World from the TOML/JSON structure of CONVENTIONS.
+    """Build a World from the TOML/JSON structure of docs/conventions.md.
 
     Parameters
     ----------
@@ -494,7 +494,7 @@ def code_reuse_spacing(room: Room, camera: CameraParams) -> float:
 
 
 def load_world(path: str | Path) -> World:
-    """Read a world file in the TOML format of CONVENTIONS.
+    """Read a world file in the TOML format of docs/conventions.md.
 
     Parameters
     ----------

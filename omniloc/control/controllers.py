@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.se2 import wrap_angle
 from ..world.model import RobotParams
 from .kinematics import wheel_matrix
 
@@ -41,10 +42,6 @@ __all__ = ["PaperGains", "HolonomicGains", "Controller", "PaperController", "Hol
            "make_controller", "CONTROLLERS"]
 
 CONTROLLERS = ("paper", "holonomic")
-
-
-def _wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 def _positive(name: str, value: float) -> None:
@@ -129,7 +126,7 @@ class Controller:
         t = np.asarray(target, dtype=float)
         if t.shape != (3,) or not np.all(np.isfinite(t)):
             raise ValueError(f"target: expected (x, y, theta) finite [m, m, rad], got {np.asarray(target).tolist()}")
-        self.target = (float(t[0]), float(t[1]), _wrap(float(t[2])))
+        self.target = (float(t[0]), float(t[1]), wrap_angle(float(t[2])))
         self.robot = RobotParams() if robot is None else robot
         W = wheel_matrix(self.robot)[0]
         self._W = [[float(v) for v in row] for row in W]
@@ -174,7 +171,7 @@ class PaperController(Controller):
             self._started = True
             if rho <= g.replan_m:
                 self.stage = "turn"
-        heading_err = _wrap(self.target[2] - th)
+        heading_err = wrap_angle(self.target[2] - th)
         if self.stage == "hold":
             if rho > g.replan_m:
                 self.stage = "rotate"
@@ -183,12 +180,12 @@ class PaperController(Controller):
             else:
                 return np.zeros(3)
         if self.stage == "rotate":
-            err = _wrap(math.atan2(dy, dx) - th)
+            err = wrap_angle(math.atan2(dy, dx) - th)
             if abs(err) > math.radians(g.face_tol_deg):
                 return self._saturate(0.0, 0.0, g.k_theta * err)
             self.stage = "drive"
         if self.stage == "drive":
-            alpha = _wrap(math.atan2(dy, dx) - th)
+            alpha = wrap_angle(math.atan2(dy, dx) - th)
             along = rho * math.cos(alpha)
             if abs(along) > g.drive_tol_m:
                 w = g.k_theta * alpha if rho > g.lock_m else 0.0
@@ -214,7 +211,7 @@ class HolonomicController(Controller):
     def command(self, pose) -> np.ndarray:
         g = self.gains
         x, y, th, dx, dy, rho = self._errors(pose)
-        heading_err = _wrap(self.target[2] - th)
+        heading_err = wrap_angle(self.target[2] - th)
         band = g.release if self.stage == "hold" else 1.0  # hysteresis: leave hold only well outside
         if rho <= band * g.deadband_m and abs(heading_err) <= math.radians(band * g.deadband_deg):
             self.stage = "hold"

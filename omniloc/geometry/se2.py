@@ -23,7 +23,15 @@ __all__ = [
 
 
 def wrap_angle(angle):
-    """Wrap an angle or array of angles [rad] to (-pi, pi]."""
+    """Wrap an angle or array of angles [rad] to (-pi, pi]: a float for a scalar, else an array.
+
+    This is the package's one angle wrap (docs/conventions.md); every module uses it.
+
+    >>> wrap_angle(3 * math.pi / 2) == -math.pi / 2
+    True
+    """
+    if isinstance(angle, (float, int)) and not isinstance(angle, bool):  # the controllers' hot path
+        return math.pi - (math.pi - angle) % (2.0 * math.pi)
     a = np.asarray(angle, dtype=float)
     wrapped = np.pi - np.mod(np.pi - a, 2 * np.pi)
     return float(wrapped) if wrapped.ndim == 0 else wrapped

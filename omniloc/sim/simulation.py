@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry.se2 import wrap_angle
 from ..world.model import World
 
 __all__ = ["SimConfig", "Checkpoint", "SimResult", "simulate", "result_to_dict", "write_log_csv",
@@ -48,10 +49,6 @@ NOISE_LEVELS = ("none", "realistic")
 SLIP_STD = {"none": 0.0, "realistic": 0.01}
 
 
-def _wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
-
-
 def _pose3(value, name: str) -> tuple[float, float, float]:
     try:
         v = tuple(float(x) for x in value)
@@ -59,7 +56,7 @@ def _pose3(value, name: str) -> tuple[float, float, float]:
         raise ValueError(f"{name}: expected (x, y, theta) numbers, got {value!r}") from None
     if len(v) != 3 or not all(math.isfinite(x) for x in v):
         raise ValueError(f"{name}: expected three finite numbers (x [m], y [m], theta [rad]), got {value!r}")
-    return (v[0], v[1], _wrap(v[2]))
+    return (v[0], v[1], wrap_angle(v[2]))
 
 
 def _positive(name: str, value, upper: float | None = None) -> float:
@@ -305,7 +302,7 @@ class SimResult:
     @property
     def final_heading_error_deg(self) -> float:
         """|true heading - target heading| at the end [degrees]."""
-        return abs(math.degrees(_wrap(self.final_true[2] - self.config.target[2])))
+        return abs(math.degrees(wrap_angle(self.final_true[2] - self.config.target[2])))
 
     @property
     def localization_errors_m(self) -> np.ndarray:
@@ -353,6 +350,186 @@ def _labels():
         n += 1
 
 
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+class _Recorder:
+    """The per-frame record of a run and its table of checkpoints."""
+
+    def __init__(self, config: SimConfig):
+        self._config = config
+        self._rows: list[tuple] = []
+        self.checkpoints: list[Checkpoint] = []
+        self._labels = _labels()
+        self._next_interval = config.checkpoint_every_s
+
+    def frame(self, t, pose, est, fix, wheels, twist, detections, stage) -> None:
+        """Record one camera frame: times [s], poses [m, m, rad], wheel speeds [rad/s], twist."""
+        self._rows.append((
+            t, pose, est, (fix.x, fix.y, fix.theta) if fix.ok else _NAN3, wheels, twist, len(detections),
+            tuple(fix.codes_used) if fix.ok else (),
+            tuple((d.code, float(d.u), float(d.v), float(d.radii_px[0]) if d.radii_px else 0.0) for d in detections),
+            stage,
+        ))
+
+    def checkpoint(self, k: int, t: float, pose, est, stage_before: str, stage: str, localized: bool) -> None:
+        """Add a table row when frame ``k`` is the start, ends a controller stage, or passes the next interval."""
+        true_t = tuple(float(v) for v in pose)
+        target = self._config.target
+        if k == 0:
+            note = "start"
+        elif stage != stage_before and localized:
+            note = f"end of {stage_before}"
+        elif t >= self._next_interval - 1e-9:
+            note = f"t = {self._next_interval:g} s"
+        else:
+            note = None
+        if note is not None:
+            self.checkpoints.append(Checkpoint(next(self._labels), note, t, true_t, est, target))
+        while self._next_interval <= t + 1e-9:
+            self._next_interval += self._config.checkpoint_every_s
+
+    def finish(self) -> tuple[tuple, Trace]:
+        """The checkpoints with the final row, and the trace."""
+        t, true, est = self._rows[-1][0], self._rows[-1][1], self._rows[-1][2]
+        end = Checkpoint("target", "end", t, tuple(float(v) for v in true), est, self._config.target)
+        columns = list(zip(*self._rows))
+        trace = Trace(
+            t=np.array(columns[0]),
+            true=np.array(columns[1]),
+            estimate=np.array(columns[2], dtype=float),
+            fix=np.array(columns[3], dtype=float),
+            wheel_speeds=np.array(columns[4]),
+            twist=np.array(columns[5]),
+            seen=np.array(columns[6], dtype=int),
+            codes_used=tuple(columns[7]),
+            detections=tuple(columns[8]),
+            stage=tuple(columns[9]),
+        )
+        return tuple(self.checkpoints) + (end,), trace
+
+
+class _Camera:
+    """Rendering, detection and pose estimation of the run's frames, with the time each takes.
+
+    With one frame of latency (``pipelined``) detection and estimation of a frame run on a
+    second thread while the next frame is rendered.
+    """
+
+    def __init__(self, world: World, config: SimConfig, render_options: dict, detect_options: dict):
+        from ..geometry.camera import Camera
+        from ..localize.estimate import estimate_pose
+        from ..render.renderer import render
+        from ..vision.detect import detect
+
+        self._render, self._detect, self._estimate = render, detect, estimate_pose
+        self.world, self.config = world, config
+        self.camera = Camera.from_params(world.camera)
+        tilt = config.tilt_error_deg
+        self.true_camera = self.camera.with_tilt(tilt) if any(tilt) else self.camera
+        self.pipelined = config.latency_frames == 1
+        self.render_options = dict(render_options)
+        if self.pipelined:  # the two stages take a core each: no numba threads inside them
+            self.render_options.setdefault("parallel", False)
+        self.detect_options = dict(detect_options)
+        self.spent = {"render": 0.0, "detect": 0.0, "estimate": 0.0, "wait": 0.0}  # [s]
+        self._thread = None
+        if self.pipelined:
+            self._thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="omniloc-vision")
+
+    def warm_up(self, start_pose) -> None:
+        """Load the compiled kernels and build the noise table before the clock starts.
+
+        Uses a noise-free frame of its own (the same compiled code as a noisy one), so the
+        run's random streams are not touched; the table is drawn on the vision thread, if
+        there is one, while the kernels load.
+        """
+        from ..render.noise import noise_profile, normal_table
+
+        table = None
+        if not noise_profile(self.config.noise).is_exact:
+            table = self._thread.submit(normal_table) if self.pipelined else normal_table()
+        self.look(self._render(self.world, start_pose, camera=self.true_camera, **self.render_options), None)
+        if self.pipelined and table is not None:
+            table.result()
+
+    def take(self, pose, rng):
+        """Render the frame the true camera sees at the true ``pose``."""
+        c0 = time.perf_counter()
+        frame = self._render(self.world, pose, noise=self.config.noise, rng=rng, camera=self.true_camera,
+                             **self.render_options)
+        self.spent["render"] += time.perf_counter() - c0
+        return frame
+
+    def look(self, frame, prior):
+        """Detections and fix of one frame, and the seconds detection and estimation took."""
+        c0 = time.perf_counter()
+        detections = self._detect(frame.rgb, frame.depth, self.camera.K, **self.detect_options)
+        c1 = time.perf_counter()
+        fix = self._estimate(detections, self.world, self.camera, method="best", prior=prior)
+        return detections, fix, c1 - c0, time.perf_counter() - c1
+
+    def look_later(self, frame, prior):
+        """Start :meth:`look` on the vision thread; ``collect`` gives its result."""
+        return self._thread.submit(self.look, frame, prior)
+
+    def collect(self, job):
+        c0 = time.perf_counter()
+        result = job.result()
+        self.spent["wait"] += time.perf_counter() - c0
+        return result
+
+    def count(self, dt_detect: float, dt_estimate: float) -> None:
+        self.spent["detect"] += dt_detect
+        self.spent["estimate"] += dt_estimate
+
+    def timing(self, wall: float) -> dict:
+        """Wall time by part [s]; "loop" is the rest (estimator, controller, wheels, records)."""
+        s = self.spent
+        overlapped = 0.0 if self.pipelined else s["detect"] + s["estimate"]
+        return {"render": s["render"], "detect": s["detect"], "estimate": s["estimate"],
+                "loop": max(0.0, wall - s["render"] - s["wait"] - overlapped), "wait": s["wait"]}
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self._thread.shutdown()
+
+
+class _Referee:
+    """Decides when the run ends: reached (settled on target), no fix, lost fix, or out of time."""
+
+    def __init__(self, config: SimConfig, n_frames: int):
+        self._config = config
+        self._last_frame = n_frames - 1
+        self._head_tol = math.radians(config.heading_tol_deg)
+        self.last_fix_t = None
+        self._settled_since = None
+
+    def verdict(self, k: int, t: float, pose, fix, n_detections: int, controller_done: bool):
+        """``(status, reason)`` when frame ``k`` at ``t`` [s] ends the run, else None."""
+        c = self._config
+        if fix.ok:
+            self.last_fix_t = t
+        if self.last_fix_t is None and t >= c.lost_limit_s:
+            return "no_fix", (f"no beacon fix in the first {t:.2f} s (beacons detected in the last frame: "
+                              f"{n_detections}; fix: {fix.reason or 'none'})")
+        if self.last_fix_t is not None and t - self.last_fix_t > c.lost_limit_s:
+            return "lost_fix", (f"lost the beacon fix for more than {c.lost_limit_s:g} s at t = {t:.2f} s "
+                                f"(last fix at {self.last_fix_t:.2f} s, true pose {pose[0]:.3f}, {pose[1]:.3f} m)")
+        target = c.target
+        on_target = (math.hypot(pose[0] - target[0], pose[1] - target[1]) <= c.position_tol_m
+                     and abs(wrap_angle(pose[2] - target[2])) <= self._head_tol and controller_done)
+        if on_target:
+            self._settled_since = t if self._settled_since is None else self._settled_since
+            if t - self._settled_since >= c.settle_s - 1e-9:
+                return "reached", f"reached the target at t = {t:.2f} s"
+        else:
+            self._settled_since = None
+        if k == self._last_frame:
+            return "max_time", f"target not reached within max time {c.max_time_s:g} s"
+        return None
+
+
 def simulate(world: World, config: SimConfig, render_options: dict | None = None,
              detect_options: dict | None = None) -> SimResult:
     """Run the closed loop from ``config.start`` to ``config.target``.
@@ -385,183 +562,63 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     from ..control.motors import Drive
     from ..control.odometry import Odometry
     from ..localize.ekf import make_estimator
-    from ..localize.estimate import estimate_pose
-    from ..geometry.camera import Camera
-    from ..render.noise import noise_profile, normal_table
-    from ..render.renderer import render
-    from ..vision.detect import detect
 
-    render_options = dict(render_options or {})
-    detect_options = dict(detect_options or {})
-
-    robot = world.robot
-    camera = Camera.from_params(world.camera)
-    true_camera = camera.with_tilt(config.tilt_error_deg) if any(config.tilt_error_deg) else camera
-    K = camera.K
     render_rng, slip_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(2))
-
     per_frame = config.physics_rate / config.camera_rate
-    drive = Drive(robot, config.start, dt=1.0 / config.physics_rate, max_steps=int(math.ceil(per_frame)) + 1)
-    odometry = Odometry(robot, config.effective_slip_std, slip_rng)
+    drive = Drive(world.robot, config.start, dt=1.0 / config.physics_rate, max_steps=int(math.ceil(per_frame)) + 1)
+    odometry = Odometry(world.robot, config.effective_slip_std, slip_rng)
     estimator = make_estimator(config.estimator)
-    controller = make_controller(config.controller, config.target, robot)
-    W = wheel_matrix(robot)[0]
-    n_frames_max = int(math.floor(config.max_time_s * config.camera_rate + 1e-9)) + 1
-    target = config.target
-    pos_tol = config.position_tol_m
-    head_tol = math.radians(config.heading_tol_deg)
-
-    t_list, true_l, est_l, fix_l, wheel_l, twist_l, seen_l, codes_l, dets_l, stage_l = ([] for _ in range(10))
-    checkpoints: list[Checkpoint] = []
-    labels = _labels()
-    nan3 = (math.nan, math.nan, math.nan)
-    next_interval = config.checkpoint_every_s
-    last_fix_t = None
-    fixes = 0
-    settled_since = None
-    status, reason = "max_time", ""
-    step = 0
-    clock = time.perf_counter
-    spent = [0.0, 0.0, 0.0, 0.0]  # render, detect, estimate, waiting for the vision thread [s]
-    pipelined = config.latency_frames == 1
-    if pipelined:  # the two stages take a core each: no numba threads inside them
-        render_options.setdefault("parallel", False)
-
-    def look(frame, prior):
-        """Detections and fix of one frame, and the seconds each took."""
-        c0 = clock()
-        detections = detect(frame.rgb, frame.depth, K, **detect_options)
-        c1 = clock()
-        fix = estimate_pose(detections, world, camera, method="best", prior=prior)
-        return detections, fix, c1 - c0, clock() - c1
-
-    def take(pose):
-        c0 = clock()
-        frame = render(world, pose, noise=config.noise, rng=render_rng, camera=true_camera, **render_options)
-        spent[0] += clock() - c0
-        return frame
-
-    vision = ThreadPoolExecutor(max_workers=1, thread_name_prefix="omniloc-vision") if pipelined else None
-    # Before the clock starts: build the noise table (on the vision thread, if there is one:
-    # numpy draws it without the GIL) while the compiled kernels load, on a noise-free frame of
-    # its own (the same compiled code as a noisy one), so the run's random streams are not touched.
+    controller = make_controller(config.controller, config.target, world.robot)
+    W = wheel_matrix(world.robot)[0]
+    n_frames = int(math.floor(config.max_time_s * config.camera_rate + 1e-9)) + 1
+    eyes = _Camera(world, config, render_options or {}, detect_options or {})
+    record, referee = _Recorder(config), _Referee(config, n_frames)
+    fixes, step = 0, 0
     try:
-        table = None
-        if not noise_profile(config.noise).is_exact:
-            table = vision.submit(normal_table) if pipelined else normal_table()
         drive.run(np.zeros(3), 0)
         odometry.delta(np.zeros((0, 3)))
-        look(render(world, config.start, camera=true_camera, **render_options), None)
-        if pipelined and table is not None:
-            table.result()
+        eyes.warm_up(config.start)
         wall0 = time.perf_counter()
-        frame = take(drive.state[:3].copy()) if pipelined else None
-
-        for k in range(n_frames_max):
+        frame = eyes.take(drive.state[:3].copy(), render_rng) if eyes.pipelined else None
+        for k in range(n_frames):
             t = step / config.physics_rate
-            pose = drive.state[:3].copy()
-            wheels = drive.state[3:6].copy()
+            pose, wheels = drive.state[:3].copy(), drive.state[3:6].copy()
             prior = estimator.pose if estimator.initialized else None
-            if not pipelined:  # the fix of this frame steers from now on
-                detections, fix, dt_detect, dt_estimate = look(take(pose), prior)
+            if not eyes.pipelined:  # the fix of this frame steers from now on
+                detections, fix, dt_detect, dt_estimate = eyes.look(eyes.take(pose, render_rng), prior)
                 if fix.ok:
                     estimator.update(fix)
             stage_before = controller.stage
             twist = controller.command(estimator.x) if estimator.initialized else np.zeros(3)
-            if pipelined:  # look at this frame while the robot moves on and the next frame is taken
-                job = vision.submit(look, frame, prior)
+            if eyes.pipelined:  # look at this frame while the robot moves on and the next frame is taken
+                job = eyes.look_later(frame, prior)
             next_step = int(math.floor((k + 1) * per_frame + 1e-9))
             increments = drive.run(W @ twist, next_step - step)
-            if pipelined:
-                if k < n_frames_max - 1:
-                    frame = take(drive.state[:3].copy())
-                c0 = clock()
-                detections, fix, dt_detect, dt_estimate = job.result()
-                spent[3] += clock() - c0
-            spent[1] += dt_detect
-            spent[2] += dt_estimate
-            if fix.ok:
-                fixes += 1
-                last_fix_t = t
-                if pipelined:  # fused at t_k, the time of its frame: the estimator has not moved on yet
+            if eyes.pipelined:
+                if k < n_frames - 1:
+                    frame = eyes.take(drive.state[:3].copy(), render_rng)
+                detections, fix, dt_detect, dt_estimate = eyes.collect(job)
+                if fix.ok:  # fused at t_k, the time of its frame: the estimator has not moved on yet
                     estimator.update(fix)
-            est = tuple(float(v) for v in estimator.x) if estimator.initialized else nan3
-
-            t_list.append(t)
-            true_l.append(pose)
-            est_l.append(est)
-            fix_l.append((fix.x, fix.y, fix.theta) if fix.ok else nan3)
-            wheel_l.append(wheels)
-            twist_l.append(twist)
-            seen_l.append(len(detections))
-            codes_l.append(tuple(fix.codes_used) if fix.ok else ())
-            dets_l.append(tuple((d.code, float(d.u), float(d.v), float(d.radii_px[0]) if d.radii_px else 0.0)
-                               for d in detections))
-            stage_l.append(controller.stage)
-
-            true_t = tuple(float(v) for v in pose)
-            if k == 0:
-                checkpoints.append(Checkpoint(next(labels), "start", t, true_t, est, target))
-            elif controller.stage != stage_before and estimator.initialized:
-                checkpoints.append(Checkpoint(next(labels), f"end of {stage_before}", t, true_t, est, target))
-            elif t >= next_interval - 1e-9:
-                checkpoints.append(Checkpoint(next(labels), f"t = {next_interval:g} s", t, true_t, est, target))
-            while next_interval <= t + 1e-9:
-                next_interval += config.checkpoint_every_s
-
-            # --- how the run ends (the robot has already been moved on speculatively: that is discarded)
-            if last_fix_t is None and t >= config.lost_limit_s:
-                status = "no_fix"
-                reason = (f"no beacon fix in the first {t:.2f} s (beacons detected in the last frame: "
-                          f"{len(detections)}; fix: {fix.reason or 'none'})")
+            eyes.count(dt_detect, dt_estimate)
+            fixes += bool(fix.ok)
+            est = tuple(float(v) for v in estimator.x) if estimator.initialized else _NAN3
+            record.frame(t, pose, est, fix, wheels, twist, detections, controller.stage)
+            record.checkpoint(k, t, pose, est, stage_before, controller.stage, estimator.initialized)
+            # the robot has already been moved on speculatively: when the run ends here, that is discarded
+            ending = referee.verdict(k, t, pose, fix, len(detections), controller.done)
+            if ending is not None:
                 break
-            if last_fix_t is not None and t - last_fix_t > config.lost_limit_s:
-                status = "lost_fix"
-                reason = (f"lost the beacon fix for more than {config.lost_limit_s:g} s at t = {t:.2f} s "
-                          f"(last fix at {last_fix_t:.2f} s, true pose {pose[0]:.3f}, {pose[1]:.3f} m)")
-                break
-            on_target = (math.hypot(pose[0] - target[0], pose[1] - target[1]) <= pos_tol
-                         and abs(_wrap(pose[2] - target[2])) <= head_tol and controller.done)
-            if on_target:
-                settled_since = t if settled_since is None else settled_since
-                if t - settled_since >= config.settle_s - 1e-9:
-                    status = "reached"
-                    reason = f"reached the target at t = {t:.2f} s"
-                    break
-            else:
-                settled_since = None
-            if k == n_frames_max - 1:
-                reason = f"target not reached within max time {config.max_time_s:g} s"
-                break
-
-            # --- the odometry of the step the robot has made carries the estimate to the next frame
+            # the odometry of the step the robot has made carries the estimate to the next frame
             step = next_step
             estimator.predict(odometry.delta(increments))
     finally:
-        if vision is not None:
-            vision.shutdown()
+        eyes.close()
     wall = time.perf_counter() - wall0
-    final_est = est_l[-1]
-    checkpoints.append(Checkpoint("target", "end", t_list[-1], tuple(float(v) for v in true_l[-1]), final_est, target))
-    trace = Trace(
-        t=np.array(t_list),
-        true=np.array(true_l),
-        estimate=np.array(est_l, dtype=float),
-        fix=np.array(fix_l, dtype=float),
-        wheel_speeds=np.array(wheel_l),
-        twist=np.array(twist_l),
-        seen=np.array(seen_l, dtype=int),
-        codes_used=tuple(codes_l),
-        detections=tuple(dets_l),
-        stage=tuple(stage_l),
-    )
-    # detect and estimate overlap the next render when pipelined: "loop" is the rest of the wall
-    # time (EKF, controller, wheels, records) and "wait" the time spent waiting for the vision thread
-    timing = {"render": spent[0], "detect": spent[1], "estimate": spent[2],
-              "loop": max(0.0, wall - spent[0] - spent[3] - (0.0 if pipelined else spent[1] + spent[2])),
-              "wait": spent[3]}
-    return SimResult(config, status, reason, tuple(checkpoints), trace, float(t_list[-1]), wall,
-                     len(t_list), fixes, world, timing)
+    checkpoints, trace = record.finish()
+    status, reason = ending
+    return SimResult(config, status, reason, checkpoints, trace, float(trace.t[-1]), wall,
+                     len(trace.t), fixes, world, eyes.timing(wall))
 
 
 # --------------------------------------------------------------------------- output

@@ -13,7 +13,7 @@ HELP = "render, detect and localize over a grid of poses; report fix rate and er
 
 def add_eval_arguments(parser, grid_default: float = 0.25) -> None:
     """The options ``evaluate`` and ``sweep`` share."""
-    from ..localize.estimate import METHODS
+    from ..localize import METHODS
 
     add_world_argument(parser)
     parser.add_argument("--noise", choices=("none", "realistic"), default="none", help="sensor noise (default none)")

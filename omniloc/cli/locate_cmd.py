@@ -14,16 +14,16 @@ from ._args import add_world_argument, load_world_arg, write_json
 
 HELP = "estimate the robot pose (x, y, theta) from an RGB image, a depth image and camera.json"
 
-_METHODS = ("best", "pose", "lsq", "paper")
-
 
 def add_arguments(parser) -> None:
+    from ..localize import METHODS
+
     parser.add_argument("--rgb", metavar="FILE", required=True, help="8-bit RGB PNG")
     parser.add_argument("--depth", metavar="FILE", required=True,
                         help="depth image: float32 .npy in metres or 16-bit PNG (camera.json depth_scale)")
     parser.add_argument("--camera", metavar="FILE", required=True, help="camera.json (K, T_robot_camera, ...)")
     add_world_argument(parser)
-    parser.add_argument("--method", choices=_METHODS, default="best",
+    parser.add_argument("--method", choices=METHODS, default="best",
                         help="paper: closed-form trilateration of the best triple; lsq: range least squares; "
                              "pose: 3-D beacon points aligned with the map; best (default): the most accurate, pose")
     parser.add_argument("--json", metavar="PATH", help="write the result as JSON to PATH ('-' for stdout only)")

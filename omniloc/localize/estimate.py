@@ -91,8 +91,7 @@ from .trilateration import (
 
 __all__ = ["PoseFix", "LocalizerConfig", "estimate_pose", "METHODS"]
 
-#: Accepted values of ``method``.
-METHODS = ("best", "pose", "lsq", "paper")
+from . import METHODS  # noqa: E402  accepted values of ``method``, defined where importing is free
 _BEST = "pose"
 _NEEDS = {"pose": 2, "lsq": 3, "paper": 3}
 

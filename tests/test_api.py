@@ -1,5 +1,6 @@
 """The package root: every advertised name resolves, and docstrings exist for public callables."""
 
+import importlib
 import inspect
 
 import pytest
@@ -10,7 +11,10 @@ import omniloc
 @pytest.mark.parametrize("name", omniloc.__all__)
 def test_root_export_resolves_and_is_documented(name):
     obj = getattr(omniloc, name)
-    assert obj is not None
+    home = importlib.import_module(f"omniloc.{omniloc._EXPORTS[name]}")
+    assert getattr(home, name) is obj  # the root gives the object its module defines, not a copy
+    if inspect.isclass(obj) or inspect.isfunction(obj):
+        assert obj.__module__.startswith("omniloc."), f"omniloc.{name} is not omniloc's own"
     if callable(obj):
         assert inspect.getdoc(obj), f"omniloc.{name} has no docstring"
 

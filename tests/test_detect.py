@@ -2,6 +2,7 @@
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -610,6 +611,7 @@ def _random_frames(seed, n):
         yield render(world, pose, noise="realistic", rng=rng)
 
 
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread: no second path to compare")
 def test_threads_and_calling_thread_give_the_same_detections():
     # one compiled kernel for both ways, strict floating point inside it
     for frame in _random_frames(21, 6):

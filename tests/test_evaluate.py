@@ -12,6 +12,7 @@ import pytest
 from omniloc.cli import main
 from omniloc.sim.evaluate import EvalConfig, aggregate, evaluate, evaluate_poses, make_tasks, plot_evaluation
 from omniloc.world.model import Beacon, World, default_world
+from plot_checks import assert_real_plot
 
 
 @pytest.fixture(scope="module")
@@ -124,7 +125,7 @@ def test_plot_writes_a_png(small_world, tmp_path):
     ev = evaluate(small_world, EvalConfig(step=2.0, headings=1), workers=1)
     path = tmp_path / "eval.png"
     plot_evaluation(ev, small_world, path)
-    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_real_plot(path)
 
 
 def _world_file(tmp_path, world) -> str:

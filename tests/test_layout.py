@@ -14,6 +14,7 @@ from omniloc.world.layout import (LayoutConfig, _margins, _score_kernel, _view, 
 from omniloc.geometry.camera import Camera
 from omniloc.world.model import (Beacon, CameraParams, Room, World, WorldError, code_reuse_spacing, default_world,
                            load_world, valid_codes, world_from_dict, world_to_dict, world_to_toml)
+from plot_checks import assert_real_plot
 
 FAST = LayoutConfig(step=0.3, headings=8, check_step=0.2, check_headings=8, iterations=200)
 
@@ -164,7 +165,7 @@ def test_cli_writes_a_world_file_and_plot(tmp_path, capsys):
     world = load_world(out)
     assert world.room == Room(3.0, 2.0, 3.0) and len(world.beacons) >= 3
     assert "beacons" in text and "100.00 %" in text
-    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert_real_plot(png)
 
 
 @pytest.mark.parametrize("argv, text", [

@@ -376,7 +376,7 @@ def test_package_exports():
     assert omniloc.estimate_pose is estimate_pose
     assert omniloc.PoseFix is PoseFix
     assert omniloc.trilaterate(np.array([[0, 0], [4, 0], [0, 3]]), [5**0.5, 13**0.5, 2**0.5]) == pytest.approx([1, 2])
-    assert isinstance(Detection, type)
+    assert omniloc.Detection is Detection
 
 
 # --------------------------------------------------------------------------- omniloc locate

@@ -311,6 +311,7 @@ def test_same_seed_same_frame_other_seed_different():
     assert np.array_equal(clean.rgb, render(WORLD, pose).rgb)
 
 
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread: no second path to compare")
 def test_threaded_and_serial_kernels_agree():
     pose = (-1.2, 0.4, 2.5)
     camera = Camera.from_params(WORLD.camera).with_tilt((1.0, -2.0))

@@ -13,6 +13,7 @@ from omniloc.localize.ekf import EKFParams, PoseEKF, RawEstimator, make_estimato
 from omniloc.geometry.se2 import compose
 from omniloc.sim.simulation import SimConfig, result_to_dict, simulate
 from omniloc.world.model import CameraParams, Beacon, default_world, world_to_toml
+from plot_checks import assert_real_plot
 
 WORLD = default_world()
 SMALL = dataclasses.replace(WORLD, camera=CameraParams(width=320, height=240))  # same view, 4x fewer pixels
@@ -233,7 +234,7 @@ def test_table_log_plot_and_animation(tmp_path, capsys):
     assert len(rows) > 10 and float(rows[-1]["true_x"]) == pytest.approx(-0.6, abs=3e-3)
     assert {"t_s", "est_theta_deg", "beacons_seen", "codes_used", "wheel2_rad_s"} <= set(rows[0])
     assert int(rows[0]["beacons_seen"]) >= 3 and len(rows[0]["codes_used"].split()) >= 2
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_real_plot(png)
     assert gif.read_bytes()[:6] == b"GIF89a"
 
 

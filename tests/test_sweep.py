@@ -12,6 +12,7 @@ from omniloc.cli import main
 from omniloc.sim.evaluate import EvalConfig
 from omniloc.sim.sweep import PARAMETERS, apply_parameter, load_sweep_file, parse_value, plot_sweep, run_sweep
 from omniloc.world.model import default_world, world_to_toml
+from plot_checks import assert_real_plot
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +103,7 @@ def test_small_sweep_runs_every_value_and_plots(small_world, tmp_path):
     assert not np.array_equal(a, b)
     json.dumps(d, allow_nan=False)
     plot_sweep(sweep, tmp_path / "s.png")
-    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+    assert_real_plot(tmp_path / "s.png")
 
 
 def test_sweep_file(tmp_path):

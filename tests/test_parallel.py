@@ -115,14 +115,6 @@ def test_dask_local_cluster_gives_the_serial_numbers_for_an_evaluation():
 # --------------------------------------------------------------------------- progress
 
 
-class FakeClock:
-    def __init__(self):
-        self.t = 0.0
-
-    def __call__(self):
-        return self.t
-
-
 class Tty(io.StringIO):
     def isatty(self):
         return True
@@ -130,43 +122,31 @@ class Tty(io.StringIO):
 
 def test_progress_draws_nothing_when_not_a_terminal():
     out = io.StringIO()
-    clock = FakeClock()
-    with Progress(10, "x", stream=out, clock=clock, delay=0) as bar:
-        clock.t = 5
+    with Progress(10, "x", stream=out, delay=0) as bar:
         bar.update(10)
     assert out.getvalue() == ""
-    assert bar.done == 10
 
 
-def test_progress_waits_for_the_delay_then_draws_and_ends_the_line():
+def test_progress_draws_on_a_terminal_and_ends_the_line():
     out = Tty()
-    clock = FakeClock()
-    bar = Progress(100, "eval", stream=out, clock=clock, delay=2.0, interval=0.0)
-    clock.t = 1.0
-    bar.update(10)
-    assert out.getvalue() == ""  # short runs print nothing
-    clock.t = 4.0
-    bar.update(30)
-    text = out.getvalue()
-    assert text.startswith("\r") and "eval" in text and " 40% 40/100" in text and "10/s" in text and "ETA 6s" in text
-    bar.close()
-    assert out.getvalue().endswith("\n")
+    with Progress(100, "eval", stream=out, delay=0, interval=0) as bar:
+        bar.update(40)
+        assert "eval" in out.getvalue() and "40/100" in out.getvalue()
+    assert "100/100" not in out.getvalue() and out.getvalue().endswith("\n")
 
 
-def test_progress_can_be_forced_off_on_a_terminal():
+def test_progress_waits_for_the_delay():
     out = Tty()
-    clock = FakeClock()
-    bar = Progress(5, stream=out, enabled=False, clock=clock, delay=0)
-    clock.t = 10
-    bar.update(5)
-    bar.close()
+    with Progress(100, "eval", stream=out, delay=60.0) as bar:  # a short run prints nothing
+        bar.update(100)
     assert out.getvalue() == ""
-    with pytest.raises(ValueError, match="total"):
-        Progress(-1)
 
 
-def test_progress_never_counts_past_the_total():
-    bar = Progress(3, enabled=False)
-    bar.update(10)
-    assert bar.done == 3
-    assert "100%" in bar.line(now=bar.start + 1)
+def test_progress_can_be_forced_off_on_a_terminal_and_rejects_a_bad_total():
+    out = Tty()
+    with Progress(5, stream=out, enabled=False, delay=0) as bar:
+        bar.update(5)
+    assert out.getvalue() == ""
+    for bad in (-1, 2.5, "3", True):
+        with pytest.raises(ValueError, match="total"):
+            Progress(bad)

@@ -427,7 +427,7 @@ def evaluate(world: World, config: EvalConfig | None = None, workers: int | None
     scheduler : str or distributed.Client, optional
         Dask scheduler address: run the tasks there instead.
     progress : Progress, optional
-        Told about every finished frame (:class:`omniloc.progress.Progress`).
+        Told about every finished frame (a tqdm bar, :func:`omniloc.sim.progress.Progress`).
     chunk : int, optional
         Poses per task (default: a few tasks per worker).
 

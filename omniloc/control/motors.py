@@ -11,7 +11,7 @@ One step of ``dt`` holds ``u`` constant and advances the motor exactly
 (``w += (u - w) * (1 - exp(-dt / tau))``); the wheels' rotation over the step is
 taken as the mean of the start and end speeds times ``dt``; the robot moves by
 the body twist those rotations give, along the exact arc
-(:func:`omniloc.geometry.integrate_twist`'s SE(2) exponential, inlined).
+(:func:`omniloc.geometry.arc.arc_step`, the SE(2) exponential).
 
 :class:`Drive` runs many steps per call in a compiled kernel, so the closed
 loop can advance from one camera frame to the next in one call, with no Python
@@ -27,7 +27,7 @@ import numpy as np
 from .._jit import njit
 from ..world.model import RobotParams
 from .kinematics import wheel_matrix
-from .odometry import _arc_step
+from .odometry import _wheel_arc_step
 
 __all__ = ["Drive", "advance", "STATE_FIELDS"]
 
@@ -69,7 +69,7 @@ def _advance(state, ref, B, params, n, dt, increments):
             w_new = w + (u - w) * alpha
             state[3 + i] = w_new
             increments[k, i] = 0.5 * (w + w_new) * dt
-        x, y, th = _arc_step(x, y, th, B, increments[k, 0], increments[k, 1], increments[k, 2])
+        x, y, th = _wheel_arc_step(x, y, th, B, increments[k, 0], increments[k, 1], increments[k, 2])
     state[0], state[1], state[2] = x, y, th
 
 

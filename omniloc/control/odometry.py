@@ -17,32 +17,19 @@ import numpy as np
 
 from .._jit import njit
 from ..world.model import RobotParams
+from ..geometry.arc import arc_step
 from .kinematics import wheel_matrix
 
 __all__ = ["Odometry", "dead_reckon"]
 
 
 @njit
-def _arc_step(x, y, th, B, d0, d1, d2):
-    """Pose (x, y, th) moved by wheel rotations (d0, d1, d2) [rad] along the exact arc."""
+def _wheel_arc_step(x, y, th, B, d0, d1, d2):
+    """Pose (x, y, th) moved by wheel rotations (d0, d1, d2) [rad]: B maps them to the body displacement."""
     dx = B[0, 0] * d0 + B[0, 1] * d1 + B[0, 2] * d2
     dy = B[1, 0] * d0 + B[1, 1] * d1 + B[1, 2] * d2
     dth = B[2, 0] * d0 + B[2, 1] * d1 + B[2, 2] * d2
-    if abs(dth) < 1e-6:
-        a = 1.0 - dth * dth / 6.0
-        b = dth / 2.0 - dth * dth * dth / 24.0
-    else:
-        a = math.sin(dth) / dth
-        b = (1.0 - math.cos(dth)) / dth
-    mx = a * dx - b * dy
-    my = b * dx + a * dy
-    c, s = math.cos(th), math.sin(th)
-    th = th + dth
-    if th > math.pi:
-        th -= 2.0 * math.pi
-    elif th <= -math.pi:
-        th += 2.0 * math.pi
-    return x + c * mx - s * my, y + s * mx + c * my, th
+    return arc_step(x, y, th, dx, dy, dth)
 
 
 @njit
@@ -51,7 +38,7 @@ def _dead_reckon(pose, increments, n, B, slip):
     x, y, th = pose[0], pose[1], pose[2]
     s0, s1, s2 = slip[0], slip[1], slip[2]
     for k in range(n):
-        x, y, th = _arc_step(x, y, th, B, increments[k, 0] * s0, increments[k, 1] * s1, increments[k, 2] * s2)
+        x, y, th = _wheel_arc_step(x, y, th, B, increments[k, 0] * s0, increments[k, 1] * s1, increments[k, 2] * s2)
     pose[0], pose[1], pose[2] = x, y, th
 
 

@@ -83,21 +83,11 @@ def integrate_twist(pose, twist, dt: float) -> np.ndarray:
     """
     x, y, th = (float(v) for v in _pose(pose))
     vx, vy, w = (float(v) for v in _pose(twist, "twist"))
-    dx, dy, dth = _twist_displacement(vx, vy, w, float(dt))
-    c, s = math.cos(th), math.sin(th)
-    return np.array([x + c * dx - s * dy, y + s * dx + c * dy, wrap_angle(th + dth)])
+    dt = float(dt)
+    from .arc import arc_step  # compiled: imported on use, so importing geometry stays free of numba
 
-
-def _twist_displacement(vx: float, vy: float, w: float, dt: float):
-    """Body-frame displacement (dx, dy, dtheta) of a constant twist over dt (the SE(2) exponential)."""
-    dth = w * dt
-    if abs(dth) < 1e-6:  # series expansion, exact to ~1e-18 relative
-        a = 1.0 - dth * dth / 6.0
-        b = dth / 2.0 - dth**3 / 24.0
-    else:
-        a = math.sin(dth) / dth
-        b = (1.0 - math.cos(dth)) / dth
-    return (a * vx - b * vy) * dt, (b * vx + a * vy) * dt, dth
+    x, y, th = arc_step(x, y, wrap_angle(th), vx * dt, vy * dt, w * dt)
+    return np.array([x, y, wrap_angle(th)])
 
 
 def xyt_to_matrix(pose) -> np.ndarray:

@@ -175,7 +175,7 @@ def test_camera_json_round_trip(tmp_path):
     T = CAMERA.T_world_camera((1.0, -0.5, 0.3))
     write_camera_json(tmp_path / "camera.json", CAMERA, T)
     data = json.loads((tmp_path / "camera.json").read_text())
-    assert set(data) == {"width", "height", "K", "depth_scale", "T_robot_camera", "T_world_camera"}
+    assert set(data) == {"width", "height", "K", "depth_scale", "distortion", "T_robot_camera", "T_world_camera"}
     cam, T_back = read_camera_json(tmp_path / "camera.json")
     assert (cam.width, cam.height, cam.depth_scale) == (9, 6, 0.001)
     np.testing.assert_array_equal(cam.K, CAMERA.K)
@@ -199,6 +199,9 @@ def _camera_dict():
         (lambda d: d.update(width=0), "width must be a positive integer"),
         (lambda d: d.update(depth_scale=-1), "depth_scale"),
         (lambda d: d.update(T_robot_camera=np.diag([1.0, 1.0, -1.0, 1.0]).tolist()), "rotation"),
+        (lambda d: d.update(distortion=[0.1, 0.0]), "distortion: expected 5 numbers"),
+        (lambda d: d.update(distortion=[0.1, 0.0, 0.0, 0.0, "x"]), "distortion: k3 must be a number"),
+        (lambda d: d.update(distortion="none"), "distortion: expected 5 numbers"),
     ],
 )
 def test_camera_json_errors(tmp_path, change, message):
@@ -208,6 +211,29 @@ def test_camera_json_errors(tmp_path, change, message):
     with pytest.raises(ImageFileError, match=message) as err:
         read_camera_json(tmp_path / "camera.json")
     assert "camera.json" in str(err.value)
+
+
+def test_camera_json_distortion_round_trip(tmp_path):
+    lens = (0.1, -0.2, 0.001, 0.001, 0.0)
+    write_camera_json(tmp_path / "camera.json", CAMERA.with_distortion(lens))
+    assert json.loads((tmp_path / "camera.json").read_text())["distortion"] == list(lens)
+    assert read_camera_json(tmp_path / "camera.json")[0].distortion == lens
+
+
+def test_camera_json_intrinsics_only(tmp_path):
+    """What any calibrated camera gives: width, height, K (and optionally distortion); no mount."""
+    d = {"width": 9, "height": 6, "K": CAMERA.K.tolist()}
+    (tmp_path / "c.json").write_text(json.dumps(d))
+    cam, T_wc = read_camera_json(tmp_path / "c.json")
+    assert T_wc is None and cam.T_robot_camera is None and not cam.has_mount
+    assert cam.distortion == (0.0,) * 5 and cam.depth_scale == 0.001
+    # written back without a mount, read back the same
+    write_camera_json(tmp_path / "back.json", cam)
+    assert "T_robot_camera" not in json.loads((tmp_path / "back.json").read_text())
+    assert not read_camera_json(tmp_path / "back.json")[0].has_mount
+    d["distortion"] = [0.05, 0.0, 0.0, 0.0, 0.0]
+    (tmp_path / "d.json").write_text(json.dumps(d))
+    assert read_camera_json(tmp_path / "d.json")[0].distortion == (0.05, 0.0, 0.0, 0.0, 0.0)
 
 
 def test_camera_json_default_depth_scale_and_bad_json(tmp_path):

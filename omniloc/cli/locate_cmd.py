@@ -21,7 +21,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rgb", metavar="FILE", required=True, help="8-bit RGB PNG")
     parser.add_argument("--depth", metavar="FILE", required=True,
                         help="depth image: float32 .npy in metres or 16-bit PNG (camera.json depth_scale)")
-    parser.add_argument("--camera", metavar="FILE", required=True, help="camera.json (K, T_robot_camera, ...)")
+    parser.add_argument("--camera", metavar="FILE", required=True,
+                        help="camera.json (width, height, K; the mount T_robot_camera when known, "
+                             "else the world's [camera] mount is used)")
     add_world_argument(parser)
     parser.add_argument("--method", choices=_METHODS, default="best",
                         help="paper: closed-form trilateration of the best triple; lsq: range least squares; "
@@ -37,6 +39,10 @@ def run(args) -> int:
 
     world = load_world_arg(args.world)
     rgb, depth, camera = read_frame_files(args.rgb, args.depth, args.camera)
+    if not camera.has_mount:  # an intrinsics-only camera file: the mount is the world's [camera]
+        from ..geometry.camera import Camera
+
+        camera = camera.with_mount(Camera.from_params(world.camera).T_robot_camera)
     ceiling = world.room.height - float(camera.T_robot_camera[2, 3])
     if not ceiling > 0:
         raise ValueError(

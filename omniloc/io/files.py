@@ -3,8 +3,9 @@
 Formats (CONVENTIONS): RGB is an 8-bit PNG in RGB order, H x W x 3 uint8 in
 memory. Depth is float32 metres in ``.npy`` or a 16-bit PNG in depth units
 (``depth_scale`` metres per unit, 0.001 = millimetres, 0 = invalid), as
-RealSense tools write it. ``camera.json`` holds width, height, K, depth_scale,
-T_robot_camera and, when the pose is known, T_world_camera.
+RealSense tools write it. ``camera.json`` holds width, height and K (required),
+depth_scale, distortion, the mount T_robot_camera and, when the pose is known,
+T_world_camera (optional).
 
 Readers accept files made by other tools (RGBA, grey or palette PNGs are
 converted to RGB; uint16 ``.npy`` depth is scaled) and raise
@@ -21,6 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry.camera import Camera
+from ..geometry.distortion import NO_DISTORTION, check_coefficients
 
 __all__ = [
     "ImageFileError",
@@ -34,7 +36,7 @@ __all__ = [
 ]
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-_CAMERA_KEYS = {"width", "height", "K", "depth_scale", "T_robot_camera", "T_world_camera"}
+_CAMERA_KEYS = {"width", "height", "K", "depth_scale", "distortion", "T_robot_camera", "T_world_camera"}
 
 
 class ImageFileError(InputError):
@@ -226,14 +228,26 @@ def _matrix(data: dict, key: str, shape, path) -> np.ndarray:
 
 
 def write_camera_json(path, camera: Camera, T_world_camera=None) -> None:
-    """Write ``camera.json`` (CONVENTIONS format); ``T_world_camera`` (4 x 4) [m] when the pose is known."""
+    """Write ``camera.json`` (docs/conventions.md): intrinsics, depth_scale, distortion, the mount when known.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    camera : Camera
+        Its ``T_robot_camera`` is written when not None.
+    T_world_camera : array_like (4, 4), optional
+        Pose of the camera in the world [m], when known (a rendered frame).
+    """
     data = {
         "width": camera.width,
         "height": camera.height,
         "K": np.asarray(camera.K).tolist(),
         "depth_scale": camera.depth_scale,
-        "T_robot_camera": np.asarray(camera.T_robot_camera).tolist(),
+        "distortion": list(camera.distortion),
     }
+    if camera.T_robot_camera is not None:
+        data["T_robot_camera"] = np.asarray(camera.T_robot_camera).tolist()
     if T_world_camera is not None:
         T = np.asarray(T_world_camera, dtype=float)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -245,7 +259,11 @@ def write_camera_json(path, camera: Camera, T_world_camera=None) -> None:
 def read_camera_json(path) -> tuple[Camera, np.ndarray | None]:
     """Read ``camera.json``: the Camera and T_world_camera (4 x 4) or None when absent.
 
-    Required keys: width, height, K, T_robot_camera; optional: depth_scale (0.001), T_world_camera.
+    Required keys: width, height, K (what any calibrated camera gives).
+    Optional: depth_scale (0.001 m per unit), distortion ``[k1, k2, p1, p2, k3]``
+    (zeros), T_robot_camera (the mount; when absent the Camera's
+    ``T_robot_camera`` is None and a caller that needs the mount fills it with
+    ``Camera.with_mount``, e.g. from the world's ``[camera]``), T_world_camera.
 
     Raises
     ------
@@ -262,7 +280,7 @@ def read_camera_json(path) -> tuple[Camera, np.ndarray | None]:
     unknown = sorted(set(data) - _CAMERA_KEYS)
     if unknown:
         raise ImageFileError(f"{path}: unknown key {unknown[0]!r} (allowed: {', '.join(sorted(_CAMERA_KEYS))})")
-    for key in ("width", "height", "K", "T_robot_camera"):
+    for key in ("width", "height", "K"):
         if key not in data:
             raise ImageFileError(f"{path}: missing key {key!r}")
     for key in ("width", "height"):
@@ -273,10 +291,13 @@ def read_camera_json(path) -> tuple[Camera, np.ndarray | None]:
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (scale > 0 and math.isfinite(scale)):
         raise ImageFileError(f"{path}: depth_scale must be a positive number, got {scale!r}")
     K = _matrix(data, "K", (3, 3), path)
-    T_rc = _matrix(data, "T_robot_camera", (4, 4), path)
+    T_rc = _matrix(data, "T_robot_camera", (4, 4), path) if data.get("T_robot_camera") is not None else None
     T_wc = _matrix(data, "T_world_camera", (4, 4), path) if data.get("T_world_camera") is not None else None
+    distortion = data.get("distortion", NO_DISTORTION)
     try:
-        camera = Camera(width=data["width"], height=data["height"], K=K, T_robot_camera=T_rc, depth_scale=float(scale))
+        distortion = check_coefficients(distortion, "distortion")
+        camera = Camera(width=data["width"], height=data["height"], K=K, T_robot_camera=T_rc,
+                        depth_scale=float(scale), distortion=distortion)
     except ValueError as exc:
         raise ImageFileError(f"{path}: {exc}") from None
     return camera, T_wc

@@ -199,6 +199,9 @@ class CameraParams:
     tilt_deg : tuple of float
         Mount error (roll about robot x, pitch about robot y) [degrees];
         (0, 0) looks straight up.
+    distortion : tuple of 5 float
+        Lens distortion ``[k1, k2, p1, p2, k3]`` in OpenCV's Brown-Conrady
+        order (see ``omniloc.geometry.distortion``); zeros: a pinhole lens.
     """
 
     width: int = 640
@@ -206,8 +209,10 @@ class CameraParams:
     hfov_deg: float = 60.0
     mount_height: float = 0.10
     tilt_deg: tuple[float, float] = (0.0, 0.0)
+    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self):
+        self._check_distortion()
         _positive_int("camera.width", self.width)
         _positive_int("camera.height", self.height)
         hfov = _finite("camera.hfov_deg", self.hfov_deg)
@@ -222,6 +227,17 @@ class CameraParams:
         if len(tilt) != 2 or any(abs(t) >= 45 for t in tilt):
             raise WorldError(f"camera.tilt_deg: expected [roll, pitch], each within +-45 degrees, got {list(tilt)}")
         object.__setattr__(self, "tilt_deg", tilt)
+
+    # --- lens distortion (its own block: [camera] distortion = [k1, k2, p1, p2, k3])
+    def _check_distortion(self):
+        d = self.distortion
+        if isinstance(d, (str, bytes)) or not hasattr(d, "__len__") or len(d) != 5:
+            raise WorldError(f"camera.distortion: expected 5 numbers [k1, k2, p1, p2, k3], got {d!r}")
+        try:
+            values = tuple(_finite("camera.distortion", v) for v in d)
+        except TypeError:
+            raise WorldError(f"camera.distortion: expected 5 numbers [k1, k2, p1, p2, k3], got {list(d)!r}") from None
+        object.__setattr__(self, "distortion", values)
 
 
 @dataclass(frozen=True)
@@ -375,7 +391,7 @@ def default_world() -> World:
 # --------------------------------------------------------------------------- files
 
 _TOP_KEYS = {"room", "beacons", "camera", "robot"}
-_TUPLE_FIELDS = {"radii", "tilt_deg", "wheel_angles_deg"}
+_TUPLE_FIELDS = {"radii", "tilt_deg", "wheel_angles_deg", "distortion"}
 
 
 def _table(cls, data: object, path: str, where: str):

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from omniloc._jit import njit
 from omniloc.errors import InputError, InputTypeError
-from omniloc.world.grid import MAX_CELLS_PER_POINT, build_grid, query_radius, query_rect, radius_into
+from omniloc.world.grid import MAX_CELLS_PER_POINT, build_grid, close_pairs, query_radius, query_rect, radius_into
 
 coord = st.floats(-50, 50, allow_nan=False, width=64)
 
@@ -137,3 +137,43 @@ def test_bad_query_input_is_an_input_error():
         query_rect(grid, 1.0, 0.0, 0.0, 1.0)
     with pytest.raises(InputTypeError, match="grid"):
         query_radius("grid", 0.0, 0.0, 1.0)
+
+
+def brute_pairs(points, radius, labels):
+    n = len(points)
+    out = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            if labels[i] == labels[j] and np.sum((points[i] - points[j]) ** 2) <= radius * radius:
+                out.append((i, j))
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+@settings(max_examples=30)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 120), radius=st.floats(0, 5), n_labels=st.integers(1, 5))
+def test_close_pairs_match_brute_force(seed, n, radius, n_labels):
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-6, 6, (n, 2))
+    if n > 2:
+        pts[1] = pts[0]  # a coincident pair
+    labels = rng.integers(0, n_labels, n)
+    np.testing.assert_array_equal(close_pairs(pts, radius, labels), brute_pairs(pts, radius, labels))
+    np.testing.assert_array_equal(close_pairs(pts, radius), brute_pairs(pts, radius, np.zeros(n)))
+
+
+def test_close_pairs_in_chunks(monkeypatch):
+    import omniloc.world.grid as grid_module
+
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(0, 1, (150, 2))  # crowded: every point near every other
+    expect = close_pairs(pts, 0.3)
+    monkeypatch.setattr(grid_module, "_PAIR_CHUNK", 7)
+    np.testing.assert_array_equal(close_pairs(pts, 0.3), expect)
+    np.testing.assert_array_equal(expect, brute_pairs(pts, 0.3, np.zeros(150)))
+
+
+def test_close_pairs_rejects_bad_labels():
+    with pytest.raises(InputError, match="labels"):
+        close_pairs([[0.0, 0.0], [1.0, 1.0]], 1.0, labels=[0])
+    with pytest.raises(InputError, match="radius"):
+        close_pairs([[0.0, 0.0]], -1.0)

@@ -3,6 +3,8 @@
 import json
 import math
 
+import numpy as np
+
 import pytest
 
 from omniloc.world.model import (
@@ -172,3 +174,33 @@ def test_world_lookup_by_code():
     assert w.beacon("121").code == "121"
     with pytest.raises(KeyError):
         w.beacon("999")
+
+
+def _first_reuse_brute(beacons, spacing):
+    """The quadratic reference: first beacon in file order with an earlier same-code beacon too close."""
+    for i, b in enumerate(beacons):
+        for j in range(i):
+            o = beacons[j]
+            if o["code"] == b["code"]:
+                need = spacing + 0.2
+                if math.hypot(b["x"] - o["x"], b["y"] - o["y"]) <= need:
+                    return i, j
+    return None
+
+
+def test_code_reuse_check_matches_the_quadratic_reference():
+    from omniloc.world.model import CameraParams, Room, code_reuse_spacing, world_from_dict
+
+    spacing = code_reuse_spacing(Room(60, 30, 4), CameraParams())
+    rng = np.random.default_rng(7)
+    for trial in range(30):
+        n = int(rng.integers(2, 120))
+        beacons = [{"code": str(rng.choice(["121", "131", "212", "232"])), "x": float(rng.uniform(-29, 29)),
+                    "y": float(rng.uniform(-14, 14))} for _ in range(n)]
+        data = {"room": {"length": 60, "width": 30, "height": 4}, "beacons": beacons}
+        expect = _first_reuse_brute(beacons, spacing)
+        if expect is None:
+            assert len(world_from_dict(data).beacons) == n
+        else:
+            with pytest.raises(WorldError, match=rf"beacons\[{expect[0]}\]\.code: .* beacons\[{expect[1]}\] only"):
+                world_from_dict(data)

@@ -161,8 +161,7 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig) -> dict:
     nominal = Camera.from_params(world.camera)
     actual = nominal.with_tilt(config.tilt_deg) if any(config.tilt_deg) else nominal
     noise = _noise_profile(config)
-    rings = tuple(sorted({len(b.code) for b in world.beacons}))
-    options = {} if rings in ((), (3,)) else {"rings": rings}
+    options = {"rings": world.ring_counts} if world.beacons else {}  # the world decides what to look for
     P, T = len(poses), config.draws
     out = {
         "ok": np.zeros((P, T), dtype=bool),

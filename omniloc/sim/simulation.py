@@ -393,6 +393,8 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
 
     render_options = dict(render_options or {})
     detect_options = dict(detect_options or {})
+    if world.beacons:  # the world decides which ring counts the detector looks for
+        detect_options.setdefault("rings", world.ring_counts)
 
     robot = world.robot
     camera = Camera.from_params(world.camera)

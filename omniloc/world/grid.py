@@ -13,8 +13,12 @@ is a :class:`PointGrid` named tuple of plain arrays in compressed sparse row
 
 numba kernels take a ``PointGrid`` as one argument and call
 :func:`radius_into` / :func:`rect_into` (compiled functions that do not
-validate); Python code calls :func:`build_grid`, :func:`query_radius` and
-:func:`query_rect`, which check their inputs.
+validate); Python code calls :func:`build_grid`, :func:`query_radius`,
+:func:`query_rect` and :func:`close_pairs`, which check their inputs.
+
+Building the index and :func:`close_pairs` are plain numpy, so loading a world
+file does not import numba; the two compiled queries live in
+``omniloc.world._grid_kernels`` and are imported from here on first use.
 """
 
 from __future__ import annotations
@@ -24,10 +28,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._jit import njit
 from ..errors import InputError, InputTypeError
 
-__all__ = ["PointGrid", "build_grid", "query_radius", "query_rect", "radius_into", "rect_into", "MAX_CELLS_PER_POINT"]
+__all__ = ["PointGrid", "build_grid", "query_radius", "query_rect", "close_pairs", "radius_into", "rect_into",
+           "MAX_CELLS_PER_POINT"]
 
 #: The grid never has more than this many cells per point (plus 64): a cell size
 #: smaller than that allows is enlarged, so memory stays linear in the points.
@@ -137,67 +141,6 @@ def build_grid(points, cell: float) -> PointGrid:
     return PointGrid(pts, float(lo[0]), float(lo[1]), float(cell), nx, ny, cell_start, order)
 
 
-@njit
-def _cell_range(lo: float, hi: float, origin: float, cell: float, n: int):
-    """First and last cell index (inclusive) along one axis overlapping [lo, hi]; first > last when none."""
-    a = (lo - origin) / cell
-    b = (hi - origin) / cell
-    if b < 0.0 or a >= n:
-        return 1, 0
-    first = 0 if a < 0.0 else int(math.floor(a))
-    last = n - 1 if b >= n else int(math.floor(b))
-    return first, last
-
-
-@njit
-def rect_into(grid: PointGrid, x_min: float, y_min: float, x_max: float, y_max: float, out: np.ndarray) -> int:
-    """Compiled query: write the indices of the points with x_min <= x <= x_max and
-    y_min <= y <= y_max [m] into ``out[:count]`` and return ``count``.
-
-    No validation: ``out`` must be an int64 array with room for every point of
-    the grid. Indices come grouped by cell, not sorted.
-    """
-    ax, bx = _cell_range(x_min, x_max, grid.origin_x, grid.cell, grid.nx)
-    ay, by = _cell_range(y_min, y_max, grid.origin_y, grid.cell, grid.ny)
-    count = 0
-    pts = grid.points
-    for ix in range(ax, bx + 1):
-        for iy in range(ay, by + 1):
-            c = ix * grid.ny + iy
-            for k in range(grid.cell_start[c], grid.cell_start[c + 1]):
-                i = grid.cell_items[k]
-                if x_min <= pts[i, 0] <= x_max and y_min <= pts[i, 1] <= y_max:
-                    out[count] = i
-                    count += 1
-    return count
-
-
-@njit
-def radius_into(grid: PointGrid, x: float, y: float, radius: float, out: np.ndarray) -> int:
-    """Compiled query: write the indices of the points within ``radius`` [m] of (x, y)
-    (distance <= radius) into ``out[:count]`` and return ``count``.
-
-    No validation: ``out`` must be an int64 array with room for every point of
-    the grid. Indices come grouped by cell, not sorted.
-    """
-    ax, bx = _cell_range(x - radius, x + radius, grid.origin_x, grid.cell, grid.nx)
-    ay, by = _cell_range(y - radius, y + radius, grid.origin_y, grid.cell, grid.ny)
-    r2 = radius * radius
-    count = 0
-    pts = grid.points
-    for ix in range(ax, bx + 1):
-        for iy in range(ay, by + 1):
-            c = ix * grid.ny + iy
-            for k in range(grid.cell_start[c], grid.cell_start[c + 1]):
-                i = grid.cell_items[k]
-                dx = pts[i, 0] - x
-                dy = pts[i, 1] - y
-                if dx * dx + dy * dy <= r2:
-                    out[count] = i
-                    count += 1
-    return count
-
-
 def _check_grid(grid) -> None:
     if not isinstance(grid, PointGrid):
         raise InputTypeError(f"grid: expected a PointGrid from build_grid, got {type(grid).__name__}")
@@ -224,6 +167,8 @@ def query_radius(grid: PointGrid, x: float, y: float, radius: float) -> np.ndarr
     radius = _finite("radius", radius)
     if radius < 0:
         raise InputError(f"radius: must be >= 0, got {radius!r}")
+    from ._grid_kernels import radius_into
+
     out = np.empty(len(grid.points), dtype=np.int64)
     count = radius_into(grid, x, y, radius, out)
     return np.sort(out[:count])
@@ -250,6 +195,101 @@ def query_rect(grid: PointGrid, x_min: float, y_min: float, x_max: float, y_max:
         raise InputError(
             f"rectangle: expected x_min <= x_max and y_min <= y_max, got x {x_min!r}..{x_max!r}, y {y_min!r}..{y_max!r}"
         )
+    from ._grid_kernels import rect_into
+
     out = np.empty(len(grid.points), dtype=np.int64)
     count = rect_into(grid, x_min, y_min, x_max, y_max, out)
     return np.sort(out[:count])
+
+
+def __getattr__(name):
+    # the compiled queries, imported (and numba with them) only when asked for
+    if name in ("radius_into", "rect_into"):
+        from . import _grid_kernels
+
+        return getattr(_grid_kernels, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+_PAIR_CHUNK = 1 << 20  # candidate pairs examined at once: bounds the memory of close_pairs
+
+
+def close_pairs(points, radius: float, labels=None) -> np.ndarray:
+    """Every pair of points at most ``radius`` [m] apart (and with equal labels, when given).
+
+    Linear in the number of points for points that are not crowded (each
+    point visits the 3 x 3 cells of side >= ``radius`` around it); memory is
+    bounded by examining candidate pairs in chunks.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 2)
+        Point coordinates x, y [m].
+    radius : float
+        Largest distance [m] of a pair, >= 0 and finite; distance <= radius counts.
+    labels : array_like of int, shape (n,), optional
+        Only points with equal labels pair up (e.g. beacons with one code).
+
+    Returns
+    -------
+    ndarray of int64, shape (m, 2)
+        Pairs (i, j) with i < j, sorted by i then j.
+    """
+    pts = _as_points(points)
+    radius = _finite("radius", radius)
+    if radius < 0:
+        raise InputError(f"radius: must be >= 0, got {radius!r}")
+    n = len(pts)
+    if labels is None:
+        lab = np.zeros(n, dtype=np.int64)
+    else:
+        lab = np.asarray(labels)
+        if lab.shape != (n,) or not np.issubdtype(lab.dtype, np.integer):
+            raise InputError(f"labels: expected {n} integers, one per point, got shape {lab.shape} of {lab.dtype}")
+        lab = np.unique(lab, return_inverse=True)[1].astype(np.int64)
+    if n < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    grid = build_grid(pts, max(radius, 1e-9))
+    ix = np.minimum(((pts[:, 0] - grid.origin_x) / grid.cell).astype(np.int64), grid.nx - 1)
+    iy = np.minimum(((pts[:, 1] - grid.origin_y) / grid.cell).astype(np.int64), grid.ny - 1)
+    cells = grid.nx * grid.ny
+    keys = lab * cells + ix * grid.ny + iy
+    order = np.argsort(keys, kind="stable")
+    sorted_keys = keys[order]
+    r2 = radius * radius
+    found = []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            jx, jy = ix + dx, iy + dy
+            inside = (jx >= 0) & (jx < grid.nx) & (jy >= 0) & (jy < grid.ny)
+            nb = lab * cells + jx * grid.ny + jy
+            lo = np.where(inside, np.searchsorted(sorted_keys, nb, "left"), 0)
+            hi = np.where(inside, np.searchsorted(sorted_keys, nb, "right"), 0)
+            found += _pairs_in_ranges(pts, order, lo, hi, r2)
+    if not found:
+        return np.zeros((0, 2), dtype=np.int64)
+    pairs = np.concatenate(found)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def _pairs_in_ranges(pts, order, lo, hi, r2) -> list:
+    """Pairs (i, order[k]) for k in [lo[i], hi[i]) with i < order[k] and squared distance <= r2, in chunks."""
+    counts = hi - lo
+    ends = np.cumsum(counts)
+    out = []
+    start = 0
+    while start < len(counts):
+        base = ends[start - 1] if start else 0
+        stop = max(int(np.searchsorted(ends, base + _PAIR_CHUNK, "right")), start + 1)
+        c = counts[start:stop]
+        i = np.repeat(np.arange(start, stop, dtype=np.int64), c)
+        first = np.repeat(lo[start:stop] - (np.cumsum(c) - c), c)
+        j = order[first + np.arange(len(i))]
+        keep = i < j
+        i, j = i[keep], j[keep]
+        d = pts[i] - pts[j]
+        close = (d * d).sum(axis=1) <= r2
+        if close.any():
+            out.append(np.column_stack([i[close], j[close]]))
+        start = stop
+    return out

@@ -456,24 +456,45 @@ def world_from_dict(data: dict, source: str | None = None) -> World:
             msg = msg.replace(f"{path}: beacon code", f"{path}.code").replace(f"{path}: beacon ", f"{path}.")
             raise WorldError(f"{where}{msg}") from None
     camera = _table(CameraParams, data.get("camera", {}), "camera", where)
-    spacing = code_reuse_spacing(room, camera)
-    seen: dict[str, list[int]] = {}
-    for i, b in enumerate(beacons):
-        for j in seen.get(b.code, []):
-            o = beacons[j]
-            gap, need = math.hypot(b.x - o.x, b.y - o.y), spacing + max(b.outer_radius, o.outer_radius)
-            if gap <= need:
-                raise WorldError(
-                    f"{where}beacons[{i}].code: {b.code!r} is already used by beacons[{j}] only {gap:.3g} m away; "
-                    f"a code may repeat only more than {need:.3g} m apart "
-                    "(camera footprint diagonal on the ceiling plus the outer radius)"
-                )
-        seen.setdefault(b.code, []).append(i)
+    _check_code_reuse(beacons, code_reuse_spacing(room, camera), where)
     robot = _table(RobotParams, data.get("robot", {}), "robot", where)
     try:
         return World(room=room, beacons=tuple(beacons), camera=camera, robot=robot)
     except WorldError as exc:
         raise WorldError(f"{where}{exc}") from None
+
+
+def _check_code_reuse(beacons, spacing: float, where: str) -> None:
+    """Raise WorldError for the first beacon (in file order) whose code an earlier beacon uses
+    ``spacing`` plus the larger outer radius or less away; linear in the beacons (spatial grid)."""
+    import numpy as np
+
+    from .grid import close_pairs
+
+    if len(beacons) < 2:
+        return
+    labels = np.unique([b.code for b in beacons], return_inverse=True)[1]
+    xy = np.array([[b.x, b.y] for b in beacons])
+    outer = np.array([b.outer_radius for b in beacons])
+    if math.isfinite(spacing):
+        pairs = close_pairs(xy, spacing + outer.max(), labels)
+    else:  # the footprint has no bound: a code may not repeat at all
+        order = np.lexsort((np.arange(len(labels)), labels))
+        same = labels[order[1:]] == labels[order[:-1]]
+        pairs = np.sort(np.column_stack([order[:-1][same], order[1:][same]]), axis=1)
+    if len(pairs):
+        j, i = pairs[:, 0], pairs[:, 1]
+        gap = np.hypot(*(xy[i] - xy[j]).T)
+        need = spacing + np.maximum(outer[i], outer[j])
+        bad = np.flatnonzero(gap <= need)
+        if len(bad):
+            k = bad[np.lexsort((j[bad], i[bad]))[0]]  # the first offender in file order, its earliest twin
+            b = beacons[i[k]]
+            raise WorldError(
+                f"{where}beacons[{i[k]}].code: {b.code!r} is already used by beacons[{j[k]}] only {gap[k]:.3g} m "
+                f"away; a code may repeat only more than {need[k]:.3g} m apart "
+                "(camera footprint diagonal on the ceiling plus the outer radius)"
+            )
 
 
 def code_reuse_spacing(room: Room, camera: CameraParams) -> float:

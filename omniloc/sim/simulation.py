@@ -432,6 +432,8 @@ class _Camera:
         if self.pipelined:  # the two stages take a core each: no numba threads inside them
             self.render_options.setdefault("parallel", False)
         self.detect_options = dict(detect_options)
+        if world.beacons:  # the world decides which ring counts the detector looks for
+            self.detect_options.setdefault("rings", world.ring_counts)
         self.spent = {"render": 0.0, "detect": 0.0, "estimate": 0.0, "wait": 0.0}  # [s]
         self._thread = None
         if self.pipelined:

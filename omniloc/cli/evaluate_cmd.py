@@ -88,18 +88,30 @@ def check_plot_path(path) -> None:
 
 
 def add_arguments(parser) -> None:
+    from .simulate_cmd import add_map_arguments
+
     add_eval_arguments(parser)
+    add_map_arguments(parser)
 
 
 def run(args) -> int:
     from ..sim.evaluate import evaluate, plot_evaluation
 
     check_plot_path(args.plot)
+    from .simulate_cmd import map_error_arg
+
     world = load_world_arg(args.world)
-    config = config_from_args(args)
+    config = config_from_args(args, map_error_m=map_error_arg(args.map_error))
+    map_world = None if args.map is None else load_world_arg(args.map)
     poses = check_grid(world, config)
     with make_progress(args, poses * config.draws, "evaluate") as bar:
-        ev = evaluate(world, config, workers=args.workers, scheduler=args.scheduler, progress=bar)
+        try:
+            ev = evaluate(world, config, workers=args.workers, scheduler=args.scheduler, progress=bar,
+                          map_world=map_world)
+        except ValueError as exc:
+            if str(exc).startswith("map:"):
+                raise CLIError(f"--{exc}") from None
+            raise
     if args.plot:
         plot_evaluation(ev, world, args.plot)
     if args.json:

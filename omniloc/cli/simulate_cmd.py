@@ -30,10 +30,29 @@ def add_arguments(parser) -> None:
                         help="the true pose counts as on target within these (default 3 mm, 0.3 degrees)")
     parser.add_argument("--tilt-error", default="0,0", metavar="ROLL,PITCH",
                         help="mount error of the true camera [degrees]; the estimator assumes none (default 0,0)")
+    add_map_arguments(parser)
     parser.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-' for stdout)")
     parser.add_argument("--plot", metavar="PATH.png", help="save heading, x and y against time and the map")
     parser.add_argument("--animate", metavar="PATH.gif", help="save an animation of the run")
     parser.add_argument("--log", metavar="PATH.csv", help="write one CSV row per camera frame")
+
+
+def add_map_arguments(parser) -> None:
+    """``--map`` and ``--map-error``: the believed map the robot localizes against (simulate, evaluate)."""
+    parser.add_argument("--map", metavar="W.toml",
+                        help="world file whose beacons are the map the robot localizes against (for example "
+                             "a surveyed one); the camera still sees --world (default: the map is --world)")
+    parser.add_argument("--map-error", default="0", metavar="SIGMA_M",
+                        help="add a random error of this standard deviation [m] per beacon and axis to the map, "
+                             "drawn from --seed (default 0)")
+
+
+def map_error_arg(text: str) -> float:
+    """``--map-error`` as metres, CLIError unless a number in [0, 1]."""
+    value = parse_vector(text, 1, "--map-error")[0]
+    if not 0 <= value <= 1:
+        raise CLIError(f"--map-error: expected a standard deviation in [0, 1] m, got {text!r}")
+    return value
 
 
 def _number(text: str, name: str) -> float:
@@ -82,6 +101,7 @@ def config_from_args(args):
             tilt_error_deg=parse_vector(args.tilt_error, 2, "--tilt-error"),
             position_tol_m=tol_mm / 1000.0,
             heading_tol_deg=tol_deg,
+            map_error_m=map_error_arg(args.map_error),
         )
     except CLIError:
         raise
@@ -102,11 +122,12 @@ def run(args) -> int:
 
     config = config_from_args(args)
     world = load_world_arg(args.world)
+    map_world = None if args.map is None else load_world_arg(args.map)
     try:
-        result = simulate(world, config)
+        result = simulate(world, config, map_world=map_world)
     except ValueError as exc:
         message = str(exc)
-        if message.startswith(("target:", "start:")):
+        if message.startswith(("target:", "start:", "map:")):
             message = "--" + message
         raise CLIError(message) from None
 

@@ -54,6 +54,10 @@ class EvalConfig:
         Localization method (:func:`omniloc.localization.estimate_pose`).
     seed : int
         Seed of every noise draw.
+    map_error_m : float
+        Per-axis standard deviation of each beacon's position in the map the
+        estimator uses [m], drawn once from ``seed``; the estimator's outlier
+        threshold is widened to match. 0 (default): the true map.
     """
 
     step: float = 0.25
@@ -66,6 +70,7 @@ class EvalConfig:
     tilt_deg: tuple[float, float] = (0.0, 0.0)
     method: str = "best"
     seed: int = 0
+    map_error_m: float = 0.0
 
     def __post_init__(self):
         if not (isinstance(self.step, (int, float)) and math.isfinite(self.step) and self.step > 0):
@@ -95,6 +100,8 @@ class EvalConfig:
         object.__setattr__(self, "headings", int(self.headings))
         object.__setattr__(self, "trials", int(self.trials))
         object.__setattr__(self, "seed", int(self.seed))
+        if not (math.isfinite(self.map_error_m) and 0 <= self.map_error_m <= 1):
+            raise ValueError(f"map_error: expected a standard deviation in [0, 1] m, got {self.map_error_m!r}")
 
     @property
     def draws(self) -> int:
@@ -133,7 +140,7 @@ def _frame_rng(seed: int, index: int, trial: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index, trial)))
 
 
-def evaluate_poses(world: World, poses, start: int, config: EvalConfig) -> dict:
+def evaluate_poses(world: World, poses, start: int, config: EvalConfig, map_world: World | None = None) -> dict:
     """Render, detect and localize at ``poses``; the per-frame and per-pose numbers.
 
     Parameters
@@ -144,6 +151,9 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig) -> dict:
     start : int
         Global index of ``poses[0]`` in the whole evaluation (seeds the noise).
     config : EvalConfig
+    map_world : World, optional
+        The map the estimator uses (default ``world``), plus ``config.map_error_m``;
+        frames are always rendered from ``world``.
 
     Returns
     -------
@@ -156,7 +166,10 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig) -> dict:
     from ..render.renderer import render
     from ..localize.trilateration import dop
     from ..vision.detect import detect
+    from ..deploy.map_error import believed_map, localizer_config
 
+    belief = believed_map(world, config.map_error_m, config.seed, map_world)
+    loc_config = localizer_config(config.map_error_m)  # the estimator knows how far off its map is
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     nominal = Camera.from_params(world.camera)
     actual = nominal.with_tilt(config.tilt_deg) if any(config.tilt_deg) else nominal
@@ -175,7 +188,7 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig) -> dict:
             rng = _frame_rng(config.seed, start + k, t) if config.noise != "none" else None
             frame = render(world, pose, noise=noise, rng=rng, camera=actual)
             dets = detect(frame.rgb, frame.depth, nominal.K, **options)
-            fix = estimate_pose(dets, world, nominal, method=config.method)
+            fix = estimate_pose(dets, belief, nominal, method=config.method, config=loc_config)
             out["detected"][k, t] = len(dets)
             if fix.ok:
                 out["ok"][k, t] = True
@@ -200,16 +213,18 @@ class EvalTask:
     poses: np.ndarray
     start: int
     config: EvalConfig
+    map_world: World | None = None
 
     def __call__(self) -> dict:
-        return evaluate_poses(self.world, self.poses, self.start, self.config)
+        return evaluate_poses(self.world, self.poses, self.start, self.config, self.map_world)
 
     @property
     def frames(self) -> int:
         return len(self.poses) * self.config.draws
 
 
-def make_tasks(world: World, config: EvalConfig, workers: int = 1, chunk: int | None = None):
+def make_tasks(world: World, config: EvalConfig, workers: int = 1, chunk: int | None = None,
+               map_world: World | None = None):
     """The grid and its tasks: ``(xs, ys, thetas, tasks)``.
 
     Parameters
@@ -220,6 +235,8 @@ def make_tasks(world: World, config: EvalConfig, workers: int = 1, chunk: int | 
         Workers that will share the tasks (sets the chunk size).
     chunk : int, optional
         Poses per task; default from :func:`omniloc.parallel.split`.
+    map_world : World, optional
+        The believed map (see :func:`evaluate_poses`).
     """
     from .parallel import split
 
@@ -231,7 +248,7 @@ def make_tasks(world: World, config: EvalConfig, workers: int = 1, chunk: int | 
         ranges = [range(a, min(a + int(chunk), len(flat))) for a in range(0, len(flat), int(chunk))]
     else:
         ranges = split(len(flat), workers, min_chunk=max(1, 16 // config.draws), max_chunk=max(1, 256 // config.draws))
-    tasks = [EvalTask(world, flat[r.start : r.stop], r.start, config) for r in ranges]
+    tasks = [EvalTask(world, flat[r.start : r.stop], r.start, config, map_world) for r in ranges]
     return xs, ys, thetas, tasks
 
 
@@ -413,7 +430,7 @@ def aggregate(xs, ys, thetas, results: list[dict], config: EvalConfig, wall_time
 
 
 def evaluate(world: World, config: EvalConfig | None = None, workers: int | None = None, scheduler=None,
-             progress=None, chunk: int | None = None) -> Evaluation:
+             progress=None, chunk: int | None = None, map_world: World | None = None) -> Evaluation:
     """Localization accuracy of ``world`` over a grid of poses.
 
     Parameters
@@ -430,6 +447,10 @@ def evaluate(world: World, config: EvalConfig | None = None, workers: int | None
         Told about every finished frame (:class:`omniloc.progress.Progress`).
     chunk : int, optional
         Poses per task (default: a few tasks per worker).
+    map_world : World, optional
+        The map the estimator uses, for example a surveyed one (default
+        ``world``); ``config.map_error_m`` adds its error to it. Frames are
+        rendered from ``world``.
 
     Returns
     -------
@@ -449,7 +470,11 @@ def evaluate(world: World, config: EvalConfig | None = None, workers: int | None
     n_workers = available_cores() if workers is None else int(workers)
     if n_workers < 1:
         raise ValueError(f"workers: must be >= 1, got {workers!r}")
-    xs, ys, thetas, tasks = make_tasks(world, config, 1 if scheduler is not None else n_workers, chunk)
+    if map_world is not None or config.map_error_m > 0:  # a bad map fails here, not in a worker
+        from ..deploy.map_error import believed_map
+
+        believed_map(world, config.map_error_m, config.seed, map_world)
+    xs, ys, thetas, tasks = make_tasks(world, config, 1 if scheduler is not None else n_workers, chunk, map_world)
     if scheduler is not None:
         label = f"dask {scheduler if isinstance(scheduler, str) else 'client'}"
     else:

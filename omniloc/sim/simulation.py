@@ -111,6 +111,11 @@ class SimConfig:
     latency_frames : int
         Camera periods between taking a frame and its fix steering the robot:
         1 (default; detection overlaps the next frame's rendering) or 0.
+    map_error_m : float
+        Per-axis standard deviation of each beacon's position in the map the
+        robot localizes against [m], drawn from ``seed``
+        (:func:`omniloc.deploy.map_error.believed_map`); the localizer's outlier
+        threshold is widened to match. 0 (default): the true map.
     """
 
     target: tuple[float, float, float]
@@ -130,6 +135,7 @@ class SimConfig:
     tilt_error_deg: tuple[float, float] = (0.0, 0.0)
     slip_std: float | None = None
     latency_frames: int = 1
+    map_error_m: float = 0.0
 
     def __post_init__(self):
         from ..control.controllers import CONTROLLERS
@@ -165,6 +171,10 @@ class SimConfig:
             if not (s >= 0 and math.isfinite(s)):
                 raise ValueError(f"slip_std: must be a finite fraction >= 0, got {self.slip_std!r}")
             object.__setattr__(self, "slip_std", s)
+        m = self.map_error_m
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (math.isfinite(m) and 0 <= m <= 1):
+            raise ValueError(f"map_error: expected a standard deviation in [0, 1] m, got {m!r}")
+        object.__setattr__(self, "map_error_m", float(m))
 
     @property
     def effective_slip_std(self) -> float:
@@ -263,7 +273,7 @@ class SimResult:
     frames, fixes : int
         Camera frames processed, frames that gave a pose fix.
     world : World
-        The world the run used.
+        The world the run used (what the camera saw).
     timing_s : dict
         Wall time of the loop by part [s]: ``render``, ``detect``, ``estimate``,
         ``loop`` (everything else: estimator, controller, wheels, records) and
@@ -283,6 +293,8 @@ class SimResult:
     fixes: int
     world: World = field(repr=False, default=None)
     timing_s: dict = field(default_factory=dict)
+    #: The map the robot localized against (``world`` unless a map or a map error was given).
+    map: World = field(repr=False, default=None)
 
     @property
     def reached(self) -> bool:
@@ -354,7 +366,7 @@ def _labels():
 
 
 def simulate(world: World, config: SimConfig, render_options: dict | None = None,
-             detect_options: dict | None = None) -> SimResult:
+             detect_options: dict | None = None, map_world: World | None = None) -> SimResult:
     """Run the closed loop from ``config.start`` to ``config.target``.
 
     Parameters
@@ -366,6 +378,10 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     render_options, detect_options : dict, optional
         Extra keyword arguments for :func:`omniloc.render.render` and
         :func:`omniloc.vision.detect`.
+    map_world : World, optional
+        The believed map the robot localizes against (for example a surveyed
+        one); default the true ``world``. ``config.map_error_m`` adds its error
+        to it. The camera always sees the true ``world``.
 
     Returns
     -------
@@ -391,8 +407,12 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     from ..render.renderer import render
     from ..vision.detect import detect
 
+    from ..deploy.map_error import believed_map, localizer_config
+
     render_options = dict(render_options or {})
     detect_options = dict(detect_options or {})
+    belief = believed_map(world, config.map_error_m, config.seed, map_world)
+    loc_config = localizer_config(config.map_error_m)  # the robot knows how far off its map is
 
     robot = world.robot
     camera = Camera.from_params(world.camera)
@@ -432,7 +452,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
         c0 = clock()
         detections = detect(frame.rgb, frame.depth, K, **detect_options)
         c1 = clock()
-        fix = estimate_pose(detections, world, camera, method="best", prior=prior)
+        fix = estimate_pose(detections, belief, camera, method="best", prior=prior, config=loc_config)
         return detections, fix, c1 - c0, clock() - c1
 
     def take(pose):
@@ -561,7 +581,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
               "loop": max(0.0, wall - spent[0] - spent[3] - (0.0 if pipelined else spent[1] + spent[2])),
               "wait": spent[3]}
     return SimResult(config, status, reason, tuple(checkpoints), trace, float(t_list[-1]), wall,
-                     len(t_list), fixes, world, timing)
+                     len(t_list), fixes, world, timing, belief)
 
 
 # --------------------------------------------------------------------------- output
@@ -603,6 +623,7 @@ def result_to_dict(result: SimResult) -> dict:
         "noise": c.noise,
         "seed": int(c.seed),
         "latency_frames": c.latency_frames,
+        "map_error_m": c.map_error_m,
         "reached": result.reached,
     }
 

@@ -108,6 +108,11 @@ class SimConfig:
     latency_frames : int
         Camera periods between taking a frame and its fix steering the robot:
         1 (default; detection overlaps the next frame's rendering) or 0.
+    map_error_m : float
+        Per-axis standard deviation of each beacon's position in the map the
+        robot localizes against [m], drawn from ``seed``
+        (:func:`omniloc.deploy.map_error.believed_map`); the localizer's outlier
+        threshold is widened to match. 0 (default): the true map.
     """
 
     target: tuple[float, float, float]
@@ -127,6 +132,7 @@ class SimConfig:
     tilt_error_deg: tuple[float, float] = (0.0, 0.0)
     slip_std: float | None = None
     latency_frames: int = 1
+    map_error_m: float = 0.0
 
     def __post_init__(self):
         from ..control.controllers import CONTROLLERS
@@ -162,6 +168,10 @@ class SimConfig:
             if not (s >= 0 and math.isfinite(s)):
                 raise ValueError(f"slip_std: must be a finite fraction >= 0, got {self.slip_std!r}")
             object.__setattr__(self, "slip_std", s)
+        m = self.map_error_m
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (math.isfinite(m) and 0 <= m <= 1):
+            raise ValueError(f"map_error: expected a standard deviation in [0, 1] m, got {m!r}")
+        object.__setattr__(self, "map_error_m", float(m))
 
     @property
     def effective_slip_std(self) -> float:
@@ -260,7 +270,7 @@ class SimResult:
     frames, fixes : int
         Camera frames processed, frames that gave a pose fix.
     world : World
-        The world the run used.
+        The world the run used (what the camera saw).
     timing_s : dict
         Wall time of the loop by part [s]: ``render``, ``detect``, ``estimate``,
         ``loop`` (everything else: estimator, controller, wheels, records) and
@@ -280,6 +290,8 @@ class SimResult:
     fixes: int
     world: World = field(repr=False, default=None)
     timing_s: dict = field(default_factory=dict)
+    #: The map the robot localized against (``world`` unless a map or a map error was given).
+    map: World = field(repr=False, default=None)
 
     @property
     def reached(self) -> bool:
@@ -416,7 +428,8 @@ class _Camera:
     second thread while the next frame is rendered.
     """
 
-    def __init__(self, world: World, config: SimConfig, render_options: dict, detect_options: dict):
+    def __init__(self, world: World, config: SimConfig, render_options: dict, detect_options: dict,
+                 belief: World, localizer_config):
         from ..geometry.camera import Camera
         from ..localize.estimate import estimate_pose
         from ..render.renderer import render
@@ -424,6 +437,7 @@ class _Camera:
 
         self._render, self._detect, self._estimate = render, detect, estimate_pose
         self.world, self.config = world, config
+        self.belief, self.localizer_config = belief, localizer_config  # the map the robot localizes against
         self.camera = Camera.from_params(world.camera)
         tilt = config.tilt_error_deg
         self.true_camera = self.camera.with_tilt(tilt) if any(tilt) else self.camera
@@ -468,7 +482,8 @@ class _Camera:
         c0 = time.perf_counter()
         detections = self._detect(frame.rgb, frame.depth, self.camera.K, **self.detect_options)
         c1 = time.perf_counter()
-        fix = self._estimate(detections, self.world, self.camera, method="best", prior=prior)
+        fix = self._estimate(detections, self.belief, self.camera, method="best", prior=prior,
+                             config=self.localizer_config)
         return detections, fix, c1 - c0, time.perf_counter() - c1
 
     def look_later(self, frame, prior):
@@ -533,7 +548,7 @@ class _Referee:
 
 
 def simulate(world: World, config: SimConfig, render_options: dict | None = None,
-             detect_options: dict | None = None) -> SimResult:
+             detect_options: dict | None = None, map_world: World | None = None) -> SimResult:
     """Run the closed loop from ``config.start`` to ``config.target``.
 
     Parameters
@@ -545,6 +560,10 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     render_options, detect_options : dict, optional
         Extra keyword arguments for :func:`omniloc.render.render` and
         :func:`omniloc.vision.detect`.
+    map_world : World, optional
+        The believed map the robot localizes against (for example a surveyed
+        one); default the true ``world``. ``config.map_error_m`` adds its error
+        to it. The camera always sees the true ``world``.
 
     Returns
     -------
@@ -563,8 +582,11 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     from ..control.kinematics import wheel_matrix
     from ..control.motors import Drive
     from ..control.odometry import Odometry
+    from ..deploy.map_error import believed_map, localizer_config
     from ..localize.ekf import make_estimator
 
+    belief = believed_map(world, config.map_error_m, config.seed, map_world)
+    loc_config = localizer_config(config.map_error_m)  # the robot knows how far off its map is
     render_rng, slip_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(2))
     per_frame = config.physics_rate / config.camera_rate
     drive = Drive(world.robot, config.start, dt=1.0 / config.physics_rate, max_steps=int(math.ceil(per_frame)) + 1)
@@ -573,7 +595,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     controller = make_controller(config.controller, config.target, world.robot)
     W = wheel_matrix(world.robot)[0]
     n_frames = int(math.floor(config.max_time_s * config.camera_rate + 1e-9)) + 1
-    eyes = _Camera(world, config, render_options or {}, detect_options or {})
+    eyes = _Camera(world, config, render_options or {}, detect_options or {}, belief, loc_config)
     record, referee = _Recorder(config), _Referee(config, n_frames)
     fixes, step = 0, 0
     try:
@@ -620,7 +642,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     checkpoints, trace = record.finish()
     status, reason = ending
     return SimResult(config, status, reason, checkpoints, trace, float(trace.t[-1]), wall,
-                     len(trace.t), fixes, world, eyes.timing(wall))
+                     len(trace.t), fixes, world, eyes.timing(wall), belief)
 
 
 # --------------------------------------------------------------------------- output
@@ -662,6 +684,7 @@ def result_to_dict(result: SimResult) -> dict:
         "noise": c.noise,
         "seed": int(c.seed),
         "latency_frames": c.latency_frames,
+        "map_error_m": c.map_error_m,
         "reached": result.reached,
     }
 

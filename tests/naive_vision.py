@@ -132,6 +132,22 @@ def group_beacons_reference(stats, image_shape, params):
     return found
 
 
+def _ring_around_reference(ring, inside):
+    """True when ``ring`` lies evenly around the blobs ``inside`` it (the last one added is the next
+    disk in): bounding-box margins alike on opposite sides and centroids together (grouping's rule)."""
+    from omniloc.vision import grouping as g
+
+    nxt = inside[-1]
+    tol = g.RING_MARGIN_PX + g.RING_MARGIN_REL * ring[9]
+    if abs((nxt[4] - ring[4]) - (ring[6] - nxt[6])) > tol or abs((nxt[5] - ring[5]) - (ring[7] - nxt[7])) > tol:
+        return False
+    area = sum(b[1] for b in inside)
+    in_x = float(sum(round(b[1] * b[2]) for b in inside)) / area  # the integer sums of x and y
+    in_y = float(sum(round(b[1] * b[3]) for b in inside)) / area
+    shift = g.RING_SHIFT_PX + g.RING_SHIFT_REL * ring[9]
+    return (ring[2] - in_x) ** 2 + (ring[3] - in_y) ** 2 <= shift * shift
+
+
 def _decode_reference(members, height, width, params):
     """The beacon made of ``members`` (largest extent first), or None if it is not a valid one."""
     if len(members) not in params.rings:
@@ -152,7 +168,11 @@ def _decode_reference(members, height, width, params):
     f_lo, f_hi = params.fill_range
     cumulative = 0
     radii = []
+    inside = []  # the blobs inside the current ring
     for m in reversed(members):
+        if inside and not _ring_around_reference(m, inside):
+            return None
+        inside.append(m)
         cumulative += m[1]
         w = m[6] - m[4] + 1
         h = m[7] - m[5] + 1

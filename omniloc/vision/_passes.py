@@ -35,6 +35,7 @@ from __future__ import annotations
 from numba import prange
 
 from .._jit import njit
+from ._enclosure import _drop_enclosed
 from ._kernels import _block_sums_rows, _detect_blobs, _fit_plane_blocks, _refine_centre
 from .grouping import _group
 
@@ -72,12 +73,13 @@ def _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowe
                 ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
                 depth, xs_col32, ys_row, row_step, block, sums):
     """Task ``task`` of the first pass: 0 the blobs (``_kernels._detect_blobs``) and beacons
-    (``grouping._group``) of ``rgb`` into the buffers (:func:`_store_beacons`); 1 .. n_depth a
+    (``grouping._group``, less those ``_enclosure._drop_enclosed`` drops) of ``rgb`` into the buffers (:func:`_store_beacons`); 1 .. n_depth a
     share of the block rows of ``_kernels._block_sums_rows`` into ``sums``."""
     if task == 0:
         stats, _ = _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile)
         found = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
                        fill_lo, fill_hi, border)
+        found = _drop_enclosed(rgb, min_chroma, sat_q, hue_q, stats, found)
         _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count)
     else:
         n_rows = sums.shape[0]

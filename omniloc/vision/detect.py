@@ -245,7 +245,8 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
         stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
-        n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, opts.grouping)
+        n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, opts.grouping,
+                                                                                  rgb, opts.segmentation)
     if n == 0:
         return []
     u_r, v_r = u_c[:n].copy(), v_c[:n].copy()

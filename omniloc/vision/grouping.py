@@ -15,6 +15,10 @@ whole beacon:
 - the ratio of the extents of adjacent rings is implausible;
 - a disk (a ring together with everything inside it) does not fill the ellipse
   inscribed in its bounding box as a disk does (rectangles fill 4/pi of it);
+- a ring does not lie evenly around the disk inside it: its bounding box's
+  margins around the inner one differ side to side, or its centroid is off the
+  inner disk's (a blob of the ring's colour that touches the ring merges with it
+  and does both);
 - the outer ring touches the image border (the beacon is cut);
 - or any blob is smaller than the minimum size (such blobs are dropped first).
 """
@@ -28,6 +32,7 @@ from functools import lru_cache
 import numpy as np
 
 from .._jit import njit
+from ._enclosure import _drop_enclosed
 from ._kernels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
 
 __all__ = ["GroupingParams", "BeaconBlobs", "group_beacons"]
@@ -136,7 +141,8 @@ class BeaconBlobs:
     n_pixels: int
 
 
-def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = GroupingParams()) -> list[BeaconBlobs]:
+def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = GroupingParams(), rgb=None,
+                  segmentation=None) -> list[BeaconBlobs]:
     """Group blob statistics (``_kernels`` rows) into decoded beacons, in raster order of their outer rings.
 
     Parameters
@@ -146,13 +152,26 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
     image_shape : tuple
         (H, W, ...) of the image [pixels].
     params : GroupingParams
+    rgb : ndarray (H, W, 3) uint8 or None
+        The image the blobs came from. Given, a beacon whose outer ring is itself
+        enclosed by pixels of a beacon colour (the inside of a larger target) is
+        dropped, as :func:`~omniloc.vision.detect` does; None skips that test.
+    segmentation : SegmentationParams or None
+        The colour classes of that test (default: ``SegmentationParams()``).
 
     Returns
     -------
     list of BeaconBlobs
     """
+    if rgb is not None:
+        from .segmentation import SegmentationParams, check_rgb
+
+        rgb = check_rgb(rgb)
+        if rgb.shape[:2] != (int(image_shape[0]), int(image_shape[1])):
+            raise ValueError(f"rgb: shape {rgb.shape[:2]} does not match image_shape {tuple(image_shape[:2])}")
+        segmentation = SegmentationParams() if segmentation is None else segmentation
     found = _group_arrays(np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]),
-                          params)
+                          params, rgb, segmentation)
     n, members, n_members, u, v, radii, n_pixels, classes = found
     out = []
     for i in range(n):
@@ -177,11 +196,15 @@ def _code(classes) -> str:
     return "".join([_DIGITS[c] for c in classes])
 
 
-def _group_arrays(stats, height, width, params: GroupingParams):
-    """:func:`_group` with the rules of ``params``."""
-    return _group(stats, height, width, _allowed_rings(params.rings), params.min_blob_pixels,
-                  params.centre_tolerance, params.centre_tolerance_px, params.ring_ratio[0], params.ring_ratio[1],
-                  params.fill_range[0], params.fill_range[1], params.border_px)
+def _group_arrays(stats, height, width, params: GroupingParams, rgb=None, segmentation=None):
+    """:func:`_group` with the rules of ``params``; with ``rgb`` (checked) and its ``segmentation``
+    less the beacons that are the inside of a larger target (``_enclosure``)."""
+    found = _group(stats, height, width, _allowed_rings(params.rings), params.min_blob_pixels,
+                   params.centre_tolerance, params.centre_tolerance_px, params.ring_ratio[0], params.ring_ratio[1],
+                   params.fill_range[0], params.fill_range[1], params.border_px)
+    if rgb is not None:
+        found = _drop_enclosed(rgb, *segmentation.kernel_args(), stats, found)
+    return found
 
 
 @lru_cache(maxsize=16)
@@ -314,6 +337,34 @@ def _stable_order(keys):
     return a
 
 
+#: A ring's margins around the disk inside it (left against right, top against bottom) may
+#: differ by this many pixels plus RING_MARGIN_REL of the ring's extent ...
+RING_MARGIN_PX = 2.0
+RING_MARGIN_REL = 0.05
+#: ... and its centroid may lie this many pixels plus RING_SHIFT_REL of its extent from the
+#: centroid of the disk inside it. A thresholded ring's centroid is within a few tenths of a
+#: pixel of its centre; a blob of the ring's colour that touches it and merged into it
+#: pulls the centroid (and usually a side of the bounding box) away.
+RING_SHIFT_PX = 0.75
+RING_SHIFT_REL = 0.02
+
+
+@njit(inline="always")
+def _ring_around(a, b, ext_a, in_x, in_y):
+    """True when blob ``a`` (a stats row) has the shape of a ring around the disk inside it:
+    ``b`` the next blob inside (its bounding box holds the rest), ``(in_x, in_y)`` the
+    centroid of all the blobs inside [pixels], ``ext_a`` the ring's extent [pixels]."""
+    tol = RING_MARGIN_PX + RING_MARGIN_REL * ext_a
+    if abs((b[X_MIN] - a[X_MIN]) - (a[X_MAX] - b[X_MAX])) > tol:
+        return False
+    if abs((b[Y_MIN] - a[Y_MIN]) - (a[Y_MAX] - b[Y_MAX])) > tol:
+        return False
+    shift = RING_SHIFT_PX + RING_SHIFT_REL * ext_a
+    dx = a[SUM_X] / a[AREA] - in_x
+    dy = a[SUM_Y] / a[AREA] - in_y
+    return dx * dx + dy * dy <= shift * shift
+
+
 @njit
 def _decode(stats, keep, cx, cy, ext, chosen, height, width, allowed, ratio_lo, ratio_hi, fill_lo, fill_hi, border,
             n, members, u, v, radii, n_pixels, classes):
@@ -334,11 +385,19 @@ def _decode(stats, keep, cx, cy, ext, chosen, height, width, allowed, ratio_lo, 
             return False  # not strictly nested
         if not ratio_lo <= ext[chosen[m + 1]] / ext[chosen[m]] <= ratio_hi:
             return False
-    # every disk (a ring and all inside it) must fill its bounding box like an ellipse
+    # every disk (a ring and all inside it) must fill its bounding box like an ellipse,
+    # and every ring must lie evenly around the disk inside it
     cumulative = 0
+    in_x = 0.0
+    in_y = 0.0
     for m in range(nc - 1, -1, -1):
         b = stats[keep[chosen[m]]]
+        if m < nc - 1 and not _ring_around(b, stats[keep[chosen[m + 1]]], ext[chosen[m]], in_x / cumulative,
+                                           in_y / cumulative):
+            return False
         cumulative += b[AREA]
+        in_x += b[SUM_X]
+        in_y += b[SUM_Y]
         fill = cumulative / (0.25 * math.pi * (b[X_MAX] - b[X_MIN] + 1) * (b[Y_MAX] - b[Y_MIN] + 1))
         if not fill_lo <= fill <= fill_hi:
             return False

@@ -83,9 +83,10 @@ def test_no_depth_uses_ceiling_distance_or_reports_no_range():
     ],
 )
 def test_what_is_not_a_whole_beacon_is_rejected(paint):
+    # in a three-ring search: "113" merges into the valid two-ring image "13", a drawing no detector can tell apart
     img = blank()
     paint(img)
-    assert detect(img, flat_depth(), K) == []
+    assert detect(img, flat_depth(), K, rings=3) == []
 
 
 def test_nested_rectangles_and_offset_disks_are_rejected():
@@ -99,11 +100,22 @@ def test_nested_rectangles_and_offset_disks_are_rejected():
     assert detect(img, flat_depth(), K) == []
 
 
-def test_two_ring_beacons_when_asked():
-    img = paint_beacon(blank(), (300.0, 200.0), (28.0, 14.0), "31")
-    assert detect(img, None, K) == []
-    (d,) = detect(img, None, K, rings=(2, 3))
-    assert d.code == "31"
+def test_every_ring_count_by_default_and_only_those_asked_for():
+    from omniloc.world.model import RING_COUNTS
+
+    assert DetectOptions().rings == RING_COUNTS and DetectOptions().grouping.rings == RING_COUNTS
+    img = blank()
+    truth = {"31": (100.0, 100.0), "1232": (300.0, 120.0), "21321": (500.0, 130.0), "312312": (200.0, 330.0),
+             "213": (470.0, 350.0)}
+    for code, c in truth.items():
+        n = len(code)
+        paint_beacon(img, c, tuple(60.0 * (0.72 ** i) if n == 6 else 50.0 * (0.7 ** i) for i in range(n)), code)
+    found = {d.code: (d.u, d.v) for d in detect(img, None, K)}
+    assert set(found) == set(truth)
+    for code, (u, v) in found.items():
+        assert math.hypot(u - truth[code][0], v - truth[code][1]) < 0.5
+    assert [d.code for d in detect(img, None, K, rings=(2, 3))] == ["31", "213"]
+    assert [d.code for d in detect(img, None, K, rings=4)] == ["1232"]
 
 
 # ---------------------------------------------------------------- never raises, finds nothing on non-beacons

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import math
 
-from ._args import write_json
+from . import CLIError
+from ._args import load_world_arg, write_json
 
 HELP = "find and decode the ceiling beacons in an RGB image (+ depth): centres, bearings, ranges"
 
@@ -42,10 +43,42 @@ def add_arguments(parser) -> None:
     parser.add_argument("--hue-tolerance", metavar="DEG", type=float,
                         help="largest hue distance from pure red / green / blue, degrees (default 40)")
     parser.add_argument("--min-blob-pixels", metavar="N", type=int, help="ignore smaller blobs (default 12)")
+    look_for = parser.add_mutually_exclusive_group()
+    look_for.add_argument("--world", metavar="FILE",
+                          help="world file (TOML): look only for the ring counts of its beacons")
+    look_for.add_argument("--rings", metavar="N[,N...]",
+                          help="look only for beacons of these disk counts (default: every count a world may hold)")
+
+
+def _ring_counts(args) -> tuple[int, ...] | None:
+    """The ring counts to look for: from ``--rings``, from the ``--world`` file's beacons, or None (every count)."""
+    from ..world.model import RING_COUNTS
+
+    allowed = ", ".join(str(r) for r in RING_COUNTS)
+    if args.rings is not None:
+        counts = []
+        for part in str(args.rings).split(","):
+            try:
+                n = int(part.strip())
+            except ValueError:
+                raise CLIError(f"--rings: {part.strip()!r} is not an integer (in {args.rings!r}); "
+                               f"allowed disk counts: {allowed}") from None
+            if n not in RING_COUNTS:
+                raise CLIError(f"--rings: {n} disks is not a beacon's disk count (in {args.rings!r}); "
+                               f"allowed: {allowed}")
+            counts.append(n)
+        return tuple(sorted(set(counts)))
+    if args.world is not None:
+        counts = load_world_arg(args.world).ring_counts
+        if not counts:
+            raise CLIError(f"--world: {args.world} has no beacons, so there is nothing to look for")
+        return counts
+    return None
 
 
 def _options(args) -> dict:
     options = {
+        "rings": _ring_counts(args),
         "ceiling_distance_m": args.ceiling_distance,
         "min_saturation": args.min_saturation,
         "min_chroma": args.min_chroma,

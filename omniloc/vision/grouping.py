@@ -32,6 +32,7 @@ from functools import lru_cache
 import numpy as np
 
 from .._jit import njit
+from ..world.model import RING_COUNTS
 from ._enclosure import _drop_enclosed
 from ._kernels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
 
@@ -45,7 +46,10 @@ class GroupingParams:
     Attributes
     ----------
     rings : int or tuple of int
-        Allowed numbers of disks per beacon (default 3).
+        Allowed numbers of disks per beacon (default every count a world may
+        hold, ``omniloc.world.model.RING_COUNTS``; a world's own counts are
+        ``World.ring_counts``). Every count may be searched at once: the inside
+        of a target with more disks is never taken for a beacon of fewer.
     min_blob_pixels : int
         Blobs with fewer pixels are ignored [pixels].
     centre_tolerance : float
@@ -64,7 +68,7 @@ class GroupingParams:
         means it may not touch the first or last row or column.
     """
 
-    rings: int | tuple[int, ...] = 3
+    rings: int | tuple[int, ...] = RING_COUNTS
     min_blob_pixels: int = 12
     centre_tolerance: float = 0.15
     centre_tolerance_px: float = 1.0

@@ -1,7 +1,8 @@
 """A slow, plain reference ray-caster for testing omniloc.render (obvious loops, one ray per sample).
 
-Model (the same as the renderer's): the ray through a pixel's centre decides the
-surface and the depth; on the ceiling the colour is the average of the ceiling
+Model (the same as the renderer's): the ray through a pixel's centre (through
+the camera's lens distortion, undistorted by plain fixed-point iteration) decides
+the surface and the planar depth; on the ceiling the colour is the average of the ceiling
 texture (grey, or the smallest beacon disk that contains the point) over
 ``samples x samples`` rays spread evenly over the pixel, each intersected with
 the ceiling plane.
@@ -20,11 +21,33 @@ FACE_NAMES = ("x-", "x+", "y-", "y+", "floor", "ceiling")
 FACE_RGB = (END_WALL_RGB, END_WALL_RGB, SIDE_WALL_RGB, SIDE_WALL_RGB, FLOOR_RGB, CEILING_RGB)
 
 
-def ray_direction(R, K, u, v):
-    """World direction of the ray through pixel (u, v); its camera z component is 1."""
+def undistort_fixed_point(xd, yd, lens, iterations=500):
+    """Undistorted normalized (x, y) of distorted (xd, yd): OpenCV's fixed-point iteration, run to convergence.
+
+    x = (xd - tangential(x, y)) / radial(x, y), repeated until it stops moving
+    (an algorithm independent of omniloc's Newton solver).
+    """
+    k1, k2, p1, p2, k3 = lens
+    x, y = xd, yd
+    for _ in range(iterations):
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+        dx = 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        dy = p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        nx, ny = (xd - dx) / radial, (yd - dy) / radial
+        if abs(nx - x) < 1e-15 and abs(ny - y) < 1e-15:
+            return nx, ny
+        x, y = nx, ny
+    raise AssertionError(f"reference undistortion did not converge at ({xd}, {yd}) for lens {lens}")
+
+
+def ray_direction(R, K, u, v, lens=(0.0, 0.0, 0.0, 0.0, 0.0)):
+    """World direction of the ray through pixel (u, v) of a camera with distortion ``lens``; its camera z is 1."""
     fx, fy, cx, cy = K[0][0], K[1][1], K[0][2], K[1][2]
     xc = (u - cx) / fx
     yc = (v - cy) / fy
+    if any(lens):
+        xc, yc = undistort_fixed_point(xc, yc, lens)
     return [R[i][0] * xc + R[i][1] * yc + R[i][2] for i in range(3)]
 
 
@@ -78,6 +101,7 @@ def reference_render(world, pose, camera: Camera | None = None, samples: int = 8
     R = T[:3, :3].tolist()
     origin = T[:3, 3].tolist()
     K = camera.K.tolist()
+    lens = tuple(camera.distortion)
     room = world.room
     H, W = camera.height, camera.width
     rgb = np.zeros((H, W, 3))
@@ -86,7 +110,7 @@ def reference_render(world, pose, camera: Camera | None = None, samples: int = 8
     offsets = [(i + 0.5) / samples - 0.5 for i in range(samples)]
     for v in range(H):
         for u in range(W):
-            d = ray_direction(R, K, u, v)
+            d = ray_direction(R, K, u, v, lens)
             face, t = exit_face(origin, d, room)
             depth[v, u] = t
             faces[v, u] = face
@@ -96,10 +120,77 @@ def reference_render(world, pose, camera: Camera | None = None, samples: int = 8
             total = [0.0, 0.0, 0.0]
             for dv in offsets:
                 for du in offsets:
-                    ds = ray_direction(R, K, u + du, v + dv)
+                    ds = ray_direction(R, K, u + du, v + dv, lens)
                     ts = (room.height - origin[2]) / ds[2]
                     colour = ceiling_colour(origin[0] + ts * ds[0], origin[1] + ts * ds[1], world.beacons)
                     for k in range(3):
                         total[k] += colour[k]
             rgb[v, u] = [c / samples**2 for c in total]
+    return rgb, depth, faces
+
+
+def _undistort_np(xd, yd, lens, iterations=300):
+    """Arrays: OpenCV's fixed-point undistortion (see undistort_fixed_point), run until nothing moves."""
+    k1, k2, p1, p2, k3 = lens
+    x, y = xd.copy(), yd.copy()
+    for _ in range(iterations):
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+        nx = (xd - (2 * p1 * x * y + p2 * (r2 + 2 * x * x))) / radial
+        ny = (yd - (p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)) / radial
+        moved = max(np.abs(nx - x).max(), np.abs(ny - y).max())
+        x, y = nx, ny
+        if moved < 1e-14:
+            return x, y
+    raise AssertionError(f"reference undistortion did not converge for lens {lens}")
+
+
+def reference_render_np(world, pose, camera: Camera | None = None, samples: int = 8):
+    """The same model as :func:`reference_render` in array form (numpy), fast enough for larger images.
+
+    Returns rgb (H, W, 3) float, depth (H, W) float, face (H, W) int.
+    """
+    camera = camera or Camera.from_params(world.camera)
+    T = camera.T_world_camera(pose)
+    R, origin = T[:3, :3], T[:3, 3]
+    K = camera.K
+    lens = tuple(camera.distortion)
+    room = world.room
+    H, W = camera.height, camera.width
+    lo = np.array([-room.length / 2, -room.width / 2, 0.0])
+    hi = np.array([room.length / 2, room.width / 2, room.height])
+
+    def rays(u, v):
+        x = (u - K[0, 2]) / K[0, 0]
+        y = (v - K[1, 2]) / K[1, 1]
+        if any(lens):
+            x, y = _undistort_np(x, y, lens)
+        return np.stack([x, y, np.ones_like(x)], -1) @ R.T
+
+    v, u = np.mgrid[0:H, 0:W].astype(float)
+    d = rays(u, v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_axis = np.where(d > 0, (hi - origin) / d, np.where(d < 0, (lo - origin) / d, np.inf))
+    axis = np.argmin(t_axis, -1)
+    depth = np.take_along_axis(t_axis, axis[..., None], -1)[..., 0]
+    faces = 2 * axis + (np.take_along_axis(d, axis[..., None], -1)[..., 0] > 0)
+    rgb = np.array(FACE_RGB, dtype=float)[faces]
+    offsets = (np.arange(samples) + 0.5) / samples - 0.5
+    on = faces == 5
+    du, dv = np.meshgrid(offsets, offsets)
+    us = u[on][:, None] + du.ravel()[None, :]
+    vs = v[on][:, None] + dv.ravel()[None, :]
+    ds = rays(us, vs)
+    ts = (room.height - origin[2]) / ds[..., 2]
+    px = origin[0] + ts * ds[..., 0]
+    py = origin[1] + ts * ds[..., 1]
+    colour = np.broadcast_to(np.array(CEILING_RGB, dtype=float), px.shape + (3,)).copy()
+    smallest = np.full(px.shape, np.inf)
+    for b in world.beacons:
+        r = np.hypot(px - b.x, py - b.y)
+        for radius, digit in zip(b.radii, b.colours):
+            inside = (r <= radius) & (radius < smallest)
+            smallest[inside] = radius
+            colour[inside] = DISK_RGB[digit]
+    rgb[on] = colour.mean(axis=1)
     return rgb, depth, faces

@@ -133,6 +133,7 @@ class Camera:
         object.__setattr__(self, "height", int(self.height))
         object.__setattr__(self, "depth_scale", float(self.depth_scale))
         object.__setattr__(self, "distortion", check_coefficients(self.distortion))
+        object.__setattr__(self, "_distorted", not is_zero(self.distortion))
 
     @classmethod
     def from_params(cls, params: CameraParams) -> "Camera":
@@ -153,7 +154,7 @@ class Camera:
     @property
     def distorted(self) -> bool:
         """True when the lens has distortion (any coefficient non-zero)."""
-        return not is_zero(self.distortion)
+        return self._distorted
 
     def _require_mount(self, what: str) -> np.ndarray:
         if self.T_robot_camera is None:

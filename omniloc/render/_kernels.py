@@ -595,6 +595,32 @@ def _noise_row(flat, depth, v, W, table, off, col_x, dv, p):
         depth[v, u] = zq if (table[oi + u] >= thr and zq > zero) else zero
 
 
+@njit(inline="always")
+def _noise_setup(noise, W):
+    """(noisy, p, col_x, ncy) for :func:`_noise_row` from the noise vector (empty: exact) and the image width.
+
+    p: the parameter tuple of _noise_row; col_x (3 W,) float32: the illumination's
+    column factor of every byte; ncy: the principal point's row [px].
+    """
+    noisy = noise.shape[0] == N_PARAMS
+    par = np.zeros(N_PARAMS)
+    if noisy:
+        par[:] = noise
+    q = par[N_QUANTUM] if par[N_QUANTUM] > 0.0 else 2.0**-20  # no quantum: round to ~1 um
+    # gain, gx, gy, vignetting, black, sd0, sd1, depth coefficient, 1 / quantum, quantum, dropout threshold
+    p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
+         par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
+    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2), for each byte of a row
+    col_x = np.empty(3 * W if noisy else 0, dtype=np.float32)
+    for u in range(col_x.shape[0] // 3):
+        du = u - par[N_CX]
+        x = np.float32((1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du))
+        col_x[3 * u] = x
+        col_x[3 * u + 1] = x
+        col_x[3 * u + 2] = x
+    return noisy, p, col_x, par[N_CY]
+
+
 @njit
 def _render_rows(
     first, step, rgb, depth, M, c, lo, hi, templates, upright,
@@ -625,23 +651,7 @@ def _render_rows(
     B = bbox.shape[0]
     breaks = np.empty(16)
     faces = np.empty(16, np.int64)
-    noisy = noise.shape[0] == N_PARAMS
-    par = np.zeros(N_PARAMS)
-    if noisy:
-        par[:] = noise
-    q = par[N_QUANTUM] if par[N_QUANTUM] > 0.0 else 2.0**-20  # no quantum: round to ~1 um
-    # gain, gx, gy, vignetting, black, sd0, sd1, depth coefficient, 1 / quantum, quantum, dropout threshold
-    p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
-         par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
-    ncy = par[N_CY]
-    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2), for each byte of a row
-    col_x = np.empty(3 * W if noisy else 0, dtype=np.float32)
-    for u in range(col_x.shape[0] // 3):
-        du = u - par[N_CX]
-        x = np.float32((1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du))
-        col_x[3 * u] = x
-        col_x[3 * u + 1] = x
-        col_x[3 * u + 2] = x
+    noisy, p, col_x, ncy = _noise_setup(noise, W)
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])

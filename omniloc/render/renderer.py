@@ -22,6 +22,7 @@ import numba
 import numpy as np
 
 from .._jit import threads_pay
+from ..errors import InputError
 from ..world.model import CameraParams, World
 from . import _kernels
 from ..geometry.camera import Camera
@@ -136,7 +137,32 @@ def _world_constants(world: World) -> tuple:
     return _build_scene(world.beacons), lo, hi, _default_camera(world.camera)
 
 
+def _lens_constants(camera: Camera) -> tuple:
+    """(LensRays, largest undistorted radius in the image) of a camera with distortion."""
+    from ._lens import lens_rays
+
+    K = camera.K
+    if not (K[0, 1] == 0.0 and K[1, 0] == 0.0 and K[2, 0] == 0.0 and K[2, 1] == 0.0 and K[2, 2] == 1.0):
+        raise InputError(f"camera: rendering through distortion needs K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], "
+                         f"got {K.tolist()}")
+    rays = lens_rays(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), camera.width, camera.height,
+                     camera.distortion)
+    bad = np.isnan(rays.corners[..., 0])
+    if bad.any():
+        v, u = np.argwhere(bad)[0]
+        raise InputError(
+            f"camera: distortion {list(camera.distortion)} cannot be inverted at pixel corner ({u - 0.5:g}, "
+            f"{v - 0.5:g}) of the {camera.width} x {camera.height} image: the lens model folds over inside the "
+            "image (see omniloc.geometry.distortion); allowed are lenses that are one-to-one over the whole image"
+        )
+    for a in rays:
+        a.setflags(write=False)
+    r_max = float(np.sqrt((rays.corners**2).sum(-1)).max()) * (1.0 + 1e-9)
+    return rays, r_max
+
+
 _scene_of = _IdentityCache(_world_constants)
+_lens_of = _IdentityCache(_lens_constants)
 _camera_of = _IdentityCache(_camera_constants)
 _crosstalk_of = _IdentityCache(lambda colours: {})  # scene colours -> {crosstalk: mixed colours}
 
@@ -316,7 +342,12 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         camera = default_camera
     elif not isinstance(camera, Camera):
         raise ValueError(f"camera: expected an omniloc Camera or None, got {type(camera).__name__}")
-    K, Kinv, plain = _camera_of(camera)
+    if camera.T_robot_camera is None:
+        raise InputError(
+            "camera: rendering needs the camera's mount T_robot_camera, which this camera does not have; "
+            "give it with camera.with_mount(T), e.g. Camera.from_params(world.camera).T_robot_camera"
+        )
+    _, Kinv, _ = _camera_of(camera)
     T, M = _kernels._camera_pose(p, camera.T_robot_camera, Kinv)
     room = world.room
     cx, cy, cz = T[0, 3], T[1, 3], T[2, 3]
@@ -336,24 +367,56 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         if profile.crosstalk:
             templates, ceiling = _palette(camera.width, profile.crosstalk)
             colours = _crosstalk_colours(colours, profile.crosstalk)
-    upright = plain and T[2, 0] == 0.0 and T[2, 1] == 0.0 and T[2, 2] > 0.0
-    a = room.height - cz
-    scale = np.array([a / K[0, 0], a / K[1, 1]])
-    R = np.ascontiguousarray(T[:3, :3])
-    c = np.ascontiguousarray(T[:3, 3])
-    bbox, centre_px, G = _kernels._beacon_setup(
-        M, R, c, K, room.height, centres, outer, camera.width, camera.height, upright, _polygon(),
-    )
     rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
     depth = np.empty((camera.height, camera.width), dtype=np.float32)
-    args = (rgb, depth, M, c, lo, hi, templates, upright, bbox, centre_px, scale, G, radii, rings, colours,
-            ceiling, noise_vec, key, table)
-    if _use_threads(camera.width * camera.height, parallel):
-        _kernels._render_parallel(*args, _ROW_CHUNKS)
+    threads = _use_threads(camera.width * camera.height, parallel)
+    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi)
+    if camera.distorted:
+        _render_lens(rgb, depth, camera, world, T, scene, (noise_vec, key, table), threads)
     else:
-        _kernels._render_rows(0, 1, *args)
+        _render_pinhole(rgb, depth, camera, world, T, M, scene, (noise_vec, key, table), threads)
     rgb.setflags(write=False)
     depth.setflags(write=False)
     p.setflags(write=False)
     T.setflags(write=False)
     return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
+
+
+def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> None:
+    """Fill rgb and depth for a camera without distortion (row runs, see _kernels)."""
+    templates, ceiling, centres, radii, rings, colours, outer, lo, hi = scene
+    K, _, plain = _camera_of(camera)
+    upright = plain and T[2, 0] == 0.0 and T[2, 1] == 0.0 and T[2, 2] > 0.0
+    cz = T[2, 3]
+    a = world.room.height - cz
+    scale = np.array([a / K[0, 0], a / K[1, 1]])
+    R = np.ascontiguousarray(T[:3, :3])
+    c = np.ascontiguousarray(T[:3, 3])
+    bbox, centre_px, G = _kernels._beacon_setup(
+        M, R, c, K, world.room.height, centres, outer, camera.width, camera.height, upright, _polygon(),
+    )
+    args = (rgb, depth, M, c, lo, hi, templates, upright, bbox, centre_px, scale, G, radii, rings, colours,
+            ceiling, *noise)
+    if threads:
+        _kernels._render_parallel(*args, _ROW_CHUNKS)
+    else:
+        _kernels._render_rows(0, 1, *args)
+
+
+def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
+    """Fill rgb and depth through the camera's lens distortion, one ray per pixel (see _lens)."""
+    from . import _lens
+
+    templates, ceiling, centres, radii, rings, colours, outer, lo, hi = scene
+    rays, r_max = _lens_of(camera)
+    R = np.ascontiguousarray(T[:3, :3])
+    c = np.ascontiguousarray(T[:3, 3])
+    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, r_max,
+                              (camera.width, camera.height), _polygon())
+    view = _lens.LensView(R, c, bbox)
+    lens_scene = _lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling)
+    noise_in = _lens.NoiseInput(*noise)
+    if threads:
+        _lens.render_parallel(rgb, depth, view, lens_scene, rays, noise_in, _ROW_CHUNKS)
+    else:
+        _lens.render_rows(0, 1, rgb, depth, view, lens_scene, rays, noise_in)

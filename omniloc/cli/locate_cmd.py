@@ -1,5 +1,8 @@
 """``omniloc locate``: the robot's pose from one RGB-D frame (image files and camera.json).
 
+The camera's mount comes from camera.json's ``T_robot_camera`` when the file has
+it, else from the world's ``[camera]`` (``--world``, or the default world).
+
 Exit status: 0 with a fix; 1 when the frame gives no fix (too few or
 inconsistent beacons: not an error, the reason is printed and, with ``--json``,
 written with ``"ok": false``); 2 for bad input (missing or corrupt files,

@@ -92,3 +92,76 @@ def test_three_everywhere_is_impossible():
         one = World(room=Room(10, 10, 4), beacons=(Beacon("121", dist, 0.0),))
         poses = np.column_stack([np.zeros((72, 2)), headings])
         assert visible_mask(one, poses).all() == expect
+
+
+def _visible_mask_reference(world, poses, camera):
+    """Every beacon against every pose, in plain numpy (24 edge samples of the outer disk)."""
+    poses = np.atleast_2d(poses)
+    phi = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    out = np.zeros((len(poses), len(world.beacons)), dtype=bool)
+    R, t = camera.T_robot_camera[:3, :3], camera.T_robot_camera[:3, 3]
+    for p, (x, y, th) in enumerate(poses):
+        c, s = math.cos(th), math.sin(th)
+        for j, b in enumerate(world.beacons):
+            ex = b.x + b.outer_radius * np.cos(phi) - x
+            ey = b.y + b.outer_radius * np.sin(phi) - y
+            pr = np.stack([c * ex + s * ey, -s * ex + c * ey, np.full_like(ex, world.room.height)], -1)
+            pc = (pr - t) @ R
+            z = pc[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = camera.K[0, 0] * pc[:, 0] / z + camera.K[0, 2]
+                v = camera.K[1, 1] * pc[:, 1] / z + camera.K[1, 2]
+            out[p, j] = bool(np.all((z > 0) & (u >= 0.5) & (u <= camera.width - 1.5)
+                                    & (v >= 0.5) & (v <= camera.height - 1.5)))
+    return out
+
+
+@pytest.mark.parametrize("tilt", [(0.0, 0.0), (3.0, -5.0)])
+def test_visible_mask_matches_every_beacon_against_every_pose(tilt):
+    rng = np.random.default_rng(11)
+    beacons = tuple(Beacon("121", float(x), float(y), (float(r), float(r) * 0.6, float(r) * 0.3))
+                    for x, y, r in zip(rng.uniform(-9, 9, 150), rng.uniform(-4, 4, 150), rng.uniform(0.05, 0.3, 150)))
+    world = World(room=Room(20, 10, 3.5), beacons=beacons, camera=CameraParams(tilt_deg=tilt))
+    camera = Camera.from_params(world.camera)
+    poses = np.column_stack([rng.uniform(-9, 9, 60), rng.uniform(-4, 4, 60), rng.uniform(-math.pi, math.pi, 60)])
+    expect = _visible_mask_reference(world, poses, camera)
+    got = visible_mask(world, poses, camera)
+    assert expect.sum() > 100  # the test sees plenty of beacons
+    np.testing.assert_array_equal(got, expect)
+
+
+def test_footprint_reach_bounds_every_visible_centre():
+    from omniloc.world.coverage import footprint_reach
+
+    cam = Camera.from_params(CameraParams(tilt_deg=(4.0, 2.0)))
+    reach = footprint_reach(cam, 4.0)
+    # the image corners on the ceiling are at most the reach away, and it is not loose
+    f = cam.K[0, 0]
+    assert 3.9 * math.hypot(320, 240) / f < reach < 3.9 * math.hypot(320, 240) / f + 0.5
+    assert footprint_reach(Camera.from_params(CameraParams(hfov_deg=179.0)), 4.0) > 100
+
+
+def test_coverage_of_a_large_map_is_bounded():
+    """A 2,000-beacon map: coverage streams one grid column at a time and looks only at nearby beacons."""
+    xs, ys = np.meshgrid(np.linspace(-39.5, 39.5, 50), np.linspace(-19.5, 19.5, 40), indexing="ij")
+    beacons = tuple(Beacon("121", float(x), float(y)) for x, y in zip(xs.ravel(), ys.ravel()))
+    world = World(room=Room(80, 40, 4), beacons=beacons)
+    assert len(beacons) == 2000
+    cov = coverage(world, step=1.0, headings=4)
+    assert cov.counts.shape == (81, 41, 4)
+    assert cov.min_visible >= 1 and cov.counts.max() <= 30
+    idx = [(0, 0, 0), (40, 20, 1), (80, 40, 3), (13, 7, 2), (66, 33, 0)]
+    poses = np.array([[cov.xs[i], cov.ys[j], cov.thetas[k]] for i, j, k in idx])
+    ref = _visible_mask_reference(world, poses, Camera.from_params(world.camera))
+    np.testing.assert_array_equal([cov.counts[i] for i in idx], ref.sum(axis=1))
+    np.testing.assert_array_equal(visible_mask(world, poses), ref)
+
+
+def test_pose_grid_limits_are_input_errors():
+    from omniloc.errors import InputError
+
+    w = default_world()
+    for kwargs in ({"step": float("inf")}, {"step": -1.0}, {"headings": 0}, {"margin": float("nan")},
+                   {"margin": -1.0}, {"step": 0.001, "headings": 1000}):
+        with pytest.raises(InputError):
+            pose_grid(w, **kwargs)

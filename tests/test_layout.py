@@ -9,7 +9,7 @@ import pytest
 
 from omniloc.cli import main
 from omniloc.world.coverage import coverage, pose_grid, spread_m, visible_mask
-from omniloc.world.layout import (LayoutConfig, _margins, _score_kernel, _view, default_radii, grid_coverage,
+from omniloc.world.layout import (LayoutConfig, _margins, _score_kernel, _view, default_radii,
                             plot_layout, propose_layout)
 from omniloc.geometry.camera import Camera
 from omniloc.world.model import (Beacon, CameraParams, Room, World, WorldError, code_reuse_spacing, default_world,
@@ -57,14 +57,6 @@ def test_score_kernel_matches_a_plain_python_reference():
         ref_fails, ref_penalty = _naive_score(M, xy, 0.1, 140.0)
         assert fails == ref_fails
         assert penalty == pytest.approx(ref_penalty, rel=1e-9)
-
-
-def test_grid_coverage_equals_coverage():
-    world = default_world()
-    a = grid_coverage(world, 0.5, 4, 0.25, chunk=37)
-    b = coverage(world, 0.5, 4, 0.25)
-    np.testing.assert_array_equal(a.counts, b.counts)
-    np.testing.assert_array_equal(a.good, b.good)
 
 
 # --------------------------------------------------------------------------- proposals
@@ -187,7 +179,7 @@ def test_plot_layout_marks_uncovered_poses(tmp_path):
     world = World(room=Room(3.0, 2.0, 3.0), beacons=(Beacon("121", 0.0, 0.0),))
     from omniloc.world.layout import Layout
 
-    layout = Layout(world, grid_coverage(world, 0.5, 4, 0.25), lattice_beacons=1)
+    layout = Layout(world, coverage(world, 0.5, 4, 0.25), lattice_beacons=1)
     assert not layout.complete
     plot_layout(layout, tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 1000

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from ._args import add_world_argument, load_world_arg, write_json
 
 HELP = "print the world (default corridor or a TOML file) and its beacon coverage; --check validates a file"
@@ -29,6 +31,8 @@ def run(args) -> int:
         raise ValueError(f"--step: must be > 0 metres, got {args.step}")
     if args.headings < 1:
         raise ValueError(f"--headings: must be >= 1, got {args.headings}")
+    if not (math.isfinite(args.step) and math.isfinite(args.margin) and args.margin >= 0):
+        raise ValueError(f"--step and --margin: must be finite and --margin >= 0 [m], got {args.step}, {args.margin}")
     world = load_world_arg(args.world)
     cov = coverage(world, step=args.step, headings=args.headings, margin=args.margin)
     data = world_to_dict(world)

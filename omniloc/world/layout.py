@@ -28,11 +28,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .._jit import njit
-from .coverage import Coverage, pose_grid, visible_mask
+from .coverage import Coverage, coverage, pose_grid
 from ..geometry.camera import Camera
 from .model import DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
-__all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "grid_coverage", "draw_layout",
+__all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "draw_layout",
            "plot_layout"]
 
 
@@ -453,26 +453,6 @@ def _lattices(room: Room, radius: float, max_beacons: int):
                 yield count, np.array(pts)
 
 
-def grid_coverage(world: World, step: float, headings: int, margin: float, min_spread: float = 0.1,
-                  camera: Camera | None = None, chunk: int = 2000) -> Coverage:
-    """:func:`omniloc.coverage.coverage`, computed in chunks of poses so big grids fit in memory.
-
-    Parameters are those of :func:`omniloc.coverage.coverage` (metres, radians);
-    ``chunk`` is the number of poses per call to ``visible_mask``.
-    """
-    xs, ys, thetas, poses = pose_grid(world, step, headings, margin)
-    flat = poses.reshape(-1, 3)
-    centres = np.array([[b.x, b.y] for b in world.beacons]).reshape(-1, 2)
-    counts = np.empty(len(flat), dtype=int)
-    good = np.empty(len(flat), dtype=bool)
-    for a in range(0, len(flat), chunk):
-        vis = visible_mask(world, flat[a : a + chunk], camera)
-        counts[a : a + chunk] = vis.sum(axis=1)
-        good[a : a + chunk] = (vis.sum(axis=1) >= 3) & (_spread(vis, centres) >= min_spread)
-    shape = poses.shape[:3]
-    return Coverage(xs, ys, thetas, counts.reshape(shape), good.reshape(shape))
-
-
 def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 3,
                    radii: tuple[float, ...] | None = None, config: LayoutConfig | None = None) -> Layout:
     """Propose beacon positions and codes for ``room``.
@@ -608,7 +588,7 @@ def _finish(state: _State, base: World, radii, codes_all, lattice_beacons: int, 
             codes = balanced
     beacons = tuple(Beacon(codes_all[c], float(x) + 0.0, float(y) + 0.0, radii) for c, (x, y) in zip(codes, xy))
     world = World(room=base.room, beacons=beacons, camera=base.camera, robot=base.robot)
-    cov = grid_coverage(world, config.check_step, config.check_headings, config.margin, config.min_spread)
+    cov = coverage(world, config.check_step, config.check_headings, config.margin, min_spread=config.min_spread)
     return Layout(world=world, coverage=cov, lattice_beacons=lattice_beacons)
 
 

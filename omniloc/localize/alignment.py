@@ -84,7 +84,7 @@ def align_2d(source, target, weights=None) -> np.ndarray:
 
 
 def _align(s: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
-    x, y, th, spread, scale2 = _align_kernel(
+    x, y, th, spread, scale2 = align_kernel(
         np.ascontiguousarray(s, dtype=np.float64), np.ascontiguousarray(q, dtype=np.float64),
         np.ascontiguousarray(w, dtype=np.float64))
     if not spread > 1e-24 * scale2:
@@ -95,8 +95,9 @@ def _align(s: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 @njit
-def _align_kernel(s, q, w):
-    """Weighted 2-D Kabsch: (x, y, theta, weighted spread of s [m^2], scale^2 * sum w)."""
+def align_kernel(s, q, w):
+    """Compiled weighted 2-D Kabsch for other kernels (no validation): (x, y, theta [rad],
+    weighted spread of s [m^2], scale^2 * sum w); the points coincide when spread <= 1e-24 * the last."""
     n = s.shape[0]
     sw = 0.0
     sbx = sby = qbx = qby = 0.0

@@ -77,7 +77,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import njit
+from ..geometry.se2 import wrap_angle
 from .alignment import _align, _refine_kernel, wrap
+from .association import MAX_HYPOTHESES, hypotheses, inliers, map_index
 from .tilt import plane_normal
 from .trilateration import (
     MIN_FLATNESS,
@@ -227,20 +229,21 @@ def _fail(method: str, reason: str, tilt=(0.0, 0.0)) -> PoseFix:
 
 # --------------------------------------------------------------------------- map cache
 
-_MAP_CACHE: list = []  # [(world, codes -> indices, xy)], a few entries, identity-keyed
+_MAP_CACHE: list = []  # [(world, codes -> indices, xy, MapIndex, code ids)], a few entries, identity-keyed
 
 
 def _map_of(world):
-    for w, index, xy in _MAP_CACHE:
-        if w is world:
-            return index, xy
+    for entry in _MAP_CACHE:
+        if entry[0] is world:
+            return entry[1:]
     index: dict[str, list[int]] = {}
     for i, b in enumerate(world.beacons):
         index.setdefault(b.code, []).append(i)
     xy = np.array([[b.x, b.y] for b in world.beacons], dtype=float).reshape(-1, 2)
-    _MAP_CACHE.insert(0, (world, index, xy))
+    by_code, code_ids = map_index([b.code for b in world.beacons], xy)
+    _MAP_CACHE.insert(0, (world, index, xy, by_code, code_ids))
     del _MAP_CACHE[8:]
-    return index, xy
+    return index, xy, by_code, code_ids
 
 
 # --------------------------------------------------------------------------- input
@@ -353,7 +356,7 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
     focal = 0.5 * float(K[0, 0] + K[1, 1])
     prior_pose = _prior_pose(prior)
 
-    index, map_xy = _map_of(world)
+    index, map_xy, by_code, code_ids = _map_of(world)
     dets = list(detections)
     if not dets:
         return _fail(name, "no beacons detected")
@@ -442,7 +445,8 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         return _fail(name, _too_few(name, [codes[i] for i in idx], bad_range), tilt)
 
     # ---- association and consensus
-    assoc = _associate([codes[i] for i in idx], index, src[idx], map_xy, thr, prior_pose, cfg.prior_gate)
+    assoc = _associate([codes[i] for i in idx], index, src[idx], (map_xy, by_code, code_ids), thr, prior_pose,
+                       cfg.prior_gate)
     if isinstance(assoc, str):
         return _fail(name, assoc, tilt)
     sel, mapi, pose0 = assoc
@@ -485,17 +489,17 @@ class _Common:
 # --------------------------------------------------------------------------- association
 
 
-def _associate(codes, index, src, map_xy, thr, prior, gate):
+def _associate(codes, index, src, the_map, thr, prior, gate):
     """Inlier detections, their map beacons and a first pose; or a reason string.
 
     Returns ``(sel, mapi, pose)`` with ``sel`` indices into ``codes``/``src`` and
     ``mapi`` the map index of each.
     """
+    map_xy, by_code, code_ids = the_map
     n = len(codes)
-    cand = [index[c] for c in codes]
-    unique = all(len(c) == 1 for c in cand) and len(set(codes)) == n
+    unique = all(len(index[c]) == 1 for c in codes) and len(set(codes)) == n
     if unique:
-        mapi = np.array([c[0] for c in cand])
+        mapi = np.array([index[c][0] for c in codes])
         q = map_xy[mapi]
         try:
             pose = _align(src, q, np.ones(n))
@@ -509,55 +513,60 @@ def _associate(codes, index, src, map_xy, thr, prior, gate):
                 f"the two visible beacons ({codes[0]}, {codes[1]}) disagree with the map by "
                 f"{r.max() * 2:.3f} m; cannot tell which is wrong"
             )
-    # correspondences (detection, map beacon)
-    corr = [(i, j) for i in range(n) for j in cand[i]]
-    hyps = []
-    for (i1, j1), (i2, j2) in itertools.combinations(corr, 2):
-        if i2 == i1 or j2 == j1:
-            continue
-        ds = src[i2] - src[i1]
-        dq = map_xy[j2] - map_xy[j1]
-        if abs(math.hypot(*ds) - math.hypot(*dq)) > 2 * thr:
-            continue
-        hyps.append(_align(src[[i1, i2]], map_xy[[j1, j2]], np.ones(2)))
-    if not hyps:
+    det_code = np.array([code_ids[c] for c in codes], dtype=np.int64)
+    found = None
+    if prior is not None:  # the poses within the gate first: enough when they explain every detection
+        found = hypotheses(src, det_code, by_code, thr, prior, gate)
+        if found is not None and not (len(found[1]) and found[1].max() == n):
+            found = None
+    if found is None:
+        found = hypotheses(src, det_code, by_code, thr)
+    if found is None:
+        return f"ambiguous association of beacons ({', '.join(codes)}): more than {MAX_HYPOTHESES} poses fit; give a prior"
+    poses, counts, costs = found
+    if not len(counts) or counts.max() < 2:
         return f"no two of the {n} beacons ({', '.join(codes)}) agree with the map"
-    scored = []
-    for pose in hyps:
-        sel, mapi, cost = _inliers(pose, src, corr, map_xy, thr)
-        scored.append((len(sel), -cost, tuple(zip(sel, mapi)), pose))
-    best_n = max(s[0] for s in scored)
-    top = sorted((s for s in scored if s[0] == best_n), key=lambda s: -s[1])
-    best = top[0]
-
-    def differ(a, b):  # two hypotheses that put the robot in clearly different places
-        return math.hypot(a[0] - b[0], a[1] - b[1]) > 2 * thr or abs(wrap(a[2] - b[2])) > 2 * thr
-
-    rivals = [t for t in top[1:] if differ(t[3], best[3])]
-    if rivals:
-        if prior is None:
-            return (
-                f"ambiguous association of beacons ({', '.join(codes)}): {len(rivals) + 1} different poses "
-                f"fit {best_n} of them equally well; give a prior"
-            )
-        dist = [math.hypot(t[3][0] - prior[0], t[3][1] - prior[1]) for t in top]
-        k = int(np.argmin(dist))
-        best = top[k]
-        near_rival = any(differ(t[3], best[3]) and d <= gate for t, d in zip(top, dist))
-        if dist[k] > gate or near_rival:
-            return f"ambiguous association of beacons ({', '.join(codes)}); the prior does not decide it"
-    pairs = best[2]
-    sel = np.array([p[0] for p in pairs])
-    mapi = np.array([p[1] for p in pairs])
+    best = _choose(poses, counts, costs, codes, thr, prior, gate)
+    if isinstance(best, str):
+        return best
+    sel, mapi, _ = inliers(src, det_code, by_code, thr, best)
     pose = _align(src[sel], map_xy[mapi], np.ones(len(sel)))
     # one more pass with the refitted pose
-    sel2, mapi2, _ = _inliers(pose, src, corr, map_xy, thr)
+    sel2, mapi2, _ = inliers(src, det_code, by_code, thr, pose)
     if len(sel2) >= len(sel) and len(sel2) >= 2:
-        sel, mapi = np.array(sel2), np.array(mapi2)
+        sel, mapi = sel2, mapi2
         pose = _align(src[sel], map_xy[mapi], np.ones(len(sel)))
     if len(sel) < 2:
         return f"no two of the {n} beacons ({', '.join(codes)}) agree with the map"
     return sel, mapi, pose
+
+
+def _choose(poses, counts, costs, codes, thr, prior, gate):
+    """The pose with most inliers (least residual among equals); a prior decides between places that
+    fit equally well. A reason string when nothing decides."""
+    best_n = counts.max()
+    top = np.flatnonzero(counts == best_n)
+    top = top[np.argsort(costs[top], kind="stable")]
+
+    def differ(a, b):  # two hypotheses that put the robot in clearly different places
+        return math.hypot(a[0] - b[0], a[1] - b[1]) > 2 * thr or abs(wrap_angle(a[2] - b[2])) > 2 * thr
+
+    best = poses[top[0]]
+    rivals = [k for k in top[1:] if differ(poses[k], best)]
+    if not rivals:
+        return best
+    if prior is None:
+        return (
+            f"ambiguous association of beacons ({', '.join(codes)}): {len(rivals) + 1} different poses "
+            f"fit {best_n} of them equally well; give a prior"
+        )
+    dist = np.hypot(poses[top, 0] - prior[0], poses[top, 1] - prior[1])
+    k = int(np.argmin(dist))
+    best = poses[top[k]]
+    near_rival = any(differ(poses[t], best) and d <= gate for t, d in zip(top, dist))
+    if dist[k] > gate or near_rival:
+        return f"ambiguous association of beacons ({', '.join(codes)}); the prior does not decide it"
+    return best
 
 
 def _res_norm(src, q, pose):
@@ -576,28 +585,6 @@ def _res_norm_kernel(src, q, x, y, th):
         dy = y + s * src[i, 0] + c * src[i, 1] - q[i, 1]
         out[i] = math.sqrt(dx * dx + dy * dy)
     return out
-
-
-def _inliers(pose, src, corr, map_xy, thr):
-    """One-to-one inlier matching under ``pose``: (detections, map beacons, summed residual)."""
-    ii = np.array([c[0] for c in corr])
-    jj = np.array([c[1] for c in corr])
-    r = _res_norm(src[ii], map_xy[jj], pose)
-    order = np.argsort(r)
-    used_i, used_j, sel, mapi, cost = set(), set(), [], [], 0.0
-    for k in order:
-        if r[k] > thr:
-            break
-        i, j = int(ii[k]), int(jj[k])
-        if i in used_i or j in used_j:
-            continue
-        used_i.add(i)
-        used_j.add(j)
-        sel.append(i)
-        mapi.append(j)
-        cost += float(r[k])
-    o = np.argsort(sel)
-    return [sel[k] for k in o], [mapi[k] for k in o], cost
 
 
 # --------------------------------------------------------------------------- fixes

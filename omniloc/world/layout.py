@@ -32,7 +32,7 @@ from .coverage import Coverage, coverage, pose_grid
 from ..geometry.camera import Camera
 from .model import DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
-__all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "draw_layout",
+__all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "assign_codes", "tiled_world", "draw_layout",
            "plot_layout"]
 
 
@@ -590,6 +590,104 @@ def _finish(state: _State, base: World, radii, codes_all, lattice_beacons: int, 
     world = World(room=base.room, beacons=beacons, camera=base.camera, robot=base.robot)
     cov = coverage(world, config.check_step, config.check_headings, config.margin, min_spread=config.min_spread)
     return Layout(world=world, coverage=cov, lattice_beacons=lattice_beacons)
+
+
+# --------------------------------------------------------------------------- tiled worlds
+
+
+def assign_codes(xy, n_codes: int, reuse: float) -> np.ndarray:
+    """Greedy code ids for beacons at ``xy`` so that equal codes are more than ``reuse`` [m] apart.
+
+    Beacons are coloured in map order with the least used code that no
+    neighbour within ``reuse`` has (neighbours from :func:`omniloc.world.grid.close_pairs`,
+    so the cost is linear in the beacons for a bounded density).
+
+    Parameters
+    ----------
+    xy : array_like (B, 2)
+        Beacon centres [m].
+    n_codes : int
+        Codes available.
+    reuse : float
+        Same-code beacons must be more than this apart [m].
+
+    Returns
+    -------
+    ndarray (B,) of int
+        Code ids in ``range(n_codes)``.
+
+    Raises
+    ------
+    InputError
+        When some beacon has ``n_codes`` or more neighbours with every code taken.
+    """
+    from ..errors import InputError
+    from .grid import close_pairs
+
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    pairs = close_pairs(xy, reuse)
+    nbrs: list[list[int]] = [[] for _ in range(len(xy))]
+    for i, j in pairs:
+        nbrs[i].append(int(j))
+        nbrs[j].append(int(i))
+    codes = np.full(len(xy), -1, dtype=np.int64)
+    used = np.zeros(n_codes, dtype=np.int64)
+    for i in range(len(xy)):
+        taken = {int(codes[j]) for j in nbrs[i] if codes[j] >= 0}
+        free = [c for c in range(n_codes) if c not in taken]
+        if not free:
+            raise InputError(
+                f"codes: beacon {i} at ({xy[i, 0]:.2f}, {xy[i, 1]:.2f}) m has {len(nbrs[i])} beacons within the "
+                f"reuse distance {reuse:.2f} m, and {n_codes} codes are too few; use more rings or fewer beacons"
+            )
+        codes[i] = min(free, key=lambda c: (used[c], c))
+        used[codes[i]] += 1
+    return codes
+
+
+def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams | None = None,
+                radii: tuple[float, ...] | None = None) -> World:
+    """A world with beacons on a staggered (triangular) lattice of spacing ``pitch`` [m] and codes from
+    :func:`assign_codes`: quick large maps for tests and benchmarks (no coverage guarantee; see
+    :func:`propose_layout` for that).
+
+    Parameters
+    ----------
+    room : Room
+    pitch : float
+        Distance between neighbouring beacons [m], at least 2.5 outer radii.
+    rings : int
+        Disks per beacon.
+    camera : CameraParams, optional
+    radii : tuple of float, optional
+        Default :func:`default_radii`.
+
+    Raises
+    ------
+    InputError
+        When the pitch is too small for the disks or the codes are too few.
+    """
+    from ..errors import InputError
+
+    camera = camera or CameraParams()
+    radii = tuple(radii) if radii is not None else default_radii(rings)
+    if not (isinstance(pitch, (int, float)) and math.isfinite(pitch) and pitch >= _min_gap(radii)):
+        raise InputError(f"pitch: must be a number >= {_min_gap(radii):g} m (2.5 outer radii), got {pitch!r}")
+    codes_all = valid_codes(rings)
+    half_x, half_y = room.length / 2 - radii[0] - 0.05, room.width / 2 - radii[0] - 0.05
+    row = pitch * math.sqrt(3) / 2
+    ny = max(1, int(2 * half_y // row) + 1)
+    ys = (np.arange(ny) - (ny - 1) / 2) * row
+    pts = []
+    for k, y in enumerate(ys):
+        shift = pitch / 2 if k % 2 else 0.0
+        nx = max(1, int((2 * half_x - shift) // pitch) + 1)
+        xs = (np.arange(nx) - (nx - 1) / 2) * pitch + shift / 2
+        pts += [(x, y) for x in xs if abs(x) <= half_x]
+    xy = np.round(np.array(pts), 4)
+    codes = assign_codes(xy, len(codes_all), code_reuse_spacing(room, camera) + radii[0])
+    beacons = tuple(Beacon(codes_all[c], float(x), float(y), radii) for c, (x, y) in zip(codes, xy))
+    return World(room=room, beacons=beacons, camera=camera)
 
 
 # --------------------------------------------------------------------------- plots

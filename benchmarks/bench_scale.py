@@ -1,0 +1,129 @@
+"""Per-frame cost against the size of the map: render, detect, estimate on maps of 12 to 2,000 beacons.
+
+Usage::
+
+    python benchmarks/bench_scale.py [--poses 40] [--sizes 12,42,528,2000] [--seed 0]
+
+Maps: the default corridor (12 beacons, 3 rings), and staggered lattices from
+``omniloc.world.layout.tiled_world`` with the pitch that gives the beacon count
+nearest the size asked for: a 10 x 6 x 3.5 m hall (4 rings), a 40 x 20 x 3 m
+warehouse (5 rings, 48 codes reused out of view) and a 76 x 38 x 4 m hall
+(6 rings, 96 codes reused). On each, ``--poses`` random poses with three or
+more beacons in full view are rendered (noise ``realistic``), detected with the
+world's ring counts, and localized with ``estimate_pose`` without a prior and
+with a prior 5 cm / 1 degree off the true pose. Prints the median time per
+frame of each stage after JIT warm-up, the fix rate and the largest position
+error. Times come from one process on whatever else the machine runs: compare
+sizes within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from omniloc.geometry.camera import Camera
+from omniloc.localize.estimate import estimate_pose
+from omniloc.render import render
+from omniloc.vision.detect import detect
+from omniloc.world.coverage import visible_mask
+from omniloc.world.layout import tiled_world
+from omniloc.world.model import Room, default_world
+
+_MAPS = {  # size -> (room, rings, pitch search range [m])
+    42: (Room(10.0, 6.0, 3.5), 4, (1.0, 2.0)),
+    528: (Room(40.0, 20.0, 3.0), 5, (1.0, 2.0)),
+    2000: (Room(76.0, 38.0, 4.0), 6, (1.05, 2.0)),
+}
+
+
+def world_of_size(size: int):
+    """The default corridor for 12; else the tiled map whose beacon count is nearest ``size``."""
+    if size == 12:
+        return default_world()
+    room, rings, (lo, hi) = _MAPS.get(size, (Room(math.sqrt(2 * size) * 1.6, math.sqrt(size / 2) * 1.6, 4.0), 6,
+                                              (1.05, 2.0)))
+    best = None
+    for pitch in np.arange(lo, hi, 0.01):
+        try:
+            w = tiled_world(room, float(pitch), rings)
+        except ValueError:  # too few codes at this density
+            continue
+        if best is None or abs(len(w.beacons) - size) < abs(len(best.beacons) - size):
+            best = w
+    return best
+
+
+def _poses(world, n, rng):
+    cam = Camera.from_params(world.camera)
+    half = np.array([world.room.length / 2 - 0.3, world.room.width / 2 - 0.3])
+    out = []
+    while len(out) < n:
+        p = np.array([*rng.uniform(-half, half), rng.uniform(-math.pi, math.pi)])
+        if visible_mask(world, p, cam)[0].sum() >= 3:
+            out.append(p)
+    return out
+
+
+def _median_ms(times):
+    return 1e3 * float(np.median(times))
+
+
+def measure(world, poses, rng):
+    cam = Camera.from_params(world.camera)
+    rings = world.ring_counts
+    t_r, t_d, t_e, t_p = [], [], [], []
+    ok_free = ok_prior = 0
+    err = 0.0
+    for pose in poses:
+        c0 = time.perf_counter()
+        frame = render(world, pose, noise="realistic", rng=rng)
+        c1 = time.perf_counter()
+        dets = detect(frame.rgb, frame.depth, cam.K, rings=rings)
+        c2 = time.perf_counter()
+        fix = estimate_pose(dets, world, cam)
+        c3 = time.perf_counter()
+        prior = (pose[0] + 0.05, pose[1], pose[2] + math.radians(1))
+        fix_p = estimate_pose(dets, world, cam, prior=prior)
+        c4 = time.perf_counter()
+        t_r.append(c1 - c0)
+        t_d.append(c2 - c1)
+        t_e.append(c3 - c2)
+        t_p.append(c4 - c3)
+        ok_free += fix.ok
+        ok_prior += fix_p.ok
+        for f in (fix, fix_p):
+            if f.ok:
+                err = max(err, math.hypot(f.x - pose[0], f.y - pose[1]))
+    return t_r, t_d, t_e, t_p, ok_free, ok_prior, err
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--poses", type=int, default=40)
+    ap.add_argument("--sizes", default="12,42,528,2000")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",")]
+    worlds = {s: world_of_size(s) for s in sizes}
+    rng = np.random.default_rng(args.seed)
+    measure(worlds[sizes[0]], _poses(worlds[sizes[0]], 3, rng), rng)  # JIT warm-up
+    print(f"{'beacons':>7} {'room [m]':>14} {'rings':>5} {'codes':>5}  {'render':>7} {'detect':>7} "
+          f"{'est.':>7} {'est.+prior':>10}  {'fix':>7} {'fix+prior':>9} {'max err [mm]':>12}")
+    for s in sizes:
+        w = worlds[s]
+        poses = _poses(w, args.poses, rng)
+        measure(w, poses[:2], rng)  # this map's caches
+        t_r, t_d, t_e, t_p, ok, ok_p, err = measure(w, poses, rng)
+        room = f"{w.room.length:g} x {w.room.width:g} x {w.room.height:g}"
+        print(f"{len(w.beacons):>7} {room:>14} {','.join(map(str, w.ring_counts)):>5} {len(set(w.codes)):>5}  "
+              f"{_median_ms(t_r):>7.3f} {_median_ms(t_d):>7.3f} {_median_ms(t_e):>7.3f} {_median_ms(t_p):>10.3f}  "
+              f"{ok:>3}/{len(poses):<3} {ok_p:>3}/{len(poses):<5} {1e3 * err:>12.2f}")
+    print("median ms per frame after warm-up; est.+prior: prior 5 cm and 1 deg off the true pose")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,268 @@
+"""Which map beacon each detected beacon is: data association through an index of the map by code.
+
+A detection knows its code and its position in the (levelled) robot frame; a
+map beacon its code and its position in the world. When every code in view is
+on one map beacon the association is immediate. When codes repeat (large maps
+reuse them out of each other's view), every pair of detections proposes poses
+from the pairs of map beacons with their codes whose distance matches (within
+twice the outlier threshold), and each pose is scored by how many detections
+it puts within the threshold of a map beacon with their code.
+
+Cost. Map beacons are looked up per code (:class:`MapIndex`, CSR arrays), so a
+frame costs O(n * k^2) for n detections and k beacons per code, independent
+of the size of the map for a fixed number of codes in view. Pairs are taken
+from one anchor detection at a time; the search stops as soon as the
+detections not yet used as anchors cannot form a pose with as many inliers as
+the best found, so the usual frame (every detection consistent) uses one
+anchor. With a prior, map beacons farther from it than a detection's reach
+plus the gate are skipped: the same poses within the gate are found.
+
+Poses that agree within twice the threshold are one hypothesis (scored once,
+from the first pair that proposes it), so ambiguity is counted in places, not
+in pairs; the fix itself is refitted to the chosen place's inliers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import njit
+from .alignment import align_kernel
+
+__all__ = ["MapIndex", "map_index", "hypotheses", "inliers", "MAX_HYPOTHESES"]
+
+#: Distinct poses one frame may propose; more means the map cannot tell them apart anyway.
+MAX_HYPOTHESES = 512
+
+
+class MapIndex(NamedTuple):
+    """Map beacons grouped by code, as arrays that numba kernels accept.
+
+    Attributes
+    ----------
+    xy : ndarray (B, 2)
+        Beacon centres in the world [m], map order.
+    code_start : ndarray (C + 1,) int64
+        Code id ``c`` owns ``code_items[code_start[c]:code_start[c + 1]]``.
+    code_items : ndarray (B,) int64
+        Map indices grouped by code id, ascending within a code.
+    """
+
+    xy: np.ndarray
+    code_start: np.ndarray
+    code_items: np.ndarray
+
+
+def map_index(codes, xy) -> tuple[MapIndex, dict]:
+    """Group map beacons by code.
+
+    Parameters
+    ----------
+    codes : sequence of str
+        Code of each map beacon, map order.
+    xy : array_like (B, 2)
+        Beacon centres [m].
+
+    Returns
+    -------
+    (MapIndex, dict)
+        The index and the code id of each code (``code -> int``).
+    """
+    ids: dict[str, int] = {}
+    cid = np.array([ids.setdefault(c, len(ids)) for c in codes], dtype=np.int64)
+    order = np.argsort(cid, kind="stable").astype(np.int64)
+    start = np.zeros(len(ids) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cid, minlength=len(ids)), out=start[1:])
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    return MapIndex(xy, start, order), ids
+
+
+class _Search(NamedTuple):
+    """Thresholds and the optional prior of one association search."""
+
+    thr: float  # a detection within this of its map beacon is an inlier [m]
+    use_prior: bool
+    prior_x: float
+    prior_y: float
+    gate: float  # poses farther than this from the prior are not looked for [m]
+
+
+@njit
+def _admissible(m, search, j, reach) -> bool:
+    """Map beacon j can be seen by a detection ``reach`` [m] from the robot centre at a pose within the gate."""
+    if not search.use_prior:
+        return True
+    dx = m.xy[j, 0] - search.prior_x
+    dy = m.xy[j, 1] - search.prior_y
+    lim = reach + search.gate + search.thr
+    return dx * dx + dy * dy <= lim * lim
+
+
+@njit
+def _score(src, det_code, m, thr, x, y, th, match, resid):
+    """Inliers of pose (x, y, th): ``match[i]`` the map beacon of detection i (-1 for none), one
+    detection per map beacon (the closer keeps it). Returns (inlier count, summed residual [m])."""
+    c = math.cos(th)
+    s = math.sin(th)
+    n = src.shape[0]
+    for i in range(n):
+        wx = x + c * src[i, 0] - s * src[i, 1]
+        wy = y + s * src[i, 0] + c * src[i, 1]
+        best = thr
+        match[i] = -1
+        cd = det_code[i]
+        for k in range(m.code_start[cd], m.code_start[cd + 1]):
+            j = m.code_items[k]
+            r = math.sqrt((m.xy[j, 0] - wx) ** 2 + (m.xy[j, 1] - wy) ** 2)
+            if r <= best:
+                best = r
+                match[i] = j
+        resid[i] = best
+    count = 0
+    cost = 0.0
+    for i in range(n):
+        if match[i] < 0:
+            continue
+        for o in range(n):  # one detection per map beacon: the closer one, then the earlier
+            if o != i and match[o] == match[i] and (resid[o] < resid[i] or (resid[o] == resid[i] and o < i)):
+                match[i] = -1
+                break
+        if match[i] >= 0:
+            count += 1
+            cost += resid[i]
+    return count, cost
+
+
+@njit
+def _known(poses, h, x, y, th, tol) -> bool:
+    """True when one of the first ``h`` poses agrees with (x, y, th) within ``tol`` [m, rad]."""
+    for k in range(h):
+        d = abs(th - poses[k, 2])
+        d = min(d, 2.0 * math.pi - d)
+        if abs(x - poses[k, 0]) <= tol and abs(y - poses[k, 1]) <= tol and d <= tol \
+                and math.hypot(x - poses[k, 0], y - poses[k, 1]) <= tol:
+            return True
+    return False
+
+
+@njit
+def _add(poses, counts, costs, h, x, y, th, count, cost, tol):
+    """Put a scored pose into the list, merging it with one that agrees within ``tol``; returns the new length."""
+    for k in range(h):
+        d = abs(th - poses[k, 2])
+        d = min(d, 2.0 * math.pi - d)
+        if math.hypot(x - poses[k, 0], y - poses[k, 1]) <= tol and d <= tol:
+            if count > counts[k] or (count == counts[k] and cost < costs[k]):
+                poses[k, 0], poses[k, 1], poses[k, 2] = x, y, th
+                counts[k], costs[k] = count, cost
+            return h
+    if h == poses.shape[0]:
+        return h + 1  # full: the caller reports it
+    poses[h, 0], poses[h, 1], poses[h, 2] = x, y, th
+    counts[h], costs[h] = count, cost
+    return h + 1
+
+
+@njit
+def _hypotheses_kernel(src, det_code, m, search, poses, counts, costs):
+    """Fill the scored hypotheses; returns how many (``poses.shape[0] + 1`` when there are too many)."""
+    n = src.shape[0]
+    thr = search.thr
+    match = np.empty(n, dtype=np.int64)
+    resid = np.empty(n)
+    s2 = np.empty((2, 2))
+    q2 = np.empty((2, 2))
+    w2 = np.ones(2)
+    h = 0
+    best = 0
+    for a in range(n):
+        if n - a < max(best, 2):  # every pose not found yet has fewer inliers than the best
+            break
+        reach_a = math.hypot(src[a, 0], src[a, 1])
+        for b in range(n):
+            if b == a:
+                continue
+            d_s = math.hypot(src[b, 0] - src[a, 0], src[b, 1] - src[a, 1])
+            lo2 = max(d_s - 2.0 * thr, 0.0) ** 2
+            hi2 = (d_s + 2.0 * thr) ** 2
+            reach_b = math.hypot(src[b, 0], src[b, 1])
+            for ka in range(m.code_start[det_code[a]], m.code_start[det_code[a] + 1]):
+                ja = m.code_items[ka]
+                if not _admissible(m, search, ja, reach_a):
+                    continue
+                for kb in range(m.code_start[det_code[b]], m.code_start[det_code[b] + 1]):
+                    jb = m.code_items[kb]
+                    if jb == ja or not _admissible(m, search, jb, reach_b):
+                        continue
+                    d2 = (m.xy[jb, 0] - m.xy[ja, 0]) ** 2 + (m.xy[jb, 1] - m.xy[ja, 1]) ** 2
+                    if d2 < lo2 or d2 > hi2:  # the distances differ by more than twice the threshold
+                        continue
+                    s2[0, 0], s2[0, 1], s2[1, 0], s2[1, 1] = src[a, 0], src[a, 1], src[b, 0], src[b, 1]
+                    q2[0, 0], q2[0, 1], q2[1, 0], q2[1, 1] = m.xy[ja, 0], m.xy[ja, 1], m.xy[jb, 0], m.xy[jb, 1]
+                    x, y, th, spread, scale2 = align_kernel(s2, q2, w2)
+                    if not spread > 1e-24 * scale2:
+                        continue
+                    if _known(poses, h, x, y, th, 2.0 * thr):  # a place already scored from another pair
+                        continue
+                    count, cost = _score(src, det_code, m, thr, x, y, th, match, resid)
+                    h = _add(poses, counts, costs, h, x, y, th, count, cost, 2.0 * thr)
+                    if h > poses.shape[0]:
+                        return h
+                    best = max(best, count)
+    return h
+
+
+def hypotheses(src, det_code, index: MapIndex, thr: float, prior=None, gate: float = math.inf):
+    """Scored candidate poses for detections at ``src`` (levelled robot frame) with code ids ``det_code``.
+
+    Parameters
+    ----------
+    src : ndarray (n, 2)
+        Detected beacon centres in the levelled robot frame [m].
+    det_code : ndarray (n,) int64
+        Code id of each detection (from :func:`map_index`).
+    index : MapIndex
+    thr : float
+        Inlier threshold [m].
+    prior : array_like (3,), optional
+        Expected pose (x, y, theta) [m, m, rad]; only poses within ``gate`` of it are looked for.
+    gate : float
+        Distance from the prior [m].
+
+    Returns
+    -------
+    (poses (H, 3), inlier counts (H,), summed residuals (H,)) or None when there are
+    more than ``MAX_HYPOTHESES`` distinct candidate poses.
+    """
+    poses = np.empty((MAX_HYPOTHESES, 3))
+    counts = np.empty(MAX_HYPOTHESES, dtype=np.int64)
+    costs = np.empty(MAX_HYPOTHESES)
+    if prior is None:
+        search = _Search(float(thr), False, 0.0, 0.0, math.inf)
+    else:
+        search = _Search(float(thr), True, float(prior[0]), float(prior[1]), float(gate))
+    h = _hypotheses_kernel(np.ascontiguousarray(src, dtype=np.float64), np.ascontiguousarray(det_code, dtype=np.int64),
+                           index, search, poses, counts, costs)
+    if h > MAX_HYPOTHESES:
+        return None
+    return poses[:h], counts[:h], costs[:h]
+
+
+def inliers(src, det_code, index: MapIndex, thr: float, pose):
+    """Detections within ``thr`` [m] of a map beacon with their code under ``pose`` (one per map beacon).
+
+    Returns
+    -------
+    (sel, mapi, cost)
+        Detection indices (ascending), their map beacons, summed residual [m].
+    """
+    n = len(src)
+    match = np.empty(n, dtype=np.int64)
+    resid = np.empty(n)
+    _, cost = _score(np.ascontiguousarray(src, dtype=np.float64), np.ascontiguousarray(det_code, dtype=np.int64),
+                     index, float(thr), float(pose[0]), float(pose[1]), float(pose[2]), match, resid)
+    sel = np.flatnonzero(match >= 0)
+    return sel, match[sel], float(cost)

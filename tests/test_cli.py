@@ -11,9 +11,7 @@ from omniloc.world.model import default_world, world_to_toml
 
 
 def test_help_lists_subcommands(capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["--help"])
-    assert info.value.code == 0
+    assert main(["--help"]) == 0  # main returns the status; only the executable exits
     out = capsys.readouterr().out
     assert "world" in out
 

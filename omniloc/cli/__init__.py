@@ -2,7 +2,8 @@
 
 Each subcommand lives in its own module ``omniloc/cli/<name>_cmd.py`` with a
 one-line ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``. Bad input
-of any kind exits with status 2 and one line on stderr, never a traceback.
+of any kind exits with status 2 and one line on stderr, never a traceback; a bug
+exits with status 3 and one line (``omniloc --debug ...`` shows the traceback).
 """
 
 from __future__ import annotations
@@ -12,10 +13,12 @@ import gc
 import importlib
 import importlib.util
 import sys
+import traceback
+import warnings
 
-from ..errors import InputError
+from ..errors import InputError, InputTypeError
 
-__all__ = ["main", "console", "CLIError"]
+__all__ = ["main", "console", "CLIError", "exit_status"]
 
 # Subcommands in the order ``omniloc --help`` lists them.
 _COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout")
@@ -45,6 +48,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     options, and a run should pay only for its own.
     """
     parser = _Parser(prog="omniloc", description="Ceiling-beacon localization for an omni-wheel robot with an RGB-D camera.")
+    parser.add_argument("--debug", action="store_true",
+                        help="on an internal error, print the traceback (and show warnings); anywhere on the line")
+    parser.epilog = "exit status: 0 done, 1 no fix / target not reached, 2 bad input, 3 internal error (a bug)"
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", parser_class=_Parser)
     for name, module in _available():
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
@@ -55,24 +61,62 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Run the command line with ``argv`` (default: ``sys.argv[1:]``) and return the exit status."""
-    argv = sys.argv[1:] if argv is None else list(argv)
+    """Run the command line with ``argv`` (default: ``sys.argv[1:]``) and return the exit status.
+
+    Exit status: 0 done; 1 "no fix" / "not reached" (the command says which); 2 bad input
+    (options, files, values: one line on stderr naming the option or file and the value);
+    3 an internal error, a bug (one line; ``--debug`` shows the traceback and warnings);
+    130 interrupted.
+    """
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(only=command if command in _COMMANDS else "")
-    prefix = f"omniloc {command}" if command else "omniloc"
+    prefix = f"omniloc {command}" if command in _COMMANDS else "omniloc"
     try:
-        args = parser.parse_args(argv)
-        if not getattr(args, "_run", None):
-            parser.print_help()
-            return 2
-        return int(args._run(args) or 0)
-    except (ValueError, OSError) as exc:  # WorldError, CLIError, bad files ...
-        message = " ".join(str(exc).split())
-        print(f"{prefix}: error: {message}", file=sys.stderr)
-        return 2
+        with warnings.catch_warnings():
+            if not debug:  # a warning is never an extra line: input problems are errors, the rest is noise
+                warnings.simplefilter("ignore")
+            args = parser.parse_args(argv)
+            if not getattr(args, "_run", None):
+                parser.print_usage(sys.stderr)
+                raise CLIError(f"a subcommand is needed, one of: {', '.join(n for n, _ in _available())}")
+            return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print(f"{prefix}: interrupted", file=sys.stderr)
         return 130
+    except SystemExit as exc:  # --help, --version
+        return exc.code if isinstance(exc.code, int) else 0
+    except BaseException as exc:
+        status = exit_status(exc)
+        if debug:
+            traceback.print_exc(file=sys.stderr)
+        print(_message(prefix, exc, status), file=sys.stderr)
+        return status
+
+
+def exit_status(exc: BaseException) -> int:
+    """2 for an exception that means bad input (or an unreadable / unwritable file), 3 for a bug."""
+    if isinstance(exc, (InputError, InputTypeError)):
+        return 2
+    if isinstance(exc, OSError) and not isinstance(exc, (BlockingIOError, ChildProcessError)):
+        return 2  # missing file, permission denied, disk full: the environment, not a bug
+    if type(exc) is ValueError:
+        # Plain ValueErrors are raised for bad arguments throughout the package (the input-error classes
+        # subclass ValueError for this reason); library bugs surface as other types.
+        return 2
+    return 3
+
+
+def _message(prefix: str, exc: BaseException, status: int) -> str:
+    message = " ".join(str(exc).split())
+    if len(message) > 400:
+        message = message[:400] + " ..."
+    if status == 2:
+        return f"{prefix}: error: {message}"
+    what = type(exc).__name__ + (f": {message}" if message else "")
+    return f"{prefix}: internal error (a bug; run again with --debug for the traceback): {what}"
 
 
 def console() -> int:

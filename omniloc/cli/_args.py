@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 import math
 import sys
-from pathlib import Path
 
 from . import CLIError
 
-__all__ = ["parse_vector", "parse_pose_deg", "load_world_arg", "write_json", "add_world_argument"]
+__all__ = ["parse_vector", "parse_pose_deg", "parse_int", "parse_seed", "load_world_arg", "write_json",
+           "add_world_argument", "check_outputs", "check_grid_poses"]
 
 
 def parse_vector(text: str, n: int, name: str) -> tuple[float, ...]:
@@ -47,9 +47,67 @@ def load_world_arg(path):
 
 
 def write_json(data, target: str) -> None:
-    """Write ``data`` as JSON to ``target`` (a path, or ``-`` for stdout)."""
+    """Write ``data`` as JSON to ``target`` (a path, written atomically, or ``-`` for stdout)."""
+    from ..io.output import write_text
+
     text = json.dumps(data, indent=2, allow_nan=False)
     if target == "-":
         sys.stdout.write(text + "\n")
     else:
-        Path(target).write_text(text + "\n")
+        write_text(target, text + "\n")
+
+
+def check_outputs(*outputs) -> None:
+    """Check output paths before any work: ``(value, option, suffixes)`` triples; None and ``-`` (stdout) skip.
+
+    A missing parent directory is an error (nothing is created); see :func:`omniloc.io.output.check_output`.
+    """
+    from ..io.output import check_output
+
+    seen = {}
+    for value, option, suffixes in outputs:
+        if value is None or (value == "-" and option == "--json"):
+            continue
+        path = check_output(value, option, suffixes).resolve()
+        if path in seen:
+            raise CLIError(f"{option}: {value} is also the file of {seen[path]}")
+        seen[path] = option
+
+
+def check_grid_poses(world, step: float, headings: int, margin: float, options: str, trials: int = 1) -> int:
+    """Poses of the floor grid ``pose_grid`` would build, counted without building it, within the limit.
+
+    Raises CLIError naming ``--margin`` when the margin leaves no floor, and ``options`` beyond
+    :data:`omniloc.validate.MAX_GRID_POSES`.
+    """
+    from ..validate import check_grid_poses as check_limit
+
+    counts = []
+    for size in (world.room.length, world.room.width):
+        half = size / 2 - margin
+        if half < 0:
+            raise CLIError(f"--margin: {margin:g} m leaves no floor in a {world.room.length:g} x {world.room.width:g} m room")
+        # as omniloc.world.coverage.pose_grid samples an axis: ends included, spacing at most the step
+        counts.append(math.ceil(2 * half / step - 1e-9) + 1 if half > 0 else 1)
+    try:
+        return check_limit(counts[0] * counts[1] * headings * trials, options)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def parse_int(text, name: str, minimum: int | None = None, maximum: int | None = None) -> int:
+    """A whole number from an option's text, within [minimum, maximum]; CLIError naming ``name`` otherwise."""
+    t = str(text).strip()
+    if not t.lstrip("+-").isdigit() or len(t) > 30:
+        raise CLIError(f"{name}: expected a whole number, got {text!r:.60}")
+    value = int(t)
+    if minimum is not None and value < minimum:
+        raise CLIError(f"{name}: must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise CLIError(f"{name}: must be <= {maximum}, got {value}")
+    return value
+
+
+def parse_seed(text, name: str = "--seed") -> int:
+    """A random seed: a whole number from 0 to 2**63 - 1."""
+    return parse_int(text, name, 0, 2**63 - 1)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import math
 
-from ._args import write_json
+from . import CLIError
+from ._args import check_outputs, write_json
 
 HELP = "find and decode the ceiling beacons in an RGB image (+ depth): centres, bearings, ranges"
 
@@ -19,9 +20,9 @@ def _positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ValueError(f"expected a number, got {text!r}") from None
+        raise ValueError(f"expected a number, got {text!r:.60}") from None
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"expected a positive number, got {text!r}")
+        raise ValueError(f"expected a positive number, got {text!r:.60}")
     return value
 
 
@@ -63,12 +64,13 @@ def _read(args):
     rgb = imageio.read_rgb(args.rgb)
     camera, _ = imageio.read_camera_json(args.camera)
     if rgb.shape[:2] != (camera.height, camera.width):
-        raise ValueError(f"{args.rgb}: image is {rgb.shape[1]} x {rgb.shape[0]} but {args.camera} says "
+        raise CLIError(f"{args.rgb}: image is {rgb.shape[1]} x {rgb.shape[0]} but {args.camera} says "
                          f"{camera.width} x {camera.height}")
     return rgb, None, camera
 
 
 def run(args) -> int:
+    check_outputs((args.json, "--json", None), (args.overlay, "--overlay", (".png",)))
     from ..vision.detect import detect
 
     options = _options(args)

@@ -6,7 +6,8 @@ import math
 import sys
 
 from . import CLIError
-from ._args import add_world_argument, load_world_arg, write_json
+from ..io.output import atomic_path
+from ._args import add_world_argument, check_grid_poses, check_outputs, load_world_arg, parse_int, parse_seed, write_json
 
 HELP = "render, detect and localize over a grid of poses; report fix rate and error RMS / p95 / max"
 
@@ -14,20 +15,22 @@ HELP = "render, detect and localize over a grid of poses; report fix rate and er
 def add_eval_arguments(parser, grid_default: float = 0.25) -> None:
     """The options ``evaluate`` and ``sweep`` share."""
     from ..localize.estimate import METHODS
+    from ..sim.evaluate import NOISE_LEVELS
 
     add_world_argument(parser)
-    parser.add_argument("--noise", choices=("none", "realistic"), default="none", help="sensor noise (default none)")
+    parser.add_argument("--noise", choices=NOISE_LEVELS, default="realistic",
+                        help="sensor noise (default realistic, as simulate; none gives exact images)")
     parser.add_argument("--method", choices=METHODS, default="best", help="localization method (default best)")
     parser.add_argument("--grid", type=float, default=grid_default, metavar="STEP_M",
                         help=f"grid spacing on the floor [m] (default {grid_default})")
-    parser.add_argument("--headings", type=int, default=8, metavar="N", help="headings per position (default 8)")
+    parser.add_argument("--headings", default="8", metavar="N", help="headings per position (default 8)")
     parser.add_argument("--margin", type=float, default=0.25, metavar="M",
                         help="distance of the grid from the walls [m] (default 0.25)")
-    parser.add_argument("--trials", type=int, default=1, metavar="N",
+    parser.add_argument("--trials", default="1", metavar="N",
                         help="noise draws per pose (default 1; always 1 with --noise none)")
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the noise (default 0)")
+    parser.add_argument("--seed", default="0", metavar="N", help="seed of the noise (default 0)")
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: all cores)")
+    where.add_argument("--workers", metavar="N", help="local worker processes (default: all cores)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="Dask scheduler address (tcp://host:8786); needs the 'dask' extra")
     parser.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-' for stdout)")
@@ -38,8 +41,14 @@ def config_from_args(args, **overrides):
     """EvalConfig from the shared options; a bad value becomes one-line CLI error."""
     from ..sim.evaluate import EvalConfig
 
-    if args.workers is not None and args.workers < 1:
-        raise CLIError(f"--workers: must be >= 1, got {args.workers}")
+    from ..validate import MAX_HEADINGS
+
+    args.workers = None if args.workers is None else parse_int(args.workers, "--workers", 1, 1024)
+    args.headings = parse_int(args.headings, "--headings", 1, MAX_HEADINGS)
+    args.trials = parse_int(args.trials, "--trials", 1, 100_000)
+    args.seed = parse_seed(args.seed)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     for name in ("grid", "margin"):
         value = getattr(args, name)
         if not math.isfinite(value):
@@ -48,25 +57,30 @@ def config_from_args(args, **overrides):
         raise CLIError(f"--grid: must be > 0 metres, got {args.grid}")
     if args.margin < 0:
         raise CLIError(f"--margin: must be >= 0 metres, got {args.margin}")
-    for name in ("headings", "trials"):
-        if getattr(args, name) < 1:
-            raise CLIError(f"--{name}: must be >= 1, got {getattr(args, name)}")
-    if args.seed < 0:
-        raise CLIError(f"--seed: must be >= 0, got {args.seed}")
     kwargs = dict(step=args.grid, headings=args.headings, margin=args.margin, trials=args.trials,
                   noise=args.noise, method=args.method, seed=args.seed)
     kwargs.update(overrides)
-    return EvalConfig(**kwargs)
+    try:
+        return EvalConfig(**kwargs)
+    except ValueError as exc:  # a value from a sweep file's [evaluate] table
+        raise CLIError(str(exc)) from None
+
+
+def check_scheduler(address: str) -> str:
+    """A Dask scheduler address ``tcp://HOST:PORT`` (or ``HOST:PORT``, ``tls://...``); CLIError naming --scheduler."""
+    import re
+
+    m = re.fullmatch(r"(?:(tcp|tls|inproc|ucx|ws|wss)://)?(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})/?", address.strip())
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise CLIError(f"--scheduler: expected an address such as tcp://HOST:8786, got {address!r}")
+    return address
 
 
 def check_grid(world, config) -> int:
-    """Poses on the grid; CLIError when the margin leaves no floor."""
-    from ..world.coverage import pose_grid
-
-    try:
-        return pose_grid(world, config.step, config.headings, config.margin)[3].reshape(-1, 3).shape[0]
-    except ValueError as exc:
-        raise CLIError(f"--margin: {exc}") from None
+    """Poses on the grid (without the trials); CLIError when the margin leaves no floor or beyond the limit."""
+    frames = check_grid_poses(world, config.step, config.headings, config.margin, "--grid/--headings/--margin/--trials",
+                              trials=config.trials)
+    return frames // config.trials
 
 
 def make_progress(args, total: int, label: str):
@@ -83,8 +97,7 @@ def _isatty(stream) -> bool:
 
 
 def check_plot_path(path) -> None:
-    if path is not None and not str(path).lower().endswith(".png"):
-        raise CLIError(f"--plot: expected a .png file name, got {path!r}")
+    check_outputs((path, "--plot", (".png",)))
 
 
 def add_arguments(parser) -> None:
@@ -94,14 +107,15 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from ..sim.evaluate import evaluate, plot_evaluation
 
-    check_plot_path(args.plot)
-    world = load_world_arg(args.world)
+    check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None))
     config = config_from_args(args)
+    world = load_world_arg(args.world)
     poses = check_grid(world, config)
     with make_progress(args, poses * config.draws, "evaluate") as bar:
         ev = evaluate(world, config, workers=args.workers, scheduler=args.scheduler, progress=bar)
     if args.plot:
-        plot_evaluation(ev, world, args.plot)
+        with atomic_path(args.plot) as tmp:
+            plot_evaluation(ev, world, tmp)
     if args.json:
         write_json(ev.to_dict(), args.json)
         if args.json == "-":

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import CLIError
-from ._args import parse_vector, write_json
+from ._args import check_outputs, parse_vector, write_json
 
 HELP = "propose a ceiling layout with >= 3 usable beacons everywhere, as few as possible; write a world file"
 
@@ -31,6 +31,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from ..io.output import atomic_path
     from ..world.layout import LayoutConfig, plot_layout, propose_layout
     from ..world.model import CameraParams, Room, load_world, world_to_dict, world_to_toml
 
@@ -53,10 +54,7 @@ def run(args) -> int:
     if args.radii is not None:
         parts = args.radii.split(",")
         radii = parse_vector(args.radii, len(parts), "--radii")
-    if not str(args.out).lower().endswith(".toml"):
-        raise CLIError(f"--out: expected a .toml file name, got {args.out!r}")
-    if args.plot is not None and not str(args.plot).lower().endswith(".png"):
-        raise CLIError(f"--plot: expected a .png file name, got {args.plot!r}")
+    check_outputs((args.out, "--out", (".toml",)), (args.plot, "--plot", (".png",)), (args.json, "--json", None))
     if args.iterations < 1:
         raise CLIError(f"--iterations: must be >= 1, got {args.iterations}")
     if args.seed < 0:
@@ -64,10 +62,13 @@ def run(args) -> int:
     config = LayoutConfig(margin=args.margin, min_spread=args.min_spread, iterations=args.iterations, seed=args.seed)
     layout = propose_layout(room, camera, rings=args.rings, radii=radii, config=config)
     out = Path(args.out)
-    out.write_text(world_to_toml(layout.world))
-    load_world(out)  # what we wrote must read back
+    text = world_to_toml(layout.world)
+    with atomic_path(out) as tmp:
+        tmp.write_text(text)
+        load_world(tmp)  # what we write must read back
     if args.plot:
-        plot_layout(layout, args.plot)
+        with atomic_path(args.plot) as tmp:
+            plot_layout(layout, tmp)
     summary = layout.summary()
     if args.json:
         write_json({"out": str(out), **summary, "world": world_to_dict(layout.world)}, args.json)

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import math
 
-from ._args import add_world_argument, load_world_arg, write_json
+from . import CLIError
+from ._args import add_world_argument, check_outputs, load_world_arg, write_json
 
 HELP = "estimate the robot pose (x, y, theta) from an RGB image, a depth image and camera.json"
 
@@ -35,11 +36,12 @@ def run(args) -> int:
     from ..localize.estimate import estimate_pose
     from ..vision.detect import detect
 
+    check_outputs((args.json, "--json", None))
     world = load_world_arg(args.world)
     rgb, depth, camera = read_frame_files(args.rgb, args.depth, args.camera)
     ceiling = world.room.height - float(camera.T_robot_camera[2, 3])
     if not ceiling > 0:
-        raise ValueError(
+        raise CLIError(
             f"{args.camera}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
             f"not below the world's ceiling at {world.room.height:g} m"
         )

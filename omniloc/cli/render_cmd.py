@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 
 from . import CLIError
-from ._args import add_world_argument, load_world_arg, parse_pose_deg
+from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed
 
 HELP = "render the camera's RGB and depth images at a robot pose and write them as files"
 
@@ -18,10 +17,11 @@ def add_arguments(parser) -> None:
     add_world_argument(parser)
     parser.add_argument("--noise", choices=("none", "realistic"), default="none",
                         help="camera model (default: none, exact images)")
-    parser.add_argument("--seed", type=int, default=0, metavar="N",
+    parser.add_argument("--seed", default="0", metavar="N",
                         help="seed of the noise (default 0); the same seed gives the same images")
     parser.add_argument("--out", required=True, metavar="DIR",
-                        help="directory for rgb.png, depth.png, depth.npy and camera.json (created if needed)")
+                        help="directory for rgb.png, depth.png, depth.npy and camera.json (created if needed; "
+                             "its parent must exist)")
     parser.add_argument("--preview", metavar="PNG",
                         help="also write one picture with the RGB image and the depth map side by side")
 
@@ -48,24 +48,29 @@ def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> 
     fig.colorbar(im, ax=ax_depth, label="depth [m]", fraction=0.046, pad=0.04)
     if title:
         fig.suptitle(title)
-    fig.savefig(path, format="png")
+    from ..io.output import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
 
 
 def run(args) -> int:
     from ..io.files import write_camera_json, write_depth, write_rgb
     from ..render import render
 
-    pose = parse_pose_deg(args.pose, "--pose")
-    world = load_world_arg(args.world)
-    if args.preview is not None and not str(args.preview).lower().endswith(".png"):
-        raise CLIError(f"--preview: expected a .png file name, got {args.preview!r}")
-    rng = np.random.default_rng(args.seed)
-    frame = render(world, pose, noise=args.noise, rng=rng)
+    from ..io.output import check_output_dir
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CLIError(f"--out: {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    pose = parse_pose_deg(args.pose, "--pose")
+    seed = parse_seed(args.seed)
+    out = check_output_dir(args.out, "--out")
+    check_outputs((args.preview, "--preview", (".png",)))
+    world = load_world_arg(args.world)
+    x, y, _ = pose
+    if not world.room.contains(x, y):
+        raise CLIError(f"--pose: ({x:g}, {y:g}) m is outside the {world.room.length:g} x {world.room.width:g} m room")
+    rng = np.random.default_rng(seed)
+    frame = render(world, pose, noise=args.noise, rng=rng)
+    out.mkdir(exist_ok=True)
     write_rgb(out / "rgb.png", frame.rgb)
     write_depth(out / "depth.png", frame.depth, frame.camera.depth_scale)
     write_depth(out / "depth.npy", frame.depth)

@@ -6,7 +6,7 @@ import math
 import sys
 
 from . import CLIError
-from ._args import add_world_argument, load_world_arg, parse_pose_deg, parse_vector, write_json
+from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed, parse_vector, write_json
 
 HELP = "drive the robot to --target in closed loop (camera, detection, localization, EKF, control) and report"
 
@@ -41,13 +41,7 @@ def _number(text: str, name: str) -> float:
 
 
 def _seed(text: str) -> int:
-    try:
-        seed = int(str(text).strip())
-    except ValueError:
-        raise CLIError(f"--seed: expected a non-negative integer, got {text!r}") from None
-    if seed < 0:
-        raise CLIError(f"--seed: expected a non-negative integer, got {text!r}")
-    return seed
+    return parse_seed(text, "--seed")
 
 
 def _latency(text: str) -> int:
@@ -56,17 +50,12 @@ def _latency(text: str) -> int:
     return int(text)
 
 
-def _suffix(path: str | None, suffix: str, name: str) -> None:
-    if path is not None and not path.lower().endswith(suffix):
-        raise CLIError(f"{name}: expected a {suffix} file name, got {path!r}")
-
-
 def config_from_args(args):
     """The SimConfig the command line describes (CLIError / ValueError on bad input)."""
     from ..sim.simulation import SimConfig
 
-    _suffix(args.plot, ".png", "--plot")
-    _suffix(args.animate, ".gif", "--animate")
+    check_outputs((args.json, "--json", None), (args.plot, "--plot", (".png",)), (args.animate, "--animate", (".gif",)),
+                  (args.log, "--log", (".csv",)))
     tol_mm, tol_deg = parse_vector(args.tolerance, 2, "--tolerance")
     try:
         return SimConfig(
@@ -98,6 +87,7 @@ def config_from_args(args):
 
 
 def run(args) -> int:
+    from ..io.output import atomic_path
     from ..sim.simulation import result_to_dict, simulate, write_log_csv
 
     config = config_from_args(args)
@@ -115,14 +105,17 @@ def run(args) -> int:
     if args.json != "-":
         print(format_report(result))
     if args.log:
-        write_log_csv(result, args.log)
+        with atomic_path(args.log) as tmp:
+            write_log_csv(result, tmp)
     if args.plot or args.animate:
         from ..io import plots
 
         if args.plot:
-            plots.plot_run(result, args.plot)
+            with atomic_path(args.plot) as tmp:
+                plots.plot_run(result, tmp)
         if args.animate:
-            plots.animate_run(result, args.animate)
+            with atomic_path(args.animate) as tmp:
+                plots.animate_run(result, tmp)
     if not result.reached:
         print(f"omniloc simulate: {result.reason}", file=sys.stderr)
         return 1

@@ -7,8 +7,8 @@ import math
 from pathlib import Path
 
 from . import CLIError
-from ._args import load_world_arg, write_json
-from .evaluate_cmd import add_eval_arguments, check_grid, check_plot_path, config_from_args, make_progress
+from ._args import check_outputs, load_world_arg, write_json
+from .evaluate_cmd import add_eval_arguments, check_grid, config_from_args, make_progress
 
 HELP = "vary one parameter (noise, hfov, image size, heights, disk radii, tilt) and report error against it"
 
@@ -26,32 +26,41 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..sim.sweep import load_sweep_file, parse_value, plot_sweep, run_sweep
+    from ..io.output import atomic_path
+    from ..sim.sweep import apply_parameter, load_sweep_file, parse_value, plot_sweep, run_sweep
 
-    check_plot_path(args.plot)
+    check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None))
     if args.param.lower().endswith(".toml"):
         if args.values:
             raise CLIError(f"values: give them in the sweep file {args.param}, not on the command line")
         spec = load_sweep_file(args.param)
         param, values = spec.param, spec.values
-        world = load_world_arg(args.world if args.world is not None else spec.world)
         renamed = {"grid": "step"}
         config = config_from_args(args, **{renamed.get(k, k): v for k, v in spec.settings.items()})
+        world = load_world_arg(args.world if args.world is not None else spec.world)
         source = Path(args.param).name
     else:
         if not args.values:
             raise CLIError(f"values: give one or more values of {args.param}")
         param = args.param
-        values = [parse_value(param, v) for v in args.values]
-        world = load_world_arg(args.world)
+        try:
+            values = [parse_value(param, v) for v in args.values]
+        except ValueError as exc:
+            message = str(exc)
+            raise CLIError(message if message.startswith(param) else f"{param}: {message}") from None
         config = config_from_args(args)
+        world = load_world_arg(args.world)
         source = None
+    for v in values:  # every value gives a valid world and grid before any work
+        w, c = apply_parameter(world, config, param, v)
+        check_grid(w, c)
     poses = check_grid(world, config)
     total = poses * (config.trials if param in ("depth-noise", "colour-noise") else config.draws)
     with make_progress(args, total * len(values), "sweep") as bar:
         sweep = run_sweep(world, param, values, config, workers=args.workers, scheduler=args.scheduler, progress=bar)
     if args.plot:
-        plot_sweep(sweep, args.plot)
+        with atomic_path(args.plot) as tmp:
+            plot_sweep(sweep, tmp)
     if args.json:
         data = sweep.to_dict()
         if source:

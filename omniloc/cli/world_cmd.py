@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ._args import add_world_argument, load_world_arg, write_json
+from . import CLIError
+from ._args import add_world_argument, check_grid_poses, check_outputs, load_world_arg, parse_int, parse_vector, write_json
 
 HELP = "print the world (default corridor or a TOML file) and its beacon coverage; --check validates a file"
 
@@ -11,25 +12,33 @@ def add_arguments(parser) -> None:
     add_world_argument(parser)
     parser.add_argument("--check", metavar="FILE", help="only validate FILE; print 'ok' and exit 0 when it is valid")
     parser.add_argument("--json", metavar="PATH", help="write the world and coverage as JSON to PATH ('-' for stdout)")
-    parser.add_argument("--step", type=float, default=0.25, help="coverage grid spacing [m] (default 0.25)")
-    parser.add_argument("--headings", type=int, default=16, help="headings per grid position (default 16)")
-    parser.add_argument("--margin", type=float, default=0.25, help="distance kept from the walls [m] (default 0.25)")
+    parser.add_argument("--step", default="0.25", metavar="M", help="coverage grid spacing [m] (default 0.25)")
+    parser.add_argument("--headings", default="16", metavar="N", help="headings per grid position (default 16)")
+    parser.add_argument("--margin", default="0.25", metavar="M",
+                        help="distance kept from the walls [m] (default 0.25)")
 
 
 def run(args) -> int:
     from ..world.model import load_world, world_to_dict
 
+    check_outputs((args.json, "--json", None))
     if args.check:
         world = load_world(args.check)
         print(f"{args.check}: ok ({len(world.beacons)} beacons, room {world.room.length} x {world.room.width} x {world.room.height} m)")
         return 0
     from ..world.coverage import coverage
 
+    from ..validate import MAX_HEADINGS
+
+    args.step = parse_vector(args.step, 1, "--step")[0]
+    args.margin = parse_vector(args.margin, 1, "--margin")[0]
+    args.headings = parse_int(args.headings, "--headings", 1, MAX_HEADINGS)
     if not args.step > 0:
-        raise ValueError(f"--step: must be > 0 metres, got {args.step}")
-    if args.headings < 1:
-        raise ValueError(f"--headings: must be >= 1, got {args.headings}")
+        raise CLIError(f"--step: must be > 0 metres, got {args.step:g}")
+    if args.margin < 0:
+        raise CLIError(f"--margin: must be >= 0 metres, got {args.margin:g}")
     world = load_world_arg(args.world)
+    check_grid_poses(world, args.step, args.headings, args.margin, "--step/--headings/--margin")
     cov = coverage(world, step=args.step, headings=args.headings, margin=args.margin)
     data = world_to_dict(world)
     data["coverage"] = {"step_m": args.step, "headings": args.headings, "margin_m": args.margin, **cov.summary()}

@@ -101,6 +101,11 @@ class Camera:
     depth_scale: float = 0.001
 
     def __post_init__(self):
+        from ..validate import check_image_size, check_intrinsics, check_number
+
+        check_image_size(self.width, self.height, "Camera")
+        check_number("depth_scale", self.depth_scale, positive=True, unit="m")
+        check_intrinsics(self.K)
         K = _frozen(self.K)
         T = _frozen(self.T_robot_camera)
         if K.shape != (3, 3) or not np.all(np.isfinite(K)):

@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from ..geometry.camera import Camera
+from ..validate import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE
+from .output import atomic_path, check_output, write_text
 
 __all__ = [
     "ImageFileError",
@@ -59,17 +62,32 @@ def _png_header(path: Path) -> tuple[int, int] | None:
     return head[24], head[25]
 
 
+def _check_size(path: Path, width: int, height: int) -> None:
+    if width > MAX_IMAGE_SIDE or height > MAX_IMAGE_SIDE or width * height > MAX_IMAGE_PIXELS:
+        raise ImageFileError(
+            f"{path}: {width} x {height} pixels is beyond the limit of {MAX_IMAGE_SIDE} a side and "
+            f"{MAX_IMAGE_PIXELS:,} pixels in all (4096 x 4096)"
+        )
+
+
 def _open_image(path: Path):
+    """The decoded image; its size is checked against the limits from the header, before decoding."""
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(path) as f:
-            f.load()
-            im = f.copy()
+        with warnings.catch_warnings():
+            # Pillow's decompression-bomb warning becomes its error; the limit below is ours anyway
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as f:
+                _check_size(path, *f.size)
+                f.load()
+                im = f.copy()
     except UnidentifiedImageError:
         raise ImageFileError(f"{path}: not an image file Pillow can read") from None
-    except (OSError, SyntaxError) as exc:
-        raise ImageFileError(f"{path}: corrupt or truncated image ({exc})") from None
+    except (Image.DecompressionBombWarning, Image.DecompressionBombError):
+        raise ImageFileError(f"{path}: image too large to decode safely (limit {MAX_IMAGE_PIXELS:,} pixels)") from None
+    except (OSError, SyntaxError, ValueError, EOFError, MemoryError) as exc:
+        raise ImageFileError(f"{path}: corrupt or truncated image ({type(exc).__name__}: {exc})") from None
     return im
 
 
@@ -94,7 +112,9 @@ def write_rgb(path, rgb) -> None:
         raise ImageFileError(f"{path}: RGB images are written as PNG; use a .png file name")
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise ImageFileError(f"{path}: expected an H x W x 3 uint8 array, got shape {rgb.shape} dtype {rgb.dtype}")
-    Image.fromarray(np.ascontiguousarray(rgb)).save(path, format="PNG")
+    check_output(path, str(path))
+    with atomic_path(path) as tmp:
+        Image.fromarray(np.ascontiguousarray(rgb)).save(tmp, format="PNG")
 
 
 def read_rgb(path) -> np.ndarray:
@@ -152,8 +172,11 @@ def write_depth(path, depth_m, depth_scale: float = 0.001) -> None:
     if np.any(d < 0):
         raise ImageFileError(f"{path}: depth must be >= 0 m, got a minimum of {d.min():g} m")
     suffix = path.suffix.lower()
+    if suffix in (".npy", ".png"):
+        check_output(path, str(path))
     if suffix == ".npy":
-        np.save(path, d.astype(np.float32))
+        with atomic_path(path) as tmp:
+            np.save(tmp, d.astype(np.float32))
     elif suffix == ".png":
         from PIL import Image
 
@@ -163,7 +186,8 @@ def write_depth(path, depth_m, depth_scale: float = 0.001) -> None:
                 f"{path}: {d.max():g} m does not fit a 16-bit PNG at depth_scale {depth_scale:g} m "
                 f"(at most {65535 * depth_scale:g} m)"
             )
-        Image.fromarray(units.astype(np.uint16)).save(path, format="PNG")
+        with atomic_path(path) as tmp:
+            Image.fromarray(units.astype(np.uint16)).save(tmp, format="PNG")
     else:
         raise ImageFileError(f"{path}: depth files must end in .png (16-bit) or .npy (float32 metres)")
 
@@ -184,10 +208,7 @@ def read_depth(path, depth_scale: float = 0.001) -> np.ndarray:
         raise ImageFileError(f"{path}: depth_scale must be a positive number, got {depth_scale!r}")
     suffix = path.suffix.lower()
     if suffix == ".npy":
-        try:
-            a = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise ImageFileError(f"{path}: not a readable .npy array ({exc})") from None
+        a = _load_npy(path)
         if a.ndim != 2:
             raise ImageFileError(f"{path}: expected an H x W depth array, got shape {a.shape}")
         if a.dtype == np.uint16:
@@ -210,6 +231,31 @@ def read_depth(path, depth_scale: float = 0.001) -> np.ndarray:
     if a.ndim != 2:
         raise ImageFileError(f"{path}: expected a single-channel depth image, got shape {a.shape}")
     return (a.astype(np.float64) * depth_scale).astype(np.float32)
+
+
+def _load_npy(path: Path) -> np.ndarray:
+    """A ``.npy`` array, its header (format, shape, size limit) checked before the data is read."""
+    fmt = np.lib.format
+    try:
+        with open(path, "rb") as f:
+            if f.read(6) != b"\x93NUMPY":
+                f.seek(0)
+                kind = "a zip archive (.npz?)" if f.read(2) == b"PK" else "not a .npy file"
+                raise ImageFileError(f"{path}: {kind if path.stat().st_size else 'empty file'}, expected a .npy array")
+            f.seek(0)
+            version = fmt.read_magic(f)
+            read_header = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+            shape, fortran, dtype = read_header(f)
+            if len(shape) == 2:
+                _check_size(path, shape[1], shape[0])
+            elif int(np.prod(shape, dtype=np.float64)) > MAX_IMAGE_PIXELS:
+                raise ImageFileError(f"{path}: array of shape {shape} is beyond the image size limit")
+            f.seek(0)
+            return fmt.read_array(f, allow_pickle=False)
+    except ImageFileError:
+        raise
+    except (ValueError, OSError, EOFError, SyntaxError, MemoryError) as exc:
+        raise ImageFileError(f"{path}: not a readable .npy array ({type(exc).__name__}: {exc})") from None
 
 
 # --------------------------------------------------------------------------- camera.json
@@ -239,7 +285,22 @@ def write_camera_json(path, camera: Camera, T_world_camera=None) -> None:
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise ImageFileError(f"{path}: T_world_camera must be a finite 4 x 4 matrix, got shape {T.shape}")
         data["T_world_camera"] = T.tolist()
-    Path(path).write_text(json.dumps(data, indent=2) + "\n")
+    write_text(path, json.dumps(data, indent=2) + "\n")
+
+
+class _NumberError(ValueError):
+    pass
+
+
+def _json_int(text: str) -> int:
+    """JSON integers of up to 18 digits: larger ones cannot be a size or a calibration value."""
+    if len(text.lstrip("-")) > 18:
+        raise _NumberError(f"integer {text[:20]}... with {len(text.lstrip('-'))} digits is out of range")
+    return int(text)
+
+
+def _json_constant(text: str):
+    raise _NumberError(f"{text} is not a number JSON allows")
 
 
 def read_camera_json(path) -> tuple[Camera, np.ndarray | None]:
@@ -254,9 +315,11 @@ def read_camera_json(path) -> tuple[Camera, np.ndarray | None]:
     """
     path = _existing(path)
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(), parse_int=_json_int, parse_constant=_json_constant)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ImageFileError(f"{path}: not valid JSON ({exc})") from None
+    except (_NumberError, RecursionError) as exc:
+        raise ImageFileError(f"{path}: {exc}") from None
     if not isinstance(data, dict):
         raise ImageFileError(f"{path}: expected a JSON object, got {type(data).__name__}")
     unknown = sorted(set(data) - _CAMERA_KEYS)
@@ -269,6 +332,7 @@ def read_camera_json(path) -> tuple[Camera, np.ndarray | None]:
         v = data[key]
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise ImageFileError(f"{path}: {key} must be a positive integer, got {v!r}")
+    _check_size(path, data["width"], data["height"])
     scale = data.get("depth_scale", 0.001)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (scale > 0 and math.isfinite(scale)):
         raise ImageFileError(f"{path}: depth_scale must be a positive number, got {scale!r}")

@@ -335,7 +335,17 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         For an unknown method or malformed input (a detection with a
         non-finite bearing, a camera above the ceiling, a bad prior).
     """
-    if method not in METHODS:
+    from ..errors import InputTypeError
+
+    if isinstance(detections, (str, bytes)) or not hasattr(detections, "__iter__"):
+        raise InputTypeError(f"detections: expected a sequence of Detection, got {type(detections).__name__}")
+    detections = list(detections)
+    bad = next((d for d in detections if not (hasattr(d, "code") and hasattr(d, "bearing"))), None)
+    if bad is not None:
+        raise InputTypeError(f"detections: expected Detection objects (from detect), got {type(bad).__name__} {bad!r:.60}")
+    if not (hasattr(world, "room") and hasattr(world, "beacons")):
+        raise InputTypeError(f"world: expected an omniloc World, got {type(world).__name__}")
+    if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     cfg = _DEFAULT_CONFIG if config is None else config
     name = _BEST if method == "best" else method

@@ -105,11 +105,33 @@ def _flatness(a: np.ndarray, w: np.ndarray) -> float:
     return float(s[-1] / s[0]) if s[0] > 0 else 0.0
 
 
+_SAFE_SCALE = (1e-100, 1e100)  # coordinates [m] whose squares and products stay far inside float64
+
+
+def _out_of_scale(a: np.ndarray, d: np.ndarray) -> bool:
+    """True when anchors or distances are too large (or the anchor spread too small) to square safely."""
+    lo, hi = _SAFE_SCALE
+    big = max(float(np.abs(a).max(initial=0.0)), float(np.abs(d).max(initial=0.0)))
+    spread = float(np.ptp(a, axis=-2).max(initial=0.0)) if a.size else 0.0
+    return big > hi or 0.0 < spread < lo
+
+
+def _frame_of(a: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre (per anchor set, shape (..., 1, 2)) and one scale [m] that bring a problem to unit size."""
+    c = a.mean(axis=-2, keepdims=True)
+    k = max(float(np.abs(a - c).max()), float(np.abs(d).max(initial=0.0)))
+    return c, (k if k > 0 else 1.0)
+
+
 def _triangle_flatness(a: np.ndarray) -> np.ndarray:
     """2 * area / longest side**2 of triangles (..., 3, 2); 0 for a zero-size triangle."""
     e1 = a[..., 1, :] - a[..., 0, :]
     e2 = a[..., 2, :] - a[..., 1, :]
     e3 = a[..., 0, :] - a[..., 2, :]
+    if _out_of_scale(a, a[..., 0]):  # scale-free: edges to unit size so their squares stay finite
+        m = np.maximum(np.maximum(np.abs(e1).max(-1), np.abs(e2).max(-1)), np.abs(e3).max(-1))[..., None]
+        m = np.where(m > 0, m, 1.0)
+        e1, e2, e3 = e1 / m, e2 / m, e3 / m
     cross = np.abs(e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0])
     longest = np.maximum(np.maximum((e1**2).sum(-1), (e2**2).sum(-1)), (e3**2).sum(-1))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -159,6 +181,9 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     if a.shape[-2:] != (3, 2):
         raise ValueError(f"anchors: expected shape (..., 3, 2), got shape {a.shape}")
     d = _distances(distances, a.shape[:-1])
+    if _out_of_scale(a, d):  # the solution moves and scales with the anchors: solve where squares are safe
+        c, k = _frame_of(a, d)
+        return trilaterate((a - c) / k, d / k, min_flatness) * k + c[..., 0, :]
     f = _triangle_flatness(a)
     bad = ~(f >= min_flatness)
     if np.any(bad):
@@ -207,6 +232,7 @@ def _scatter_flatness(a: np.ndarray, w: np.ndarray) -> float:
     sw = w.sum()
     c = (w @ a) / sw
     d = a - c
+    d = d / max(float(np.abs(d).max()), 1e-300)  # the ratio is scale-free; unit size keeps squares finite
     sxx = float(w @ (d[:, 0] ** 2))
     syy = float(w @ (d[:, 1] ** 2))
     sxy = float(w @ (d[:, 0] * d[:, 1]))
@@ -386,6 +412,9 @@ def multilaterate(anchors, distances, weights=None, min_flatness: float = MIN_FL
     multilaterate_with_covariance : the same, with the 2 x 2 covariance.
     """
     a, d, w = _check_set(anchors, distances, weights, min_flatness)
+    if _out_of_scale(a, d):  # as trilaterate: solved in coordinates where squares are safe
+        c, k = _frame_of(a, d)
+        return multilaterate((a - c) / k, d / k, w, min_flatness) * k + c[0]
     c = (a * w[:, None]).sum(axis=0) / w.sum()
     a0 = a - c
     scale = max(float(np.abs(a0).max()), float(d.max()), 1e-300)

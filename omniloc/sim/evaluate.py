@@ -68,6 +68,20 @@ class EvalConfig:
     seed: int = 0
 
     def __post_init__(self):
+        from ..errors import InputTypeError
+        from ..validate import MAX_HEADINGS, check_int, check_number
+
+        for name in ("step", "margin", "depth_noise_scale", "colour_noise_scale"):
+            object.__setattr__(self, name, check_number(name, getattr(self, name)))
+        check_int("headings", self.headings, 1, MAX_HEADINGS)
+        check_int("trials", self.trials, 1)
+        check_int("seed", self.seed, 0)
+        if isinstance(self.tilt_deg, (str, bytes)) or not hasattr(self.tilt_deg, "__len__"):
+            raise InputTypeError(f"tilt_deg: expected (roll, pitch) in degrees, got {self.tilt_deg!r}")
+        for name in ("noise", "method"):
+            if not isinstance(getattr(self, name), str):
+                raise InputTypeError(f"{name}: expected a string, got {type(getattr(self, name)).__name__} "
+                                     f"{getattr(self, name)!r}")
         if not (isinstance(self.step, (int, float)) and math.isfinite(self.step) and self.step > 0):
             raise ValueError(f"step: must be a finite number of metres > 0, got {self.step!r}")
         if int(self.headings) != self.headings or self.headings < 1:

@@ -29,6 +29,8 @@ import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from ..errors import InputError
+from ..validate import check_image_size
 from .evaluate import EvalConfig, Evaluation, evaluate
 from ..world.model import World, WorldError
 
@@ -52,7 +54,7 @@ def _name(param: str) -> str:
     key = str(param).strip().lower().replace("_", "-")
     key = {"color-noise": "colour-noise", "radii": "disk-radii", "tilt-error": "tilt"}.get(key, key)
     if key not in PARAMETERS:
-        raise ValueError(f"param: unknown sweep parameter {param!r} (allowed: {', '.join(PARAMETERS)})")
+        raise InputError(f"param: unknown sweep parameter {param!r} (allowed: {', '.join(PARAMETERS)})")
     return key
 
 
@@ -60,9 +62,9 @@ def _number(text, param: str) -> float:
     try:
         v = float(text)
     except (TypeError, ValueError):
-        raise ValueError(f"{param}: value {text!r} is not a number") from None
+        raise InputError(f"{param}: value {text!r} is not a number") from None
     if not math.isfinite(v):
-        raise ValueError(f"{param}: value {text!r} is not a finite number")
+        raise InputError(f"{param}: value {text!r} is not a finite number")
     return v
 
 
@@ -86,32 +88,35 @@ def parse_value(param: str, text) -> object:
         parts = str(text).split(",")
     if param == "image-size":
         if len(parts) != 2:
-            raise ValueError(f"image-size: expected WIDTHxHEIGHT such as 640x480, got {text!r}")
+            raise InputError(f"image-size: expected WIDTHxHEIGHT such as 640x480, got {text!r}")
         try:
+            if any(len(p.strip()) > 9 for p in parts):
+                raise ValueError
             w, h = (int(p) for p in parts)
         except ValueError:
-            raise ValueError(f"image-size: expected whole pixel counts such as 640x480, got {text!r}") from None
+            raise InputError(f"image-size: expected whole pixel counts such as 640x480, got {text!r}") from None
         if w < 8 or h < 8:
-            raise ValueError(f"image-size: width and height must be >= 8 pixels, got {text!r}")
+            raise InputError(f"image-size: width and height must be >= 8 pixels, got {text!r}")
+        check_image_size(w, h, f"image-size {w}x{h}")
         return (w, h)
     values = [_number(p, param) for p in parts]
     if param == "disk-radii":
         if any(v <= 0 for v in values):
-            raise ValueError(f"disk-radii: radii must be > 0 metres, got {text!r}")
+            raise InputError(f"disk-radii: radii must be > 0 metres, got {text!r}")
         return values[0] if len(values) == 1 else tuple(values)
     if param == "tilt":
         if len(values) > 2 or any(abs(v) >= 45 for v in values):
-            raise ValueError(f"tilt: expected ROLL or ROLL,PITCH within +-45 degrees, got {text!r}")
+            raise InputError(f"tilt: expected ROLL or ROLL,PITCH within +-45 degrees, got {text!r}")
         return (values[0], values[1] if len(values) == 2 else 0.0)
     if len(values) != 1:
-        raise ValueError(f"{param}: expected one number, got {text!r}")
+        raise InputError(f"{param}: expected one number, got {text!r}")
     v = values[0]
     if param in ("depth-noise", "colour-noise") and v < 0:
-        raise ValueError(f"{param}: noise scale must be >= 0, got {text!r}")
+        raise InputError(f"{param}: noise scale must be >= 0, got {text!r}")
     if param == "hfov" and not 0 < v < 180:
-        raise ValueError(f"hfov: must be in (0, 180) degrees, got {text!r}")
+        raise InputError(f"hfov: must be in (0, 180) degrees, got {text!r}")
     if param in ("mount-height", "ceiling-height") and v <= 0:
-        raise ValueError(f"{param}: must be > 0 metres, got {text!r}")
+        raise InputError(f"{param}: must be > 0 metres, got {text!r}")
     return v
 
 
@@ -146,7 +151,7 @@ def apply_parameter(world: World, config: EvalConfig, param: str, value) -> tupl
             return replace(world, beacons=beacons), config
         return replace(world, room=room, camera=cam), config
     except WorldError as exc:
-        raise ValueError(f"{param} = {format_value(value)}: {exc}") from None
+        raise InputError(f"{param} = {format_value(value)}: {exc}") from None
 
 
 def _radii(beacon, value) -> tuple[float, ...]:
@@ -240,12 +245,23 @@ def run_sweep(world: World, param: str, values, config: EvalConfig | None = None
     config = config or EvalConfig()
     values = [v if not isinstance(v, str) else parse_value(param, v) for v in values]
     if not values:
-        raise ValueError(f"values: a sweep of {param} needs at least one value")
+        raise InputError(f"values: a sweep of {param} needs at least one value")
     cases = [apply_parameter(world, config, param, v) for v in values]  # all checked before any work
     points = []
     for v, (w, c) in zip(values, cases):
         points.append(SweepPoint(v, evaluate(w, c, workers=workers, scheduler=scheduler, progress=progress)))
     return Sweep(param, tuple(points))
+
+
+def _check_settings(path: Path, settings: dict) -> None:
+    """Check the ``[evaluate]`` table's values as EvalConfig would, naming the file and the key."""
+    try:
+        EvalConfig(**{("step" if k == "grid" else k): v for k, v in settings.items()})
+    except ValueError as exc:
+        message = str(exc)
+        name = message.split(":")[0]
+        key = "grid" if name == "step" else name
+        raise InputError(f"{path}: evaluate.{key}{message[len(name):]}") from None
 
 
 @dataclass(frozen=True)
@@ -273,44 +289,61 @@ def load_sweep_file(path) -> SweepFile:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ValueError(f"{path}: sweep file not found") from None
+        raise InputError(f"{path}: sweep file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: cannot read sweep file ({exc})") from None
+        raise InputError(f"{path}: cannot read sweep file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
     unknown = sorted(set(data) - {"param", "values", "evaluate", "world"})
     if unknown:
-        raise ValueError(f"{path}: {unknown[0]}: unknown key (allowed: evaluate, param, values, world)")
+        raise InputError(f"{path}: {unknown[0]}: unknown key (allowed: evaluate, param, values, world)")
     for key in ("param", "values"):
         if key not in data:
-            raise ValueError(f"{path}: {key}: missing")
+            raise InputError(f"{path}: {key}: missing")
     try:
         param = _name(data["param"])
     except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise InputError(f"{path}: {exc}") from None
     if not isinstance(data["values"], list) or not data["values"]:
-        raise ValueError(f"{path}: values: expected a non-empty list, got {data['values']!r}")
+        raise InputError(f"{path}: values: expected a non-empty list, got {data['values']!r}")
     try:
         values = tuple(parse_value(param, v) for v in data["values"])
     except ValueError as exc:
-        raise ValueError(f"{path}: values: {exc}") from None
-    settings = data.get("evaluate", {})
+        raise InputError(f"{path}: values: {exc}") from None
+    settings = dict(data.get("evaluate", {})) if isinstance(data.get("evaluate", {}), dict) else data["evaluate"]
     if not isinstance(settings, dict):
-        raise ValueError(f"{path}: evaluate: expected a table, got {settings!r}")
+        raise InputError(f"{path}: evaluate: expected a table, got {settings!r}")
     for key, value in settings.items():
         kind = _SETTINGS.get(key)
         if kind is None:
-            raise ValueError(f"{path}: evaluate.{key}: unknown key (allowed: {', '.join(sorted(_SETTINGS))})")
+            raise InputError(f"{path}: evaluate.{key}: unknown key (allowed: {', '.join(sorted(_SETTINGS))})")
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kind) or isinstance(value, bool):
-            raise ValueError(f"{path}: evaluate.{key}: expected {kind.__name__}, got {value!r}")
+            raise InputError(f"{path}: evaluate.{key}: expected {kind.__name__}, got {value!r}")
+        settings[key] = value
+    _check_settings(path, settings)
     world = data.get("world")
     if world is not None and not isinstance(world, str):
-        raise ValueError(f"{path}: world: expected a file name, got {world!r}")
+        raise InputError(f"{path}: world: expected a file name, got {world!r}")
     if world is not None and not Path(world).is_absolute():
         world = str(path.parent / world)
     return SweepFile(param, values, dict(settings), world)
+
+
+def fix_rate_limits(rates_percent) -> tuple[float, float]:
+    """The fix-rate axis [%]: from a little below the lowest value, never above 100 % plus a small margin.
+
+    A fix rate lies in 0-100 %, so the axis never shows values past 100 % (or below 0 %); when
+    every value is the same (e.g. all 100 %) the axis still spans at least 10 percentage points.
+    """
+    finite = [r for r in rates_percent if math.isfinite(r)]
+    if not finite:
+        return 0.0, 101.0
+    lo, hi = min(finite), max(finite)
+    span = max(hi - lo, 10.0)
+    bottom = max(0.0, lo - 0.1 * span) if hi - lo >= 10.0 else max(0.0, hi - span)
+    return bottom, min(101.0, max(hi + 0.05 * span, bottom + span))
 
 
 def plot_sweep(sweep: Sweep, path) -> None:
@@ -336,6 +369,7 @@ def plot_sweep(sweep: Sweep, path) -> None:
     ax2.set_ylabel("heading error [deg]")
     ax2.legend(fontsize=8)
     ax3.plot(x, col("fix_rate", 100), "o-")
+    ax3.set_ylim(*fix_rate_limits(col("fix_rate", 100)))
     ax3.set_ylabel("fix rate [%]")
     ax3.set_xlabel(PARAMETERS[sweep.param])
     for ax in (ax1, ax2, ax3):

@@ -94,6 +94,11 @@ class DetectOptions:
     parallel: bool | None = None
 
     def __post_init__(self):
+        if self.ceiling_distance_m is not None:  # numpy scalars are numbers too
+            from ..validate import check_number
+
+            object.__setattr__(self, "ceiling_distance_m",
+                               check_number("ceiling_distance_m", self.ceiling_distance_m, positive=True, unit="m"))
         object.__setattr__(self, "_segmentation", SegmentationParams(
             self.min_chroma, self.min_saturation, self.hue_tolerance_deg))
         object.__setattr__(self, "_grouping", GroupingParams(
@@ -227,6 +232,10 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     opts = _make_options(options)
     rgb = check_rgb(rgb)
     depth = _check_depth(depth, rgb.shape[:2])
+    if depth is not None and (depth < 0).any():  # as the depth readers: 0 (or non-finite) marks "no return"
+        from ..errors import InputError
+
+        raise InputError(f"depth: must be >= 0 m (0 = invalid), got a minimum of {float(np.nanmin(depth)):g} m")
     K = check_K(K)
     h, w = rgb.shape[:2]
     members, n_members, u_c, v_c, radii, n_pixels, classes, count = _beacon_buffers(max(opts.grouping.rings))

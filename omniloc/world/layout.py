@@ -75,6 +75,14 @@ class LayoutConfig:
     max_beacons: int = 400
 
     def __post_init__(self):
+        from ..validate import MAX_HEADINGS, check_int, check_number
+
+        for name in ("margin", "step", "check_step", "min_spread", "border_px"):
+            object.__setattr__(self, name, check_number(name, getattr(self, name)))
+        for name in ("headings", "check_headings"):
+            check_int(name, getattr(self, name), 1, MAX_HEADINGS)
+        for name in ("iterations", "attempts", "seed", "max_beacons"):
+            check_int(name, getattr(self, name), 0 if name == "seed" else 1)
         for name in ("step", "check_step"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: must be > 0 metres, got {getattr(self, name)!r}")

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, InputTypeError
 
 __all__ = [
     "Room",
@@ -85,7 +86,10 @@ def is_valid_code(code: object) -> bool:
 def _finite(name: str, value: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise WorldError(f"{name}: expected a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise WorldError(f"{name}: {str(value)[:20]}... ({len(str(value))} digits) is too large a number") from None
     if not math.isfinite(value):
         raise WorldError(f"{name}: expected a finite number, got {value!r}")
     return value
@@ -210,6 +214,12 @@ class CameraParams:
     def __post_init__(self):
         _positive_int("camera.width", self.width)
         _positive_int("camera.height", self.height)
+        from ..validate import check_image_size
+
+        try:
+            check_image_size(self.width, self.height, "camera.width x camera.height")
+        except InputError as exc:
+            raise WorldError(str(exc)) from None
         hfov = _finite("camera.hfov_deg", self.hfov_deg)
         if not 0 < hfov < 180:
             raise WorldError(f"camera.hfov_deg: must be in (0, 180) degrees, got {hfov!r}")
@@ -507,6 +517,10 @@ def load_world(path: str | Path) -> World:
         When the file is missing, is not valid TOML, or describes an invalid
         world; the message names the file, the key path and the value.
     """
+    if isinstance(path, bytes):
+        path = os.fsdecode(path)
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputTypeError(f"path: expected a world file path (str or Path), got {type(path).__name__} {path!r}")
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -518,6 +532,8 @@ def load_world(path: str | Path) -> World:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise WorldError(f"{path}: not valid TOML: {exc}") from None
+    except ValueError as exc:  # e.g. an integer beyond Python's digit limit
+        raise WorldError(f"{path}: not a valid world file: {' '.join(str(exc).split())[:160]}") from None
     return world_from_dict(data, source=str(path))
 
 

@@ -111,6 +111,11 @@ class Camera:
     distortion: tuple = NO_DISTORTION
 
     def __post_init__(self):
+        from ..validate import check_image_size, check_intrinsics, check_number
+
+        check_image_size(self.width, self.height, "Camera")
+        check_number("depth_scale", self.depth_scale, positive=True, unit="m")
+        check_intrinsics(self.K)
         K = _frozen(self.K)
         if K.shape != (3, 3) or not np.all(np.isfinite(K)):
             raise InputError(f"K: expected a finite 3 x 3 matrix, got {K.tolist()}")

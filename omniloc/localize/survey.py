@@ -1,0 +1,636 @@
+"""Beacon map from the robot's own frames: a bundle adjustment over all frames and beacons.
+
+:func:`survey` takes the beacon detections of many frames, taken at unknown
+poses as the robot drives around, and a *nominal* map (the design or a
+tape-measured one, off by centimetres), and estimates
+
+- every beacon's (x, y) on the ceiling,
+- the ceiling height,
+- optionally the camera's mount tilt (roll, pitch),
+- and every frame's robot pose (x, y, theta) on the way,
+
+by one joint least-squares fit (:func:`scipy.optimize.least_squares`, trust
+region, a robust loss and a sparse Jacobian) of what the detector measured:
+each beacon's bearing (as normalised image coordinates, weighted in pixels),
+its range, and, when the tilt is estimated, the ceiling normal of each frame.
+
+Steps:
+
+1. **Initial poses.** Each frame is localized against the nominal map with
+   :func:`omniloc.localize.estimate.estimate_pose`, its outlier threshold
+   widened to the nominal map's stated error; frames without a fix are left out.
+2. **Association.** Codes may repeat, so each detection is projected onto the
+   ceiling from its frame's initial pose and given to the nearest nominal beacon
+   with its code within ``gate_m``.
+3. **Bundle adjustment** of poses, beacons, ceiling height (and tilt). A beacon
+   seen in fewer than ``min_views`` frames is not estimated (it keeps its
+   nominal position and is reported). The solution is defined up to a rigid
+   motion of the floor plane (the gauge); during the fit it is held by the
+   solved beacons' centroid and mean orientation matching the nominal map's.
+4. **Gauge.** The result is expressed in the nominal map's frame by a robust
+   rigid alignment onto the nominal positions that leaves out the beacons that
+   moved; with anchors (``{index: (x, y)}``) it is instead put where the
+   anchors say (one anchor: its position, the orientation from the nominal
+   map; two or more: their least-squares rigid fit).
+5. **Report.** Per-beacon standard deviations (first order, from the Jacobian
+   at the solution with the loss's weights and the a-posteriori variance
+   factor, relative to the gauge), RMS residuals, beacons never or rarely
+   seen, and beacons that moved: further from their nominal position than
+   ``moved_sigma`` combined standard deviations (survey and the nominal map's
+   ``nominal_std_m``) and than ``moved_min_m``.
+
+The camera's height above the floor is taken as known (the robot's mount
+height), so the ranges fix the scale and the ceiling height.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..errors import InputError
+from ..geometry.camera import Camera, rotation_x, rotation_y
+from ..world.model import World
+
+__all__ = ["SurveyConfig", "Survey", "SurveyError", "survey", "LOSSES"]
+
+#: Robust losses :func:`scipy.optimize.least_squares` offers.
+LOSSES = ("linear", "huber", "soft_l1", "cauchy", "arctan")
+
+
+class SurveyError(InputError):
+    """The frames cannot give a survey (no usable frame, a bad anchor, bad settings)."""
+
+
+@dataclass(frozen=True)
+class SurveyConfig:
+    """Noise model, thresholds and options of :func:`survey`.
+
+    Attributes
+    ----------
+    pixel_std : float
+        Standard deviation of a detected beacon centre [pixels].
+    range_std : float
+        Standard deviation of a measured range [m].
+    normal_std_deg : float
+        Standard deviation of a frame's mean ceiling normal [degrees] (used
+        with ``estimate_tilt``).
+    nominal_std_m : float
+        How far off the nominal map is believed to be, per beacon and axis [m]
+        (a tape-measured map: 0.01-0.03). Sets the first localization's outlier
+        threshold and, with the survey's own uncertainty, the moved test.
+    gate_m : float
+        A detection belongs to the nearest nominal beacon with its code no
+        further than this from where the frame's first pose puts it [m].
+    estimate_tilt : bool
+        Also estimate the camera's mount tilt (roll, pitch) (default). Without
+        it an unknown tilt of a degree or two biases the map by millimetres:
+        the ceiling is seen at other angles than the model assumes.
+    loss : str
+        Robust loss (one of :data:`LOSSES`), on residuals in standard deviations.
+    loss_scale : float
+        Residual [standard deviations] where the robust loss starts to bend.
+    min_views : int
+        Beacons seen in fewer frames are not estimated.
+    moved_sigma : float
+        A beacon moved when further from its nominal position than this many
+        combined standard deviations ...
+    moved_min_m : float
+        ... and than this distance [m].
+    """
+
+    pixel_std: float = 0.15
+    range_std: float = 0.002
+    normal_std_deg: float = 0.3
+    nominal_std_m: float = 0.02
+    gate_m: float = 0.5
+    estimate_tilt: bool = True
+    loss: str = "soft_l1"
+    loss_scale: float = 3.0
+    min_views: int = 5
+    moved_sigma: float = 5.0
+    moved_min_m: float = 0.010
+
+    def __post_init__(self):
+        for name in ("pixel_std", "range_std", "normal_std_deg", "nominal_std_m", "gate_m", "loss_scale",
+                     "moved_sigma", "moved_min_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise SurveyError(f"SurveyConfig.{name}: must be a finite number > 0, got {v!r}")
+        if self.loss not in LOSSES:
+            raise SurveyError(f"SurveyConfig.loss: expected one of {', '.join(LOSSES)}, got {self.loss!r}")
+        if isinstance(self.min_views, bool) or not isinstance(self.min_views, int) or self.min_views < 1:
+            raise SurveyError(f"SurveyConfig.min_views: expected an integer >= 1, got {self.min_views!r}")
+        if not isinstance(self.estimate_tilt, bool):
+            raise SurveyError(f"SurveyConfig.estimate_tilt: expected True or False, got {self.estimate_tilt!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Survey:
+    """The result of :func:`survey`. Beacon arrays follow the nominal map's order.
+
+    Attributes
+    ----------
+    world : World
+        The surveyed world: the nominal one with the surveyed beacon positions,
+        ceiling height and (when estimated) camera tilt.
+    nominal : World
+        The nominal map the survey started from.
+    xy : ndarray (N, 2)
+        Surveyed beacon positions [m] (nominal for beacons not estimated).
+    std : ndarray (N, 2)
+        Their standard deviations along x, y [m]; NaN where not estimated.
+    views : ndarray of int (N,)
+        Frames in which each beacon was associated.
+    estimated : ndarray of bool (N,)
+        Beacons seen in at least ``min_views`` frames, so estimated.
+    moved : tuple of int
+        Indices of the beacons that moved from their nominal position.
+    ceiling_height, ceiling_height_std : float
+        Surveyed ceiling height and its standard deviation [m].
+    tilt_deg, tilt_std_deg : tuple of float
+        Camera mount tilt (roll, pitch) [degrees] and its standard deviations
+        (NaN when not estimated; ``tilt_deg`` is then the nominal one).
+    poses : ndarray (F, 3)
+        Robot pose of every frame (x [m], y [m], theta [rad]); NaN for frames left out.
+    rms_pixel, rms_range_m : float
+        RMS residual of the bearings [pixels] and of the ranges [m].
+    outliers : int
+        Measurements whose residual exceeds 5 standard deviations.
+    frames_used : int
+        Frames in the fit; the others had no fix against the nominal map.
+    unmatched : int
+        Detections that matched no nominal beacon within ``gate_m``.
+    observations : int
+        Beacon detections in the fit.
+    config : SurveyConfig
+    anchors : dict
+        The anchors the result was put on, ``{index: (x, y)}``.
+    wall_time_s : float
+        Time the survey took [s].
+    """
+
+    world: World
+    nominal: World
+    xy: np.ndarray
+    std: np.ndarray
+    views: np.ndarray
+    estimated: np.ndarray
+    moved: tuple
+    ceiling_height: float
+    ceiling_height_std: float
+    tilt_deg: tuple
+    tilt_std_deg: tuple
+    poses: np.ndarray
+    rms_pixel: float
+    rms_range_m: float
+    outliers: int
+    frames_used: int
+    unmatched: int
+    observations: int
+    config: SurveyConfig
+    anchors: dict = field(default_factory=dict)
+    wall_time_s: float = math.nan
+
+    @property
+    def unseen(self) -> tuple:
+        """Indices of the beacons no frame saw."""
+        return tuple(int(i) for i in np.flatnonzero(self.views == 0))
+
+    @property
+    def rarely_seen(self) -> tuple:
+        """Indices of the beacons seen, but in fewer than ``min_views`` frames (not estimated)."""
+        return tuple(int(i) for i in np.flatnonzero((self.views > 0) & ~self.estimated))
+
+    @property
+    def shift_m(self) -> np.ndarray:
+        """(N,) distance of each surveyed position from the nominal one [m]."""
+        nom = np.array([[b.x, b.y] for b in self.nominal.beacons])
+        return np.hypot(*(self.xy - nom).T)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary and per-beacon table (None for NaN)."""
+
+        def num(v):
+            return float(v) if math.isfinite(v) else None
+
+        return {
+            "frames": int(len(self.poses)),
+            "frames_used": self.frames_used,
+            "observations": self.observations,
+            "unmatched_detections": self.unmatched,
+            "rms_residual_px": num(self.rms_pixel),
+            "rms_range_residual_m": num(self.rms_range_m),
+            "outliers": self.outliers,
+            "ceiling_height_m": num(self.ceiling_height),
+            "ceiling_height_std_m": num(self.ceiling_height_std),
+            "tilt_deg": [num(t) for t in self.tilt_deg],
+            "tilt_std_deg": [num(t) for t in self.tilt_std_deg],
+            "unseen": list(self.unseen),
+            "rarely_seen": list(self.rarely_seen),
+            "moved": list(self.moved),
+            "anchors": {str(k): list(v) for k, v in self.anchors.items()},
+            "wall_time_s": num(self.wall_time_s),
+            "beacons": [
+                {"index": i, "code": b.code, "x": float(self.xy[i, 0]), "y": float(self.xy[i, 1]),
+                 "std_x_m": num(self.std[i, 0]), "std_y_m": num(self.std[i, 1]), "views": int(self.views[i]),
+                 "shift_m": float(self.shift_m[i]), "moved": i in self.moved}
+                for i, b in enumerate(self.nominal.beacons)
+            ],
+        }
+
+
+# --------------------------------------------------------------------------- problem
+
+
+@dataclass(frozen=True, eq=False)
+class _Problem:
+    """The measurements, flattened: one row per (frame, beacon) observation."""
+
+    frame: np.ndarray  # (K,) index into the fitted frames
+    beacon: np.ndarray  # (K,) index into the estimated beacons
+    uv: np.ndarray  # (K, 2) measured normalised image coordinates
+    rng: np.ndarray  # (Kr,) measured ranges [m]
+    has_rng: np.ndarray  # (K,) bool
+    normals: np.ndarray  # (Fn, 3) mean ceiling normal of frames that have one
+    n_frames: int
+    n_beacons: int
+    nominal_xy: np.ndarray  # (M, 2) of the estimated beacons
+    R_rc0: np.ndarray
+    t_rc: np.ndarray
+    focal: float
+    tilt: bool
+    w: tuple  # 1/pixel_std, 1/range_std, 1/normal_std [rad]
+
+
+def _unpack(p, pb: _Problem):
+    F, M = pb.n_frames, pb.n_beacons
+    poses = p[: 3 * F].reshape(F, 3)
+    bxy = p[3 * F : 3 * F + 2 * M].reshape(M, 2)
+    H = p[3 * F + 2 * M]
+    tilt = p[3 * F + 2 * M + 1 :] if pb.tilt else np.zeros(2)
+    return poses, bxy, H, tilt
+
+
+def _R_rc(pb: _Problem, tilt) -> np.ndarray:
+    return rotation_x(tilt[0]) @ rotation_y(tilt[1]) @ pb.R_rc0 if pb.tilt else pb.R_rc0
+
+
+_GAUGE_W = 1e4  # gauge rows: 0.1 mm of centroid shift weighs as one standard deviation
+
+
+def _residuals(p, pb: _Problem) -> np.ndarray:
+    """Every residual in standard deviations: bearings (2 per observation), ranges, normals, gauge (3)."""
+    poses, bxy, H, tilt = _unpack(p, pb)
+    R = _R_rc(pb, tilt)
+    x, y, th = poses[pb.frame].T
+    dx = bxy[pb.beacon, 0] - x
+    dy = bxy[pb.beacon, 1] - y
+    c, s = np.cos(th), np.sin(th)
+    pr = np.stack([c * dx + s * dy - pb.t_rc[0], -s * dx + c * dy - pb.t_rc[1], np.full_like(dx, H - pb.t_rc[2])],
+                  axis=1)
+    pc = pr @ R  # camera frame: R_rc^T p for each row
+    uv = pc[:, :2] / pc[:, 2:3]
+    parts = [((uv - pb.uv) * (pb.focal * pb.w[0])).ravel()]
+    parts.append((np.linalg.norm(pc[pb.has_rng], axis=1) - pb.rng) * pb.w[1])
+    if pb.tilt and len(pb.normals):
+        up = R[2, :]  # world (and robot) up in the camera frame, for a level robot
+        parts.append(((pb.normals[:, :2] - up[:2]) * pb.w[2]).ravel())
+    cb, cn = bxy.mean(axis=0), pb.nominal_xy.mean(axis=0)
+    a, b = pb.nominal_xy - cn, bxy - cb
+    turn = float((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()) / max(float((a * a).sum()), 1e-12)
+    parts.append(np.array([*(cb - cn), turn * 1.0]) * _GAUGE_W)
+    return np.concatenate(parts)
+
+
+def _sparsity(pb: _Problem):
+    """Which parameters each residual depends on (the ``jac_sparsity`` of the fit)."""
+    from scipy.sparse import lil_matrix
+
+    F, M, K = pb.n_frames, pb.n_beacons, len(pb.frame)
+    n_par = 3 * F + 2 * M + 1 + (2 if pb.tilt else 0)
+    kr = np.flatnonzero(pb.has_rng)
+    n_norm = 2 * len(pb.normals) if pb.tilt else 0
+    n_res = 2 * K + len(kr) + n_norm + 3
+    S = lil_matrix((n_res, n_par), dtype=np.int8)
+    hcol, tcols = 3 * F + 2 * M, list(range(3 * F + 2 * M + 1, n_par))
+    rows_obs = [np.arange(K) * 2, np.arange(K) * 2 + 1, 2 * K + np.arange(len(kr))]
+    obs_of = [np.arange(K), np.arange(K), kr]
+    for rows, k in zip(rows_obs, obs_of):
+        for j in range(3):
+            S[rows, 3 * pb.frame[k] + j] = 1
+        for j in range(2):
+            S[rows, 3 * F + 2 * pb.beacon[k] + j] = 1
+        S[rows, hcol] = 1
+        for col in tcols:
+            S[rows, col] = 1
+    r0 = 2 * K + len(kr)
+    for col in tcols:
+        S[r0 : r0 + n_norm, col] = 1
+    S[r0 + n_norm :, 3 * F : 3 * F + 2 * M] = 1
+    return S.tocsr()
+
+
+# --------------------------------------------------------------------------- steps
+
+
+def _check_inputs(frames, nominal, camera, anchors):
+    if not isinstance(nominal, World):
+        raise SurveyError(f"nominal: expected a World, got {type(nominal).__name__}")
+    if camera is None:
+        camera = Camera.from_params(nominal.camera)
+    elif not isinstance(camera, Camera):
+        raise SurveyError(f"camera: expected an omniloc Camera, got {type(camera).__name__}")
+    try:
+        frames = [list(f) for f in frames]
+    except TypeError:
+        raise SurveyError("frames: expected a sequence of per-frame detection lists") from None
+    if not frames:
+        raise SurveyError("frames: no frames given; a survey needs frames from many poses")
+    checked = {}
+    for key, value in dict(anchors or {}).items():
+        if isinstance(key, bool) or not isinstance(key, (int, np.integer)) or not 0 <= key < len(nominal.beacons):
+            raise SurveyError(f"anchor {key!r}: expected a beacon index in 0..{len(nominal.beacons) - 1}")
+        try:
+            xy = tuple(float(v) for v in value)
+        except (TypeError, ValueError):
+            xy = ()
+        if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+            raise SurveyError(f"anchor {key}: expected (x, y) in metres, got {value!r}")
+        checked[int(key)] = xy
+    return frames, camera, checked
+
+
+def _initial_poses(frames, nominal, camera, cfg):
+    """Each frame's pose against the nominal map (None without a fix) and the median tilt of the fixes."""
+    from .estimate import LocalizerConfig, estimate_pose
+
+    loc = LocalizerConfig(outlier_threshold=max(LocalizerConfig().outlier_threshold,
+                                                5 * math.sqrt(2) * cfg.nominal_std_m))
+    poses, tilts, prior = [], [], None
+    for dets in frames:
+        fix = estimate_pose(dets, nominal, camera, prior=prior, config=loc) if dets else None
+        if fix is not None and fix.ok:
+            poses.append(fix.pose)
+            tilts.append(fix.tilt_deg)
+            prior = fix
+        else:
+            poses.append(None)
+    tilt = tuple(np.median(np.array(tilts), axis=0)) if tilts else (0.0, 0.0)
+    return poses, tilt
+
+
+def _associate(frames, poses, nominal, camera, tilt_deg, gate):
+    """Observations (frame, nominal beacon, detection) by nearest same-code nominal beacon; unmatched count."""
+    T = camera.with_tilt(tilt_deg).T_robot_camera if any(tilt_deg) else camera.T_robot_camera
+    R, t = T[:3, :3], T[:3, 3]
+    H = nominal.room.height
+    by_code: dict[str, list[int]] = {}
+    for i, b in enumerate(nominal.beacons):
+        by_code.setdefault(b.code, []).append(i)
+    nxy = np.array([[b.x, b.y] for b in nominal.beacons])
+    obs, unmatched = [], 0
+    for f, (dets, pose) in enumerate(zip(frames, poses)):
+        if pose is None:
+            continue
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        best: dict[int, tuple[float, object]] = {}
+        for d in dets:
+            cand = by_code.get(d.code)
+            br = R @ np.asarray(d.bearing, dtype=float)
+            if not cand or br[2] <= 0.05 * np.linalg.norm(br):
+                unmatched += 1
+                continue
+            pr = t + (H - t[2]) / br[2] * br
+            w = pose[:2] + np.array([c * pr[0] - s * pr[1], s * pr[0] + c * pr[1]])
+            dist = np.hypot(*(nxy[cand] - w).T)
+            k = int(np.argmin(dist))
+            if dist[k] > gate:
+                unmatched += 1
+                continue
+            j = cand[k]
+            if j not in best or dist[k] < best[j][0]:
+                unmatched += j in best
+                best[j] = (float(dist[k]), d)
+            else:
+                unmatched += 1
+        obs += [(f, j, d) for j, (_, d) in best.items()]
+    return obs, unmatched
+
+
+def _build(obs, poses, estimated_idx, nominal, camera, cfg, tilt_nominal):
+    """The flattened problem and the initial parameter vector."""
+    frames_used = sorted({f for f, j, _ in obs if j in estimated_idx})
+    fmap = {f: k for k, f in enumerate(frames_used)}
+    bmap = {j: k for k, j in enumerate(estimated_idx)}
+    rows = [(fmap[f], bmap[j], d) for f, j, d in obs if j in bmap]
+    frame = np.array([r[0] for r in rows], dtype=np.intp)
+    beacon = np.array([r[1] for r in rows], dtype=np.intp)
+    bear = np.array([r[2].bearing for r in rows], dtype=float)
+    uv = bear[:, :2] / bear[:, 2:3]
+    rng = np.array([math.nan if r[2].range_m is None else r[2].range_m for r in rows], dtype=float)
+    has_rng = np.isfinite(rng) & (rng > 0)
+    normals = []
+    for f in range(len(frames_used)):
+        ns = [r[2].normal_camera for r in rows if r[0] == f and r[2].normal_camera is not None]
+        if ns:
+            m = np.mean(np.asarray(ns, dtype=float), axis=0)
+            normals.append(m / np.linalg.norm(m))
+    T = camera.with_tilt(tilt_nominal).T_robot_camera if any(tilt_nominal) else camera.T_robot_camera
+    K = camera.K
+    nominal_xy = np.array([[nominal.beacons[j].x, nominal.beacons[j].y] for j in estimated_idx])
+    pb = _Problem(frame, beacon, uv, rng[has_rng], has_rng, np.array(normals).reshape(-1, 3),
+                  len(frames_used), len(estimated_idx), nominal_xy, np.array(T[:3, :3]), np.array(T[:3, 3]),
+                  0.5 * float(K[0, 0] + K[1, 1]), cfg.estimate_tilt,
+                  (1.0 / cfg.pixel_std, 1.0 / cfg.range_std, 1.0 / math.radians(cfg.normal_std_deg)))
+    x0 = np.concatenate([np.array([poses[f] for f in frames_used]).ravel(), nominal_xy.ravel(),
+                         [nominal.room.height], [0.0, 0.0] if cfg.estimate_tilt else []])
+    return pb, x0, frames_used
+
+
+def _covariance(jac, pb: _Problem, scale2: float):
+    """Covariance of (beacons, H, tilt) by the Schur complement over the per-frame pose blocks."""
+    F = pb.n_frames
+    A = (jac.T @ jac).toarray()
+    App = A[: 3 * F, : 3 * F]
+    blocks = np.array([App[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] for k in range(F)])
+    inv = np.linalg.inv(blocks + 1e-12 * np.eye(3))
+    Apb = A[: 3 * F, 3 * F :]
+    Abb = A[3 * F :, 3 * F :]
+    W = np.einsum("kij,kjl->kil", inv, Apb.reshape(F, 3, -1)).reshape(3 * F, -1)
+    S = Abb - Apb.T @ W
+    return scale2 * np.linalg.pinv(S, hermitian=True)
+
+
+def _rigid(src, dst, w=None):
+    """Pose (x, y, theta) with R src + t ~ dst (least squares), for two or more points."""
+    from .alignment import align_2d
+
+    return align_2d(src, dst, w)
+
+
+def _apply(pose, xy):
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return xy @ np.array([[c, s], [-s, c]]) + pose[:2]
+
+
+def _robust_alignment(xy, nominal_xy, std, cfg):
+    """Rigid pose taking surveyed ``xy`` onto the nominal map, leaving out the beacons that moved; and those."""
+    keep = np.ones(len(xy), dtype=bool)
+    pose = np.zeros(3)
+    for _ in range(10):
+        if keep.sum() < 2:
+            break
+        pose = _rigid(xy[keep], nominal_xy[keep])
+        moved = _moved(_apply(pose, xy), nominal_xy, std, cfg)
+        if np.array_equal(~moved, keep):
+            break
+        keep = ~moved
+    return pose
+
+
+def _moved(xy, nominal_xy, std, cfg):
+    d = xy - nominal_xy
+    dist = np.hypot(*d.T)
+    u = d / np.maximum(dist, 1e-12)[:, None]
+    s2 = (u**2 * np.nan_to_num(std, nan=0.0) ** 2).sum(axis=1) + cfg.nominal_std_m**2
+    return (dist > cfg.moved_sigma * np.sqrt(s2)) & (dist > cfg.moved_min_m)
+
+
+# --------------------------------------------------------------------------- main
+
+
+def survey(frames, nominal: World, camera: Camera | None = None, anchors: dict | None = None,
+           config: SurveyConfig | None = None) -> Survey:
+    """Estimate the beacon map, the ceiling height (and the mount tilt) from detections at unknown poses.
+
+    Parameters
+    ----------
+    frames : sequence of sequence of Detection
+        The beacons :func:`omniloc.vision.detect` found in each frame, from
+        frames taken as the robot (camera at its mount height) drove around.
+    nominal : World
+        The nominal map: codes, approximate positions, ceiling height, camera.
+    camera : Camera, optional
+        Intrinsics and nominal mount of the camera that took the frames;
+        default ``Camera.from_params(nominal.camera)``.
+    anchors : dict of int -> (float, float), optional
+        Beacons whose position is known, by index in ``nominal.beacons``
+        (codes may repeat) -> (x, y) [m]. They fix the gauge instead of the
+        nominal map's centroid and orientation.
+    config : SurveyConfig, optional
+
+    Returns
+    -------
+    Survey
+        Surveyed world, per-beacon positions and standard deviations, residuals,
+        beacons unseen, rarely seen and moved.
+
+    Raises
+    ------
+    SurveyError
+        No frame localizes against the nominal map, fewer than two beacons are
+        seen often enough, an anchor is not a beacon index or not estimated, or
+        a bad argument.
+    """
+    from scipy.optimize import least_squares
+
+    t0 = time.perf_counter()
+    cfg = config or SurveyConfig()
+    frames, camera, anchors = _check_inputs(frames, nominal, camera, anchors)
+    poses0, tilt0 = _initial_poses(frames, nominal, camera, cfg)
+    if all(p is None for p in poses0):
+        raise SurveyError(f"frames: none of the {len(frames)} frames localizes against the nominal map "
+                          "(too few beacons in view, or a map of another ceiling)")
+    tilt_nominal = tilt0 if cfg.estimate_tilt else (0.0, 0.0)
+    obs, unmatched = _associate(frames, poses0, nominal, camera, tilt_nominal, cfg.gate_m)
+    N = len(nominal.beacons)
+    views = np.bincount([j for _, j, _ in obs], minlength=N)
+    estimated = views >= cfg.min_views
+    est_idx = [int(j) for j in np.flatnonzero(estimated)]
+    if len(est_idx) < 2:
+        raise SurveyError(f"frames: only {len(est_idx)} beacon(s) seen in at least min_views = {cfg.min_views} "
+                          "frames; a survey needs two or more")
+    for a in anchors:
+        if not estimated[a]:
+            raise SurveyError(f"anchor {a} (code {nominal.beacons[a].code}): seen in {views[a]} frames, fewer than "
+                              f"min_views = {cfg.min_views}, so it is not surveyed")
+    pb, x0, frames_used = _build(obs, poses0, est_idx, nominal, camera, cfg, tilt_nominal)
+    res = least_squares(_residuals, x0, jac_sparsity=_sparsity(pb), args=(pb,), method="trf", loss=cfg.loss,
+                        f_scale=cfg.loss_scale, x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
+    return _finish(res, pb, x0, frames_used, len(frames), nominal, camera, cfg, tilt_nominal, anchors, views,
+                   estimated, est_idx, unmatched, t0)
+
+
+def _finish(res, pb, x0, frames_used, n_frames, nominal, camera, cfg, tilt_nominal, anchors, views, estimated,
+            est_idx, unmatched, t0) -> Survey:
+    poses, bxy, H, tilt = _unpack(res.x, pb)
+    r = _residuals(res.x, pb)
+    K = len(pb.frame)
+    pix = r[: 2 * K] / pb.w[0]
+    rr = r[2 * K : 2 * K + len(pb.rng)] / pb.w[1]
+    n_meas = len(r) - 3
+    dof = max(n_meas - len(res.x) + 3, 1)
+    scale2 = float(2 * res.cost / dof)
+    cov = _covariance(res.jac, pb, scale2)
+    M = pb.n_beacons
+    std_b = np.sqrt(np.clip(np.diag(cov)[: 2 * M], 0, None)).reshape(M, 2)
+    N = len(nominal.beacons)
+    nominal_xy = np.array([[b.x, b.y] for b in nominal.beacons])
+    # the gauge: robust fit onto the nominal map, or onto the anchors
+    ei = np.array(est_idx)
+    if len(anchors) >= 2:
+        ids = sorted(anchors)
+        pos = {j: k for k, j in enumerate(est_idx)}
+        g = _rigid(bxy[[pos[a] for a in ids]], np.array([anchors[a] for a in ids]))
+    else:
+        g = _robust_alignment(bxy, nominal_xy[ei], std_b, cfg)
+        if anchors:
+            (a, axy), = anchors.items()
+            k = est_idx.index(a)
+            g = np.array([*(np.array(axy) - (_apply(g, bxy[k : k + 1])[0] - g[:2])), g[2]])
+    xy = nominal_xy.copy()
+    xy[ei] = _apply(g, bxy)
+    std = np.full((N, 2), np.nan)
+    c, s = math.cos(g[2]), math.sin(g[2])
+    Rg = np.array([[c, -s], [s, c]])
+    for k, j in enumerate(est_idx):  # rotate each beacon's 2 x 2 covariance with the gauge
+        C = Rg @ cov[2 * k : 2 * k + 2, 2 * k : 2 * k + 2] @ Rg.T
+        std[j] = np.sqrt(np.clip(np.diag(C), 0, None))
+    moved_mask = np.zeros(N, dtype=bool)
+    moved_mask[ei] = _moved(xy[ei], nominal_xy[ei], std[ei], cfg)
+    all_poses = np.full((n_frames, 3), np.nan)
+    wp = _apply(g, poses[:, :2])
+    all_poses[frames_used] = np.column_stack([wp, np.angle(np.exp(1j * (poses[:, 2] + g[2])))])
+    # the mount tilt relative to the nominal camera's own tilt, composed to first order (small angles)
+    tilt_deg = tuple(float(a) for a in np.add(nominal.camera.tilt_deg, np.add(tilt_nominal, np.degrees(tilt)))) \
+        if cfg.estimate_tilt else tuple(nominal.camera.tilt_deg)
+    tilt_std = tuple(float(v) for v in np.degrees(np.sqrt(np.clip(np.diag(cov)[2 * M + 1 :], 0, None)))) \
+        if cfg.estimate_tilt else (math.nan, math.nan)
+    world = _surveyed_world(nominal, xy, float(H), tilt_deg if cfg.estimate_tilt else None)
+    return Survey(
+        world=world, nominal=nominal, xy=xy, std=std, views=views, estimated=estimated,
+        moved=tuple(int(i) for i in np.flatnonzero(moved_mask)),
+        ceiling_height=float(H), ceiling_height_std=float(math.sqrt(max(cov[2 * M, 2 * M], 0.0))),
+        tilt_deg=tilt_deg, tilt_std_deg=tilt_std, poses=all_poses,
+        rms_pixel=float(np.sqrt(np.mean(pix**2))) if len(pix) else math.nan,
+        rms_range_m=float(np.sqrt(np.mean(rr**2))) if len(rr) else math.nan,
+        outliers=int((np.abs(np.concatenate([pix / cfg.pixel_std, rr / cfg.range_std])) > 5).sum()),
+        frames_used=len(frames_used), unmatched=int(unmatched), observations=K, config=cfg,
+        anchors=dict(anchors), wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def _surveyed_world(nominal: World, xy, height: float, tilt_deg) -> World:
+    from ..world.model import WorldError
+
+    try:
+        room = replace(nominal.room, height=height)
+        beacons = tuple(replace(b, x=float(p[0]), y=float(p[1])) for b, p in zip(nominal.beacons, xy))
+        camera = nominal.camera if tilt_deg is None else replace(nominal.camera, tilt_deg=tuple(tilt_deg))
+        return replace(nominal, room=room, beacons=beacons, camera=camera)
+    except WorldError as exc:
+        raise SurveyError(f"the surveyed map is not a valid world ({exc}); check the frames and the nominal map") from None

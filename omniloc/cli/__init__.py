@@ -18,7 +18,7 @@ from ..errors import InputError
 __all__ = ["main", "console", "CLIError"]
 
 # Subcommands in the order ``omniloc --help`` lists them.
-_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout")
+_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout", "survey", "print")
 
 
 class CLIError(InputError):

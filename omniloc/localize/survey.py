@@ -18,7 +18,8 @@ Steps:
 
 1. **Initial poses.** Each frame is localized against the nominal map with
    :func:`omniloc.localize.estimate.estimate_pose`, its outlier threshold
-   widened to the nominal map's stated error; frames without a fix are left out.
+   widened to the nominal map's stated error (at least 50 mm); frames without
+   a fix are left out.
 2. **Association.** Codes may repeat, so each detection is projected onto the
    ceiling from its frame's initial pose and given to the nearest nominal beacon
    with its code within ``gate_m``.
@@ -364,12 +365,15 @@ def _check_inputs(frames, nominal, camera, anchors):
     return frames, camera, checked
 
 
+_FIRST_POSE_THRESHOLD_M = 0.05
+
+
 def _initial_poses(frames, nominal, camera, cfg):
     """Each frame's pose against the nominal map (None without a fix) and the median tilt of the fixes."""
     from .estimate import LocalizerConfig, estimate_pose
 
-    loc = LocalizerConfig(outlier_threshold=max(LocalizerConfig().outlier_threshold,
-                                                5 * math.sqrt(2) * cfg.nominal_std_m))
+    # generous: a frame's first pose only has to be good enough to associate its detections
+    loc = LocalizerConfig(outlier_threshold=max(_FIRST_POSE_THRESHOLD_M, 5 * math.sqrt(2) * cfg.nominal_std_m))
     poses, tilts, prior = [], [], None
     for dets in frames:
         fix = estimate_pose(dets, nominal, camera, prior=prior, config=loc) if dets else None
@@ -423,10 +427,10 @@ def _associate(frames, poses, nominal, camera, tilt_deg, gate):
 
 def _build(obs, poses, estimated_idx, nominal, camera, cfg, tilt_nominal):
     """The flattened problem and the initial parameter vector."""
-    frames_used = sorted({f for f, j, _ in obs if j in estimated_idx})
+    frames_used = sorted({f for f, _, _ in obs})
     fmap = {f: k for k, f in enumerate(frames_used)}
     bmap = {j: k for k, j in enumerate(estimated_idx)}
-    rows = [(fmap[f], bmap[j], d) for f, j, d in obs if j in bmap]
+    rows = [(fmap[f], bmap[j], d) for f, j, d in obs]
     frame = np.array([r[0] for r in rows], dtype=np.intp)
     beacon = np.array([r[1] for r in rows], dtype=np.intp)
     bear = np.array([r[2].bearing for r in rows], dtype=float)
@@ -457,7 +461,7 @@ def _covariance(jac, pb: _Problem, scale2: float):
     A = (jac.T @ jac).toarray()
     App = A[: 3 * F, : 3 * F]
     blocks = np.array([App[3 * k : 3 * k + 3, 3 * k : 3 * k + 3] for k in range(F)])
-    inv = np.linalg.inv(blocks + 1e-12 * np.eye(3))
+    inv = np.linalg.pinv(blocks, hermitian=True)
     Apb = A[: 3 * F, 3 * F :]
     Abb = A[3 * F :, 3 * F :]
     W = np.einsum("kij,kjl->kil", inv, Apb.reshape(F, 3, -1)).reshape(3 * F, -1)
@@ -477,18 +481,23 @@ def _apply(pose, xy):
     return xy @ np.array([[c, s], [-s, c]]) + pose[:2]
 
 
-def _robust_alignment(xy, nominal_xy, std, cfg):
-    """Rigid pose taking surveyed ``xy`` onto the nominal map, leaving out the beacons that moved; and those."""
+def _robust_alignment(xy, nominal_xy):
+    """Rigid pose taking surveyed ``xy`` onto the nominal map, leaving out beacons far off the rest.
+
+    The scale of the nominal map's errors comes from the median residual (for
+    errors normal per axis the median distance is 1.1774 standard deviations);
+    beacons beyond 3.5 of them (moved ones) leave the fit, which is repeated.
+    """
     keep = np.ones(len(xy), dtype=bool)
-    pose = np.zeros(3)
+    pose = _rigid(xy, nominal_xy)
     for _ in range(10):
-        if keep.sum() < 2:
+        r = np.hypot(*(_apply(pose, xy) - nominal_xy).T)
+        sigma = float(np.median(r[keep])) / 1.1774
+        now = r <= max(3.5 * sigma, 1e-6)
+        if now.sum() < 2 or np.array_equal(now, keep):
             break
+        keep = now
         pose = _rigid(xy[keep], nominal_xy[keep])
-        moved = _moved(_apply(pose, xy), nominal_xy, std, cfg)
-        if np.array_equal(~moved, keep):
-            break
-        keep = ~moved
     return pose
 
 
@@ -550,6 +559,11 @@ def survey(frames, nominal: World, camera: Camera | None = None, anchors: dict |
     N = len(nominal.beacons)
     views = np.bincount([j for _, j, _ in obs], minlength=N)
     estimated = views >= cfg.min_views
+    for _ in range(3):  # a frame needs two estimated beacons (one leaves its heading free)
+        per_frame = np.bincount([f for f, j, _ in obs if estimated[j]], minlength=len(frames))
+        obs = [o for o in obs if estimated[o[1]] and per_frame[o[0]] >= 2]
+        estimated &= np.bincount([j for _, j, _ in obs], minlength=N) >= cfg.min_views
+    obs = [o for o in obs if estimated[o[1]]]
     est_idx = [int(j) for j in np.flatnonzero(estimated)]
     if len(est_idx) < 2:
         raise SurveyError(f"frames: only {len(est_idx)} beacon(s) seen in at least min_views = {cfg.min_views} "
@@ -577,7 +591,6 @@ def _finish(res, pb, x0, frames_used, n_frames, nominal, camera, cfg, tilt_nomin
     scale2 = float(2 * res.cost / dof)
     cov = _covariance(res.jac, pb, scale2)
     M = pb.n_beacons
-    std_b = np.sqrt(np.clip(np.diag(cov)[: 2 * M], 0, None)).reshape(M, 2)
     N = len(nominal.beacons)
     nominal_xy = np.array([[b.x, b.y] for b in nominal.beacons])
     # the gauge: robust fit onto the nominal map, or onto the anchors
@@ -587,7 +600,7 @@ def _finish(res, pb, x0, frames_used, n_frames, nominal, camera, cfg, tilt_nomin
         pos = {j: k for k, j in enumerate(est_idx)}
         g = _rigid(bxy[[pos[a] for a in ids]], np.array([anchors[a] for a in ids]))
     else:
-        g = _robust_alignment(bxy, nominal_xy[ei], std_b, cfg)
+        g = _robust_alignment(bxy, nominal_xy[ei])
         if anchors:
             (a, axy), = anchors.items()
             k = est_idx.index(a)

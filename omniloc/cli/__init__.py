@@ -21,7 +21,7 @@ from ..errors import InputError, InputTypeError
 __all__ = ["main", "console", "CLIError", "exit_status"]
 
 # Subcommands in the order ``omniloc --help`` lists them.
-_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout")
+_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout", "survey", "print")
 
 
 class CLIError(InputError):

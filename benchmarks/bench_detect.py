@@ -16,7 +16,7 @@ frame of:
 and the ratio of omniloc to the fastest OpenCV configuration. The pipelines
 take turns frame by frame, so on a busy machine they all see the same load.
 The JIT compile time is measured in a fresh subprocess with an empty numba
-cache.
+cache. The same stages as a pytest-benchmark suite: ``pytest benchmarks/ --benchmark-only``.
 
     python benchmarks/bench_detect.py [--frames 40] [--rounds 15]
 """
@@ -32,24 +32,14 @@ import time
 
 import numpy as np
 
-from omniloc.render.renderer import render
 from omniloc.vision import detect, find_blobs, segment
-from omniloc.world.model import default_world
 
-# RGB ranges for the OpenCV / scipy pipelines (work on realistic renders)
-LOWER = [(100, 0, 0), (0, 100, 0), (0, 0, 100)]
-UPPER = [(255, 110, 110), (110, 255, 110), (110, 110, 255)]
+from common import LOWER, UPPER, opencv_pipeline, scipy_pipeline  # noqa: F401  (shared with the pytest suite)
+from common import frames as _frames
 
 
 def frames(n: int, seed: int = 7):
-    world = default_world()
-    rng = np.random.default_rng(seed)
-    hx, hy = world.room.length / 2 - 0.3, world.room.width / 2 - 0.3
-    out = []
-    for _ in range(n):
-        pose = (rng.uniform(-hx, hx), rng.uniform(-hy, hy), rng.uniform(-np.pi, np.pi))
-        out.append(render(world, pose, noise="realistic", rng=rng))
-    return out
+    return list(_frames(n, seed))
 
 
 def median_ms(fn, items, rounds: int) -> float:
@@ -79,40 +69,10 @@ def interleaved_ms(fns: dict, items, rounds: int) -> dict:
     return {name: 1e3 * float(np.median(t)) for name, t in times.items()}
 
 
-def opencv_pipeline(cv2, algorithm):
-    def run(frame):
-        for lo, hi in zip(LOWER, UPPER):
-            mask = cv2.inRange(frame.rgb, lo, hi)
-            if algorithm is None:
-                cv2.connectedComponentsWithStats(mask, connectivity=8)
-            else:
-                cv2.connectedComponentsWithStatsWithAlgorithm(mask, 8, cv2.CV_32S, algorithm)
-    return run
-
-
-def scipy_pipeline(frame):
-    from scipy import ndimage
-
-    rgb = frame.rgb
-    structure = np.ones((3, 3), bool)
-    for lo, hi in zip(LOWER, UPPER):
-        mask = np.all((rgb >= lo) & (rgb <= hi), axis=2)
-        labels, n = ndimage.label(mask, structure=structure)
-        if n:
-            ndimage.find_objects(labels)
-            ndimage.center_of_mass(mask, labels, np.arange(1, n + 1))
-
-
 def compile_time_s() -> float:
     """Seconds of the first ``detect`` call in a fresh process with an empty numba cache."""
-    code = (
-        "import time, numpy as np\n"
-        "from omniloc.render.camera import intrinsics\n"
-        "from omniloc.vision import detect, find_blobs\n"
-        "rgb = np.full((48, 64, 3), 200, np.uint8); depth = np.full((48, 64), 3.9, np.float32)\n"
-        "t = time.perf_counter(); detect(rgb, depth, intrinsics(64, 48, 60.0)); find_blobs(rgb[..., 0] > 0)\n"
-        "print(time.perf_counter() - t)\n"
-    )
+    code = ("import time; t = time.perf_counter(); from omniloc import _warmup; _warmup.run_task('vision-files'); "
+            "print(time.perf_counter() - t)")
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)

@@ -2,8 +2,11 @@
 
 Every compiled kernel in omniloc is built with :func:`njit` from here, so the
 cache and floating-point settings are the same everywhere. ``cache=True`` keeps
-compiled machine code in ``__pycache__`` (or ``$NUMBA_CACHE_DIR``) between
-processes, so only the very first run pays the compile time.
+compiled machine code between processes, so only the very first run pays the
+compile time, in a directory named by a hash of the kernel's module and every
+omniloc module it imports (:mod:`omniloc._cache`): an edit to any of them is
+never answered with old machine code. :mod:`omniloc._compile` counts the time
+spent compiling, so runs can report it apart from their own time.
 
 Threads. A frame takes a fraction of a millisecond, so a parallel kernel is only
 worth it if a busy machine cannot make it wait. With numba's TBB threading
@@ -33,6 +36,8 @@ import sys
 
 import numba
 from llvmlite import ir
+
+from . import _cache, _compile
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
@@ -61,14 +66,23 @@ def _load_tbb() -> str | None:
 
 
 TBB_LIBRARY = _load_tbb()
+_compile.install()
 
 
 def njit(*args, parallel: bool = False, **kwargs):
     """``numba.njit`` with omniloc's options; ``parallel=True`` for kernels that use ``prange``."""
     options = {**OPTIONS, "parallel": parallel, **kwargs}
+    cache = options.pop("cache")
+
+    def build(func):
+        dispatcher = numba.njit(cache=False, **options)(func)
+        if cache:
+            _cache.enable(dispatcher)
+        return dispatcher
+
     if args and callable(args[0]):
-        return numba.njit(**options)(args[0])
-    return numba.njit(**options)
+        return build(args[0])
+    return build
 
 
 @functools.lru_cache(maxsize=1)

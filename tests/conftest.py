@@ -1,8 +1,10 @@
 """Shared test settings: a Hypothesis profile with sensible example counts and no deadlines
-(numba compiles on first call, which would trip a per-example deadline)."""
+(numba compiles on first call, which would trip a per-example deadline), and the session's
+kernels compiled ahead in two processes."""
 
 import os
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 settings.register_profile(
@@ -13,3 +15,27 @@ settings.register_profile(
     derandomize=True,
 )
 settings.load_profile("omniloc")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels(tmp_path_factory):
+    """Compile every kernel the commands use before the first test, in two processes.
+
+    When the cache lacks simulate's kernels, they are compiled by a real ``omniloc simulate
+    --json`` run with a fresh cache of its own (its result is kept in ``startup_runs.FRESH``
+    for the fresh-against-warm test) and copied into the suite's cache; ``omniloc._warmup``
+    then compiles the rest. ``OMNILOC_TEST_PRECOMPILE=0`` leaves every kernel to compile on
+    first use instead (a quick run of a few tests).
+    """
+    if os.environ.get("OMNILOC_TEST_PRECOMPILE", "1") == "0":
+        return
+    from omniloc import _cache, _warmup
+
+    import startup_runs
+
+    if _warmup.missing_modules(_warmup.COMMAND_TASKS["simulate"]):
+        fresh = tmp_path_factory.mktemp("fresh-numba-cache")
+        startup_runs.FRESH.update(startup_runs.run_simulate(fresh))
+        startup_runs.donate(fresh, _cache.cache_root())
+    if _warmup.missing_modules(_warmup.TASKS):
+        _warmup.run_tasks(list(_warmup.TASKS), processes=2)

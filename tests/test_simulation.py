@@ -212,10 +212,11 @@ def test_same_seed_same_json(tmp_path, capsys):
     a, b = outs
     assert a.keys() == {"target", "start", "final", "final_distance_error_m", "final_heading_error_deg",
                         "localization_rms_m", "localization_max_m", "checkpoints", "sim_time_s", "wall_time_s",
-                        "frames", "fixes", "controller", "noise", "seed", "latency_frames", "reached"}
+                        "compile_time_s", "frames", "fixes", "controller", "noise", "seed", "latency_frames", "reached"}
     assert set(a["checkpoints"][0]) == {"label", "t_s", "true", "estimate", "distance_error_m"}
     assert set(a["final"]["true"]) == {"x", "y", "theta_deg"}
-    a.pop("wall_time_s"), b.pop("wall_time_s")
+    for key in ("wall_time_s", "compile_time_s"):
+        a.pop(key), b.pop(key)
     assert a == b
     assert a["reached"] and a["target"] == {"x": 1.0, "y": 0.5, "theta_deg": 30.0}
 

@@ -18,7 +18,7 @@ from ..errors import InputError
 __all__ = ["main", "console", "CLIError"]
 
 # Subcommands in the order ``omniloc --help`` lists them.
-_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout")
+_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout", "compile")
 
 
 class CLIError(InputError):
@@ -65,7 +65,9 @@ def main(argv=None) -> int:
         if not getattr(args, "_run", None):
             parser.print_help()
             return 2
-        return int(args._run(args) or 0)
+        from .._warmup import run_command  # compiles the command's kernels ahead when they are not cached
+
+        return int(run_command(args._run, args, command, prefix) or 0)
     except (ValueError, OSError) as exc:  # WorldError, CLIError, bad files ...
         message = " ".join(str(exc).split())
         print(f"{prefix}: error: {message}", file=sys.stderr)

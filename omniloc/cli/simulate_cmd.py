@@ -163,6 +163,8 @@ def format_report(result) -> str:
         f"max {1000 * result.localization_max_m:.2f} mm",
         f"simulated time            {result.sim_time_s:.2f} s",
         f"wall time                 {result.wall_time_s:.2f} s",
+        *([f"compile time              {result.compile_time_s:.1f} s (numba kernels for this CPU, once; "
+           "not in the wall time)"] if result.compile_time_s >= 0.05 else []),
         f"frames processed          {result.frames} ({result.fixes} with a fix)",
         f"real-time factor          {result.real_time_factor:.1f}",
         "time per frame            " + ", ".join(

@@ -259,7 +259,8 @@ class SimResult:
     checkpoints : tuple of Checkpoint
     trace : Trace
     sim_time_s, wall_time_s : float
-        Simulated time and wall time of the loop [s].
+        Simulated time and wall time of the loop [s]; the wall time leaves out
+        any time spent compiling kernels (that is ``compile_time_s``).
     frames, fixes : int
         Camera frames processed, frames that gave a pose fix.
     world : World
@@ -270,6 +271,9 @@ class SimResult:
         ``wait`` (for the vision thread). With one frame of latency detect and
         estimate run beside render on a second thread, so render + loop + wait
         is the wall time; without, render + detect + estimate + loop is.
+    compile_time_s : float
+        Seconds spent compiling numba kernels for this run (none when they load
+        from the cache), including the command line's compiling ahead of it.
     """
 
     config: SimConfig
@@ -283,6 +287,7 @@ class SimResult:
     fixes: int
     world: World = field(repr=False, default=None)
     timing_s: dict = field(default_factory=dict)
+    compile_time_s: float = 0.0
 
     @property
     def reached(self) -> bool:
@@ -380,6 +385,9 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     """
     _check_pose_in_room(world, config.target, "target")
     _check_pose_in_room(world, config.start, "start")
+    from .. import _compile
+
+    compile0 = _compile.seconds()
     from ..control.controllers import make_controller
     from ..control.kinematics import wheel_matrix
     from ..control.motors import Drive
@@ -455,6 +463,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
         if pipelined and table is not None:
             table.result()
         wall0 = time.perf_counter()
+        compile_loop0 = _compile.seconds()
         frame = take(drive.state[:3].copy()) if pipelined else None
 
         for k in range(n_frames_max):
@@ -540,7 +549,9 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     finally:
         if vision is not None:
             vision.shutdown()
-    wall = time.perf_counter() - wall0
+    compiled_in_loop = _compile.seconds() - compile_loop0  # kernels no warm-up reached: not the loop's time
+    wall = time.perf_counter() - wall0 - compiled_in_loop
+    compile_time = _compile.seconds() - compile0 + _compile.take_ahead()
     final_est = est_l[-1]
     checkpoints.append(Checkpoint("target", "end", t_list[-1], tuple(float(v) for v in true_l[-1]), final_est, target))
     trace = Trace(
@@ -561,7 +572,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
               "loop": max(0.0, wall - spent[0] - spent[3] - (0.0 if pipelined else spent[1] + spent[2])),
               "wait": spent[3]}
     return SimResult(config, status, reason, tuple(checkpoints), trace, float(t_list[-1]), wall,
-                     len(t_list), fixes, world, timing)
+                     len(t_list), fixes, world, timing, compile_time)
 
 
 # --------------------------------------------------------------------------- output
@@ -580,7 +591,7 @@ def _num(v: float):
 
 
 def result_to_dict(result: SimResult) -> dict:
-    """The JSON of ``omniloc simulate --json`` (timing fields: ``wall_time_s`` only)."""
+    """The JSON of ``omniloc simulate --json`` (timing fields: ``wall_time_s`` and ``compile_time_s``)."""
     c = result.config
     return {
         "target": _pose_dict(c.target),
@@ -597,6 +608,7 @@ def result_to_dict(result: SimResult) -> dict:
         ],
         "sim_time_s": result.sim_time_s,
         "wall_time_s": result.wall_time_s,
+        "compile_time_s": result.compile_time_s,
         "frames": result.frames,
         "fixes": result.fixes,
         "controller": c.controller,

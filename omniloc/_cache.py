@@ -1,0 +1,259 @@
+"""Where omniloc's compiled kernels are cached, under a key of the sources they are built from.
+
+numba's own cache checks only the file that defines a kernel, so an edit to a
+helper in another module (a callee inlined into the kernel, or a constant
+frozen into it) would leave the old machine code in use. Here every module
+that defines kernels gets a *source key*: a hash of its own source and of every
+omniloc module it imports, transitively. The key names the cache directory and
+is the stamp numba's index is checked against, so an edit anywhere in a
+kernel's import closure sends the next run to a fresh, empty directory.
+
+The cache root is, in order: ``$NUMBA_CACHE_DIR`` (numba's own setting,
+honoured), else ``__pycache__/numba`` inside the installed package when it is
+writable, else the user's cache directory (``~/.cache/omniloc`` on Linux).
+Below the root, ``omniloc-<hash of the package path>/`` keeps two installed
+copies apart, and each kernel module has ``<module>-<source key>/``.
+
+Nothing is read at import: the keys are computed when a kernel first looks in
+its cache (:class:`KeyedFunctionCache` is lazy).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import re
+import shutil
+import sys
+import tempfile
+
+PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+#: Modules every kernel module imports (through ``omniloc._jit``) that hold no code or constant
+#: a kernel is built from: the cache and compile-time bookkeeping. They stay out of the keys.
+OUTSIDE_KERNELS = frozenset({"omniloc._cache", "omniloc._compile"})
+_IMPORT = re.compile(r"^[ \t]*(?:from[ \t]+(\.+[\w.]*|omniloc[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#]*)"
+                     r"|import[ \t]+(omniloc[\w.]*))", re.M)
+
+
+def _module_file(name: str) -> str | None:
+    """The source file of module ``name`` (dotted, inside omniloc) or None."""
+    parts = name.split(".")
+    if parts[0] != "omniloc":
+        return None
+    base = os.path.join(PACKAGE_DIR, *parts[1:])
+    for path in (base + ".py", os.path.join(base, "__init__.py")):
+        if os.path.isfile(path):
+            return path
+    return None
+
+
+def _resolve(module: str, is_package: bool, dots: str, rest: str) -> str:
+    """The absolute module name of ``from <dots><rest> import`` written in ``module``."""
+    if not dots:
+        return rest
+    base = module.split(".")
+    base = base if is_package else base[:-1]
+    base = base[: len(base) - (len(dots) - 1)]
+    return ".".join(base + ([rest] if rest else []))
+
+
+@functools.lru_cache(maxsize=None)
+def imports_of(module: str) -> frozenset[str]:
+    """The omniloc modules that ``module``'s source imports (any import statement, at any depth)."""
+    path = _module_file(module)
+    if path is None:
+        return set()
+    with open(path, encoding="utf-8") as fh:
+        text = fh.read()
+    is_package = path.endswith("__init__.py")
+    found = set()
+    for source, names, plain in _IMPORT.findall(text):
+        if plain:
+            found.add(plain)
+            continue
+        dots = source[: len(source) - len(source.lstrip("."))]
+        target = _resolve(module, is_package, dots, source[len(dots):])
+        found.add(target)
+        names = re.sub(r"#[^\n]*", "", names)
+        for name in re.findall(r"[A-Za-z_]\w*", names):
+            if _module_file(f"{target}.{name}") is not None:  # ``from . import _kernels``: a module
+                found.add(f"{target}.{name}")
+    # a module's parent packages run first on import
+    return frozenset(m for m in found if _module_file(m) is not None)
+
+
+def closure(module: str) -> tuple[str, ...]:
+    """``module`` and every omniloc module it imports, transitively, sorted."""
+    seen, todo = set(), [module]
+    while todo:
+        m = todo.pop()
+        if m in seen:
+            continue
+        seen.add(m)
+        todo.extend(imports_of(m) - seen - OUTSIDE_KERNELS)
+    return tuple(sorted(m for m in seen if _module_file(m) is not None))
+
+
+@functools.lru_cache(maxsize=None)
+def source_key(module: str) -> str:
+    """Hex SHA-256 of the sources of :func:`closure` of ``module`` (names and bytes)."""
+    digest = hashlib.sha256()
+    for m in closure(module):
+        with open(_module_file(m), "rb") as fh:
+            data = fh.read()
+        digest.update(m.encode() + b"\0" + len(data).to_bytes(8, "little") + data)
+    return digest.hexdigest()
+
+
+def _writable(path: str) -> bool:
+    try:
+        os.makedirs(path, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
+        return True
+    except OSError:
+        return False
+
+
+@functools.lru_cache(maxsize=None)
+def _default_root() -> str:
+    in_tree = os.path.join(PACKAGE_DIR, "__pycache__", "numba")
+    if _writable(in_tree):
+        return in_tree
+    from numba.misc.appdirs import AppDirs
+
+    return AppDirs(appname="omniloc", appauthor=False).user_cache_dir
+
+
+def cache_root() -> str:
+    """The directory under which omniloc's kernels of this installed copy are cached."""
+    config = sys.modules.get("numba.core.config")  # numba's setting once imported, else its variable
+    root = (config.CACHE_DIR if config is not None else os.environ.get("NUMBA_CACHE_DIR", "")) or _default_root()
+    tag = hashlib.sha1(PACKAGE_DIR.encode()).hexdigest()[:12]
+    return os.path.join(root, f"omniloc-{tag}")
+
+
+def module_cache_dir(module: str) -> str:
+    """The cache directory of the kernels of ``module`` (dotted name) at its current source key."""
+    return os.path.join(cache_root(), f"{module}-{source_key(module)[:20]}")
+
+
+def stale_dirs() -> list[str]:
+    """Cache directories of this copy whose source key is no longer current (left by edits)."""
+    root = cache_root()
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return []
+    out = []
+    for name in names:
+        module, _, key = name.rpartition("-")
+        if module.startswith("omniloc.") and _module_file(module) is not None and len(key) == 20:
+            if key != source_key(module)[:20]:
+                out.append(os.path.join(root, name))
+        elif module.startswith("omniloc."):  # a module that no longer exists
+            out.append(os.path.join(root, name))
+    return sorted(out)
+
+
+def prune() -> int:
+    """Delete :func:`stale_dirs`; returns how many were deleted."""
+    gone = 0
+    for path in stale_dirs():
+        shutil.rmtree(path, ignore_errors=True)
+        gone += 1
+    return gone
+
+
+def _numba_classes():
+    from numba.core.caching import CompileResultCacheImpl, FunctionCache, _CacheLocator
+
+    class KeyedLocator(_CacheLocator):
+        """numba cache locator: :func:`module_cache_dir`, stamped with :func:`source_key`."""
+
+        def __init__(self, py_func, py_file):
+            self._module = py_func.__module__
+            self._lineno = py_func.__code__.co_firstlineno
+            self._path = module_cache_dir(self._module)
+
+        def get_cache_path(self):
+            return self._path
+
+        def get_source_stamp(self):
+            return source_key(self._module)
+
+        def get_disambiguator(self):
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if _module_file(py_func.__module__) is None:
+                return None
+            self = cls(py_func, py_file)
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                return None
+            return self
+
+    class KeyedCacheImpl(CompileResultCacheImpl):
+        _locator_classes = [KeyedLocator]
+
+    class KeyedFunctionCache(FunctionCache):
+        """numba's function cache in :func:`module_cache_dir`, set up on first use."""
+
+        _impl_class = KeyedCacheImpl
+
+        def __init__(self, py_func):  # deferred: nothing is hashed or created at import
+            self._py_func = py_func
+            self._name = repr(py_func)
+            self._ready = False
+            self._enabled = True
+
+        def _setup(self):
+            if not self._ready:
+                enabled = self._enabled
+                FunctionCache.__init__(self, self._py_func)
+                self._enabled = enabled
+                self._ready = True
+
+        @property
+        def cache_path(self):
+            self._setup()
+            return self._cache_path
+
+        def load_overload(self, sig, target_context):
+            self._setup()
+            return FunctionCache.load_overload(self, sig, target_context)
+
+        def save_overload(self, sig, data):
+            self._setup()
+            return FunctionCache.save_overload(self, sig, data)
+
+        def flush(self):
+            self._setup()
+            return FunctionCache.flush(self)
+
+    return KeyedFunctionCache
+
+
+@functools.lru_cache(maxsize=1)
+def keyed_cache_class():
+    """The numba ``FunctionCache`` subclass omniloc's kernels use (built on first call)."""
+    return _numba_classes()
+
+
+def enable(dispatcher) -> None:
+    """Give a numba dispatcher made with ``cache=False`` omniloc's keyed cache."""
+    if _module_file(dispatcher.py_func.__module__) is None:  # not a module of this package: numba's own
+        dispatcher.enable_caching()
+        return
+    dispatcher._cache = keyed_cache_class()(dispatcher.py_func)
+
+
+def describe() -> str:
+    """One line: the cache root and whether it is the user's ``NUMBA_CACHE_DIR``."""
+    config = sys.modules.get("numba.core.config")
+    user = config.CACHE_DIR if config is not None else os.environ.get("NUMBA_CACHE_DIR", "")
+    origin = "NUMBA_CACHE_DIR" if user else "default"
+    return f"{cache_root()} ({origin}); python {sys.version_info[0]}.{sys.version_info[1]}"

@@ -1,0 +1,354 @@
+"""Compiling ahead: the kernels a command uses, in two processes at once, before its clock starts.
+
+numba compiles a kernel for the argument types of its first call, so a kernel
+is compiled ahead by calling the public function that uses it on a small input
+of the same types. Each *task* here does that for one group of kernels:
+
+==================  =============================================================
+``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
+``render-threads``  the same on numba's threads, when they pay (``omniloc._jit.threads_pay``)
+``vision``          :func:`omniloc.vision.detect` on a read-only frame (as rendered frames are)
+``vision-files``    the same on a writable frame (as frames read from files are)
+``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
+``control``         the wheel drive and the odometry
+``layout``          the coverage kernels of :mod:`omniloc.world.layout`
+==================  =============================================================
+
+The vision tasks detect a frame drawn here with numpy (the beacons of the
+default world, as the camera sees them), so they need no renderer, and the
+localize task uses detections computed from the geometry: no task needs
+another's kernels, so they split freely between processes. :func:`run_tasks`
+gives the longest tasks to a child process (``python -m omniloc._warmup TASK
+...``) and runs the rest itself; whatever a task does not cover compiles on
+first use, as always.
+
+:func:`prepare` is a command's cold path: when the cache lacks a kernel module
+the command uses, it prints the compile notice at once, compiles the
+command's tasks in two processes and returns the seconds it took.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+
+from . import _cache
+
+__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "missing_modules", "estimate_s"]
+
+#: Seconds each task takes to compile on a quiet 2-core x86-64 machine, longest first: the
+#: notice's estimate and the split between processes (``benchmarks/bench_startup.py --tasks``
+#: measures them).
+TASKS = {
+    "vision": 45.0,
+    "vision-files": 45.0,
+    "render": 12.0,
+    "render-threads": 8.0,
+    "localize": 10.0,
+    "control": 1.5,
+    "layout": 3.0,
+}
+
+#: The subpackage whose kernel modules each task compiles.
+_TASK_PACKAGE = {"vision": "vision", "vision-files": "vision", "render": "render", "render-threads": "render",
+                 "localize": "localize", "control": "control", "layout": "world"}
+
+#: The tasks of each command that compiles kernels (the others never do).
+COMMAND_TASKS = {
+    "simulate": ("vision", "render", "localize", "control"),
+    "render": ("render-threads", "render"),
+    "detect": ("vision-files",),
+    "locate": ("vision-files", "localize"),
+    "evaluate": ("vision", "render", "localize"),
+    "sweep": ("vision", "render", "localize"),
+    "layout": ("layout",),
+}
+
+
+def kernel_modules(package: str) -> tuple[str, ...]:
+    """The modules of ``omniloc.<package>`` that define numba kernels (they import ``omniloc._jit``)."""
+    folder = os.path.join(_cache.PACKAGE_DIR, package)
+    out = []
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".py"):
+            with open(os.path.join(folder, name), encoding="utf-8") as fh:
+                text = fh.read()
+            if "_jit import" in text and "njit" in text:
+                out.append(f"omniloc.{package}.{name[:-3]}")
+    return tuple(out)
+
+
+def missing_modules(tasks) -> list[str]:
+    """Kernel modules of ``tasks`` with no cache directory at their current source key."""
+    out = []
+    for package in sorted({_TASK_PACKAGE[t] for t in tasks}):
+        for module in kernel_modules(package):
+            path = _cache.module_cache_dir(module)
+            try:
+                cached = any(n.endswith(".nbi") for n in os.listdir(path))
+            except OSError:
+                cached = False
+            if not cached:
+                out.append(module)
+    return out
+
+
+def estimate_s(tasks) -> float:
+    """The expected compile time of ``tasks`` in two processes [s]."""
+    return max(sum(TASKS[t] for t in part) for part in _split(tasks, 2) if part) if tasks else 0.0
+
+
+def _split(tasks, processes: int) -> list[list[str]]:
+    """Longest task first, each to the process with the least so far."""
+    parts = [[] for _ in range(processes)]
+    load = [0.0] * processes
+    for task in sorted(tasks, key=lambda t: -TASKS[t]):
+        i = load.index(min(load))
+        parts[i].append(task)
+        load[i] += TASKS[task]
+    return parts
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def _scene():
+    from .geometry.camera import Camera
+    from .world.model import default_world
+
+    world = default_world()
+    return world, Camera.from_params(world.camera), (0.0, 0.0, 0.0)
+
+
+def _beacons_in_view(world, camera, pose):
+    """(beacon, u, v, depth [m], camera-frame point) of every beacon whose outer disk is in the image."""
+    import numpy as np
+
+    T = camera.T_world_camera(pose)
+    R, t = T[:3, :3], T[:3, 3]
+    K = camera.K
+    for b in world.beacons:
+        pc = R.T @ (np.array([b.x, b.y, world.room.height]) - t)
+        if pc[2] <= 0:
+            continue
+        u, v = (K @ pc)[:2] / pc[2]
+        r = b.outer_radius * K[0, 0] / pc[2] + 2
+        if r <= u <= camera.width - 1 - r and r <= v <= camera.height - 1 - r:
+            yield b, u, v, pc[2], pc
+
+
+def frame(writable: bool):
+    """An RGB-D frame of the default world at the origin, drawn with numpy (flat ceiling, no walls).
+
+    Returns (rgb (H, W, 3) uint8, depth (H, W) float32 [m], K), read-only unless ``writable``.
+    """
+    import numpy as np
+
+    from .render.renderer import CEILING_RGB, DISK_RGB
+
+    world, camera, pose = _scene()
+    h, w = camera.height, camera.width
+    K = camera.K
+    rgb = np.empty((h, w, 3), np.uint8)
+    rgb[:] = CEILING_RGB
+    rows, cols = np.mgrid[0:h, 0:w]
+    z = None
+    for b, u, v, z, _ in _beacons_in_view(world, camera, pose):
+        r2 = (cols - u) ** 2 + (rows - v) ** 2
+        for radius, digit in zip(b.radii, b.colours):  # largest first
+            rgb[r2 <= (radius * K[0, 0] / z) ** 2] = DISK_RGB[digit]
+    ceiling = world.room.height - float(camera.T_robot_camera[2, 3]) if z is None else z
+    depth = np.full((h, w), ceiling, np.float32)
+    for a in (rgb, depth):
+        a.setflags(write=writable)
+    return rgb, depth, K
+
+
+def detections():
+    """Exact detections of the default world's beacons at the origin, and the world and camera."""
+    import numpy as np
+
+    from .vision.detection import Detection
+
+    world, camera, pose = _scene()
+    T = camera.T_world_camera(pose)
+    up = tuple(float(c) for c in T[:3, :3].T @ np.array([0.0, 0.0, 1.0]))
+    out = []
+    for b, u, v, z, pc in _beacons_in_view(world, camera, pose):
+        rng = float(np.linalg.norm(pc))
+        out.append(Detection(code=b.code, u=float(u), v=float(v),
+                             radii_px=tuple(r * camera.K[0, 0] / z for r in b.radii),
+                             bearing=tuple(float(c) for c in pc / rng), point_camera=tuple(float(c) for c in pc),
+                             range_m=rng, normal_camera=up, n_pixels=1000))
+    return out, world, camera
+
+
+# --------------------------------------------------------------------------- tasks
+
+
+def _task_render(threads: bool) -> None:
+    import numpy as np
+
+    from ._jit import threads_pay
+    from .render.renderer import render
+
+    world, camera, pose = _scene()
+    if threads and not threads_pay(None):
+        return
+    for noise in ("none", "realistic"):
+        render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=bool(threads))
+
+
+def _task_vision(writable: bool) -> None:
+    from .vision.detect import detect
+
+    rgb, depth, K = frame(writable)
+    found = detect(rgb, depth, K)
+    if not found:
+        raise RuntimeError("the drawn frame gave no detection: the vision kernels were not all compiled")
+    detect(rgb, None, K)
+
+
+def _task_localize() -> None:
+    import numpy as np
+
+    from .localize.ekf import make_estimator
+    from .localize.estimate import estimate_pose
+
+    dets, world, camera = detections()
+    fix = estimate_pose(dets, world, camera, method="best")
+    estimate_pose(dets, world, camera, method="best", prior=(fix.x, fix.y, fix.theta) if fix.ok else None)
+    for method in ("paper", "lsq", "pose"):
+        estimate_pose(dets, world, camera, method=method)
+    ekf = make_estimator("ekf")
+    if fix.ok:
+        ekf.update(fix)
+        ekf.predict(np.zeros(3))
+        ekf.update(fix)
+
+
+def _task_control() -> None:
+    import numpy as np
+
+    from .control.motors import Drive
+    from .control.odometry import Odometry
+
+    world, _, pose = _scene()
+    drive = Drive(world.robot, pose, dt=1e-3, max_steps=40)
+    odometry = Odometry(world.robot, 0.0, np.random.default_rng(0))
+    increments = drive.run(np.zeros(3), 0)
+    odometry.delta(increments)
+    odometry.delta(drive.run(np.ones(3), 34))
+
+
+def _task_layout() -> None:
+    from .world.layout import grid_coverage
+
+    world, _, _ = _scene()
+    grid_coverage(world, 1.0, 2, 0.3)
+
+
+def run_task(name: str) -> None:
+    """Compile the kernels of task ``name`` (see the module's table) in this process."""
+    if name not in TASKS:
+        raise ValueError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
+    {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
+     "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
+     "localize": _task_localize, "control": _task_control, "layout": _task_layout}[name]()
+
+
+def _child_env() -> dict:
+    env = dict(os.environ)
+    parent = os.path.dirname(_cache.PACKAGE_DIR)
+    env["PYTHONPATH"] = parent + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def run_tasks(tasks, processes: int = 2) -> float:
+    """Compile ``tasks``, split over this process and ``processes - 1`` children; returns seconds.
+
+    A child that fails leaves its tasks to this process (they then compile here).
+    """
+    tasks = list(dict.fromkeys(tasks))
+    for t in tasks:
+        if t not in TASKS:
+            raise ValueError(f"task: expected one of {', '.join(TASKS)}, got {t!r}")
+    t0 = time.perf_counter()
+    parts = [p for p in _split(tasks, max(1, int(processes))) if p]
+    if not parts:
+        return 0.0
+    mine, others = parts[-1], parts[:-1]  # the shortest share here: the children start the long ones first
+    children = [(subprocess.Popen([sys.executable, "-m", "omniloc._warmup", *part], env=_child_env(),
+                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE), part)
+                for part in others]
+    try:
+        for t in mine:
+            run_task(t)
+    finally:
+        failed = []
+        for child, part in children:
+            _, err = child.communicate()
+            if child.returncode != 0:
+                failed.extend(part)
+    for t in failed:
+        run_task(t)
+    return time.perf_counter() - t0
+
+
+def prepare(command: str, prog: str, stream=None) -> float:
+    """The cold path of ``command``: compile its kernels ahead when the cache lacks any of them.
+
+    Prints the compile notice (and a progress line on a terminal) on ``stream``
+    (default stderr) and returns the seconds spent; 0.0 when nothing was missing.
+    """
+    from . import _compile
+
+    tasks = COMMAND_TASKS.get(command, ())
+    if not tasks or os.environ.get("OMNILOC_NO_PRECOMPILE"):
+        return 0.0
+    missing = missing_modules(tasks)
+    if not missing:
+        return 0.0
+    packages = {m.split(".")[1] for m in missing}
+    todo = [t for t in tasks if _TASK_PACKAGE[t] in packages]
+    notice = _compile.Notice(prog, estimate_s(todo), stream=stream)
+    notice.start()
+    try:
+        seconds = run_tasks(todo)
+    finally:
+        notice.stop()
+    if notice.progress:
+        print(f"{prog}: compiled in {math.ceil(seconds)} s", file=notice.stream)
+    return seconds
+
+
+def run_command(run, args, command: str, prog: str):
+    """Run a subcommand's ``run(args)`` after its cold path (:func:`prepare`), with the
+    compile notice armed for any kernel that still compiles during the run."""
+    from . import _compile
+
+    if command == "compile":  # it says what it compiles itself
+        return run(args)
+    _compile.note_ahead(prepare(command, prog))
+    _compile.watch(_compile.Notice(prog, estimate_s(COMMAND_TASKS.get(command, ())) or 5.0))
+    try:
+        return run(args)
+    finally:
+        _compile.watch(None)
+
+
+def _main(argv) -> int:
+    try:
+        for name in argv:
+            run_task(name)
+    except Exception as exc:  # the parent compiles what this child could not
+        print(f"omniloc._warmup: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

@@ -1,0 +1,136 @@
+"""The kernel cache is keyed by the sources a kernel is built from: an edit is never answered
+with old machine code, and a user's NUMBA_CACHE_DIR is where the cache goes."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from omniloc import _cache
+
+PACKAGE = Path(_cache.PACKAGE_DIR)
+
+# Runs the wheel drive (motors._advance, whose step is odometry._arc_step: a callee in another
+# module) and prints the final state and how many kernels this process compiled.
+PROBE = textwrap.dedent("""
+    import json, numpy as np
+    from omniloc import _compile
+    from omniloc.control.motors import Drive
+    drive = Drive(pose=(0.0, 0.0, 0.0), dt=1e-3, max_steps=200)
+    drive.run(np.array([4.0, -2.0, 1.0]), 150)
+    print(json.dumps({"state": drive.state.tolist(), "compiles": _compile.compiles(),
+                      "file": __import__("omniloc").__file__}))
+""")
+
+
+def _copy_package(tmp_path) -> Path:
+    root = tmp_path / "pkg"
+    shutil.copytree(PACKAGE, root / "omniloc", ignore=shutil.ignore_patterns("__pycache__"))
+    return root
+
+
+def _probe(root: Path, cache_dir: Path | None) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(root)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache_dir)
+    out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=600,
+                         cwd=root)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout.strip().splitlines()[-1])
+    assert Path(data["file"]).resolve() == (root / "omniloc" / "__init__.py").resolve()
+    return data
+
+
+def test_editing_a_callee_in_another_module_recompiles_its_caller(tmp_path):
+    root = _copy_package(tmp_path)
+    cache = tmp_path / "cache"
+    first = _probe(root, cache)
+    assert first["compiles"] > 0
+    again = _probe(root, cache)
+    assert again["compiles"] == 0 and again["state"] == first["state"]  # loaded from the cache
+    odometry = root / "omniloc" / "control" / "odometry.py"
+    text = odometry.read_text()
+    head = "def _arc_step(x, y, th, B, d0, d1, d2):\n"
+    assert text.count(head) == 1
+    odometry.write_text(text.replace(head, head + "    d0 = 2.0 * d0\n"))  # the callee moves wheel 0 twice as far
+    edited = _probe(root, cache)
+    assert edited["compiles"] > 0
+    assert edited["state"][:3] != first["state"][:3]  # the new callee's result, not the cached one
+    assert edited["state"][3:] == first["state"][3:]  # the wheel speeds do not go through _arc_step
+
+
+def test_a_users_numba_cache_dir_holds_the_cache_and_the_default_is_in_the_package(tmp_path):
+    root = _copy_package(tmp_path)
+    cache = tmp_path / "user cache"
+    _probe(root, cache)
+    tag = [p.name for p in cache.iterdir()]
+    assert len(tag) == 1 and tag[0].startswith("omniloc-")
+    names = {p.name.rsplit("-", 1)[0] for p in (cache / tag[0]).iterdir()}
+    assert {"omniloc.control.motors", "omniloc.control.odometry"} <= names
+    assert not (root / "omniloc" / "__pycache__" / "numba").exists()
+    _probe(root, None)
+    assert any((root / "omniloc" / "__pycache__" / "numba").rglob("*.nbi"))
+
+
+def test_the_key_covers_the_import_closure():
+    passes = _cache.closure("omniloc.vision._passes")
+    assert {"omniloc.vision._kernels", "omniloc.vision.grouping", "omniloc._jit"} <= set(passes)
+    assert "omniloc.render._kernels" not in passes
+    assert not set(passes) & _cache.OUTSIDE_KERNELS  # bookkeeping, not kernel code
+    assert "omniloc.control.odometry" in _cache.closure("omniloc.control.motors")
+    assert len(_cache.source_key("omniloc.control.motors")) == 64
+    assert _cache.module_cache_dir("omniloc.control.motors").startswith(_cache.cache_root())
+
+
+def test_imports_of_reads_every_import_form(tmp_path, monkeypatch):
+    pkg = tmp_path / "omniloc"
+    (pkg / "sub").mkdir(parents=True)
+    for name in ("__init__.py", "a.py", "b.py", "c.py", "sub/__init__.py", "sub/d.py", "sub/e.py"):
+        (pkg / name).write_text("")
+    (pkg / "sub" / "d.py").write_text(textwrap.dedent("""
+        from . import e
+        from ..a import thing
+        from .. import (
+            b,  # a module, named in parentheses
+            not_a_module,
+        )
+        def f():
+            import omniloc.c
+    """))
+    monkeypatch.setattr(_cache, "PACKAGE_DIR", str(pkg))
+    _cache.imports_of.cache_clear()
+    try:
+        found = _cache.imports_of("omniloc.sub.d")
+    finally:
+        _cache.imports_of.cache_clear()
+    assert found == {"omniloc.sub", "omniloc.sub.e", "omniloc.a", "omniloc", "omniloc.b", "omniloc.c"}
+
+
+def test_stale_directories_are_found_and_pruned(tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    import numba.core.config
+
+    monkeypatch.setattr(numba.core.config, "CACHE_DIR", str(tmp_path))
+    root = Path(_cache.cache_root())
+    current = Path(_cache.module_cache_dir("omniloc.control.motors"))
+    old = root / ("omniloc.control.motors-" + "0" * 20)
+    gone = root / ("omniloc.control.no_such_module-" + "1" * 20)
+    for p in (current, old, gone):
+        p.mkdir(parents=True)
+    assert _cache.stale_dirs() == sorted([str(old), str(gone)])
+    assert _cache.prune() == 2
+    assert current.exists() and not old.exists() and not gone.exists()
+
+
+@pytest.mark.parametrize("module", ["omniloc.vision._passes", "omniloc.render._kernels", "omniloc.localize.estimate"])
+def test_kernel_modules_are_found(module):
+    from omniloc import _warmup
+
+    package = module.split(".")[1]
+    assert module in _warmup.kernel_modules(package)

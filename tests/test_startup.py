@@ -1,0 +1,129 @@
+"""What a command does about compiling: the notice, ``omniloc compile``, compile time kept out of a
+run's own time, and the same results whether the kernels were compiled fresh or loaded."""
+
+import io
+import subprocess
+import sys
+
+import numba
+import numpy as np
+import pytest
+
+import startup_runs
+from omniloc import _compile, _warmup
+from omniloc.cli import main
+
+_compile.install()  # omniloc._jit does this when the first kernel module is imported
+
+
+def test_a_fresh_and_a_warm_cache_give_the_same_json(tmp_path):
+    fresh = startup_runs.FRESH or startup_runs.run_simulate(tmp_path / "cache")
+    lines = fresh["stderr"].splitlines()
+    assert lines and lines[0].startswith("omniloc simulate: compiling omniloc's kernels for this CPU, once: about ")
+    warm = startup_runs.run_simulate(fresh["cache_dir"])
+    assert "compiling" not in warm["stderr"]
+    a, b = fresh["json"], warm["json"]
+    assert a["compile_time_s"] > 0 and b["compile_time_s"] == 0
+    for key in startup_runs.TIMING_FIELDS:
+        a.pop(key), b.pop(key)
+    assert a == b and a["reached"]
+
+
+def _fresh_kernel():
+    @numba.njit(cache=False)
+    def twice(x):
+        return 2 * x
+
+    return twice
+
+
+def test_compile_seconds_count_compiles_only():
+    kernel = _fresh_kernel()
+    s0, n0 = _compile.seconds(), _compile.compiles()
+    assert kernel(2.0) == 4.0
+    s1, n1 = _compile.seconds(), _compile.compiles()
+    assert n1 == n0 + 1 and s1 > s0
+    assert kernel(3.0) == 6.0  # compiled already: nothing counted
+    assert (_compile.seconds(), _compile.compiles()) == (s1, n1)
+    assert not _compile.active()
+
+
+def test_the_notice_shows_once_when_a_compile_starts():
+    stream = io.StringIO()
+    notice = _compile.Notice("omniloc simulate", 41.6, stream=stream)
+    assert notice.progress is False  # not a terminal
+    _compile.watch(notice)
+    try:
+        _fresh_kernel()(1)
+        _fresh_kernel()(1)
+    finally:
+        _compile.watch(None)
+    assert stream.getvalue() == "omniloc simulate: compiling omniloc's kernels for this CPU, once: about 42 s\n"
+
+
+def test_the_progress_line_counts_on_a_terminal():
+    stream = io.StringIO()
+    notice = _compile.Notice("omniloc locate", 5, stream=stream, progress=True)
+    notice.start()
+    notice.stop("done")
+    text = stream.getvalue()
+    assert text.startswith("omniloc locate: compiling omniloc's kernels for this CPU, once: about 5 s\n")
+    assert "\r  | compiling:    0 s of about 5 s" in text
+    assert text.endswith("\r\x1b[K  done\n")
+
+
+def test_omniloc_compile_loads_what_is_compiled(capsys):
+    assert main(["compile", "--tasks", "control,layout", "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "loaded (already compiled) 2 kernel groups" in out
+    assert _warmup.missing_modules(_warmup.TASKS) == []
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["compile", "--jobs", "0"], "--jobs: expected a whole number of processes from 1 to 64, got '0'"),
+    (["compile", "--tasks", "vision,nope"], "--tasks: expected names from vision, vision-files, render, render-threads"),
+])
+def test_omniloc_compile_rejects_bad_options(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+
+
+def test_python_m_omniloc_compile():
+    out = subprocess.run([sys.executable, "-m", "omniloc", "compile", "--tasks", "control"], capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert "omniloc compile: loaded (already compiled) 1 kernel groups in" in out.stdout
+
+
+def test_tasks_split_longest_first_between_processes():
+    parts = _warmup._split(["control", "vision", "render", "localize"], 2)
+    assert parts[0] == ["vision"] and sorted(parts[1]) == ["control", "localize", "render"]
+    assert _warmup.estimate_s(["vision", "control"]) == _warmup.TASKS["vision"]
+    assert _warmup.estimate_s([]) == 0.0
+    with pytest.raises(ValueError, match="task: expected one of"):
+        _warmup.run_tasks(["nope"])
+
+
+@pytest.mark.parametrize("writable", [False, True])
+def test_the_drawn_frame_shows_the_beacons_the_detections_say(writable):
+    from omniloc.vision.detect import detect
+
+    rgb, depth, K = _warmup.frame(writable)
+    assert rgb.flags.writeable is writable and depth.flags.writeable is writable
+    assert rgb.dtype == np.uint8 and depth.dtype == np.float32
+    exact, world, camera = _warmup.detections()
+    found = detect(rgb, depth, K)
+    assert sorted(d.code for d in found) == sorted(d.code for d in exact) and len(found) >= 3
+    for d in found:
+        e = next(x for x in exact if x.code == d.code)
+        assert abs(d.u - e.u) < 0.5 and abs(d.v - e.v) < 0.5
+        assert abs(d.range_m - e.range_m) < 0.01
+
+
+def test_every_command_that_compiles_names_its_tasks():
+    from omniloc.cli import _COMMANDS
+
+    assert set(_warmup.COMMAND_TASKS) <= set(_COMMANDS)
+    for tasks in _warmup.COMMAND_TASKS.values():
+        assert set(tasks) <= set(_warmup.TASKS)

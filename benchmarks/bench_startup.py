@@ -12,6 +12,8 @@ Prints
 - with ``--tasks``: each compile-ahead task of ``omniloc._warmup`` alone, empty cache.
 
 The machine is shared: expect noise from other processes, and compare numbers from one run.
+Each line gives the wall time and the CPU time (user + system, the process and its children):
+on a busy machine the CPU time is the steadier of the two.
 
 Run: ``python benchmarks/bench_startup.py [--runs 5] [--cold-runs 5] [--breakdown] [--profile] [--tasks]``.
 """
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -38,21 +41,33 @@ def _env(cache: str | None) -> dict:
     return env
 
 
+#: CPU seconds (user + system) of the last :func:`whole_process` and its children.
+LAST_CPU = [0.0]
+
+
 def whole_process(args, cache: str | None) -> float:
-    """Wall time of ``python -m omniloc ARGS`` in a fresh process [s]."""
+    """Wall time of ``python -m omniloc ARGS`` in a fresh process [s] (its CPU time in ``LAST_CPU``)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     subprocess.run([sys.executable, "-m", "omniloc", *args], check=True, stdout=subprocess.DEVNULL,
                    stderr=subprocess.DEVNULL, env=_env(cache), cwd=ROOT)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    LAST_CPU[0] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall
 
 
-def cold(args, runs: int) -> list[float]:
-    """``whole_process`` with a new empty cache each time."""
-    out = []
+def timed(args, cache: str | None, runs: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU times of ``runs`` fresh processes (``cache`` None: a new empty cache each)."""
+    walls, cpus = [], []
     for _ in range(runs):
-        with tempfile.TemporaryDirectory() as cache:
-            out.append(whole_process(args, cache))
-    return out
+        if cache is None:
+            with tempfile.TemporaryDirectory() as empty:
+                walls.append(whole_process(args, empty))
+        else:
+            walls.append(whole_process(args, cache))
+        cpus.append(LAST_CPU[0])
+    return walls, cpus
 
 
 def frame_files(folder: str, cache: str | None) -> list[str]:
@@ -63,8 +78,10 @@ def frame_files(folder: str, cache: str | None) -> list[str]:
             "--camera", os.path.join(folder, "camera.json")]
 
 
-def _line(name: str, times: list[float]) -> str:
-    return f"{name:44s} median {statistics.median(times):7.2f} s  (runs: {', '.join(f'{t:.2f}' for t in times)})"
+def _line(name: str, times: tuple[list[float], list[float]]) -> str:
+    walls, cpus = times
+    return (f"{name:40s} median {statistics.median(walls):7.2f} s wall, {statistics.median(cpus):7.2f} s CPU "
+            f"(runs: {', '.join(f'{t:.2f}' for t in walls)})")
 
 
 BREAKDOWN = r"""
@@ -122,14 +139,13 @@ def startup(args) -> None:
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as folder:
         sim = ["simulate", "--target", TARGET]
         if args.cold_runs:
-            print(_line("first run, empty cache (simulate)", cold(sim, args.cold_runs)), flush=True)
+            print(_line("first run, empty cache (simulate)", timed(sim, None, args.cold_runs)), flush=True)
         whole_process(["compile"], cache)  # warm
         locate = frame_files(folder, cache)
-        print(_line("warm simulate --target 3,1,-11.6", [whole_process(sim, cache) for _ in range(args.runs)]),
-              flush=True)
-        print(_line("warm locate, one frame", [whole_process(locate, cache) for _ in range(args.runs)]), flush=True)
+        print(_line("warm simulate --target 3,1,-11.6", timed(sim, cache, args.runs)), flush=True)
+        print(_line("warm locate, one frame", timed(locate, cache, args.runs)), flush=True)
         if args.cold_runs:
-            print(_line("omniloc compile, empty cache", cold(["compile"], args.cold_runs)), flush=True)
+            print(_line("omniloc compile, empty cache", timed(["compile"], None, args.cold_runs)), flush=True)
         if args.breakdown:
             print("where a warm locate's time goes (one process):")
             subprocess.run([sys.executable, "-c", BREAKDOWN, folder], check=True, env=_env(cache), cwd=ROOT)

@@ -8,7 +8,8 @@ of the same types. Each *task* here does that for one group of kernels:
 ``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
 ``render-threads``  the same on numba's threads, when they pay (``omniloc._jit.threads_pay``)
 ``vision``          :func:`omniloc.vision.detect` on a read-only frame (as rendered frames are)
-``vision-files``    the same on a writable frame (as frames read from files are)
+``vision-files``    the same with a writable depth image (as ``omniloc.io.files`` reads frames)
+``vision-serial``   the read-only frame on this process's thread (``parallel=False``, as worker processes do)
 ``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
 ``control``         the wheel drive and the odometry
 ``layout``          the coverage kernels of :mod:`omniloc.world.layout`
@@ -22,8 +23,9 @@ gives the longest tasks to a child process (``python -m omniloc._warmup TASK
 ...``) and runs the rest itself; whatever a task does not cover compiles on
 first use, as always.
 
-:func:`prepare` is a command's cold path: when the cache lacks a kernel module
-the command uses, it prints the compile notice at once, compiles the
+:func:`prepare` is a command's cold path: when a task the command needs has not
+run to the end with the current kernel sources (each task leaves a marker file
+in the cache, named by the source keys of its modules), it prints the compile notice at once, compiles the
 command's tasks in two processes and returns the seconds it took.
 """
 
@@ -37,23 +39,26 @@ import time
 
 from . import _cache
 
-__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "missing_modules", "estimate_s"]
+__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "missing_tasks", "missing_modules",
+           "estimate_s"]
 
 #: Seconds each task takes to compile on a quiet 2-core x86-64 machine, longest first: the
 #: notice's estimate and the split between processes (``benchmarks/bench_startup.py --tasks``
 #: measures them).
 TASKS = {
-    "vision": 45.0,
-    "vision-files": 45.0,
-    "render": 12.0,
+    "vision": 50.0,
+    "vision-files": 50.0,
+    "vision-serial": 25.0,
+    "render": 10.0,
     "render-threads": 8.0,
-    "localize": 10.0,
-    "control": 1.5,
+    "localize": 7.0,
+    "control": 1.0,
     "layout": 3.0,
 }
 
 #: The subpackage whose kernel modules each task compiles.
-_TASK_PACKAGE = {"vision": "vision", "vision-files": "vision", "render": "render", "render-threads": "render",
+_TASK_PACKAGE = {"vision": "vision", "vision-files": "vision", "vision-serial": "vision", "render": "render",
+                 "render-threads": "render",
                  "localize": "localize", "control": "control", "layout": "world"}
 
 #: The tasks of each command that compiles kernels (the others never do).
@@ -62,8 +67,8 @@ COMMAND_TASKS = {
     "render": ("render-threads", "render"),
     "detect": ("vision-files",),
     "locate": ("vision-files", "localize"),
-    "evaluate": ("vision", "render", "localize"),
-    "sweep": ("vision", "render", "localize"),
+    "evaluate": ("vision-serial", "render", "localize"),  # its worker processes run one thread each
+    "sweep": ("vision-serial", "render", "localize"),
     "layout": ("layout",),
 }
 
@@ -94,6 +99,22 @@ def missing_modules(tasks) -> list[str]:
             if not cached:
                 out.append(module)
     return out
+
+
+def _marker(task: str) -> str:
+    """The file that says ``task`` ran to the end with the current sources of its kernel modules."""
+    import hashlib
+    import platform
+
+    digest = hashlib.sha256(f"{sys.version_info[:2]} {platform.machine()}".encode())
+    for module in kernel_modules(_TASK_PACKAGE[task]):
+        digest.update(module.encode() + _cache.source_key(module).encode())
+    return os.path.join(_cache.cache_root(), f"task-{task}-{digest.hexdigest()[:20]}")
+
+
+def missing_tasks(tasks) -> list[str]:
+    """The tasks among ``tasks`` that have not run to the end with the current kernel sources."""
+    return [t for t in tasks if not os.path.exists(_marker(t))]
 
 
 def estimate_s(tasks) -> float:
@@ -140,10 +161,12 @@ def _beacons_in_view(world, camera, pose):
             yield b, u, v, pc[2], pc
 
 
-def frame(writable: bool):
+def frame(writable_depth: bool):
     """An RGB-D frame of the default world at the origin, drawn with numpy (flat ceiling, no walls).
 
-    Returns (rgb (H, W, 3) uint8, depth (H, W) float32 [m], K), read-only unless ``writable``.
+    Returns (rgb (H, W, 3) uint8, depth (H, W) float32 [m], K); the rgb image is read-only
+    (as rendered frames and PNG files give it), the depth image too unless ``writable_depth``.
+    numba compiles a kernel apart for read-only and writable arrays.
     """
     import numpy as np
 
@@ -162,8 +185,8 @@ def frame(writable: bool):
             rgb[r2 <= (radius * K[0, 0] / z) ** 2] = DISK_RGB[digit]
     ceiling = world.room.height - float(camera.T_robot_camera[2, 3]) if z is None else z
     depth = np.full((h, w), ceiling, np.float32)
-    for a in (rgb, depth):
-        a.setflags(write=writable)
+    rgb.setflags(write=False)
+    depth.setflags(write=writable_depth)
     return rgb, depth, K
 
 
@@ -202,14 +225,14 @@ def _task_render(threads: bool) -> None:
         render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=bool(threads))
 
 
-def _task_vision(writable: bool) -> None:
+def _task_vision(writable_depth: bool, parallel=None) -> None:
     from .vision.detect import detect
 
-    rgb, depth, K = frame(writable)
-    found = detect(rgb, depth, K)
+    rgb, depth, K = frame(writable_depth)
+    found = detect(rgb, depth, K, parallel=parallel)
     if not found:
         raise RuntimeError("the drawn frame gave no detection: the vision kernels were not all compiled")
-    detect(rgb, None, K)
+    detect(rgb, None, K, parallel=parallel)
 
 
 def _task_localize() -> None:
@@ -255,9 +278,18 @@ def run_task(name: str) -> None:
     """Compile the kernels of task ``name`` (see the module's table) in this process."""
     if name not in TASKS:
         raise ValueError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
+    t0 = time.perf_counter()
     {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
      "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
+     "vision-serial": lambda: _task_vision(False, parallel=False),
      "localize": _task_localize, "control": _task_control, "layout": _task_layout}[name]()
+    path = _marker(name)
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w") as fh:
+            fh.write(f"{time.perf_counter() - t0:.1f} s\n")
+    except OSError:  # a read-only cache: the task simply runs again next time
+        pass
 
 
 def _child_env() -> dict:
@@ -309,11 +341,9 @@ def prepare(command: str, prog: str, stream=None) -> float:
     tasks = COMMAND_TASKS.get(command, ())
     if not tasks or os.environ.get("OMNILOC_NO_PRECOMPILE"):
         return 0.0
-    missing = missing_modules(tasks)
-    if not missing:
+    todo = missing_tasks(tasks)
+    if not todo:
         return 0.0
-    packages = {m.split(".")[1] for m in missing}
-    todo = [t for t in tasks if _TASK_PACKAGE[t] in packages]
     notice = _compile.Notice(prog, estimate_s(todo), stream=stream)
     notice.start()
     try:

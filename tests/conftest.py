@@ -33,9 +33,10 @@ def compiled_kernels(tmp_path_factory):
 
     import startup_runs
 
-    if _warmup.missing_modules(_warmup.COMMAND_TASKS["simulate"]):
+    if _warmup.missing_tasks(_warmup.COMMAND_TASKS["simulate"]):
         fresh = tmp_path_factory.mktemp("fresh-numba-cache")
         startup_runs.FRESH.update(startup_runs.run_simulate(fresh))
         startup_runs.donate(fresh, _cache.cache_root())
-    if _warmup.missing_modules(_warmup.TASKS):
-        _warmup.run_tasks(list(_warmup.TASKS), processes=2)
+    missing = _warmup.missing_tasks(_warmup.TASKS)
+    if missing:
+        _warmup.run_tasks(missing, processes=2)

@@ -2,6 +2,7 @@
 run's own time, and the same results whether the kernels were compiled fresh or loaded."""
 
 import io
+import os
 import subprocess
 import sys
 
@@ -76,12 +77,12 @@ def test_omniloc_compile_loads_what_is_compiled(capsys):
     assert main(["compile", "--tasks", "control,layout", "--jobs", "1"]) == 0
     out = capsys.readouterr().out
     assert "loaded (already compiled) 2 kernel groups" in out
-    assert _warmup.missing_modules(_warmup.TASKS) == []
+    assert _warmup.missing_tasks(_warmup.TASKS) == [] and _warmup.missing_modules(_warmup.TASKS) == []
 
 
 @pytest.mark.parametrize("argv, message", [
     (["compile", "--jobs", "0"], "--jobs: expected a whole number of processes from 1 to 64, got '0'"),
-    (["compile", "--tasks", "vision,nope"], "--tasks: expected names from vision, vision-files, render, render-threads"),
+    (["compile", "--tasks", "vision,nope"], "--tasks: expected names from vision, vision-files, vision-serial, render"),
 ])
 def test_omniloc_compile_rejects_bad_options(argv, message, capsys):
     assert main(argv) == 2
@@ -105,12 +106,12 @@ def test_tasks_split_longest_first_between_processes():
         _warmup.run_tasks(["nope"])
 
 
-@pytest.mark.parametrize("writable", [False, True])
-def test_the_drawn_frame_shows_the_beacons_the_detections_say(writable):
+@pytest.mark.parametrize("writable_depth", [False, True])
+def test_the_drawn_frame_shows_the_beacons_the_detections_say(writable_depth):
     from omniloc.vision.detect import detect
 
-    rgb, depth, K = _warmup.frame(writable)
-    assert rgb.flags.writeable is writable and depth.flags.writeable is writable
+    rgb, depth, K = _warmup.frame(writable_depth)
+    assert rgb.flags.writeable is False and depth.flags.writeable is writable_depth
     assert rgb.dtype == np.uint8 and depth.dtype == np.float32
     exact, world, camera = _warmup.detections()
     found = detect(rgb, depth, K)
@@ -127,3 +128,24 @@ def test_every_command_that_compiles_names_its_tasks():
     assert set(_warmup.COMMAND_TASKS) <= set(_COMMANDS)
     for tasks in _warmup.COMMAND_TASKS.values():
         assert set(tasks) <= set(_warmup.TASKS)
+
+
+def _prepare_in_fresh_process(cache_dir, command: str):
+    code = (f"from omniloc import _warmup; seconds = _warmup.prepare({command!r}, 'omniloc {command}'); "
+            "print(seconds > 0, _warmup.missing_tasks(_warmup.COMMAND_TASKS[{command!r}]))")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir),
+           "PYTHONPATH": str(startup_runs.ROOT)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip(), out.stderr
+
+
+def test_the_cold_path_says_so_first_and_compiles_what_the_command_uses(tmp_path):
+    out, err = _prepare_in_fresh_process(tmp_path, "layout")
+    assert err == f"omniloc layout: compiling omniloc's kernels for this CPU, once: about " \
+                  f"{round(_warmup.TASKS['layout'])} s\n"
+    assert out == "True []"
+    names = {p.name.rsplit("-", 1)[0] for p in next(tmp_path.iterdir()).iterdir()}
+    assert names == {"omniloc.world.layout", "task-layout"}  # only what the command uses, and its marker
+    out, err = _prepare_in_fresh_process(tmp_path, "layout")  # now warm: silent, nothing to do
+    assert (out, err) == ("False []", "")

@@ -12,7 +12,7 @@ HELP = "compile omniloc's numba kernels for this CPU ahead of the first run, in 
 def add_arguments(parser) -> None:
     parser.add_argument("--jobs", default="2", metavar="N", help="processes to compile in (default 2)")
     parser.add_argument("--tasks", metavar="A,B", help="only these groups of kernels (default: all; "
-                        "render, render-threads, vision, vision-files, localize, control, layout)")
+                        "vision, vision-files, vision-serial, render, render-threads, localize, control, layout)")
     parser.add_argument("--prune", action="store_true",
                         help="also delete cache directories left by earlier versions of the sources")
 
@@ -37,10 +37,10 @@ def run(args) -> int:
         unknown = [t for t in tasks if t not in _warmup.TASKS]
         if unknown or not tasks:
             raise CLIError(f"--tasks: expected names from {', '.join(_warmup.TASKS)}, got {args.tasks!r}")
-    missing = _warmup.missing_modules(tasks)
+    missing = _warmup.missing_tasks(tasks)
     if missing:
-        print(f"omniloc compile: compiling {len(missing)} kernel modules in {jobs} processes, "
-              f"about {max(1, round(_warmup.estimate_s(tasks)))} s (cache: {_cache.describe()})", file=sys.stderr)
+        print(f"omniloc compile: compiling {len(missing)} of {len(tasks)} kernel groups in {jobs} processes, "
+              f"about {max(1, round(_warmup.estimate_s(missing)))} s (cache: {_cache.describe()})", file=sys.stderr)
     seconds = _warmup.run_tasks(tasks, jobs)
     from .. import _compile
 

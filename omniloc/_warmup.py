@@ -12,7 +12,7 @@ of the same types. Each *task* here does that for one group of kernels:
 ``vision-serial``   the read-only frame on this process's thread (``parallel=False``, as worker processes do)
 ``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
 ``control``         the wheel drive and the odometry
-``layout``          the coverage kernels of :mod:`omniloc.world.layout`
+``world``           the coverage kernels of :mod:`omniloc.world.coverage` (``omniloc world``)
 ==================  =============================================================
 
 The vision tasks detect a frame drawn here with numpy (the beacons of the
@@ -24,8 +24,7 @@ gives the longest tasks to a child process (``python -m omniloc._warmup TASK
 first use, as always.
 
 :func:`prepare` is a command's cold path: when a task the command needs has not
-run to the end with the current kernel sources (each task leaves a marker file
-in the cache, named by the source keys of its modules), it prints the compile notice at once, compiles the
+run to the end with the current kernel sources (:func:`missing_tasks`), it prints the compile notice at once, compiles the
 command's tasks in two processes and returns the seconds it took.
 """
 
@@ -39,7 +38,7 @@ import time
 
 from . import _cache
 
-__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "missing_tasks", "missing_modules",
+__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "missing_tasks", "used_kernel_modules",
            "estimate_s"]
 
 #: Seconds each task takes to compile on a quiet 2-core x86-64 machine, longest first: the
@@ -53,13 +52,8 @@ TASKS = {
     "render-threads": 8.0,
     "localize": 7.0,
     "control": 1.0,
-    "layout": 3.0,
+    "world": 3.0,
 }
-
-#: The subpackage whose kernel modules each task compiles.
-_TASK_PACKAGE = {"vision": "vision", "vision-files": "vision", "vision-serial": "vision", "render": "render",
-                 "render-threads": "render",
-                 "localize": "localize", "control": "control", "layout": "world"}
 
 #: The tasks of each command that compiles kernels (the others never do).
 COMMAND_TASKS = {
@@ -69,52 +63,49 @@ COMMAND_TASKS = {
     "locate": ("vision-files", "localize"),
     "evaluate": ("vision-serial", "render", "localize"),  # its worker processes run one thread each
     "sweep": ("vision-serial", "render", "localize"),
-    "layout": ("layout",),
+    "world": ("world",),
+    "layout": ("world",),
 }
 
 
-def kernel_modules(package: str) -> tuple[str, ...]:
-    """The modules of ``omniloc.<package>`` that define numba kernels (they import ``omniloc._jit``)."""
-    folder = os.path.join(_cache.PACKAGE_DIR, package)
-    out = []
-    for name in sorted(os.listdir(folder)):
-        if name.endswith(".py"):
-            with open(os.path.join(folder, name), encoding="utf-8") as fh:
-                text = fh.read()
-            if "_jit import" in text and "njit" in text:
-                out.append(f"omniloc.{package}.{name[:-3]}")
-    return tuple(out)
+def _marker(task: str) -> str:
+    return os.path.join(_cache.cache_root(), f"task-{task}-py{sys.version_info[0]}{sys.version_info[1]}.json")
 
 
-def missing_modules(tasks) -> list[str]:
-    """Kernel modules of ``tasks`` with no cache directory at their current source key."""
-    out = []
-    for package in sorted({_TASK_PACKAGE[t] for t in tasks}):
-        for module in kernel_modules(package):
-            path = _cache.module_cache_dir(module)
-            try:
-                cached = any(n.endswith(".nbi") for n in os.listdir(path))
-            except OSError:
-                cached = False
-            if not cached:
-                out.append(module)
+def used_kernel_modules() -> dict:
+    """{module: source key} of the omniloc modules whose kernels this process has compiled or loaded."""
+    from numba.core.registry import CPUDispatcher
+
+    out = {}
+    for name, module in list(sys.modules.items()):
+        if not name.startswith("omniloc.") or module is None:
+            continue
+        for value in list(vars(module).values()):
+            if isinstance(value, CPUDispatcher) and value.overloads and value.py_func.__module__ == name:
+                out[name] = _cache.source_key(name)
+                break
     return out
 
 
-def _marker(task: str) -> str:
-    """The file that says ``task`` ran to the end with the current sources of its kernel modules."""
-    import hashlib
-    import platform
-
-    digest = hashlib.sha256(f"{sys.version_info[:2]} {platform.machine()}".encode())
-    for module in kernel_modules(_TASK_PACKAGE[task]):
-        digest.update(module.encode() + _cache.source_key(module).encode())
-    return os.path.join(_cache.cache_root(), f"task-{task}-{digest.hexdigest()[:20]}")
-
-
 def missing_tasks(tasks) -> list[str]:
-    """The tasks among ``tasks`` that have not run to the end with the current kernel sources."""
-    return [t for t in tasks if not os.path.exists(_marker(t))]
+    """The tasks among ``tasks`` not yet run to the end with the current sources.
+
+    A task that ends writes a marker file in the cache with the source key of
+    every kernel module the process used; an edit to any of them makes it missing again.
+    """
+    import json
+
+    out = []
+    for task in tasks:
+        try:
+            with open(_marker(task), encoding="utf-8") as fh:
+                keys = json.load(fh)["modules"]
+            fresh = bool(keys) and all(_cache.source_key(m) == k for m, k in keys.items())
+        except (OSError, ValueError, KeyError, TypeError):
+            fresh = False
+        if not fresh:
+            out.append(task)
+    return out
 
 
 def estimate_s(tasks) -> float:
@@ -267,11 +258,11 @@ def _task_control() -> None:
     odometry.delta(drive.run(np.ones(3), 34))
 
 
-def _task_layout() -> None:
-    from .world.layout import grid_coverage
+def _task_world() -> None:
+    from .world.coverage import coverage
 
     world, _, _ = _scene()
-    grid_coverage(world, 1.0, 2, 0.3)
+    coverage(world, step=1.0, headings=2, margin=0.3)
 
 
 def run_task(name: str) -> None:
@@ -282,12 +273,14 @@ def run_task(name: str) -> None:
     {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
      "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
      "vision-serial": lambda: _task_vision(False, parallel=False),
-     "localize": _task_localize, "control": _task_control, "layout": _task_layout}[name]()
+     "localize": _task_localize, "control": _task_control, "world": _task_world}[name]()
+    import json
+
     path = _marker(name)
     try:
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        with open(path, "w") as fh:
-            fh.write(f"{time.perf_counter() - t0:.1f} s\n")
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump({"seconds": round(time.perf_counter() - t0, 1), "modules": used_kernel_modules()}, fh, indent=1)
     except OSError:  # a read-only cache: the task simply runs again next time
         pass
 

@@ -126,11 +126,3 @@ def test_stale_directories_are_found_and_pruned(tmp_path, monkeypatch):
     assert _cache.stale_dirs() == sorted([str(old), str(gone)])
     assert _cache.prune() == 2
     assert current.exists() and not old.exists() and not gone.exists()
-
-
-@pytest.mark.parametrize("module", ["omniloc.vision._passes", "omniloc.render._kernels", "omniloc.localize.estimate"])
-def test_kernel_modules_are_found(module):
-    from omniloc import _warmup
-
-    package = module.split(".")[1]
-    assert module in _warmup.kernel_modules(package)

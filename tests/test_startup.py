@@ -74,10 +74,10 @@ def test_the_progress_line_counts_on_a_terminal():
 
 
 def test_omniloc_compile_loads_what_is_compiled(capsys):
-    assert main(["compile", "--tasks", "control,layout", "--jobs", "1"]) == 0
+    assert main(["compile", "--tasks", "control,world", "--jobs", "1"]) == 0
     out = capsys.readouterr().out
     assert "loaded (already compiled) 2 kernel groups" in out
-    assert _warmup.missing_tasks(_warmup.TASKS) == [] and _warmup.missing_modules(_warmup.TASKS) == []
+    assert _warmup.missing_tasks(_warmup.TASKS) == []
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -141,11 +141,12 @@ def _prepare_in_fresh_process(cache_dir, command: str):
 
 
 def test_the_cold_path_says_so_first_and_compiles_what_the_command_uses(tmp_path):
-    out, err = _prepare_in_fresh_process(tmp_path, "layout")
-    assert err == f"omniloc layout: compiling omniloc's kernels for this CPU, once: about " \
-                  f"{round(_warmup.TASKS['layout'])} s\n"
+    out, err = _prepare_in_fresh_process(tmp_path, "world")
+    assert err == f"omniloc world: compiling omniloc's kernels for this CPU, once: about " \
+                  f"{round(_warmup.TASKS['world'])} s\n"
     assert out == "True []"
     names = {p.name.rsplit("-", 1)[0] for p in next(tmp_path.iterdir()).iterdir()}
-    assert names == {"omniloc.world.layout", "task-layout"}  # only what the command uses, and its marker
-    out, err = _prepare_in_fresh_process(tmp_path, "layout")  # now warm: silent, nothing to do
+    assert "omniloc.world.coverage" in names and "task-world" in names  # its kernels, and its marker
+    assert not any(n.startswith(("omniloc.vision", "omniloc.render")) for n in names)  # only what it uses
+    out, err = _prepare_in_fresh_process(tmp_path, "world")  # now warm: silent, nothing to do
     assert (out, err) == ("False []", "")

@@ -21,7 +21,8 @@ from ..errors import InputError, InputTypeError
 __all__ = ["main", "console", "CLIError", "exit_status"]
 
 # Subcommands in the order ``omniloc --help`` lists them.
-_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout", "survey", "print")
+_COMMANDS = ("simulate", "world", "render", "detect", "locate", "evaluate", "sweep", "layout", "survey", "print",
+             "compile")
 
 
 class CLIError(InputError):
@@ -82,7 +83,9 @@ def main(argv=None) -> int:
             if not getattr(args, "_run", None):
                 parser.print_usage(sys.stderr)
                 raise CLIError(f"a subcommand is needed, one of: {', '.join(n for n, _ in _available())}")
-            return int(args._run(args) or 0)
+            from .._warmup import run_command  # compiles the command's kernels ahead when they are not cached
+
+            return int(run_command(args._run, args, command, prefix) or 0)
     except KeyboardInterrupt:
         print(f"{prefix}: interrupted", file=sys.stderr)
         return 130

@@ -266,7 +266,8 @@ class SimResult:
     checkpoints : tuple of Checkpoint
     trace : Trace
     sim_time_s, wall_time_s : float
-        Simulated time and wall time of the loop [s].
+        Simulated time and wall time of the loop [s]; the wall time leaves out
+        any time spent compiling kernels (that is ``compile_time_s``).
     frames, fixes : int
         Camera frames processed, frames that gave a pose fix.
     world : World
@@ -292,6 +293,9 @@ class SimResult:
     timing_s: dict = field(default_factory=dict)
     #: The map the robot localized against (``world`` unless a map or a map error was given).
     map: World = field(repr=False, default=None)
+    #: Seconds spent compiling numba kernels for this run (0 when they load from the cache),
+    #: including the command line's compiling ahead of it; never part of ``wall_time_s``.
+    compile_time_s: float = 0.0
 
     @property
     def reached(self) -> bool:
@@ -578,6 +582,9 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     """
     _check_pose_in_room(world, config.target, "target")
     _check_pose_in_room(world, config.start, "start")
+    from .. import _compile
+
+    compile0 = _compile.seconds()
     from ..control.controllers import make_controller
     from ..control.kinematics import wheel_matrix
     from ..control.motors import Drive
@@ -603,6 +610,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
         odometry.delta(np.zeros((0, 3)))
         eyes.warm_up(config.start)
         wall0 = time.perf_counter()
+        compile_loop0 = _compile.seconds()
         frame = eyes.take(drive.state[:3].copy(), render_rng) if eyes.pipelined else None
         for k in range(n_frames):
             t = step / config.physics_rate
@@ -638,11 +646,13 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
             estimator.predict(odometry.delta(increments))
     finally:
         eyes.close()
-    wall = time.perf_counter() - wall0
+    compiled_in_loop = _compile.seconds() - compile_loop0  # kernels no warm-up reached: not the loop's time
+    wall = time.perf_counter() - wall0 - compiled_in_loop
     checkpoints, trace = record.finish()
     status, reason = ending
     return SimResult(config, status, reason, checkpoints, trace, float(trace.t[-1]), wall,
-                     len(trace.t), fixes, world, eyes.timing(wall), belief)
+                     len(trace.t), fixes, world, eyes.timing(wall), belief,
+                     _compile.seconds() - compile0 + _compile.take_ahead())
 
 
 # --------------------------------------------------------------------------- output
@@ -661,7 +671,7 @@ def _num(v: float):
 
 
 def result_to_dict(result: SimResult) -> dict:
-    """The JSON of ``omniloc simulate --json`` (timing fields: ``wall_time_s`` only)."""
+    """The JSON of ``omniloc simulate --json`` (timing fields: ``wall_time_s`` and ``compile_time_s``)."""
     c = result.config
     return {
         "target": _pose_dict(c.target),
@@ -678,6 +688,7 @@ def result_to_dict(result: SimResult) -> dict:
         ],
         "sim_time_s": result.sim_time_s,
         "wall_time_s": result.wall_time_s,
+        "compile_time_s": result.compile_time_s,
         "frames": result.frames,
         "fixes": result.fixes,
         "controller": c.controller,

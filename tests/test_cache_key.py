@@ -15,8 +15,8 @@ from omniloc import _cache
 
 PACKAGE = Path(_cache.PACKAGE_DIR)
 
-# Runs the wheel drive (motors._advance, whose step is odometry._arc_step: a callee in another
-# module) and prints the final state and how many kernels this process compiled.
+# Runs the wheel drive (motors._advance, whose step ends in geometry.arc.arc_step: a callee in
+# another package) and prints the final state and how many kernels this process compiled.
 PROBE = textwrap.dedent("""
     import json, numpy as np
     from omniloc import _compile
@@ -54,15 +54,15 @@ def test_editing_a_callee_in_another_module_recompiles_its_caller(tmp_path):
     assert first["compiles"] > 0
     again = _probe(root, cache)
     assert again["compiles"] == 0 and again["state"] == first["state"]  # loaded from the cache
-    odometry = root / "omniloc" / "control" / "odometry.py"
-    text = odometry.read_text()
-    head = "def _arc_step(x, y, th, B, d0, d1, d2):\n"
+    arc = root / "omniloc" / "geometry" / "arc.py"
+    text = arc.read_text()
+    head = "def arc_step(x, y, th, dx, dy, dth):\n"
     assert text.count(head) == 1
-    odometry.write_text(text.replace(head, head + "    d0 = 2.0 * d0\n"))  # the callee moves wheel 0 twice as far
+    arc.write_text(text.replace(head, head + "    dx = 2.0 * dx\n"))  # the callee moves the robot twice as far forward
     edited = _probe(root, cache)
     assert edited["compiles"] > 0
     assert edited["state"][:3] != first["state"][:3]  # the new callee's result, not the cached one
-    assert edited["state"][3:] == first["state"][3:]  # the wheel speeds do not go through _arc_step
+    assert edited["state"][3:] == first["state"][3:]  # the wheel speeds do not go through arc_step
 
 
 def test_a_users_numba_cache_dir_holds_the_cache_and_the_default_is_in_the_package(tmp_path):

@@ -233,3 +233,199 @@ def test_write_frame_needs_folder(tmp_path):
     rgb, depth = _frames(1)
     with pytest.raises(SequenceError, match="no such directory"):
         write_frame(tmp_path / "nope", 0, rgb[0], depth[0])
+
+
+# --------------------------------------------------------------------------- trajectories: the filter
+
+
+class _Fix:
+    def __init__(self, x, y, theta, cov):
+        self.x, self.y, self.theta, self.covariance = x, y, theta, cov
+
+
+def _reference_cv(times, fixes, q_lin, q_ang):
+    """The constant-velocity Kalman filter written out with plain numpy matrices (no gating)."""
+    x, P, t_prev, out = None, None, None, []
+    H = np.hstack([np.eye(3), np.zeros((3, 3))])
+    for t, (z, R) in zip(times, fixes):
+        if x is None:
+            x = np.concatenate([z, np.zeros(3)])
+            P = np.zeros((6, 6))
+            P[:3, :3], P[3:, 3:] = R, np.eye(3)
+        else:
+            dt = t - t_prev
+            F = np.eye(6)
+            F[:3, 3:] = dt * np.eye(3)
+            q = np.array([q_lin, q_lin, q_ang])
+            Q = np.block([[np.diag(q * dt**3 / 3), np.diag(q * dt**2 / 2)], [np.diag(q * dt**2 / 2), np.diag(q * dt)]])
+            x, P = F @ x, F @ P @ F.T + Q
+            y = z - H @ x
+            y[2] = (y[2] + np.pi) % (2 * np.pi) - np.pi
+            K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+            x = x + K @ y
+            P = (np.eye(6) - K @ H) @ P
+        t_prev = t
+        out.append(x[:3].copy())
+    return np.array(out)
+
+
+def test_constant_velocity_filter_matches_the_reference():
+    from omniloc.localize.track import ConstantVelocityFilter, CVParams
+
+    rng = np.random.default_rng(2)
+    times = np.cumsum(rng.uniform(0.02, 0.05, 60))
+    cov = np.diag([2e-3, 1e-3, 1.5e-3]) ** 2
+    fixes = [(np.array([0.3 * t, -0.1 * t, 0.2 * t]) + rng.normal(0, 1e-3, 3), cov) for t in times]
+    params = CVParams(accel_m_s2=0.3, angular_accel_rad_s2=0.4)
+    f = ConstantVelocityFilter(params)
+    got = []
+    for t, (z, R) in zip(times, fixes):
+        assert f.update(t, _Fix(*z, R))
+        got.append(f.pose()[0])
+    want = _reference_cv(times, fixes, 0.3**2, 0.4**2)
+    np.testing.assert_allclose(np.array(got), want, atol=1e-9)
+
+
+def test_constant_velocity_filter_smooths_and_gates():
+    from omniloc.localize.track import ConstantVelocityFilter
+
+    rng = np.random.default_rng(4)
+    f = ConstantVelocityFilter()
+    cov = np.diag([1e-3, 1e-3, 1e-3]) ** 2
+    raw, smooth = [], []
+    for i in range(300):
+        t = i / 30
+        truth = np.array([0.2 * t, 0.1 * t, 0.1 * t])
+        z = truth + rng.normal(0, 1e-3, 3)
+        assert f.update(t, _Fix(*z, cov))
+        if i >= 30:
+            raw.append(np.hypot(*(z - truth)[:2]))
+            smooth.append(np.hypot(*(f.pose()[0] - truth)[:2]))
+    assert np.sqrt(np.mean(np.square(smooth))) < 0.85 * np.sqrt(np.mean(np.square(raw)))
+    assert not f.update(10.0, _Fix(5.0, 5.0, 0.0, cov))  # 5 m off: an outlier
+    f.predict(10.1)
+    assert np.all(np.isfinite(f.pose()[1]))
+
+
+# --------------------------------------------------------------------------- trajectories: the command line
+
+
+PATH = [(0.0, 0.0, 0.0, 0.0), (0.1, 0.05, 0.01, 0.02), (0.2, 0.1, 0.02, 0.04), (0.3, 0.15, 0.03, 0.06)]
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    """A sequence rendered with ``omniloc render --path`` (exact images) and its path."""
+    from omniloc.cli import main
+
+    tmp = tmp_path_factory.mktemp("seq")
+    path = tmp / "path.csv"
+    path.write_text("t_s,x_m,y_m,theta_rad\n" + "".join(f"{t},{x},{y},{th}\n" for t, x, y, th in PATH))
+    assert main(["render", "--path", str(path), "--out", str(tmp / "seq")]) == 0
+    return tmp / "seq"
+
+
+def _read_traj(path):
+    lines = path.read_text().splitlines()
+    assert lines[0] == "t_s,x_m,y_m,theta_rad,std_x_m,std_y_m,std_theta_rad,ok,codes"
+    return [line.split(",") for line in lines[1:]]
+
+
+def test_render_path_writes_a_sequence(rendered):
+    seq = open_sequence(rendered)
+    assert len(seq) == len(PATH) and (seq.camera.width, seq.camera.height) == (640, 480)
+    np.testing.assert_allclose(seq.times, [p[0] for p in PATH])
+    rgb, depth = seq.frame(2)
+    assert rgb.shape == (480, 640, 3) and depth.dtype == np.float32 and depth.max() > 3
+
+
+@pytest.mark.parametrize("ekf", [False, True])
+def test_locate_frames_round_trip(rendered, tmp_path, capsys, ekf):
+    from omniloc.cli import main
+
+    out, plot = tmp_path / "traj.csv", tmp_path / "traj.png"
+    argv = ["locate", "--frames", str(rendered), "--out", str(out), "--plot", str(plot)] + (["--ekf"] if ekf else [])
+    assert main(argv) == 0
+    assert "4 with a fix" in capsys.readouterr().out
+    rows = _read_traj(out)
+    assert len(rows) == len(PATH)
+    for row, (t, x, y, th) in zip(rows, PATH):
+        assert float(row[0]) == pytest.approx(t)
+        assert abs(float(row[1]) - x) < 0.01 and abs(float(row[2]) - y) < 0.01 and abs(float(row[3]) - th) < 0.01
+        assert row[7] == "1" and len(row[8].split()) >= 3 and 0 < float(row[4]) < 0.01
+    assert plot.read_bytes().startswith(b"\x89PNG")
+    # the trajectory renders again: its first four columns are a path
+    assert main(["render", "--path", str(out), "--out", str(tmp_path / "again")]) == 0
+    assert len(open_sequence(tmp_path / "again")) == len(PATH)
+
+
+def test_locate_frames_keeps_going_past_a_bad_frame(rendered, tmp_path, capsys):
+    import shutil
+
+    from omniloc.cli import main
+
+    seq = tmp_path / "seq"
+    shutil.copytree(rendered, seq)
+    (seq / "rgb_000001.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
+    black = np.zeros((480, 640, 3), np.uint8)  # decodes, but no beacon: no fix
+    write_frame(seq, 2, black, np.zeros((480, 640), np.float32))
+    out = tmp_path / "traj.csv"
+    assert main(["locate", "--frames", str(seq), "--out", str(out), "--json", str(tmp_path / "s.json")]) == 0
+    rows = _read_traj(out)
+    assert [r[7] for r in rows] == ["1", "0", "0", "1"]
+    assert rows[1][1] == "nan" and rows[1][8] == ""
+    import json
+
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["frames"] == 4 and summary["fixes"] == 2 and summary["unreadable"] == 1
+    assert "rgb_000001.png" in summary["first_problem"]
+
+
+def test_locate_frames_exit_status(rendered, tmp_path, capsys):
+    from omniloc.cli import main
+
+    seq = tmp_path / "dark"
+    seq.mkdir()
+    write_camera_json(seq / "camera.json", open_sequence(rendered).camera)
+    for i in range(2):
+        write_frame(seq, i, np.zeros((480, 640, 3), np.uint8), np.zeros((480, 640), np.float32))
+    assert main(["locate", "--frames", str(seq), "--out", str(tmp_path / "t.csv")]) == 1  # no frame gave a fix
+    assert (tmp_path / "t.csv").exists()
+    capsys.readouterr()
+    (seq / "depth_000001.png").unlink()
+    assert main(["locate", "--frames", str(seq)]) == 2  # a bad folder
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "frame 1 has no depth" in err
+    assert main(["locate", "--frames", str(tmp_path / "none")]) == 2
+    assert main(["locate", "--frames", str(rendered), "--out", str(tmp_path / "no" / "t.csv")]) == 2
+    assert main(["locate", "--frames", str(rendered), "--rgb", "x.png"]) == 2
+    assert main(["locate", "--rgb", "x.png"]) == 2  # one frame needs --depth and --camera
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("x,y\n0,0\n", "header must start"),
+        ("t_s,x_m,y_m,theta_rad\n", "no poses"),
+        ("t_s,x_m,y_m,theta_rad\n0,0,0\n", "line 2: expected at least 4"),
+        ("t_s,x_m,y_m,theta_rad\n0,0,0,nan\n", "line 2: theta_rad must be a finite"),
+        ("t_s,x_m,y_m,theta_rad\n0,0,0,0\n0,0,0,0\n", "line 3: t_s must increase"),
+        ("t_s,x_m,y_m,theta_rad\n0,100,0,0\n", "outside"),
+    ],
+)
+def test_render_path_bad_file(tmp_path, capsys, text, match):
+    from omniloc.cli import main
+
+    (tmp_path / "p.csv").write_text(text)
+    assert main(["render", "--path", str(tmp_path / "p.csv"), "--out", str(tmp_path / "seq")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and match in err
+    assert not (tmp_path / "seq").exists()
+
+
+def test_render_path_refuses_a_folder_with_a_sequence(rendered, tmp_path, capsys):
+    from omniloc.cli import main
+
+    (tmp_path / "p.csv").write_text("t_s,x_m,y_m,theta_rad\n0,0,0,0\n")
+    assert main(["render", "--path", str(tmp_path / "p.csv"), "--out", str(rendered)]) == 2
+    assert "already holds a sequence" in capsys.readouterr().err

@@ -1,9 +1,14 @@
-"""``omniloc locate``: the robot's pose from one RGB-D frame (image files and camera.json).
+"""``omniloc locate``: the robot's pose from one RGB-D frame, or a trajectory from a recorded sequence.
 
-Exit status: 0 with a fix; 1 when the frame gives no fix (too few or
-inconsistent beacons: not an error, the reason is printed and, with ``--json``,
-written with ``"ok": false``); 2 for bad input (missing or corrupt files,
-mismatched sizes, a broken world file).
+One frame (``--rgb``, ``--depth``, ``--camera``): exit status 0 with a fix; 1 when the
+frame gives no fix (too few or inconsistent beacons: not an error, the reason is
+printed and, with ``--json``, written with ``"ok": false``); 2 for bad input
+(missing or corrupt files, mismatched sizes, a broken world file).
+
+A sequence (``--frames DIR``, the folder format of docs/conventions.md): one row per
+frame in ``--out traj.csv``; a frame that cannot be read or gives no fix is a row
+with ok = 0 and the run goes on. Exit status 0 when at least one frame gave a fix,
+1 when none did, 2 for a bad folder.
 """
 
 from __future__ import annotations
@@ -19,19 +24,42 @@ _METHODS = ("best", "pose", "lsq", "paper")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--rgb", metavar="FILE", required=True, help="8-bit RGB PNG")
-    parser.add_argument("--depth", metavar="FILE", required=True,
+    parser.add_argument("--rgb", metavar="FILE", help="8-bit RGB PNG (one frame)")
+    parser.add_argument("--depth", metavar="FILE",
                         help="depth image: float32 .npy in metres or 16-bit PNG (camera.json depth_scale)")
-    parser.add_argument("--camera", metavar="FILE", required=True, help="camera.json (K, T_robot_camera, ...)")
+    parser.add_argument("--camera", metavar="FILE",
+                        help="camera.json (K, T_robot_camera, ...); with --frames: instead of DIR/camera.json")
     add_world_argument(parser)
     parser.add_argument("--method", choices=_METHODS, default="best",
                         help="paper: closed-form trilateration of the best triple; lsq: range least squares; "
                              "pose: 3-D beacon points aligned with the map; best (default): the most accurate, pose")
     parser.add_argument("--json", metavar="PATH", help="write the result as JSON to PATH ('-' for stdout only)")
-    parser.epilog = "exit status: 0 fix, 1 no fix (reason printed), 2 bad input"
+    add_frames_arguments(parser)
+    parser.epilog = ("exit status: 0 fix (with --frames: at least one frame gave a fix), 1 no fix (reason printed), "
+                     "2 bad input")
+
+
+def add_frames_arguments(parser) -> None:
+    """The options of a run over a recorded sequence (``--frames``)."""
+    group = parser.add_argument_group("recorded sequence")
+    group.add_argument("--frames", metavar="DIR",
+                       help="a sequence folder: rgb_NNNNNN.png, depth_NNNNNN.png or .npy, camera.json, "
+                            "optional times.csv (frame,t_s)")
+    group.add_argument("--ekf", action="store_true", help="smooth the fixes with a constant-velocity Kalman filter")
+    group.add_argument("--out", metavar="TRAJ.csv",
+                       help="write the trajectory: t_s,x_m,y_m,theta_rad,std_x_m,std_y_m,std_theta_rad,ok,codes")
+    group.add_argument("--plot", metavar="PATH.png", help="save the path over the map")
 
 
 def run(args) -> int:
+    if args.frames is not None:
+        return run_frames(args)
+    for option in ("rgb", "depth", "camera"):
+        if getattr(args, option) is None:
+            raise CLIError(f"--{option}: required for one frame (or give a sequence folder with --frames)")
+    for option in ("ekf", "out", "plot"):
+        if getattr(args, option):
+            raise CLIError(f"--{option}: only with --frames (a recorded sequence)")
     from ..io.files import read_frame_files
     from ..localize.estimate import estimate_pose
     from ..vision.detect import detect
@@ -45,7 +73,7 @@ def run(args) -> int:
             f"{args.camera}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
             f"not below the world's ceiling at {world.room.height:g} m"
         )
-    detections = detect(rgb, depth, camera.K, ceiling_distance_m=ceiling)
+    detections = detect(rgb, depth, camera.K, ceiling_distance_m=ceiling, rings=world.ring_counts)
     fix = estimate_pose(detections, world, camera, method=args.method)
     data = fix.to_dict()
     if args.json:
@@ -69,3 +97,88 @@ def _format(fix, data, detected) -> str:
             f"camera tilt from the ceiling plane: roll {fix.tilt_deg[0]:.3f} deg, pitch {fix.tilt_deg[1]:.3f} deg",
         ]
     )
+
+
+def run_frames(args) -> int:
+    """``locate --frames DIR``: a trajectory from a recorded sequence."""
+    from ..io.sequence import open_sequence
+
+    if args.rgb is not None or args.depth is not None:
+        raise CLIError("--frames: reads the sequence folder; leave out --rgb and --depth")
+    check_outputs((args.out, "--out", (".csv",)), (args.plot, "--plot", (".png",)), (args.json, "--json", None))
+    world = load_world_arg(args.world)
+    sequence = open_sequence(args.frames)
+    camera = sequence.camera
+    if args.camera is not None:
+        from ..io.files import read_camera_json
+
+        camera, _ = read_camera_json(args.camera)
+        if (camera.width, camera.height) != (sequence.camera.width, sequence.camera.height):
+            raise CLIError(f"--camera: {args.camera} is {camera.width} x {camera.height} but the frames of "
+                           f"{args.frames} are {sequence.camera.width} x {sequence.camera.height}")
+    return report_frames(args, sequence, world, camera)
+
+
+def report_frames(args, sequence, world, camera) -> int:
+    """Run the sequence, write --out / --plot / --json and print the summary; the exit status."""
+    from ..io.output import atomic_path
+    from ..io.trajectory import write_trajectory
+    from ..localize.track import locate_sequence
+
+    if not world.room.height - float(camera.T_robot_camera[2, 3]) > 0:
+        raise CLIError(f"{args.frames}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
+                       f"not below the world's ceiling at {world.room.height:g} m")
+    traj = locate_sequence(sequence, world, camera, method=args.method, smooth=args.ekf)
+    if args.out:
+        write_trajectory(args.out, traj)
+    if args.plot:
+        from ..io.plots import plot_trajectory
+
+        with atomic_path(args.plot) as tmp:
+            plot_trajectory(traj, world, tmp)
+    summary = frames_summary(traj, args.frames)
+    if args.json:
+        write_json(summary, args.json)
+    if args.json != "-":
+        print(format_frames(summary))
+    return 0 if traj.fixes else 1
+
+
+def frames_summary(traj, folder) -> dict:
+    """JSON-ready summary of a sequence run (counts, rates, the first reason a frame had no fix)."""
+    n = len(traj)
+    unread = sum(1 for e, ok in zip(traj.errors, traj.ok) if not ok and e.startswith("frame "))
+    first = next((f"frame {i}: {e}" if not e.startswith("frame ") else e
+                  for i, (e, ok) in enumerate(zip(traj.errors, traj.ok)) if not ok), None)
+    return {
+        "frames_dir": str(folder),
+        "frames": n,
+        "fixes": traj.fixes,
+        "unreadable": unread,
+        "smoothed": traj.smoothed,
+        "process_s": traj.process_s,
+        "read_s": traj.read_s,
+        "frames_per_s": traj.frames_per_s() if n and traj.process_s > 0 else None,
+        "wall_time_s": traj.wall_s,
+        "frames_per_s_with_decoding": n / traj.wall_s if traj.wall_s > 0 else None,
+        "first_problem": first,
+    }
+
+
+def _format_rate(v) -> str:
+    return "-" if v is None else f"{v:.0f}"
+
+
+def format_frames(s: dict) -> str:
+    lines = [
+        f"{s['frames']} frames from {s['frames_dir']}: {s['fixes']} with a fix, {s['frames'] - s['fixes']} without"
+        + (f" ({s['unreadable']} unreadable)" if s["unreadable"] else "")
+        + (", constant-velocity smoothing" if s["smoothed"] else ""),
+        f"{_format_rate(s['frames_per_s'])} frames/s decoding excluded (after the first frame; "
+        f"{s['process_s']:.3f} s in all), "
+        f"{_format_rate(s['frames_per_s_with_decoding'])} frames/s with reading and decoding "
+        f"({s['wall_time_s']:.3f} s)",
+    ]
+    if s["first_problem"]:
+        lines.append(f"first frame without a fix: {' '.join(s['first_problem'].split())[:200]}")
+    return "\n".join(lines)

@@ -1,4 +1,5 @@
-"""``omniloc render``: render one RGB-D frame at a pose and write rgb.png, depth.png, depth.npy, camera.json."""
+"""``omniloc render``: render one RGB-D frame at a pose (rgb.png, depth.png, depth.npy, camera.json),
+or a recorded sequence along a path (``--path traj.csv``: the folder format ``locate --frames`` reads)."""
 
 from __future__ import annotations
 
@@ -12,8 +13,12 @@ HELP = "render the camera's RGB and depth images at a robot pose and write them 
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--pose", required=True, metavar="X,Y,THETA_DEG",
-                        help="robot pose: x, y [m] and heading [degrees]")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--pose", metavar="X,Y,THETA_DEG", help="robot pose: x, y [m] and heading [degrees]")
+    where.add_argument("--path", metavar="TRAJ.csv",
+                       help="render a sequence: one frame per row of t_s,x_m,y_m,theta_rad (further columns "
+                            "ignored, e.g. a trajectory from locate --frames) into --out as rgb_NNNNNN.png, "
+                            "depth_NNNNNN.png, camera.json, times.csv")
     add_world_argument(parser)
     parser.add_argument("--noise", choices=("none", "realistic"), default="none",
                         help="camera model (default: none, exact images)")
@@ -24,6 +29,8 @@ def add_arguments(parser) -> None:
                              "its parent must exist)")
     parser.add_argument("--preview", metavar="PNG",
                         help="also write one picture with the RGB image and the depth map side by side")
+    parser.add_argument("--depth-format", choices=("png", "npy"), default="png",
+                        help="with --path: depth as 16-bit PNG in mm (default) or float32 .npy in metres")
 
 
 def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> None:
@@ -60,6 +67,8 @@ def run(args) -> int:
 
     from ..io.output import check_output_dir
 
+    if args.path is not None:
+        return run_path(args)
     pose = parse_pose_deg(args.pose, "--pose")
     seed = parse_seed(args.seed)
     out = check_output_dir(args.out, "--out")
@@ -82,4 +91,37 @@ def run(args) -> int:
                       f"pose ({x:g} m, {y:g} m, {np.degrees(th):g} deg), noise {args.noise}")
         written.append(str(args.preview))
     print(f"wrote {', '.join(written[:4])} to {out}" + (f" and {written[4]}" if len(written) > 4 else ""))
+    return 0
+
+
+def run_path(args) -> int:
+    """``render --path``: a sequence folder along the poses of a trajectory CSV."""
+    from ..io.files import write_camera_json
+    from ..io.output import check_output_dir
+    from ..io.sequence import write_frame, write_times
+    from ..io.trajectory import read_path
+    from ..render import render
+
+    if args.preview is not None:
+        raise CLIError("--preview: only for one frame (--pose)")
+    seed = parse_seed(args.seed)
+    out = check_output_dir(args.out, "--out")
+    if out.is_dir() and any(out.glob("rgb_*.png")) or (out / "times.csv").exists():
+        raise CLIError(f"--out: {out} already holds a sequence; give an empty or new directory")
+    times, poses = read_path(args.path)
+    world = load_world_arg(args.world)
+    for i, (x, y, _) in enumerate(poses):
+        if not world.room.contains(x, y):
+            raise CLIError(f"--path: {args.path}, line {i + 2}: ({x:g}, {y:g}) m is outside the "
+                           f"{world.room.length:g} x {world.room.width:g} m room")
+    rng = np.random.default_rng(seed)
+    out.mkdir(exist_ok=True)
+    camera = None
+    for i, pose in enumerate(poses):
+        frame = render(world, tuple(pose), noise=args.noise, rng=rng)
+        camera = frame.camera
+        write_frame(out, i, frame.rgb, frame.depth, args.depth_format, camera.depth_scale)
+    write_times(out, times)
+    write_camera_json(out / "camera.json", camera)
+    print(f"wrote {len(poses)} frames ({args.depth_format} depth), camera.json and times.csv to {out}")
     return 0

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-__all__ = ["plot_run", "animate_run", "camera_footprint"]
+__all__ = ["plot_run", "animate_run", "camera_footprint", "plot_trajectory"]
 
 _COLOURS = {"1": "#e41a1c", "2": "#2ca02c", "3": "#1f5fd6"}
 _TRUE, _EST, _TARGET = "#222222", "#ff7f0e", "#7b3294"
@@ -216,3 +216,39 @@ def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
     plt.close(fig)
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
                    duration=round(1000 / fps), loop=0, optimize=False)
+
+
+def plot_trajectory(traj, world, path) -> None:
+    """Save a trajectory over the map as a PNG: the path, its fixes, frames without a fix, start and end.
+
+    Parameters
+    ----------
+    traj : omniloc.localize.track.Trajectory
+    world : World
+        The map drawn beneath (room and beacons).
+    path : str or Path
+        Output PNG.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 9 * world.room.width / world.room.length + 1.2))
+    _draw_room(ax, world)
+    xy = traj.pose[:, :2]
+    known = np.isfinite(xy).all(axis=1)
+    ax.plot(xy[:, 0], xy[:, 1], "-", color=_EST, lw=1.2, zorder=4,
+            label="smoothed path" if traj.smoothed else "path")
+    ax.plot(xy[traj.ok, 0], xy[traj.ok, 1], ".", color=_EST, ms=4, zorder=4, label=f"fix ({traj.fixes})")
+    missed = known & ~traj.ok
+    if missed.any():
+        ax.plot(xy[missed, 0], xy[missed, 1], "x", color="0.4", ms=4, zorder=4,
+                label=f"no fix, predicted ({int(missed.sum())})")
+    if known.any():
+        first, last = np.flatnonzero(known)[[0, -1]]
+        _pose_marker(ax, traj.pose[first], _TRUE, "start")
+        _pose_marker(ax, traj.pose[last], _TARGET, "end")
+    lost = len(traj) - traj.fixes
+    ax.set_title(f"{len(traj)} frames, {traj.fixes} with a fix, {lost} without"
+                 + (" (constant-velocity smoothing)" if traj.smoothed else ""))
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,356 @@
+"""Trajectories from recorded sequences: a pose per frame, optionally smoothed at constant velocity.
+
+:func:`locate_sequence` runs detection and :func:`~omniloc.localize.estimate.estimate_pose` on every
+frame of a :class:`~omniloc.io.sequence.Sequence`; a frame that cannot be read or gives no fix is
+kept as a row with ``ok`` False and the run goes on. With ``smooth=True`` the fixes go through
+:class:`ConstantVelocityFilter`, a Kalman filter on (x, y, theta, vx, vy, omega) whose fix
+covariance and outlier gate are those of the closed loop's :class:`~omniloc.localize.ekf.PoseEKF`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import njit
+from ..errors import InputError, InputTypeError
+from .ekf import EKFParams, _fix_covariance, _inv3
+
+__all__ = ["CVParams", "ConstantVelocityFilter", "Trajectory", "locate_sequence"]
+
+
+def _wrap(a: float) -> float:
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class CVParams:
+    """Noise model of :class:`ConstantVelocityFilter`.
+
+    Attributes
+    ----------
+    accel_m_s2 : float
+        Standard deviation of the robot's acceleration [m/s^2] (white noise between frames).
+    angular_accel_rad_s2 : float
+        Standard deviation of its angular acceleration [rad/s^2].
+    ekf : EKFParams
+        Outlier gate, restarts and fix covariance scale, as for the closed loop's EKF.
+    """
+
+    accel_m_s2: float = 0.2
+    angular_accel_rad_s2: float = 0.5
+    ekf: EKFParams = EKFParams()
+
+    def __post_init__(self):
+        for name in ("accel_m_s2", "angular_accel_rad_s2"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (math.isfinite(v) and v > 0):
+                raise InputError(f"{name}: must be a finite number > 0, got {v!r}")
+        if not isinstance(self.ekf, EKFParams):
+            raise InputTypeError(f"ekf: expected EKFParams, got {type(self.ekf).__name__}")
+
+
+@njit
+def _cv_predict(x, P, dt, q_lin, q_ang):
+    """x <- F x, P <- F P F^T + Q for the constant-velocity model over ``dt`` [s], in place.
+
+    F = [[I, dt I], [0, I]]; Q is white acceleration of spectral density q (x, y: ``q_lin``,
+    theta: ``q_ang``): per axis [[q dt^3 / 3, q dt^2 / 2], [q dt^2 / 2, q dt]].
+    """
+    for i in range(3):
+        x[i] += dt * x[i + 3]
+    x[2] = math.pi - (math.pi - x[2]) % (2.0 * math.pi)
+    # P <- F P F^T: rows then columns i += dt * (i + 3), for i < 3
+    for i in range(3):
+        for j in range(6):
+            P[i, j] += dt * P[i + 3, j]
+    for j in range(3):
+        for i in range(6):
+            P[i, j] += dt * P[i, j + 3]
+    for i in range(3):
+        q = q_lin if i < 2 else q_ang
+        P[i, i] += q * dt**3 / 3.0
+        P[i, i + 3] += q * dt**2 / 2.0
+        P[i + 3, i] += q * dt**2 / 2.0
+        P[i + 3, i + 3] += q * dt
+
+
+@njit
+def _cv_update(x, P, z, R, gate):
+    """Fuse the pose measurement z (3,) with covariance R (3, 3), H = [I 0]; False (no change) when gated out."""
+    y = np.empty(3)
+    for i in range(3):
+        y[i] = z[i] - x[i]
+    y[2] = math.pi - (math.pi - y[2]) % (2.0 * math.pi)
+    S = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            S[i, j] = P[i, j] + R[i, j]
+    Sinv = np.empty((3, 3))
+    if _inv3(S, Sinv) <= 0.0:
+        return False
+    d2 = 0.0
+    for i in range(3):
+        for j in range(3):
+            d2 += y[i] * Sinv[i, j] * y[j]
+    if d2 > gate:
+        return False
+    K = np.zeros((6, 3))  # K = P H^T S^-1 = P[:, :3] S^-1
+    for i in range(6):
+        for j in range(3):
+            for m in range(3):
+                K[i, j] += P[i, m] * Sinv[m, j]
+    for i in range(6):
+        x[i] += K[i, 0] * y[0] + K[i, 1] * y[1] + K[i, 2] * y[2]
+    x[2] = math.pi - (math.pi - x[2]) % (2.0 * math.pi)
+    # Joseph form: A P A^T + K R K^T with A = I - K H
+    A = np.eye(6)
+    for i in range(6):
+        for j in range(3):
+            A[i, j] -= K[i, j]
+    AP = A @ P
+    KR = K @ R
+    P[:, :] = AP @ A.T + KR @ K.T
+    return True
+
+
+class ConstantVelocityFilter:
+    """Kalman filter on the pose and its velocity, (x, y, theta, vx, vy, omega) in the world frame.
+
+    Between frames the pose moves at the current velocity; the velocity changes by white
+    acceleration noise (:class:`CVParams`). A fix measures the pose with the covariance the
+    localizer reports; fixes beyond the Mahalanobis gate are rejected, and after
+    ``max_rejects`` rejections in a row the filter restarts from the fix.
+
+    Parameters
+    ----------
+    params : CVParams, optional
+    """
+
+    def __init__(self, params: CVParams | None = None):
+        self.params = CVParams() if params is None else params
+        self.x = np.zeros(6)
+        self.P = np.eye(6)
+        self.t = None
+        self.rejects = 0
+
+    @property
+    def initialized(self) -> bool:
+        return self.t is not None
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current pose (3,) [m, m, rad] and its standard deviations (3,)."""
+        return self.x[:3].copy(), np.sqrt(np.maximum(np.diag(self.P)[:3], 0.0))
+
+    def _reset(self, t: float, z: np.ndarray, R: np.ndarray) -> None:
+        self.x = np.zeros(6)
+        self.x[:3] = z
+        self.P = np.zeros((6, 6))
+        self.P[:3, :3] = R
+        self.P[3:, 3:] = np.diag([1.0, 1.0, 1.0])  # velocity unknown: 1 m/s, 1 rad/s
+        self.t = t
+        self.rejects = 0
+
+    def predict(self, t: float) -> None:
+        """Carry the state forward to time ``t`` [s] (no-op before the first fix)."""
+        if self.t is None:
+            return
+        dt = float(t) - self.t
+        if not dt > 0:
+            return
+        _cv_predict(self.x, self.P, dt, self.params.accel_m_s2**2, self.params.angular_accel_rad_s2**2)
+        self.t = float(t)
+
+    def update(self, t: float, fix) -> bool:
+        """Predict to ``t`` [s] and fuse the pose fix (``x``, ``y``, ``theta``, ``covariance``); True if accepted."""
+        p = self.params.ekf
+        R = _fix_covariance(fix, p.fix_cov_scale)
+        z = np.array([fix.x, fix.y, _wrap(float(fix.theta))])
+        if self.t is None:
+            self._reset(float(t), z, R)
+            return True
+        self.predict(t)
+        if not _cv_update(self.x, self.P, z, np.ascontiguousarray(R, dtype=np.float64), float(p.gate)):
+            self.rejects += 1
+            if self.rejects >= p.max_rejects:
+                self._reset(float(t), z, R)
+                return True
+            return False
+        self.rejects = 0
+        return True
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A pose per frame of a sequence.
+
+    Attributes
+    ----------
+    t_s : ndarray (N,)
+        Frame times [s].
+    pose : ndarray (N, 3)
+        (x, y, theta) [m, m, rad]; NaN where there is neither a fix nor (when smoothed) a prediction.
+    std : ndarray (N, 3)
+        Standard deviations of the pose [m, m, rad]; NaN like ``pose``.
+    ok : ndarray (N,) bool
+        The frame gave a fix (when smoothed: a fix the filter accepted).
+    codes : tuple of str
+        Per frame: the beacon codes the fix used (space-separated), else those detected.
+    errors : tuple of str
+        Per frame: why there is no fix ("" when ok).
+    frame_s : ndarray (N,)
+        Time spent on each frame's detection, localization and smoothing, decoding excluded [s]
+        (the first frame also loads the compiled kernels).
+    read_s : float
+        Time the reader threads spent reading and decoding the files, beside the processing [s].
+    wall_s : float
+        Wall time of the whole run, reading included [s].
+    smoothed : bool
+        Whether the constant-velocity filter was applied.
+    """
+
+    t_s: np.ndarray
+    pose: np.ndarray
+    std: np.ndarray
+    ok: np.ndarray
+    codes: tuple
+    errors: tuple
+    frame_s: np.ndarray
+    read_s: float
+    wall_s: float
+    smoothed: bool
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    @property
+    def process_s(self) -> float:
+        """Total processing time, decoding excluded [s]."""
+        return float(self.frame_s.sum())
+
+    def frames_per_s(self) -> float:
+        """Processing rate, decoding excluded, after the first frame (which loads the kernels) [1/s]."""
+        t = self.frame_s[1:] if len(self.frame_s) > 1 else self.frame_s
+        return len(t) / float(t.sum()) if t.size and t.sum() > 0 else math.nan
+
+    @property
+    def fixes(self) -> int:
+        """Frames with ``ok`` True."""
+        return int(self.ok.sum())
+
+
+def _frames(sequence, workers: int):
+    """(index, (rgb, depth) or FrameError, seconds spent reading) in order, read ahead by ``workers`` threads."""
+    from ..io.sequence import FrameError
+
+    def read(i):
+        t0 = time.perf_counter()
+        try:
+            out = sequence.frame(i)
+        except FrameError as exc:
+            out = exc
+        return out, time.perf_counter() - t0
+
+    n = len(sequence)
+    if workers <= 1:
+        for i in range(n):
+            yield (i, *read(i))
+        return
+    with ThreadPoolExecutor(workers) as pool:
+        ahead = 2 * workers
+        pending = [pool.submit(read, i) for i in range(min(ahead, n))]
+        for i in range(n):
+            out, dt = pending[i].result()
+            pending[i] = None
+            if i + ahead < n:
+                pending.append(pool.submit(read, i + ahead))
+            yield i, out, dt
+
+
+def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: bool = False,
+                    params: CVParams | None = None, readers: int = 2) -> Trajectory:
+    """Detect the beacons and estimate the robot pose in every frame of a recorded sequence.
+
+    Parameters
+    ----------
+    sequence : omniloc.io.sequence.Sequence
+        From :func:`omniloc.io.sequence.open_sequence` (or any object with ``len``, ``times``,
+        ``camera`` and ``frame(i) -> (rgb, depth)`` raising FrameError for an unreadable frame).
+    world : World
+        The map; the detector looks for the ring counts of its beacons (``world.ring_counts``).
+    camera : Camera, optional
+        The camera (intrinsics and mount); default ``sequence.camera``.
+    method : str
+        As for :func:`~omniloc.localize.estimate.estimate_pose`.
+    smooth : bool
+        Smooth with :class:`ConstantVelocityFilter`; frames without a fix then carry the prediction.
+    params : CVParams, optional
+        The filter's noise model.
+    readers : int
+        Threads that read and decode frames ahead of the processing (>= 1).
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    InputError
+        When the camera does not sit below the world's ceiling.
+    """
+    from ..validate import check_int
+    from ..vision.detect import detect
+    from .estimate import estimate_pose
+
+    if not all(hasattr(sequence, name) for name in ("frame", "times", "camera", "__len__")):
+        raise InputTypeError(f"sequence: expected an omniloc Sequence (open_sequence), got {type(sequence).__name__}")
+    readers = check_int("readers", readers, 1, 64)
+    camera = sequence.camera if camera is None else camera
+    ceiling = float(world.room.height - camera.T_robot_camera[2, 3])
+    if not ceiling > 0:
+        raise InputError(f"camera: it sits {camera.T_robot_camera[2, 3]:g} m above the floor, not below the "
+                         f"world's ceiling at {world.room.height:g} m")
+    n = len(sequence)
+    pose = np.full((n, 3), np.nan)
+    std = np.full((n, 3), np.nan)
+    ok = np.zeros(n, dtype=bool)
+    codes, errors = [""] * n, [""] * n
+    tracker = ConstantVelocityFilter(params) if smooth else None
+    options = {"ceiling_distance_m": ceiling, "rings": world.ring_counts}
+    read_s = 0.0
+    frame_s = np.zeros(n)
+    start = time.perf_counter()
+    for i, frame, dt in _frames(sequence, readers):
+        read_s += dt
+        t0 = time.perf_counter()
+        t = float(sequence.times[i])
+        if isinstance(frame, Exception):
+            errors[i] = str(frame)
+        else:
+            detections = detect(frame[0], frame[1], camera.K, **options)
+            fix = estimate_pose(detections, world, camera, method=method)
+            if fix.ok:
+                codes[i] = " ".join(fix.codes_used)
+                ok[i] = True
+                if tracker is None:
+                    pose[i] = fix.x, fix.y, fix.theta
+                    std[i] = fix.std
+            else:
+                codes[i] = " ".join(d.code for d in detections)
+                errors[i] = fix.reason
+        if tracker is not None:
+            if ok[i]:
+                ok[i] = tracker.update(t, fix)
+                if not ok[i]:
+                    errors[i] = "fix rejected by the filter (outlier)"
+            else:
+                tracker.predict(t)
+            if tracker.initialized:
+                pose[i], std[i] = tracker.pose()
+        frame_s[i] = time.perf_counter() - t0
+    return Trajectory(np.array(sequence.times), pose, std, ok, tuple(codes), tuple(errors), frame_s, read_s,
+                      time.perf_counter() - start, bool(smooth))

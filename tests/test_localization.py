@@ -429,7 +429,8 @@ def test_cli_locate_no_fix_and_bad_input(tmp_path, capsys):
                      'radii = [0.2, 0.15, 0.1, 0.05]\n')
     assert main(["locate", "--rgb", rgb, "--depth", depth, "--camera", camjs, "--world", str(other), "--json", "-"]) == 1
     data = json.loads(capsys.readouterr().out)
-    assert data["ok"] is False and data["x"] is None and "map" in data["reason"]
+    # the detector looks for the world's ring counts (4 here), so the 3-disk beacons are not seen at all
+    assert data["ok"] is False and data["x"] is None and "no beacons detected" in data["reason"]
     for argv in (
         ["locate", "--rgb", str(tmp_path / "missing.png"), "--depth", depth, "--camera", camjs],
         ["locate", "--rgb", rgb, "--depth", depth, "--camera", camjs, "--method", "magic"],

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from naive_vision import paint_beacon
+from omniloc.errors import InputError
 from omniloc.world.coverage import visible_mask
 from omniloc.geometry.camera import intrinsics
 from omniloc.vision import DetectOptions, detect, fit_ceiling_plane
@@ -127,6 +128,10 @@ def test_never_raises_on_any_image(h, w, seed, depth_kind):
         "random": rng.uniform(-1, 10, (h, w)).astype(np.float32),
         "negative": -np.ones((h, w), np.float64),
     }[depth_kind]
+    if (depth < 0).any():  # negative depth is bad input, as for the depth readers (issue 14)
+        with pytest.raises(InputError, match="depth"):
+            detect(img, depth, K, ceiling_distance_m=2.0 if seed % 2 else None)
+        return
     dets = detect(img, depth, K, ceiling_distance_m=2.0 if seed % 2 else None)
     assert isinstance(dets, list)
     for d in dets:

@@ -160,6 +160,9 @@ def test_tiny_focal_length_is_exit_2(frame, capsys):
         (["sweep", "image-size", "1" + "0" * 400 + "x480"], ["image-size"]),
         (["sweep", "hfov", "abc"], ["hfov", "abc"]),
         (["simulate", "--target", "1,0,0", "--seed=-3"], ["--seed", "-3"]),
+        (["layout", "--room", "4,3,3", "--out", "{tmp}/w.toml", "--margin", "nan"], ["--margin", "nan"]),
+        (["layout", "--room", "4,3,3", "--out", "{tmp}/w.toml", "--min-spread=-1"], ["--min-spread", "-1"]),
+        (["locate", "--frames", "{tmp}/none"], ["none", "no such directory"]),
     ],
 )
 def test_options_are_named_with_their_value(tmp_path, capsys, argv, needles):

@@ -162,3 +162,15 @@ def test_every_parameter_is_documented():
 
     for name in PARAMETERS:
         assert f"``{name}``" in sweep.__doc__
+
+
+@pytest.mark.parametrize(
+    "rates, lo_max, hi_min",
+    [([100.0, 100.0], 95.0, 100.0), ([50.0, 100.0], 50.0, 100.0), ([0.0, 0.0], 0.0, 5.0), ([97.0, 99.5], 97.0, 99.5)],
+)
+def test_fix_rate_axis_stays_within_0_and_101_percent(rates, lo_max, hi_min):
+    from omniloc.sim.sweep import fix_rate_limits
+
+    lo, hi = fix_rate_limits(rates)
+    assert 0.0 <= lo <= lo_max and hi_min <= hi <= 101.0 and hi - lo >= 1.0
+    assert fix_rate_limits([float("nan")]) == (0.0, 101.0)

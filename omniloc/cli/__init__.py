@@ -12,6 +12,7 @@ import argparse
 import gc
 import importlib
 import importlib.util
+import os
 import sys
 import traceback
 import warnings
@@ -74,6 +75,9 @@ def main(argv=None) -> int:
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(only=command if command in _COMMANDS else "")
     prefix = f"omniloc {command}" if command in _COMMANDS else "omniloc"
+    quiet = {} if debug else {"PYTHONWARNINGS": "ignore"}  # for worker processes started by this run
+    saved = {k: os.environ.get(k) for k in quiet}
+    os.environ.update(quiet)
     try:
         with warnings.catch_warnings():
             if not debug:  # a warning is never an extra line: input problems are errors, the rest is noise
@@ -94,6 +98,12 @@ def main(argv=None) -> int:
             traceback.print_exc(file=sys.stderr)
         print(_message(prefix, exc, status), file=sys.stderr)
         return status
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def exit_status(exc: BaseException) -> int:

@@ -59,7 +59,12 @@ def run(args) -> int:
         raise CLIError(f"--iterations: must be >= 1, got {args.iterations}")
     if args.seed < 0:
         raise CLIError(f"--seed: must be >= 0, got {args.seed}")
-    config = LayoutConfig(margin=args.margin, min_spread=args.min_spread, iterations=args.iterations, seed=args.seed)
+    try:
+        config = LayoutConfig(margin=args.margin, min_spread=args.min_spread, iterations=args.iterations,
+                              seed=args.seed)
+    except ValueError as exc:  # name the option as typed: "min_spread: ..." -> "--min-spread: ..."
+        name, _, rest = str(exc).partition(":")
+        raise CLIError(f"--{name.replace('_', '-')}:{rest}") from None
     layout = propose_layout(room, camera, rings=args.rings, radii=radii, config=config)
     out = Path(args.out)
     text = world_to_toml(layout.world)

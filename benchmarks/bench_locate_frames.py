@@ -4,7 +4,9 @@ Renders a sequence of 640 x 480 frames (default world, noise "realistic", a path
 into a temporary folder, or takes ``--frames DIR``; then prints, after the kernels are loaded:
 
 - processing only (detection, localization, and with ``--ekf`` the constant-velocity filter) over
-  frames decoded beforehand into memory: median frames/s over ``--rounds`` passes;
+  frames decoded beforehand into memory: median frames/s over ``--rounds`` passes, in wall time and
+  per second of the process's CPU time (all its threads: on a machine that other jobs load, the
+  CPU-time figure is the steadier one, and a lower bound of the unloaded wall-time rate);
 - the whole run as ``locate --frames`` does it, reading and decoding the PNG files in two threads
   beside the processing: median frames/s over the passes.
 
@@ -75,15 +77,18 @@ def main() -> None:
         print(f"{len(seq)} frames {seq.camera.width} x {seq.camera.height}; decoding one frame (RGB + depth PNG) "
               f"takes {decode_ms:.1f} ms on one thread")
         for smooth in (False, True):
-            proc, whole = [], []
+            proc, cpu, whole = [], [], []
             for _ in range(args.rounds):
+                c0 = time.process_time()
                 t = locate_sequence(memory, world, smooth=smooth, readers=1)
+                cpu.append(len(t) / (time.process_time() - c0))
                 proc.append(len(t) / t.process_s)
                 t = locate_sequence(seq, world, smooth=smooth, readers=2)
                 whole.append(len(t) / t.wall_s)
             fixes = t.fixes
             label = "--ekf" if smooth else "plain"
-            print(f"{label:>6}: {statistics.median(proc):6.0f} frames/s decoding excluded, "
+            print(f"{label:>6}: {statistics.median(proc):6.0f} frames/s decoding excluded "
+                  f"({statistics.median(cpu):.0f} per CPU-second), "
                   f"{statistics.median(whole):5.0f} frames/s with reading and decoding "
                   f"(medians of {args.rounds}; {fixes}/{len(t)} frames with a fix)")
     print("(a shared machine: other processes' load shows in these figures)")

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from . import CLIError
-from ._args import add_world_argument, load_world_arg, parse_pose_deg
+from ._args import add_world_argument, load_world_arg, parse_pose_deg, parse_vector
 
 HELP = "render the camera's RGB and depth images at a robot pose and write them as files"
 
@@ -16,8 +17,16 @@ def add_arguments(parser) -> None:
     parser.add_argument("--pose", required=True, metavar="X,Y,THETA_DEG",
                         help="robot pose: x, y [m] and heading [degrees]")
     add_world_argument(parser)
-    parser.add_argument("--noise", choices=("none", "realistic"), default="none",
-                        help="camera model (default: none, exact images)")
+    parser.add_argument("--noise", choices=("none", "realistic", "harsh"), default="none",
+                        help="camera model (default: none, exact images); harsh adds white-balance and exposure "
+                             "drift, motion blur (with --velocity), JPEG 4:2:0, depth holes and flying pixels")
+    parser.add_argument("--velocity", metavar="VX,VY,OMEGA_DEG",
+                        help="the robot's body velocity during the exposure [m/s, m/s, deg/s], for motion blur")
+    parser.add_argument("--time", type=float, metavar="S",
+                        help="time of the frame [s]: white balance and exposure follow their drift path")
+    parser.add_argument("--render-distortion", metavar="K1,K2,P1,P2,K3",
+                        help="render through this lens instead of the world's [camera] distortion; camera.json "
+                             "still gets the world's (a miscalibrated lens, as the localizer would see it)")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help="seed of the noise (default 0); the same seed gives the same images")
     parser.add_argument("--out", required=True, metavar="DIR",
@@ -52,6 +61,7 @@ def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> 
 
 
 def run(args) -> int:
+    from ..geometry.camera import Camera
     from ..io.files import write_camera_json, write_depth, write_rgb
     from ..render import render
 
@@ -60,7 +70,17 @@ def run(args) -> int:
     if args.preview is not None and not str(args.preview).lower().endswith(".png"):
         raise CLIError(f"--preview: expected a .png file name, got {args.preview!r}")
     rng = np.random.default_rng(args.seed)
-    frame = render(world, pose, noise=args.noise, rng=rng)
+    velocity = None
+    if args.velocity is not None:
+        vx, vy, w = parse_vector(args.velocity, 3, "--velocity")
+        velocity = (vx, vy, math.radians(w))
+    if args.time is not None and not math.isfinite(args.time):
+        raise CLIError(f"--time: expected a finite time in seconds, got {args.time!r}")
+    camera = Camera.from_params(world.camera)
+    lens = camera
+    if args.render_distortion is not None:
+        lens = camera.with_distortion(parse_vector(args.render_distortion, 5, "--render-distortion"))
+    frame = render(world, pose, noise=args.noise, rng=rng, camera=lens, time_s=args.time, velocity=velocity)
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -69,7 +89,7 @@ def run(args) -> int:
     write_rgb(out / "rgb.png", frame.rgb)
     write_depth(out / "depth.png", frame.depth, frame.camera.depth_scale)
     write_depth(out / "depth.npy", frame.depth)
-    write_camera_json(out / "camera.json", frame.camera, frame.T_world_camera)
+    write_camera_json(out / "camera.json", camera, frame.T_world_camera)
     written = ["rgb.png", "depth.png", "depth.npy", "camera.json"]
     if args.preview is not None:
         x, y, th = pose

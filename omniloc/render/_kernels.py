@@ -52,8 +52,10 @@ _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 
 # Noise parameter vector layout (see renderer._noise_vector).
-N_GAIN, N_GX, N_GY, N_VIG, N_CX, N_CY, N_BLACK, N_SD0, N_SD1, N_DEPTH_K, N_INVALID, N_QUANTUM = range(12)
-N_PARAMS = 12
+# N_WB_R, N_WB_G, N_WB_B: per-channel gains (white balance) folded into the column factors.
+(N_GAIN, N_GX, N_GY, N_VIG, N_CX, N_CY, N_BLACK, N_SD0, N_SD1, N_DEPTH_K, N_INVALID, N_QUANTUM,
+ N_WB_R, N_WB_G, N_WB_B) = range(15)
+N_PARAMS = 15
 #: The noise table holds round(TABLE_SCALE * N(0, 1)) as int16.
 TABLE_SCALE = 4096.0
 
@@ -610,14 +612,15 @@ def _noise_setup(noise, W):
     # gain, gx, gy, vignetting, black, sd0, sd1, depth coefficient, 1 / quantum, quantum, dropout threshold
     p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
          par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
-    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2), for each byte of a row
+    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2) times each channel's
+    # white-balance gain, for each byte of a row
     col_x = np.empty(3 * W if noisy else 0, dtype=np.float32)
     for u in range(col_x.shape[0] // 3):
         du = u - par[N_CX]
-        x = np.float32((1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du))
-        col_x[3 * u] = x
-        col_x[3 * u + 1] = x
-        col_x[3 * u + 2] = x
+        x = (1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du)
+        col_x[3 * u] = np.float32(x * par[N_WB_R])
+        col_x[3 * u + 1] = np.float32(x * par[N_WB_G])
+        col_x[3 * u + 2] = np.float32(x * par[N_WB_B])
     return noisy, p, col_x, par[N_CY]
 
 
@@ -662,6 +665,20 @@ def _render_rows(
             # this row's window into the table of normal deviates
             off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
             _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
+
+
+@njit
+def _noise_image(rgb, depth, noise, key, table):
+    """Apply the camera model (:func:`_noise_row`) to a whole clean frame in place, with the same row windows."""
+    H, W = depth.shape
+    flat = rgb.reshape(H, W * 3)
+    noisy, p, col_x, ncy = _noise_setup(noise, W)
+    if not noisy:
+        return
+    span = np.uint64(max(table.shape[0] - 5 * W, 1))
+    for v in range(H):
+        off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
+        _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
 
 
 @njit(parallel=True)

@@ -53,12 +53,14 @@ which is the same as applying it to every pixel.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["NoiseProfile", "NONE", "REALISTIC", "PROFILES", "noise_profile", "normal_table", "TABLE_SEED"]
+from ..errors import InputError
+
+__all__ = ["NoiseProfile", "NONE", "REALISTIC", "HARSH", "PROFILES", "noise_profile", "normal_table", "TABLE_SEED"]
 
 #: Seed of the fixed table of normal deviates.
 TABLE_SEED = 20240611
@@ -95,6 +97,27 @@ class NoiseProfile:
         Probability that a depth pixel has no return (0) [dimensionless, 0..1).
     depth_quantum : float
         Depth resolution [m]; 0 keeps the exact float depth.
+    wb_gain_sd : float
+        White balance: sd of the natural log of each channel's gain [dimensionless]
+        (0.15 makes gains of 0.75-1.35 common); see :mod:`omniloc.render.effects`.
+    exposure_sd : float
+        Auto-exposure: sd of the natural log of the exposure factor [dimensionless].
+    drift_time_s : float
+        Correlation time of the white-balance and exposure drift [s] when frames
+        carry a time (``render(..., time_s=)``); without a time each frame draws anew.
+    drift_seed : int
+        Seed of the drift's path in time (the same seed, the same drift).
+    exposure_time_s : float
+        Exposure time [s] over which the robot's own motion blurs the image
+        (``render(..., velocity=)``); 0: no motion blur.
+    jpeg_quality : int
+        JPEG quality 1-95 with 4:2:0 chroma subsampling (Pillow); 0: no JPEG.
+    depth_holes : float
+        Fraction of the depth image lost in clustered holes [0, 1).
+    hole_radius_px : float
+        Mean radius of a depth hole [pixels].
+    flying_pixels : float
+        Probability that a pixel at a depth edge takes a depth between its two sides [0, 1].
     """
 
     name: str = "custom"
@@ -108,10 +131,21 @@ class NoiseProfile:
     depth_sd_coeff: float = 0.0
     invalid_fraction: float = 0.0
     depth_quantum: float = 0.0
+    # --- camera effects (omniloc.render.effects); their defaults switch them off
+    wb_gain_sd: float = 0.0
+    exposure_sd: float = 0.0
+    drift_time_s: float = 2.0
+    drift_seed: int = 0
+    exposure_time_s: float = 0.0
+    jpeg_quality: int = 0
+    depth_holes: float = 0.0
+    hole_radius_px: float = 4.0
+    flying_pixels: float = 0.0
 
     def __post_init__(self):
+        self._check_effects()
         for f in fields(self):
-            if f.name == "name":
+            if f.name in ("name", "drift_seed", "jpeg_quality"):
                 continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -128,14 +162,34 @@ class NoiseProfile:
         if not 0 <= self.crosstalk <= 1:
             raise ValueError(f"NoiseProfile.crosstalk: must be in [0, 1], got {self.crosstalk!r}")
 
+    def _check_effects(self):
+        for name in ("drift_seed", "jpeg_quality"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise InputError(f"NoiseProfile.{name}: expected an integer, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if not 0 <= self.jpeg_quality <= 95:
+            raise InputError(f"NoiseProfile.jpeg_quality: must be 0 (off) or 1-95, got {self.jpeg_quality!r}")
+        for name, lo, hi in (("wb_gain_sd", 0.0, 1.0), ("exposure_sd", 0.0, 1.0), ("exposure_time_s", 0.0, 1.0),
+                             ("depth_holes", 0.0, 0.5), ("flying_pixels", 0.0, 1.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+                raise InputError(f"NoiseProfile.{name}: must be a number in [{lo:g}, {hi:g}], got {value!r}")
+        for name in ("drift_time_s", "hole_radius_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < math.inf):
+                raise InputError(f"NoiseProfile.{name}: must be a positive number, got {value!r}")
+
     @property
     def is_exact(self) -> bool:
         """True when the profile changes nothing (exact colours and depth)."""
-        return all(
-            getattr(self, f.name) == (1.0 if f.name == "gain" else 0.0)
-            for f in fields(self)
-            if f.name != "name"
-        )
+        return all(getattr(self, f.name) == f.default for f in fields(self) if f.name != "name")
+
+    @property
+    def has_effects(self) -> bool:
+        """True when any camera effect of :mod:`omniloc.render.effects` is switched on."""
+        return bool(self.wb_gain_sd or self.exposure_sd or self.exposure_time_s or self.jpeg_quality
+                    or self.depth_holes or self.flying_pixels)
 
 
 #: Exact colours and exact depth.
@@ -156,12 +210,30 @@ REALISTIC = NoiseProfile(
     depth_quantum=0.001,
 )
 
+#: Everything a real camera does at once, each effect at a level real cameras reach: the
+#: realistic sensor with white balance and exposure drifting (log-sd 0.15 and 0.3 over ~2 s),
+#: 1/60 s exposure (motion blur), JPEG quality 75 with 4:2:0 chroma, a stereo depth noise of
+#: 1.6 % at 4 m, 2 % of the depth in holes, and flying pixels at half the depth-edge pixels.
+HARSH = replace(
+    REALISTIC,
+    name="harsh",
+    depth_sd_coeff=0.004,
+    wb_gain_sd=0.15,
+    exposure_sd=0.3,
+    drift_time_s=2.0,
+    exposure_time_s=1.0 / 60.0,
+    jpeg_quality=75,
+    depth_holes=0.02,
+    hole_radius_px=4.0,
+    flying_pixels=0.5,
+)
+
 #: Profiles by the names the command line accepts.
-PROFILES = {"none": NONE, "realistic": REALISTIC}
+PROFILES = {"none": NONE, "realistic": REALISTIC, "harsh": HARSH}
 
 
 def noise_profile(noise) -> NoiseProfile:
-    """The profile named ``noise`` ("none" or "realistic"), or ``noise`` itself when it is a NoiseProfile."""
+    """The profile named ``noise`` ("none", "realistic", "harsh"), or ``noise`` itself when it is a NoiseProfile."""
     if isinstance(noise, NoiseProfile):
         return noise
     if isinstance(noise, str) and noise in PROFILES:

@@ -24,7 +24,7 @@ import numpy as np
 from .._jit import threads_pay
 from ..errors import InputError
 from ..world.model import CameraParams, World
-from . import _kernels
+from . import _kernels, effects
 from ..geometry.camera import Camera
 from .noise import NoiseProfile, apply_crosstalk, noise_profile, normal_table
 
@@ -219,8 +219,12 @@ def _check_pose(pose, world: World) -> np.ndarray:
     return np.array([x, y, th])
 
 
-def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarray, np.uint64]:
-    """Kernel parameters of a noise profile (see _kernels.N_*) and the per-frame key."""
+def _noise_vector(profile: NoiseProfile, camera: Camera, rng, time_s=None) -> tuple[np.ndarray, np.uint64]:
+    """Kernel parameters of a noise profile (see _kernels.N_*) and the per-frame key.
+
+    Draws the key and the gradient's direction from ``rng``, then (only when the
+    profile drifts) the white balance and exposure (effects.drift_gains).
+    """
     if not isinstance(rng, np.random.Generator):
         raise ValueError(
             f"rng: noise {profile.name!r} needs a numpy.random.Generator "
@@ -232,6 +236,10 @@ def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarra
     n = base.copy()
     n[_kernels.N_GX] = gradient * math.cos(phi)
     n[_kernels.N_GY] = gradient * math.sin(phi)
+    if profile.wb_gain_sd or profile.exposure_sd:
+        exposure, wb = effects.drift_gains(profile, rng, time_s)
+        n[_kernels.N_GAIN] *= exposure
+        n[_kernels.N_WB_R], n[_kernels.N_WB_G], n[_kernels.N_WB_B] = wb
     return n, np.uint64(key)
 
 
@@ -250,6 +258,7 @@ def _noise_base(profile: NoiseProfile, cx: float, cy: float, width: int, height:
     n[_kernels.N_DEPTH_K] = profile.depth_sd_coeff
     n[_kernels.N_INVALID] = _dropout_threshold(profile.invalid_fraction)
     n[_kernels.N_QUANTUM] = profile.depth_quantum
+    n[_kernels.N_WB_R] = n[_kernels.N_WB_G] = n[_kernels.N_WB_B] = 1.0
     n.setflags(write=False)
     return n, profile.gradient / rho
 
@@ -289,7 +298,8 @@ def _use_threads(pixels: int, parallel) -> bool:
     return threads_pay(parallel)
 
 
-def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None) -> Frame:
+def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None,
+           time_s=None, velocity=None) -> Frame:
     """Render the RGB image and planar depth the robot's camera sees at ``pose``.
 
     Parameters
@@ -298,9 +308,11 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         Room, beacons and (unless ``camera`` is given) camera parameters.
     pose : array_like (3,)
         Robot pose (x, y, theta) [m, m, rad]; (x, y) must lie inside the room.
-    noise : {"none", "realistic"} or NoiseProfile
-        Camera model, see :mod:`omniloc.render.noise`. "none" gives exact
-        colours and exact depth.
+    noise : {"none", "realistic", "harsh"} or NoiseProfile
+        Camera model, see :mod:`omniloc.render.noise` and, for the effects a
+        profile may switch on (white balance and exposure drift, motion blur,
+        JPEG, stereo depth holes and flying pixels), :mod:`omniloc.render.effects`.
+        "none" gives exact colours and exact depth.
     rng : numpy.random.Generator, optional
         Source of the noise; required unless the profile is exact. The same
         Generator state gives the identical frame.
@@ -313,6 +325,13 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         ``THREADS_MIN_PIXELS`` pixels), otherwise only for frames of at least
         ``PARALLEL_MIN_PIXELS``: OpenMP threads make a small frame wait on a
         busy machine. The frame is the same either way.
+    time_s : float, optional
+        Time of the frame [s]: white balance and exposure follow the profile's
+        drift path at this time (same seed and time, same gains). Without it
+        each frame draws its own from ``rng``.
+    velocity : array_like (3,), optional
+        The robot's body twist (vx, vy, omega) [m/s, m/s, rad/s] during the
+        exposure, for the profile's motion blur (``exposure_time_s``).
 
     Returns
     -------
@@ -360,26 +379,94 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     if profile.is_exact:
         noise_vec, key = _EMPTY, np.uint64(0)
     else:
-        noise_vec, key = _noise_vector(profile, camera, rng)
+        noise_vec, key = _noise_vector(profile, camera, rng, time_s)
         table = normal_table()
         if table.shape[0] < 10 * camera.width:
             table = normal_table(16 * camera.width)
         if profile.crosstalk:
             templates, ceiling = _palette(camera.width, profile.crosstalk)
             colours = _crosstalk_colours(colours, profile.crosstalk)
-    rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
-    depth = np.empty((camera.height, camera.width), dtype=np.float32)
     threads = _use_threads(camera.width * camera.height, parallel)
     scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi)
-    if camera.distorted:
-        _render_lens(rgb, depth, camera, world, T, scene, (noise_vec, key, table), threads)
+    offsets = _blur_offsets(profile, velocity, camera, world, cz)
+    if len(offsets) > 1:
+        rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
+        _kernels._noise_image(rgb, depth, noise_vec, key, table)
     else:
-        _render_pinhole(rgb, depth, camera, world, T, M, scene, (noise_vec, key, table), threads)
+        rgb, depth = _draw(camera, world, T, M, scene, (noise_vec, key, table), threads)
+    if profile.has_effects:
+        rgb, depth = _after_effects(profile, rgb, depth, rng)
     rgb.setflags(write=False)
     depth.setflags(write=False)
     p.setflags(write=False)
     T.setflags(write=False)
     return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
+
+
+def _draw(camera, world, T, M, scene, noise, threads) -> tuple[np.ndarray, np.ndarray]:
+    """A new (rgb, depth) pair rendered from camera pose T (M = R @ inv(K)), through the lens if it has distortion."""
+    rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
+    depth = np.empty((camera.height, camera.width), dtype=np.float32)
+    if camera.distorted:
+        _render_lens(rgb, depth, camera, world, T, scene, noise, threads)
+    else:
+        _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads)
+    return rgb, depth
+
+
+def _check_velocity(velocity) -> tuple[float, float, float]:
+    try:
+        v = tuple(float(x) for x in velocity)
+    except (TypeError, ValueError):
+        raise InputError(f"velocity: expected (vx, vy, omega) [m/s, m/s, rad/s], got {velocity!r}") from None
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise InputError(f"velocity: expected 3 finite numbers (vx, vy, omega) [m/s, m/s, rad/s], got {velocity!r}")
+    return v
+
+
+def _blur_offsets(profile, velocity, camera, world, cz) -> np.ndarray:
+    """Sub-frame times of the motion blur (one: no blur)."""
+    if velocity is None:
+        return np.zeros(1)
+    v = _check_velocity(velocity)
+    if not profile.exposure_time_s or not any(v):
+        return np.zeros(1)
+    pixels_per_m = float(camera.K[0, 0]) / max(world.room.height - cz, 1e-3)
+    radius = math.hypot(camera.width / 2, camera.height / 2)
+    return effects.blur_offsets(v, profile.exposure_time_s, pixels_per_m, radius)
+
+
+def _motion_blurred(camera, world, pose, velocity, offsets, scene, threads) -> tuple[np.ndarray, np.ndarray]:
+    """Clean frame averaged over the sub-frame poses (those inside the room); depth of the middle one."""
+    _, Kinv, _ = _camera_of(camera)
+    clean = (_EMPTY, np.uint64(0), _NO_TABLE)
+    total = np.zeros((camera.height, camera.width, 3))
+    count = 0
+    depth = None
+    for i, q in enumerate(effects.blur_poses(pose, _check_velocity(velocity), offsets)):
+        if not world.room.contains(q[0], q[1]):
+            continue
+        T, M = _kernels._camera_pose(q, camera.T_robot_camera, Kinv)
+        if not 0.0 < T[2, 3] < world.room.height:
+            continue
+        rgb_i, depth_i = _draw(camera, world, T, M, scene, clean, threads)
+        total += rgb_i
+        count += 1
+        if i == len(offsets) // 2:
+            depth = depth_i
+    rgb = np.clip(np.rint(total / count), 0, 255).astype(np.uint8)
+    return rgb, depth
+
+
+def _after_effects(profile, rgb, depth, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Depth holes, flying pixels and JPEG, in that order, from ``rng`` (see effects)."""
+    if profile.depth_holes:
+        depth = effects.depth_holes(depth, profile.depth_holes, profile.hole_radius_px, rng)
+    if profile.flying_pixels:
+        depth = effects.flying_pixels(depth, profile.flying_pixels, rng)
+    if profile.jpeg_quality:
+        rgb = effects.jpeg_round_trip(rgb, profile.jpeg_quality)
+    return np.ascontiguousarray(rgb), np.ascontiguousarray(depth, dtype=np.float32)
 
 
 def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> None:

@@ -175,6 +175,15 @@ def reference_render_np(world, pose, camera: Camera | None = None, samples: int 
     depth = np.take_along_axis(t_axis, axis[..., None], -1)[..., 0]
     faces = 2 * axis + (np.take_along_axis(d, axis[..., None], -1)[..., 0] > 0)
     rgb = np.array(FACE_RGB, dtype=float)[faces]
+    lamp = np.zeros((H, W), dtype=bool)
+    for obj in world.objects:  # the centre ray decides: nearest object in front of the room's surface
+        t = object_hits(obj, origin, d, room.height)
+        near = t <= depth * (1 + 1e-6)
+        depth[near] = t[near]
+        faces[near] = -1
+        rgb[near] = obj.colour
+        lamp[near] = obj.kind == "lamp"
+    rgb[lamp] = 255.0
     offsets = (np.arange(samples) + 0.5) / samples - 0.5
     on = faces == 5
     du, dv = np.meshgrid(offsets, offsets)
@@ -194,3 +203,52 @@ def reference_render_np(world, pose, camera: Camera | None = None, samples: int 
             colour[inside] = DISK_RGB[digit]
     rgb[on] = colour.mean(axis=1)
     return rgb, depth, faces
+
+
+def object_hits(obj, origin, d, ceiling):
+    """Ray parameter (..., ) of each ray origin + t d's first hit with a CeilingObject; inf where it misses."""
+    a = math.radians(obj.angle_deg)
+    ca, sa = math.cos(a), math.sin(a)
+    ox, oy, oz = origin[0] - obj.x, origin[1] - obj.y, origin[2]
+    px, py = ca * ox + sa * oy, -sa * ox + ca * oy  # the object's frame: x along its length
+    dx, dy, dz = ca * d[..., 0] + sa * d[..., 1], -sa * d[..., 0] + ca * d[..., 1], d[..., 2]
+    z0 = ceiling - obj.drop
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if obj.shape in ("rect", "disk"):
+            t = (z0 - oz) / dz
+            x, y = px + t * dx, py + t * dy
+            if obj.shape == "rect":
+                inside = (np.abs(x) <= obj.size[0] / 2) & (np.abs(y) <= obj.size[1] / 2)
+            else:
+                inside = np.hypot(x, y) <= obj.size[0] / 2
+            return np.where(inside & (t > 0) & (dz > 0), t, np.inf)
+        if obj.shape == "box":
+            L, Wd, Hh = obj.size
+            lo = [(-L / 2, px, dx), (-Wd / 2, py, dy), (z0, oz, dz)]
+            hi = [L / 2, Wd / 2, z0 + Hh]
+            t_in = np.zeros(dx.shape)
+            t_out = np.full(dx.shape, np.inf)
+            for (low, o, dd), high in zip(lo, hi):
+                ta, tb = (low - o) / dd, (high - o) / dd
+                t_in = np.maximum(t_in, np.where(dd == 0, np.where((o >= low) & (o <= high), -np.inf, np.inf),
+                                                 np.minimum(ta, tb)))
+                t_out = np.minimum(t_out, np.where(dd == 0, np.where((o >= low) & (o <= high), np.inf, -np.inf),
+                                                   np.maximum(ta, tb)))
+            return np.where((t_in <= t_out) & (t_in > 0), t_in, np.inf)
+        # cylinder along x: lateral surface, then the two end caps
+        L, D = obj.size
+        r, zc = D / 2, z0 + D / 2
+        qa = dy**2 + dz**2
+        qb = 2 * (py * dy + (oz - zc) * dz)
+        qc = py**2 + (oz - zc) ** 2 - r * r
+        disc = qb**2 - 4 * qa * qc
+        best = np.full(dx.shape, np.inf)
+        for sign in (-1, 1):
+            t = (-qb + sign * np.sqrt(np.maximum(disc, 0))) / (2 * qa)
+            ok = (disc >= 0) & (t > 0) & (np.abs(px + t * dx) <= L / 2)
+            best = np.where(ok & (t < best), t, best)
+        for cap in (-L / 2, L / 2):
+            t = (cap - px) / dx
+            ok = (t > 0) & ((py + t * dy) ** 2 + (oz - zc + t * dz) ** 2 <= r * r)
+            best = np.where(ok & (t < best), t, best)
+        return best

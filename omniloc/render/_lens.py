@@ -32,11 +32,20 @@ from ._kernels import CEILING, _GOLDEN, _disk_quad_area, _exit_face, _noise_row,
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
-#: One camera pose: R (3, 3) world-from-camera rotation, c (3,) optical centre [m], bbox (B, 4) beacon boxes.
-LensView = namedtuple("LensView", ["R", "c", "bbox"])
+#: One camera pose: R (3, 3) world-from-camera rotation, c (3,) optical centre [m], bbox (B, 4) beacon and
+#: obox (N, 4) object image boxes (rows [v0, v1), columns [u0, u1)).
+LensView = namedtuple("LensView", ["R", "c", "bbox", "obox"])
 #: The scene: room box lo, hi (3,) [m]; templates (6, 3 W) face colours; beacon centres (B, 2) [m],
 #: radii (B, R) [m], nrings (B,), ring_rgb (B, R, 3) uint8; ceiling_rgb (3,) float.
-LensScene = namedtuple("LensScene", ["lo", "hi", "templates", "centres", "radii", "nrings", "ring_rgb", "ceiling_rgb"])
+#: objects (N, O_COLUMNS): the ceiling clutter, one row per object (columns O_*).
+LensScene = namedtuple("LensScene", ["lo", "hi", "templates", "centres", "radii", "nrings", "ring_rgb", "ceiling_rgb",
+                                     "objects"])
+
+# Columns of the object table: shape code, centre x, y [m], cos and sin of the length's direction,
+# half length, half width or radius [m], lowest z, top z [m], colour r, g, b, emitter (1: a lamp).
+(O_SHAPE, O_X, O_Y, O_COS, O_SIN, O_HL, O_HW, O_Z0, O_Z1, O_R, O_G, O_B, O_EMIT) = range(13)
+O_COLUMNS = 13
+SHAPE_RECT, SHAPE_DISK, SHAPE_CYLINDER, SHAPE_BOX = 0, 1, 2, 3
 #: Noise: params (empty or N_PARAMS), key (uint64), table (int16 deviates); see _kernels._noise_row.
 NoiseInput = namedtuple("NoiseInput", ["params", "key", "table"])
 
@@ -254,6 +263,161 @@ def _beacons(flat, v, view, scene, lens, faces):
 
 
 @njit
+def _slab(o, d, lo, hi, t0, t1):
+    """Clip the ray interval [t0, t1] to lo <= o + t d <= hi (one axis)."""
+    if d == 0.0:
+        if o < lo or o > hi:
+            return 1.0, 0.0
+        return t0, t1
+    a = (lo - o) / d
+    b = (hi - o) / d
+    if a > b:
+        a, b = b, a
+    return max(t0, a), min(t1, b)
+
+
+@njit
+def _hit_object(ob, c, d):
+    """Ray parameter t > 0 of the first hit of the ray c + t d with object row ``ob``; inf when it misses."""
+    ox = c[0] - ob[O_X]
+    oy = c[1] - ob[O_Y]
+    cs = ob[O_COS]
+    sn = ob[O_SIN]
+    px = cs * ox + sn * oy  # ray in the object's frame: x along its length
+    py = -sn * ox + cs * oy
+    dx = cs * d[0] + sn * d[1]
+    dy = -sn * d[0] + cs * d[1]
+    shape = int(ob[O_SHAPE])
+    hl = ob[O_HL]
+    hw = ob[O_HW]
+    if shape == SHAPE_RECT or shape == SHAPE_DISK:
+        if not d[2] > 0.0:
+            return np.inf
+        t = (ob[O_Z0] - c[2]) / d[2]
+        x = px + t * dx
+        y = py + t * dy
+        inside = (abs(x) <= hl and abs(y) <= hw) if shape == SHAPE_RECT else (x * x + y * y <= hw * hw)
+        return t if (t > 0.0 and inside) else np.inf
+    if shape == SHAPE_BOX:
+        t0, t1 = _slab(px, dx, -hl, hl, 0.0, np.inf)
+        t0, t1 = _slab(py, dy, -hw, hw, t0, t1)
+        t0, t1 = _slab(c[2], d[2], ob[O_Z0], ob[O_Z1], t0, t1)
+        return t0 if (t0 <= t1 and t0 > 0.0) else np.inf
+    # a cylinder along x of radius hw about (y, z) = (0, zc), between the caps x = +-hl
+    zc = 0.5 * (ob[O_Z0] + ob[O_Z1])
+    oz = c[2] - zc
+    best = np.inf
+    a = dy * dy + d[2] * d[2]
+    if a > 0.0:
+        b = py * dy + oz * d[2]
+        q = py * py + oz * oz - hw * hw
+        disc = b * b - a * q
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            for t in ((-b - sq) / a, (-b + sq) / a):
+                if t > 0.0 and abs(px + t * dx) <= hl and t < best:
+                    best = t
+    if dx != 0.0:
+        for cap in (-hl, hl):
+            t = (cap - px) / dx
+            if 0.0 < t < best:
+                y = py + t * dy
+                z = oz + t * d[2]
+                if y * y + z * z <= hw * hw:
+                    best = t
+    return best
+
+
+@njit
+def _objects(flat, depth, v, view, scene, lens, faces, emit):
+    """Draw the objects over row v: where a pixel's centre ray hits one before the room, its colour and depth.
+
+    ``faces[u]`` becomes -1 there (no beacon is drawn over it); ``emit[u]`` is 1
+    where the nearest hit is a lamp (drawn at full white after the sensor model).
+    """
+    obox = view.obox
+    objects = scene.objects
+    for u in range(depth.shape[1]):
+        emit[u] = 0
+    for k in range(objects.shape[0]):
+        if v < obox[k, 0] or v >= obox[k, 1]:
+            continue
+        for u in range(obox[k, 2], obox[k, 3]):
+            x = lens.centres[v, u, 0]
+            y = lens.centres[v, u, 1]
+            R = view.R
+            d = (R[0, 0] * x + R[0, 1] * y + R[0, 2], R[1, 0] * x + R[1, 1] * y + R[1, 2],
+                 R[2, 0] * x + R[2, 1] * y + R[2, 2])
+            t = _hit_object(objects[k], view.c, d)
+            # on-ceiling objects (drop 0) win the tie with the ceiling
+            if t <= depth[v, u] * (1.0 + 1e-6):  # (depth is float32)
+                depth[v, u] = t
+                faces[u] = -1
+                emit[u] = 1 if objects[k, O_EMIT] > 0.0 else 0
+                flat[v, 3 * u] = np.uint8(objects[k, O_R])
+                flat[v, 3 * u + 1] = np.uint8(objects[k, O_G])
+                flat[v, 3 * u + 2] = np.uint8(objects[k, O_B])
+
+
+@njit
+def object_boxes(R, c, ceiling_z, objects, K, k, r_max, size):
+    """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the corners of their bounding boxes."""
+    k1, k2, p1, p2, k3 = k
+    width, height = size
+    N = objects.shape[0]
+    box = np.zeros((N, 4), dtype=np.int64)
+    for n in range(N):
+        ob = objects[n]
+        hl = ob[O_HL]
+        hw = ob[O_HW]
+        umin = np.inf
+        umax = -np.inf
+        vmin = np.inf
+        vmax = -np.inf
+        whole = False
+        for j in range(8):
+            lx = hl if j & 1 else -hl
+            ly = hw if j & 2 else -hw
+            wz = ob[O_Z1] if j & 4 else ob[O_Z0]
+            wx = ob[O_X] + ob[O_COS] * lx - ob[O_SIN] * ly - c[0]
+            wy = ob[O_Y] + ob[O_SIN] * lx + ob[O_COS] * ly - c[1]
+            wz = wz - c[2]
+            px = R[0, 0] * wx + R[1, 0] * wy + R[2, 0] * wz
+            py = R[0, 1] * wx + R[1, 1] * wy + R[2, 1] * wz
+            pz = R[0, 2] * wx + R[1, 2] * wy + R[2, 2] * wz
+            if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
+                whole = True
+                break
+            xn = px / pz
+            yn = py / pz
+            if xn * xn + yn * yn > r_max * r_max:
+                whole = True
+                break
+            xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
+            u = K[0, 0] * xd + K[0, 2]
+            v = K[1, 1] * yd + K[1, 2]
+            umin = min(umin, u)
+            umax = max(umax, u)
+            vmin = min(vmin, v)
+            vmax = max(vmax, v)
+        if whole:
+            box[n, 1] = height
+            box[n, 3] = width
+            continue
+        # the box's projection holds the object's; 2 px of margin cover its edges' curvature through the lens
+        v0 = max(math.floor(vmin - 2.0), 0.0)
+        v1 = min(math.ceil(vmax + 2.0) + 1.0, float(height))
+        u0 = max(math.floor(umin - 2.0), 0.0)
+        u1 = min(math.ceil(umax + 2.0) + 1.0, float(width))
+        if v1 > v0 and u1 > u0:
+            box[n, 0] = int(v0)
+            box[n, 1] = int(v1)
+            box[n, 2] = int(u0)
+            box[n, 3] = int(u1)
+    return box
+
+
+@njit
 def render_rows(first, step, rgb, depth, view, scene, lens, noise):
     """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens.
 
@@ -263,15 +427,23 @@ def render_rows(first, step, rgb, depth, view, scene, lens, noise):
     H, W = depth.shape
     flat = rgb.reshape(H, W * 3)
     faces = np.empty(W, np.int64)
+    emit = np.zeros(W, np.int64)
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
     span = np.uint64(max(noise.table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         _background(flat, depth, v, view, scene, lens, faces)
+        if scene.objects.shape[0] > 0:
+            _objects(flat, depth, v, view, scene, lens, faces, emit)
         if view.bbox.shape[0] > 0:
             _beacons(flat, v, view, scene, lens, faces)
         if noisy:
             off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
             _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
+        for u in range(W):  # lamps saturate the sensor whatever the exposure
+            if emit[u]:
+                flat[v, 3 * u] = 255
+                flat[v, 3 * u + 1] = 255
+                flat[v, 3 * u + 2] = 255
 
 
 @njit(parallel=True)

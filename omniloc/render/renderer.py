@@ -128,13 +128,35 @@ def _camera_constants(camera: Camera) -> tuple:
 
 
 def _world_constants(world: World) -> tuple:
-    """Scene arrays, room box (lo, hi) and the default camera of a world."""
+    """Scene arrays, room box (lo, hi), the default camera and the object table of a world."""
     room = world.room
     lo = np.array([-room.length / 2, -room.width / 2, 0.0])
     hi = np.array([room.length / 2, room.width / 2, room.height])
     lo.setflags(write=False)
     hi.setflags(write=False)
-    return _build_scene(world.beacons), lo, hi, _default_camera(world.camera)
+    return _build_scene(world.beacons), lo, hi, _default_camera(world.camera), _object_table(world)
+
+
+_SHAPE_CODES = {"rect": 0, "disk": 1, "cylinder": 2, "box": 3}  # _lens.SHAPE_*
+
+
+def _object_table(world: World) -> np.ndarray:
+    """(N, 13) float rows of the world's ceiling objects in the layout of _lens.O_* (read-only)."""
+    rows = []
+    for o in world.objects:
+        a = math.radians(o.angle_deg)
+        z0 = world.room.height - o.drop
+        if o.shape == "disk":
+            hl = hw = o.size[0] / 2
+        elif o.shape == "cylinder":
+            hl, hw = o.size[0] / 2, o.size[1] / 2
+        else:
+            hl, hw = o.size[0] / 2, o.size[1] / 2
+        rows.append([_SHAPE_CODES[o.shape], o.x, o.y, math.cos(a), math.sin(a), hl, hw, z0, z0 + o.thickness,
+                     *o.colour, 1.0 if o.kind == "lamp" else 0.0])
+    table = np.array(rows, dtype=float).reshape(len(rows), 13)
+    table.setflags(write=False)
+    return table
 
 
 def _lens_constants(camera: Camera) -> tuple:
@@ -356,7 +378,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     if not isinstance(world, World):
         raise ValueError(f"world: expected an omniloc World, got {type(world).__name__}")
     p = _check_pose(pose, world)
-    (centres, radii, rings, colours, outer), lo, hi, default_camera = _scene_of(world)
+    (centres, radii, rings, colours, outer), lo, hi, default_camera, objects = _scene_of(world)
     if camera is None:
         camera = default_camera
     elif not isinstance(camera, Camera):
@@ -387,7 +409,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             templates, ceiling = _palette(camera.width, profile.crosstalk)
             colours = _crosstalk_colours(colours, profile.crosstalk)
     threads = _use_threads(camera.width * camera.height, parallel)
-    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi)
+    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
     offsets = _blur_offsets(profile, velocity, camera, world, cz)
     if len(offsets) > 1:
         rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
@@ -407,7 +429,7 @@ def _draw(camera, world, T, M, scene, noise, threads) -> tuple[np.ndarray, np.nd
     """A new (rgb, depth) pair rendered from camera pose T (M = R @ inv(K)), through the lens if it has distortion."""
     rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
     depth = np.empty((camera.height, camera.width), dtype=np.float32)
-    if camera.distorted:
+    if camera.distorted or scene[-1].shape[0]:
         _render_lens(rgb, depth, camera, world, T, scene, noise, threads)
     else:
         _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads)
@@ -471,7 +493,7 @@ def _after_effects(profile, rgb, depth, rng) -> tuple[np.ndarray, np.ndarray]:
 
 def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> None:
     """Fill rgb and depth for a camera without distortion (row runs, see _kernels)."""
-    templates, ceiling, centres, radii, rings, colours, outer, lo, hi = scene
+    templates, ceiling, centres, radii, rings, colours, outer, lo, hi, _ = scene
     K, _, plain = _camera_of(camera)
     upright = plain and T[2, 0] == 0.0 and T[2, 1] == 0.0 and T[2, 2] > 0.0
     cz = T[2, 3]
@@ -491,17 +513,19 @@ def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> N
 
 
 def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
-    """Fill rgb and depth through the camera's lens distortion, one ray per pixel (see _lens)."""
+    """Fill rgb and depth one ray per pixel, through the lens distortion and with the ceiling objects (see _lens)."""
     from . import _lens
 
-    templates, ceiling, centres, radii, rings, colours, outer, lo, hi = scene
+    templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects = scene
     rays, r_max = _lens_of(camera)
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
-    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, r_max,
-                              (camera.width, camera.height), _polygon())
-    view = _lens.LensView(R, c, bbox)
-    lens_scene = _lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling)
+    size = (camera.width, camera.height)
+    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, r_max, size,
+                              _polygon())
+    obox = _lens.object_boxes(R, c, world.room.height, objects, camera.K, camera.distortion, r_max, size)
+    view = _lens.LensView(R, c, bbox, obox)
+    lens_scene = _lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects)
     noise_in = _lens.NoiseInput(*noise)
     if threads:
         _lens.render_parallel(rgb, depth, view, lens_scene, rays, noise_in, _ROW_CHUNKS)

@@ -23,6 +23,8 @@ __all__ = [
     "RobotParams",
     "World",
     "WorldError",
+    "CeilingObject",
+    "OBJECT_SHAPES",
     "COLOUR_NAMES",
     "DEFAULT_RADII",
     "valid_codes",
@@ -315,10 +317,13 @@ class World:
     beacons: tuple[Beacon, ...] = ()
     camera: CameraParams = field(default_factory=CameraParams)
     robot: RobotParams = field(default_factory=RobotParams)
+    objects: tuple = ()  # ceiling clutter: CeilingObject, see [[objects]]
 
     def __post_init__(self):
         object.__setattr__(self, "beacons", tuple(self.beacons))
+        object.__setattr__(self, "objects", tuple(self.objects))
         _check_world(self)
+        _check_objects(self)
 
     def beacon(self, code: str) -> Beacon:
         """The first beacon with ``code``; KeyError when there is none."""
@@ -356,6 +361,160 @@ def _check_world(world: World, where: str = "") -> None:
         )
 
 
+# --------------------------------------------------------------------------- ceiling clutter ([[objects]])
+
+#: Kinds of ceiling objects and the shapes each may take (the first is the default).
+OBJECT_SHAPES = {
+    "lamp": ("rect", "disk"),
+    "poster": ("rect", "disk"),
+    "sign": ("rect", "disk"),
+    "pipe": ("cylinder",),
+    "duct": ("box",),
+}
+#: Number of ``size`` values per shape: rect (length, width), disk (diameter,),
+#: cylinder (length, diameter), box (length, width, height) [m].
+SHAPE_SIZES = {"rect": ("length", "width"), "disk": ("diameter",), "cylinder": ("length", "diameter"),
+               "box": ("length", "width", "height")}
+# Defaults per kind: colour (8-bit RGB) and drop below the ceiling of the lowest point [m].
+_OBJECT_DEFAULTS = {
+    "lamp": ((255, 255, 255), 0.03),
+    "poster": ((200, 60, 40), 0.0),
+    "sign": ((30, 120, 40), 0.25),
+    "pipe": ((150, 150, 150), 0.3),
+    "duct": ((185, 185, 185), 0.4),
+}
+
+
+@dataclass(frozen=True)
+class CeilingObject:
+    """Something on or under the ceiling other than a beacon: clutter the camera sees.
+
+    Attributes
+    ----------
+    kind : {"lamp", "poster", "sign", "pipe", "duct"}
+        A lamp is a flat emitting panel that saturates the camera (drawn at full
+        white whatever the exposure); posters and signs are flat coloured
+        panels; a pipe is a horizontal cylinder, a duct a horizontal box.
+    x, y : float
+        Centre [m] in the world frame (inside the ceiling).
+    size : tuple of float
+        [m] rect: (length, width); disk: (diameter,); cylinder: (length, diameter);
+        box: (length, width, height). Length runs along ``angle_deg``.
+    shape : str
+        "rect" or "disk" for flat objects, "cylinder" for pipes, "box" for ducts;
+        default the kind's first shape.
+    angle_deg : float
+        Direction of the length from the world x axis [degrees].
+    colour : tuple of 3 int
+        8-bit RGB (a lamp's colour is what it looks like when not saturated: unused).
+    drop : float
+        Distance of the object's lowest point below the ceiling [m]; a flat
+        object hangs there, a pipe's or duct's top is ``drop - diameter`` or
+        ``drop - height`` below the ceiling (>= 0). 0: on the ceiling (posters).
+    """
+
+    kind: str
+    x: float
+    y: float
+    size: tuple
+    shape: str = ""
+    angle_deg: float = 0.0
+    colour: tuple = ()
+    drop: float = -1.0
+
+    def __post_init__(self):
+        if self.kind not in OBJECT_SHAPES:
+            raise WorldError(f"kind: {self.kind!r} is not a ceiling object (allowed: {', '.join(OBJECT_SHAPES)})")
+        shapes = OBJECT_SHAPES[self.kind]
+        shape = self.shape or shapes[0]
+        if shape not in shapes:
+            raise WorldError(f"shape: a {self.kind} may be {' or '.join(shapes)}, got {self.shape!r}")
+        object.__setattr__(self, "shape", shape)
+        object.__setattr__(self, "x", _finite("x", self.x))
+        object.__setattr__(self, "y", _finite("y", self.y))
+        object.__setattr__(self, "angle_deg", _finite("angle_deg", self.angle_deg))
+        names = SHAPE_SIZES[shape]
+        try:
+            size = tuple(self.size)
+        except TypeError:
+            raise WorldError(f"size: expected [{', '.join(names)}] in metres, got {self.size!r}") from None
+        if len(size) != len(names):
+            raise WorldError(f"size: a {shape} takes [{', '.join(names)}] in metres, got {list(size)}")
+        object.__setattr__(self, "size", tuple(_positive("size", v) for v in size))
+        colour, drop = _OBJECT_DEFAULTS[self.kind]
+        colour = self.colour if self.colour != () else colour
+        if (isinstance(colour, (str, bytes)) or not hasattr(colour, "__len__") or len(colour) != 3
+                or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in colour)):
+            raise WorldError(f"colour: expected [r, g, b], each an integer 0-255, got {colour!r}")
+        object.__setattr__(self, "colour", tuple(int(c) for c in colour))
+        drop = drop if self.drop == -1.0 else _finite("drop", self.drop)
+        thickness = self.thickness
+        if not drop >= thickness:
+            raise WorldError(
+                f"drop: the {self.kind}'s lowest point must be at least its thickness ({thickness:g} m) below the "
+                f"ceiling (>= 0 for flat objects), got {drop!r}"
+            )
+        object.__setattr__(self, "drop", float(drop))
+
+    @property
+    def thickness(self) -> float:
+        """Vertical extent [m]: 0 for flat objects, the diameter of a pipe, the height of a duct."""
+        return {"cylinder": self.size[-1], "box": self.size[-1]}.get(self.shape, 0.0)
+
+    @property
+    def radius(self) -> float:
+        """Radius [m] of the smallest vertical cylinder about (x, y) that holds the object."""
+        if self.shape == "disk":
+            return self.size[0] / 2
+        return math.hypot(self.size[0], self.size[1]) / 2
+
+
+def _objects_from(raw_objects, where: str) -> tuple:
+    """CeilingObjects of the ``[[objects]]`` tables, naming ``objects[i].key`` in every error."""
+    if not isinstance(raw_objects, list):
+        raise WorldError(f"{where}objects: expected [[objects]] tables, got {raw_objects!r}")
+    out = []
+    allowed = {f.name for f in fields(CeilingObject)}
+    for i, raw in enumerate(raw_objects):
+        path = f"objects[{i}]"
+        if not isinstance(raw, dict):
+            raise WorldError(f"{where}{path}: expected a table, got {raw!r}")
+        unknown = sorted(set(raw) - allowed)
+        if unknown:
+            raise WorldError(f"{where}{path}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+        for key in ("kind", "x", "y", "size"):
+            if key not in raw:
+                raise WorldError(f"{where}{path}.{key}: missing")
+        for key in ("kind", "shape"):
+            if key in raw and not isinstance(raw[key], str):
+                raise WorldError(f"{where}{path}.{key}: expected a string, got {raw[key]!r}")
+        for key in ("size", "colour"):
+            if key in raw and not isinstance(raw[key], (list, tuple)):
+                raise WorldError(f"{where}{path}.{key}: expected a list, got {raw[key]!r}")
+        try:
+            out.append(CeilingObject(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}))
+        except WorldError as exc:
+            raise WorldError(f"{where}{path}.{exc}") from None
+    return tuple(out)
+
+
+def _check_objects(world, where: str = "") -> None:
+    """Objects inside the ceiling and above the camera."""
+    room = world.room
+    for i, o in enumerate(world.objects):
+        if abs(o.x) > room.length / 2 or abs(o.y) > room.width / 2:
+            raise WorldError(f"{where}objects[{i}] ({o.kind}): centre ({o.x}, {o.y}) is outside the "
+                             f"{room.length} x {room.width} m ceiling")
+        if room.height - o.drop <= world.camera.mount_height:
+            raise WorldError(f"{where}objects[{i}].drop: the {o.kind}'s lowest point {room.height - o.drop:g} m above "
+                             f"the floor is not above the camera ({world.camera.mount_height:g} m)")
+
+
+def _objects_to_dicts(objects) -> list:
+    return [{"kind": o.kind, "shape": o.shape, "x": o.x, "y": o.y, "size": list(o.size), "angle_deg": o.angle_deg,
+             "colour": list(o.colour), "drop": o.drop} for o in objects]
+
+
 # Twelve beacons for the paper's 8 m x 3 m corridor, one of each 3-ring code.
 # Every pose at least 0.25 m from the walls sees at least two complete beacons
 # at every heading, and 99.6 % of (pose, heading) pairs see three or more
@@ -390,7 +549,7 @@ def default_world() -> World:
 
 # --------------------------------------------------------------------------- files
 
-_TOP_KEYS = {"room", "beacons", "camera", "robot"}
+_TOP_KEYS = {"room", "beacons", "camera", "robot", "objects"}
 _TUPLE_FIELDS = {"radii", "tilt_deg", "wheel_angles_deg", "distortion"}
 
 
@@ -446,7 +605,7 @@ def world_from_dict(data: dict, source: str | None = None) -> World:
         raise WorldError(f"{where}expected a table at the top level, got {type(data).__name__}")
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
-        raise WorldError(f"{where}{unknown[0]}: unknown key (allowed: beacons, camera, robot, room)")
+        raise WorldError(f"{where}{unknown[0]}: unknown key (allowed: beacons, camera, objects, robot, room)")
     for key in ("room", "beacons"):
         if key not in data:
             raise WorldError(f"{where}{key}: missing (a world needs [room] and at least one [[beacons]])")
@@ -486,8 +645,9 @@ def world_from_dict(data: dict, source: str | None = None) -> World:
                 )
         seen.setdefault(b.code, []).append(i)
     robot = _table(RobotParams, data.get("robot", {}), "robot", where)
+    objects = _objects_from(data.get("objects", []), where)
     try:
-        return World(room=room, beacons=tuple(beacons), camera=camera, robot=robot)
+        return World(room=room, beacons=tuple(beacons), camera=camera, robot=robot, objects=objects)
     except WorldError as exc:
         raise WorldError(f"{where}{exc}") from None
 
@@ -546,6 +706,7 @@ def world_to_dict(world: World) -> dict:
         ],
         "camera": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(world.camera).items()},
         "robot": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(world.robot).items()},
+        **({"objects": _objects_to_dicts(world.objects)} if world.objects else {}),
     }
 
 
@@ -568,5 +729,9 @@ def world_to_toml(world: World) -> str:
     for b in d["beacons"]:
         lines.append("[[beacons]]")
         lines += [f"{k} = {fmt(v)}" for k, v in b.items()]
+        lines.append("")
+    for o in d.get("objects", []):
+        lines.append("[[objects]]")
+        lines += [f"{k} = {fmt(v)}" for k, v in o.items()]
         lines.append("")
     return "\n".join(lines)

@@ -28,7 +28,7 @@ from numba import prange
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import CEILING, _GOLDEN, _disk_quad_area, _exit_face, _noise_row, _noise_setup, _splitmix64, _to_u8
+from ._kernels import CEILING, _GOLDEN, _disk_quad_area, _noise_row, _noise_setup, _splitmix64, _to_u8
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
@@ -73,16 +73,19 @@ def lens_rays(fx, fy, cx, cy, width, height, k):
 
 
 @njit
-def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polygon):
+def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, extent, size, polygon):
     """Image boxes (B, 4) int64: rows [v0, v1) and columns [u0, u1) holding every pixel that touches a beacon.
 
     The outline ``polygon`` (N, 2) (unit, circumscribing) of each beacon's outer
-    disk is projected through the lens. A beacon with an outline point behind
-    the camera, or farther off axis than ``r_max`` (the largest undistorted
-    radius in the image, beyond which the lens model may fold back), gets the
-    whole image: its pixels are then tested one by one. ``size`` = (width, height).
+    disk is projected through the lens. ``extent`` = (r_max, x0, x1, y0, y1):
+    the largest undistorted radius in the image (beyond it the lens model may
+    fold back) and the image's undistorted bounding box. A beacon whose outline
+    misses that box is out of view (empty box); one with an outline point behind
+    the camera or beyond r_max gets the whole image (its pixels are then tested
+    one by one). ``size`` = (width, height).
     """
     k1, k2, p1, p2, k3 = k
+    r_max, ex0, ex1, ey0, ey1 = extent
     width, height = size
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
@@ -93,6 +96,11 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polyg
         vmin = np.inf
         vmax = -np.inf
         whole = False
+        behind = False
+        nx0 = np.inf
+        nx1 = -np.inf
+        ny0 = np.inf
+        ny1 = -np.inf
         for j in range(polygon.shape[0]):
             dx = centres[b, 0] + outer_radii[b] * polygon[j, 0] - c[0]
             dy = centres[b, 1] + outer_radii[b] * polygon[j, 1] - c[1]
@@ -100,13 +108,17 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polyg
             py = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * a
             pz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * a
             if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
-                whole = True
+                behind = True
                 break
             xn = px / pz
             yn = py / pz
+            nx0 = min(nx0, xn)
+            nx1 = max(nx1, xn)
+            ny0 = min(ny0, yn)
+            ny1 = max(ny1, yn)
             if xn * xn + yn * yn > r_max * r_max:
                 whole = True
-                break
+                continue
             xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
             u = K[0, 0] * xd + K[0, 2]
             v = K[1, 1] * yd + K[1, 2]
@@ -114,7 +126,9 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polyg
             umax = max(umax, u)
             vmin = min(vmin, v)
             vmax = max(vmax, v)
-        if whole:
+        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
+            continue  # the outline's undistorted box misses the image's: out of view
+        if whole or behind:
             bbox[b, 1] = height
             bbox[b, 3] = width
             continue
@@ -204,25 +218,51 @@ def _beacon_pixel(scene, b, qx, qy, h, quad, area):
 
 
 @njit
+def _axis_exit(d, lo, hi):
+    """(t, upper) of the ray t * d leaving lo <= t d <= hi on one axis (inf when d = 0)."""
+    if d > 0.0:
+        return hi / d, 1
+    if d < 0.0:
+        return lo / d, 0
+    return np.inf, 0
+
+
+@njit
 def _background(flat, depth, v, view, scene, lens, faces):
-    """Walls, floor and ceiling of row v, one ray per pixel centre; the exit face of each pixel into ``faces``."""
+    """Walls, floor and ceiling of row v, one ray per pixel centre; the exit face of each pixel into ``faces``.
+
+    The exit face is the axis whose bound the ray reaches first (as _kernels._exit_face, written out per axis).
+    """
     W = depth.shape[1]
     R = view.R
     c = view.c
-    alo = (scene.lo[0] - c[0], scene.lo[1] - c[1], scene.lo[2] - c[2])
-    ahi = (scene.hi[0] - c[0], scene.hi[1] - c[1], scene.hi[2] - c[2])
+    lo = scene.lo
+    hi = scene.hi
+    l0, l1, l2 = lo[0] - c[0], lo[1] - c[1], lo[2] - c[2]
+    h0, h1, h2 = hi[0] - c[0], hi[1] - c[1], hi[2] - c[2]
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    templates = scene.templates
     for u in range(W):
         x = lens.centres[v, u, 0]
         y = lens.centres[v, u, 1]
-        d = (R[0, 0] * x + R[0, 1] * y + R[0, 2], R[1, 0] * x + R[1, 1] * y + R[1, 2], R[2, 0] * x + R[2, 1] * y + R[2, 2])
-        face = _exit_face(alo, ahi, d)
-        axis = face // 2
-        bound = ahi[axis] if face % 2 else alo[axis]
-        depth[v, u] = bound / d[axis]
+        tx, ux = _axis_exit(r00 * x + r01 * y + r02, l0, h0)
+        ty, uy = _axis_exit(r10 * x + r11 * y + r12, l1, h1)
+        tz, uz = _axis_exit(r20 * x + r21 * y + r22, l2, h2)
+        t = tx
+        face = ux
+        if ty < t:
+            t = ty
+            face = 2 + uy
+        if tz < t:
+            t = tz
+            face = 4 + uz
+        depth[v, u] = t
         faces[u] = face
-        flat[v, 3 * u] = scene.templates[face, 3 * u]
-        flat[v, 3 * u + 1] = scene.templates[face, 3 * u + 1]
-        flat[v, 3 * u + 2] = scene.templates[face, 3 * u + 2]
+        flat[v, 3 * u] = templates[face, 3 * u]
+        flat[v, 3 * u + 1] = templates[face, 3 * u + 1]
+        flat[v, 3 * u + 2] = templates[face, 3 * u + 2]
 
 
 @njit
@@ -244,6 +284,13 @@ def _beacons(flat, v, view, scene, lens, faces):
                 continue
             qx = px - bx
             qy = py - by
+            # cheap rejection from one corner: a pixel footprint's corners lie within a few times
+            # the distance of any one of them from its centre point
+            cx0, cy0, ok0 = _ceiling_point(view.R, view.c, a, lens.corners[v, u, 0], lens.corners[v, u, 1])
+            if ok0:
+                reach = R0 + 3.0 * math.hypot(cx0 - px, cy0 - py)
+                if qx * qx + qy * qy >= reach * reach:
+                    continue
             quad, area, ok = _footprint(view, lens, a, u, v, bx, by)
             if not ok:  # a corner ray misses the ceiling: the centre ray's point decides
                 quad = (qx, qy, qx, qy, qx, qy, qx, qy)
@@ -360,9 +407,10 @@ def _objects(flat, depth, v, view, scene, lens, faces, emit):
 
 
 @njit
-def object_boxes(R, c, ceiling_z, objects, K, k, r_max, size):
+def object_boxes(R, c, ceiling_z, objects, K, k, extent, size):
     """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the corners of their bounding boxes."""
     k1, k2, p1, p2, k3 = k
+    r_max, ex0, ex1, ey0, ey1 = extent
     width, height = size
     N = objects.shape[0]
     box = np.zeros((N, 4), dtype=np.int64)
@@ -375,6 +423,11 @@ def object_boxes(R, c, ceiling_z, objects, K, k, r_max, size):
         vmin = np.inf
         vmax = -np.inf
         whole = False
+        behind = False
+        nx0 = np.inf
+        nx1 = -np.inf
+        ny0 = np.inf
+        ny1 = -np.inf
         for j in range(8):
             lx = hl if j & 1 else -hl
             ly = hw if j & 2 else -hw
@@ -386,13 +439,17 @@ def object_boxes(R, c, ceiling_z, objects, K, k, r_max, size):
             py = R[0, 1] * wx + R[1, 1] * wy + R[2, 1] * wz
             pz = R[0, 2] * wx + R[1, 2] * wy + R[2, 2] * wz
             if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
-                whole = True
+                behind = True
                 break
             xn = px / pz
             yn = py / pz
+            nx0 = min(nx0, xn)
+            nx1 = max(nx1, xn)
+            ny0 = min(ny0, yn)
+            ny1 = max(ny1, yn)
             if xn * xn + yn * yn > r_max * r_max:
                 whole = True
-                break
+                continue
             xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
             u = K[0, 0] * xd + K[0, 2]
             v = K[1, 1] * yd + K[1, 2]
@@ -400,7 +457,9 @@ def object_boxes(R, c, ceiling_z, objects, K, k, r_max, size):
             umax = max(umax, u)
             vmin = min(vmin, v)
             vmax = max(vmax, v)
-        if whole:
+        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
+            continue
+        if whole or behind:
             box[n, 1] = height
             box[n, 3] = width
             continue

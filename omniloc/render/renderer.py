@@ -160,7 +160,8 @@ def _object_table(world: World) -> np.ndarray:
 
 
 def _lens_constants(camera: Camera) -> tuple:
-    """(LensRays, largest undistorted radius in the image) of a camera with distortion."""
+    """(LensRays, extent) of a camera: extent = (largest undistorted radius, x0, x1, y0, y1 of the image's
+    undistorted bounding box) over the pixel corners."""
     from ._lens import lens_rays
 
     K = camera.K
@@ -180,7 +181,8 @@ def _lens_constants(camera: Camera) -> tuple:
     for a in rays:
         a.setflags(write=False)
     r_max = float(np.sqrt((rays.corners**2).sum(-1)).max()) * (1.0 + 1e-9)
-    return rays, r_max
+    x, y = rays.corners[..., 0], rays.corners[..., 1]
+    return rays, (r_max, float(x.min()), float(x.max()), float(y.min()), float(y.max()))
 
 
 _scene_of = _IdentityCache(_world_constants)
@@ -517,13 +519,13 @@ def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
     from . import _lens
 
     templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects = scene
-    rays, r_max = _lens_of(camera)
+    rays, extent = _lens_of(camera)
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
     size = (camera.width, camera.height)
-    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, r_max, size,
+    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, extent, size,
                               _polygon())
-    obox = _lens.object_boxes(R, c, world.room.height, objects, camera.K, camera.distortion, r_max, size)
+    obox = _lens.object_boxes(R, c, world.room.height, objects, camera.K, camera.distortion, extent, size)
     view = _lens.LensView(R, c, bbox, obox)
     lens_scene = _lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects)
     noise_in = _lens.NoiseInput(*noise)

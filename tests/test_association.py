@@ -10,21 +10,15 @@ from omniloc.geometry.camera import Camera
 from omniloc.localize.association import hypotheses, inliers, map_index
 from omniloc.localize.estimate import estimate_pose
 from omniloc.world.coverage import visible_mask
-from omniloc.world.layout import assign_codes, tiled_world
-from omniloc.world.model import Beacon, Room, World, code_reuse_spacing, valid_codes
+from omniloc.world.layout import tiled_world
+from omniloc.world.model import Room
 
 from synthetic import synthetic_detections
 
 
 def _random_code_world(room, pitch, rings, seed):
     """A tiled world whose codes are assigned in a random order: repeated arrangements are unlikely."""
-    base = tiled_world(room, pitch, rings)
-    rng = np.random.default_rng(seed)
-    xy = np.array([[b.x, b.y] for b in base.beacons])[rng.permutation(len(base.beacons))]
-    codes_all = valid_codes(rings)
-    codes = assign_codes(xy, len(codes_all), code_reuse_spacing(room, base.camera) + base.beacons[0].outer_radius)
-    beacons = tuple(Beacon(codes_all[c], float(x), float(y), base.beacons[0].radii) for c, (x, y) in zip(codes, xy))
-    return World(room=room, beacons=beacons, camera=base.camera)
+    return tiled_world(room, pitch, rings, seed=seed)
 
 
 def _poses_in_view(world, n, seed, at_least=3):

@@ -646,7 +646,7 @@ def assign_codes(xy, n_codes: int, reuse: float) -> np.ndarray:
 
 
 def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams | None = None,
-                radii: tuple[float, ...] | None = None) -> World:
+                radii: tuple[float, ...] | None = None, seed: int | None = None) -> World:
     """A world with beacons on a staggered (triangular) lattice of spacing ``pitch`` [m] and codes from
     :func:`assign_codes`: quick large maps for tests and benchmarks (no coverage guarantee; see
     :func:`propose_layout` for that).
@@ -661,6 +661,10 @@ def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams |
     camera : CameraParams, optional
     radii : tuple of float, optional
         Default :func:`default_radii`.
+    seed : int, optional
+        None: codes are assigned in lattice order, so the arrangement of codes
+        repeats across the map (views are ambiguous without a prior). An
+        integer: in a seeded random order, so repeated arrangements are unlikely.
 
     Raises
     ------
@@ -685,6 +689,8 @@ def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams |
         xs = (np.arange(nx) - (nx - 1) / 2) * pitch + shift / 2
         pts += [(x, y) for x in xs if abs(x) <= half_x]
     xy = np.round(np.array(pts), 4)
+    if seed is not None:
+        xy = xy[np.random.default_rng(seed).permutation(len(xy))]
     codes = assign_codes(xy, len(codes_all), code_reuse_spacing(room, camera) + radii[0])
     beacons = tuple(Beacon(codes_all[c], float(x), float(y), radii) for c, (x, y) in zip(codes, xy))
     return World(room=room, beacons=beacons, camera=camera)

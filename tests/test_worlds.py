@@ -102,4 +102,6 @@ def test_example_files_are_what_the_script_writes():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     for name, make in module.EXAMPLES.items():
+        if name == "warehouse":  # benchmarks/bench_scale.py --examples checks the large one
+            continue
         assert (EXAMPLES / f"{name}.toml").read_text() == world_to_toml(make()), name

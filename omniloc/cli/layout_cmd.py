@@ -79,5 +79,11 @@ def run(args) -> int:
     print(f"check grid ({config.check_step:g} m, {config.check_headings} headings, {config.margin:g} m from the walls): "
           f"{summary['poses']} poses, min {summary['min_visible']} / median {summary['median_visible']:g} in full view, "
           f"{100 * summary['fraction_at_least_3']:.2f} % with >= 3 spread >= {config.min_spread:g} m")
+    views = summary.get("views")
+    if views is not None:
+        margin = views["margin_beacons"]
+        print(f"views: {views['views']} distinct on the check grid; "
+              + ("every one identifies its pose" if views["unique"] else f"{views['ambiguous_views']} ambiguous (a prior is needed there)")
+              + (f"; any {margin} beacons seen together identify it" if margin else ""))
     print(f"wrote {out}")
     return 0

@@ -32,7 +32,7 @@ import numpy as np
 from .._jit import njit
 from .alignment import align_kernel
 
-__all__ = ["MapIndex", "map_index", "hypotheses", "inliers", "MAX_HYPOTHESES"]
+__all__ = ["MapIndex", "map_index", "hypotheses", "inliers", "count_rivals", "MAX_HYPOTHESES"]
 
 #: Distinct poses one frame may propose; more means the map cannot tell them apart anyway.
 MAX_HYPOTHESES = 512
@@ -266,3 +266,63 @@ def inliers(src, det_code, index: MapIndex, thr: float, pose):
                      index, float(thr), float(pose[0]), float(pose[1]), float(pose[2]), match, resid)
     sel = np.flatnonzero(match >= 0)
     return sel, match[sel], float(cost)
+
+
+@njit
+def _rivals_kernel(members, m, det_code_of, thr, pos_tol, ang_tol, out):
+    """For each row of ``members`` (map indices of beacons seen together): how many other places of
+    the map show the same codes at the same relative positions (poses farther than ``pos_tol`` [m]
+    or ``ang_tol`` [rad] from the true one that explain every member within ``thr`` [m])."""
+    k = members.shape[1]
+    poses = np.empty((MAX_HYPOTHESES, 3))
+    counts = np.empty(MAX_HYPOTHESES, dtype=np.int64)
+    costs = np.empty(MAX_HYPOTHESES)
+    src = np.empty((k, 2))
+    det = np.empty(k, dtype=np.int64)
+    search = _Search(thr, False, 0.0, 0.0, math.inf)
+    for r in range(members.shape[0]):
+        for i in range(k):
+            j = members[r, i]
+            src[i, 0] = m.xy[j, 0]  # the members in the world frame: the true pose is the identity
+            src[i, 1] = m.xy[j, 1]
+            det[i] = det_code_of[j]
+        h = _hypotheses_kernel(src, det, m, search, poses, counts, costs)
+        if h > MAX_HYPOTHESES:
+            out[r] = MAX_HYPOTHESES
+            continue
+        n = 0
+        for q in range(h):
+            d = abs(poses[q, 2])
+            if counts[q] == k and (math.hypot(poses[q, 0], poses[q, 1]) > pos_tol or min(d, 2 * math.pi - d) > ang_tol):
+                n += 1
+        out[r] = n
+
+
+def count_rivals(members, codes, xy, thr: float = 0.01, pos_tol: float = 0.05, ang_tol: float = math.radians(2)):
+    """Other places of the map that show the same view as each set of beacons.
+
+    Parameters
+    ----------
+    members : array_like (S, k) of int
+        Each row: map indices of k >= 2 beacons seen together.
+    codes : sequence of str
+        Code of every map beacon.
+    xy : array_like (B, 2)
+        Map beacon centres [m].
+    thr : float
+        How close [m] a beacon must be to explain a seen one (the localizer's outlier threshold).
+    pos_tol, ang_tol : float
+        A place counts as another one when its pose differs by more than these [m], [rad].
+
+    Returns
+    -------
+    ndarray (S,) of int
+        Rival places per row (0: the view identifies the pose).
+    """
+    index, ids = map_index(codes, xy)
+    code_of = np.array([ids[c] for c in codes], dtype=np.int64)
+    members = np.ascontiguousarray(np.asarray(members, dtype=np.int64).reshape(len(members), -1))
+    out = np.zeros(len(members), dtype=np.int64)
+    if len(members):
+        _rivals_kernel(members, index, code_of, float(thr), float(pos_tol), float(ang_tol), out)
+    return out

@@ -30,6 +30,7 @@ import numpy as np
 from .._jit import njit
 from .coverage import Coverage, coverage, pose_grid
 from ..geometry.camera import Camera
+from .uniqueness import Uniqueness, make_views_unique
 from .model import DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
 __all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "assign_codes", "tiled_world", "draw_layout",
@@ -99,11 +100,15 @@ class Layout:
         Beacons in view on the check grid, from :func:`omniloc.coverage.visible_mask`.
     lattice_beacons : int
         Beacons of the best regular lattice, before the local search removed any.
+    uniqueness : Uniqueness, optional
+        Whether every view of the check grid identifies its pose, and the margin
+        (:func:`omniloc.world.uniqueness.view_uniqueness`).
     """
 
     world: World
     coverage: Coverage
     lattice_beacons: int
+    uniqueness: "Uniqueness | None" = None
 
     @property
     def complete(self) -> bool:
@@ -120,6 +125,7 @@ class Layout:
             "lattice_beacons": self.lattice_beacons,
             "complete": self.complete,
             **self.coverage.summary(),
+            **({"views": self.uniqueness.summary()} if self.uniqueness is not None else {}),
         }
 
 
@@ -588,8 +594,11 @@ def _finish(state: _State, base: World, radii, codes_all, lattice_beacons: int, 
             codes = balanced
     beacons = tuple(Beacon(codes_all[c], float(x) + 0.0, float(y) + 0.0, radii) for c, (x, y) in zip(codes, xy))
     world = World(room=base.room, beacons=beacons, camera=base.camera, robot=base.robot)
+    # codes only move to codes no neighbour within the reuse distance has: coverage is unchanged
+    world, views = make_views_unique(world, step=max(config.check_step, 0.25), headings=8, margin=config.margin,
+                                     seed=config.seed)
     cov = coverage(world, config.check_step, config.check_headings, config.margin, min_spread=config.min_spread)
-    return Layout(world=world, coverage=cov, lattice_beacons=lattice_beacons)
+    return Layout(world=world, coverage=cov, lattice_beacons=lattice_beacons, uniqueness=views)
 
 
 # --------------------------------------------------------------------------- tiled worlds

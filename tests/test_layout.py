@@ -167,6 +167,8 @@ def test_cli_writes_a_world_file_and_plot(tmp_path, capsys):
     (["--room", "3,2,3", "--camera", "640,480,200"], "hfov"),
     (["--room", "3,2,3", "--mount-height", "3.5"], "--mount-height"),
     (["--room", "3,2,3", "--rings", "1"], "--rings"),
+    (["--room", "3,2,3", "--rings", "7"], "--rings"),
+    (["--room", "3,2,3", "--time-limit", "0"], "--time-limit"),
     (["--room", "3,2,3", "--radii", "0.2,x"], "--radii"),
 ])
 def test_cli_bad_input_exits_2(tmp_path, argv, text, capsys):
@@ -183,3 +185,40 @@ def test_plot_layout_marks_uncovered_poses(tmp_path):
     assert not layout.complete
     plot_layout(layout, tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 1000
+
+
+def test_rings_default_to_the_fewest_that_work():
+    from omniloc.world.layout import TooFewCodes
+
+    with pytest.raises(TooFewCodes) as info:
+        propose_layout(Room(7.0, 1.5, 2.5), CameraParams(), rings=2, config=FAST)
+    assert info.value.rings_needed == 3
+    layout = propose_layout(Room(7.0, 1.5, 2.5), CameraParams(), rings=None, config=FAST)
+    assert layout.complete and layout.summary()["rings"] == [3]
+
+
+def test_time_limit_returns_the_best_complete_layout_so_far(monkeypatch):
+    import omniloc.world.layout as layout_module
+
+    clock = [0.0]
+    monkeypatch.setattr(layout_module.time, "monotonic", lambda: clock[0])
+    stages = []
+
+    def progress(text):  # the limit passes as soon as the first complete layout is found
+        stages.append(text)
+        if "trying one fewer" in text:
+            clock[0] = 1e9
+
+    room = Room(3.0, 2.0, 3.0)
+    limited = propose_layout(room, CameraParams(), rings=3, config=FAST, time_limit=10.0, progress=progress)
+    assert limited.complete and limited.uniqueness.unique
+    assert sum("trying one fewer" in s for s in stages) == 1
+    assert any("lattice" in s for s in stages)
+
+
+def test_cli_time_limit_without_a_layout_exits_1_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "w.toml"
+    rc = main(["layout", "--room", "5,4,3", "--time-limit", "1e-9", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "time limit" in err and err.count("\n") == 1
+    assert not out.exists()

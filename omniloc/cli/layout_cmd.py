@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import sys
+import time
 from pathlib import Path
 
 from . import CLIError
@@ -15,8 +18,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--camera", metavar="WIDTH,HEIGHT,HFOV",
                         help="image size [px] and horizontal field of view [deg] (default 640,480,60)")
     parser.add_argument("--mount-height", type=float, metavar="M", help="camera height above the floor [m] (default 0.1)")
-    parser.add_argument("--rings", type=int, default=3, metavar="N",
-                        help="disks per beacon: 3 * 2^(N-1) codes (default 3: 12 codes)")
+    parser.add_argument("--rings", type=int, default=None, metavar="N",
+                        help="disks per beacon: 3 * 2^(N-1) codes (default: the fewest that work, from 2)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="stop searching after S seconds and write the best layout that meets the guarantees "
+                             "(exit 1 when none does yet)")
     parser.add_argument("--radii", metavar="R1,R2,...", help="disk radii [m], outer first (default 0.20,0.13,0.06 for 3 rings)")
     parser.add_argument("--margin", type=float, default=0.25, metavar="M",
                         help="cover every pose this far from the walls [m] (default 0.25)")
@@ -31,8 +37,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..world.layout import LayoutConfig, plot_layout, propose_layout
-    from ..world.model import CameraParams, Room, load_world, world_to_dict, world_to_toml
+    from ..world.layout import LayoutConfig, LayoutTimeLimit, plot_layout, propose_layout
+    from ..world.model import RING_COUNTS, CameraParams, Room, load_world, world_to_dict, world_to_toml
 
     length, width, height = parse_vector(args.room, 3, "--room")
     room = Room(length, width, height)
@@ -47,8 +53,11 @@ def run(args) -> int:
     camera = CameraParams(**cam)
     if camera.mount_height >= room.height:
         raise CLIError(f"--mount-height: {camera.mount_height} m is not below the ceiling ({room.height} m)")
-    if args.rings < 2 or args.rings > 8:
-        raise CLIError(f"--rings: must be 2 to 8 (the detector needs two or more disks), got {args.rings}")
+    if args.rings is not None and args.rings not in RING_COUNTS:
+        raise CLIError(f"--rings: must be {RING_COUNTS[0]} to {RING_COUNTS[-1]} (the ring counts world files accept), "
+                       f"got {args.rings}")
+    if args.time_limit is not None and not (math.isfinite(args.time_limit) and args.time_limit > 0):
+        raise CLIError(f"--time-limit: expected a number of seconds > 0, got {args.time_limit}")
     radii = None
     if args.radii is not None:
         parts = args.radii.split(",")
@@ -62,7 +71,17 @@ def run(args) -> int:
     if args.seed < 0:
         raise CLIError(f"--seed: must be >= 0, got {args.seed}")
     config = LayoutConfig(margin=args.margin, min_spread=args.min_spread, iterations=args.iterations, seed=args.seed)
-    layout = propose_layout(room, camera, rings=args.rings, radii=radii, config=config)
+    status = _status_line() if sys.stderr.isatty() else None
+    try:
+        layout = propose_layout(room, camera, rings=args.rings, radii=radii, config=config,
+                                time_limit=args.time_limit, progress=status)
+    except LayoutTimeLimit as exc:
+        if status is not None:
+            status.end()
+        print(f"omniloc layout: {exc} (--time-limit {args.time_limit:g} s)", file=sys.stderr)
+        return 1
+    if status is not None:
+        status.end()
     out = Path(args.out)
     out.write_text(world_to_toml(layout.world))
     load_world(out)  # what we wrote must read back
@@ -73,7 +92,8 @@ def run(args) -> int:
         write_json({"out": str(out), **summary, "world": world_to_dict(layout.world)}, args.json)
         if args.json == "-":
             return 0
-    print(f"{summary['beacons']} beacons ({summary['distinct_codes']} distinct codes"
+    print(f"{summary['beacons']} beacons of {'/'.join(map(str, summary['rings']))} rings "
+          f"({summary['distinct_codes']} distinct codes"
           f"{', codes reused' if summary['codes_reused'] else ''}) for a {length:g} x {width:g} m room, "
           f"ceiling {height:g} m; regular lattice needed {summary['lattice_beacons']}")
     print(f"check grid ({config.check_step:g} m, {config.check_headings} headings, {config.margin:g} m from the walls): "
@@ -87,3 +107,21 @@ def run(args) -> int:
               + (f"; any {margin} beacons seen together identify it" if margin else ""))
     print(f"wrote {out}")
     return 0
+
+
+class _status_line:
+    """One self-rewriting status line on stderr (a terminal): the search stage and the seconds spent."""
+
+    def __init__(self):
+        self.start = time.monotonic()
+        self.width = 0
+
+    def __call__(self, text: str) -> None:
+        line = f"layout [{time.monotonic() - self.start:6.1f} s] {text}"
+        sys.stderr.write("\r" + line.ljust(self.width))
+        sys.stderr.flush()
+        self.width = len(line)
+
+    def end(self) -> None:
+        sys.stderr.write("\r" + " " * self.width + "\r")
+        sys.stderr.flush()

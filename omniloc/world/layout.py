@@ -23,6 +23,7 @@ The result is checked once more with :func:`omniloc.coverage.visible_mask`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -31,9 +32,10 @@ from .._jit import njit
 from .coverage import Coverage, coverage, pose_grid
 from ..geometry.camera import Camera
 from .uniqueness import Uniqueness, make_views_unique
-from .model import DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
+from ..errors import InputError
+from .model import RING_COUNTS, DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
-__all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "assign_codes", "tiled_world", "draw_layout",
+__all__ = ["LayoutConfig", "Layout", "propose_layout", "TooFewCodes", "LayoutTimeLimit", "default_radii", "assign_codes", "tiled_world", "draw_layout",
            "plot_layout"]
 
 
@@ -120,6 +122,7 @@ class Layout:
         codes = [b.code for b in self.world.beacons]
         return {
             "beacons": len(codes),
+            "rings": sorted({len(c) for c in codes}),
             "distinct_codes": len(set(codes)),
             "codes_reused": len(codes) > len(set(codes)),
             "lattice_beacons": self.lattice_beacons,
@@ -127,6 +130,18 @@ class Layout:
             **self.coverage.summary(),
             **({"views": self.uniqueness.summary()} if self.uniqueness is not None else {}),
         }
+
+
+class TooFewCodes(InputError):
+    """The codes of the ring count asked for cannot repeat far enough apart; ``rings_needed`` would do."""
+
+    def __init__(self, message: str, rings_needed: int):
+        super().__init__(message)
+        self.rings_needed = rings_needed
+
+
+class LayoutTimeLimit(RuntimeError):
+    """The time limit passed before any layout met the guarantees (three usable beacons at every pose)."""
 
 
 def default_radii(rings: int) -> tuple[float, ...]:
@@ -335,6 +350,7 @@ class _Problem:
     lim: np.ndarray  # |x|, |y| limits of a beacon centre [m]
     px_per_m: float
     min_gap: float  # any two beacons' centres at least this apart (disks must not touch) [m]
+    deadline: float = math.inf  # time.monotonic() at which the search stops [s]
 
 
 def _min_gap(radii) -> float:
@@ -403,7 +419,7 @@ def _optimise(state: _State, rng: np.random.Generator, iterations: int, sigma0: 
 
     best, e = state, energy(state)
     for it in range(iterations):
-        if best.score[0] == 0:
+        if best.score[0] == 0 or (it % 64 == 0 and time.monotonic() > p.deadline):
             break
         frac = it / iterations
         temperature, sigma = 2.0 * (1 - frac) + 1e-3, sigma0 * (1 - 0.95 * frac)
@@ -459,9 +475,16 @@ def _lattices(room: Room, radius: float, max_beacons: int):
                 yield count, np.array(pts)
 
 
-def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 3,
-                   radii: tuple[float, ...] | None = None, config: LayoutConfig | None = None) -> Layout:
+def propose_layout(room: Room, camera: CameraParams | None = None, rings: int | None = 3,
+                   radii: tuple[float, ...] | None = None, config: LayoutConfig | None = None,
+                   time_limit: float | None = None, progress=None) -> Layout:
     """Propose beacon positions and codes for ``room``.
+
+    ``rings=None`` picks the fewest disks per beacon (from ``RING_COUNTS``) whose
+    codes can repeat far enough apart. ``time_limit`` [s]: stop searching then and
+    return the best layout found so far that meets the guarantees (raise
+    :class:`LayoutTimeLimit` when none does yet). ``progress``: a callable that
+    receives a short line of text at every stage of the search.
 
     Parameters
     ----------
@@ -487,6 +510,26 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
         When no layout of up to ``config.max_beacons`` beacons covers the room
         (camera footprint too small for the beacons, or too few codes).
     """
+    deadline = time.monotonic() + time_limit if time_limit is not None else math.inf
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
+        raise InputError(f"time_limit: expected a number of seconds > 0, got {time_limit!r}")
+    if rings is None and radii is not None:
+        rings = len(tuple(radii))
+    if rings is None:
+        r = RING_COUNTS[0]
+        while True:
+            try:
+                return _propose(room, camera, r, None if radii is None else radii, config, deadline, progress)
+            except TooFewCodes as exc:
+                if exc.rings_needed > RING_COUNTS[-1] or r == RING_COUNTS[-1]:
+                    raise
+                r = max(r + 1, exc.rings_needed)
+    return _propose(room, camera, rings, radii, config, deadline, progress)
+
+
+def _propose(room, camera, rings, radii, config, deadline, progress) -> Layout:
+    """:func:`propose_layout` for one ring count, until ``deadline`` (``time.monotonic()`` [s])."""
+    say = progress or (lambda text: None)
     camera = camera or CameraParams()
     config = config or LayoutConfig()
     default = default_radii(rings)  # validates rings
@@ -502,13 +545,17 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
     check = pose_grid(base, config.check_step, config.check_headings, config.margin)[3].reshape(-1, 3)
     lim = np.array([room.length / 2 - radii[0], room.width / 2 - radii[0]])
     problem = _Problem(view, design, config.min_spread, code_reuse_spacing(room, camera) + radii[0],
-                       len(codes_all), lim, cam.K[0, 0] / (room.height - camera.mount_height), _min_gap(radii))
+                       len(codes_all), lim, cam.K[0, 0] / (room.height - camera.mount_height), _min_gap(radii),
+                       deadline)
+    say(f"{rings} rings: regular lattice")
     rng = np.random.default_rng(config.seed)
     sigma0 = min(room.length, room.width, 2 * (room.height - camera.mount_height)) / 3
 
     lattice = None
     fit = int((2 * lim[0] / problem.min_gap + 1) * (2 * lim[1] / problem.min_gap + 1) * 1.2) + 1
     for count, xy in _lattices(room, radii[0], min(config.max_beacons, fit)):
+        if time.monotonic() > deadline:
+            raise LayoutTimeLimit("the time limit passed while searching the regular lattice; no layout yet")
         if count < 3 or _closest(xy) < problem.min_gap:
             continue
         state = _State(problem, xy, np.zeros(len(xy), dtype=int))
@@ -521,27 +568,34 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
             f"the {room.length} x {room.width} m room; the camera sees too little of the ceiling "
             f"({room.height - camera.mount_height:g} m away) - widen hfov or raise the ceiling"
         )
+    say(f"{rings} rings: {len(lattice.xy)}-beacon lattice; assigning codes")
     state = _State(problem, lattice.xy, _assign_codes(problem, lattice.xy))
     if state._conflicts():
         state = _optimise(state, rng, config.iterations, sigma0)
         if state._conflicts():
             needed = int(_assign_codes(replace(problem, n_codes=len(lattice.xy)), lattice.xy, balanced=False).max()) + 1
             rings_needed = next(n for n in range(rings, 64) if 3 * 2 ** (n - 1) >= needed)
-            raise ValueError(
+            if time.monotonic() > deadline:
+                raise LayoutTimeLimit("the time limit passed while separating equal codes; no layout yet")
+            raise TooFewCodes(
                 f"the {room.length:g} x {room.width:g} m room needs about {len(lattice.xy)} beacons, and a code may "
                 f"repeat only {problem.reuse:.2f} m apart (camera footprint diagonal on the ceiling plus the disk "
                 f"radius): {len(codes_all)} codes of {rings} rings are too few, about {needed} are needed; "
-                f"use --rings {rings_needed}"
+                f"use --rings {rings_needed}", rings_needed
             )
+    say(f"{rings} rings: covering the check grid")
     state, problem = _robust(state, problem, check, rng, config, sigma0, grow=True)
     if state is None:
+        if time.monotonic() > deadline:
+            raise LayoutTimeLimit("the time limit passed before a layout covered every pose of the check grid")
         raise ValueError(
             f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with codes that repeat "
             f"only more than {problem.reuse:.2f} m apart ({len(codes_all)} codes); use more rings (--rings) "
             "or more --iterations"
         )
     best = state
-    while len(best.xy) > 3:
+    while len(best.xy) > 3 and time.monotonic() <= deadline:
+        say(f"{rings} rings: {len(best.xy)} beacons cover every pose; trying one fewer")
         found = None
         scores = [best.without(i).score for i in range(len(best.xy))]
         for i in sorted(range(len(scores)), key=scores.__getitem__)[: config.attempts]:
@@ -554,6 +608,7 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
         if found is None:
             break
         best, problem = found
+    say(f"{rings} rings: {len(best.xy)} beacons; checking that every view is unique")
     return _finish(best, base, radii, codes_all, len(lattice.xy), config)
 
 

@@ -5,15 +5,16 @@ Usage::
     python benchmarks/bench_scale.py [--poses 40] [--sizes 12,42,528,2000] [--seed 0]
 
 Maps: the default corridor (12 beacons, 3 rings), and staggered lattices from
-``omniloc.world.layout.tiled_world`` with the pitch that gives the beacon count
-nearest the size asked for: a 10 x 6 x 3.5 m hall (4 rings), a 40 x 20 x 3 m
+``omniloc.world.layout.tiled_world`` (codes in a seeded random order) with the
+pitch that gives the beacon count nearest the size asked for: a 10 x 6 x 3.5 m hall (4 rings), a 40 x 20 x 3 m
 warehouse (5 rings, 48 codes reused out of view) and a 76 x 38 x 4 m hall
 (6 rings, 96 codes reused). On each, ``--poses`` random poses with three or
 more beacons in full view are rendered (noise ``realistic``), detected with the
 world's ring counts, and localized with ``estimate_pose`` without a prior and
 with a prior 5 cm / 1 degree off the true pose. Prints the median time per
 frame of each stage after JIT warm-up, the fix rate and the largest position
-error. Times come from one process on whatever else the machine runs: compare
+error (a frame without a fix is one whose view another place also shows:
+``estimate_pose`` says "ambiguous" rather than guess). Times come from one process on whatever else the machine runs: compare
 sizes within one run.
 """
 
@@ -48,9 +49,9 @@ def world_of_size(size: int):
                                               (1.05, 2.0)))
     best = None
     for pitch in np.arange(lo, hi, 0.01):
-        try:
-            w = tiled_world(room, float(pitch), rings)
-        except ValueError:  # too few codes at this density
+        try:  # codes in a seeded random order: views rarely repeat, so most frames localize without a prior
+            w = tiled_world(room, float(pitch), rings, seed=1)
+        except ValueError:  # too few codes at this density for that order
             continue
         if best is None or abs(len(w.beacons) - size) < abs(len(best.beacons) - size):
             best = w

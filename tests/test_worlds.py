@@ -105,3 +105,13 @@ def test_example_files_are_what_the_script_writes():
         if name == "warehouse":  # benchmarks/bench_scale.py --examples checks the large one
             continue
         assert (EXAMPLES / f"{name}.toml").read_text() == world_to_toml(make()), name
+
+
+def test_world_views_reports_ambiguity(tmp_path, capsys):
+    periodic = tmp_path / "periodic.toml"
+    periodic.write_text(world_to_toml(tiled_world(Room(24.0, 12.0, 3.0), 1.25, 5)))
+    assert main(["world", "--world", str(periodic), "--views", "--step", "0.5", "--headings", "4", "--json", "-"]) == 0
+    views = json.loads(capsys.readouterr().out)["views"]
+    assert not views["unique"] and views["ambiguous_poses"] > 0
+    assert main(["world", "--world", str(EXAMPLES / "hall.toml"), "--views", "--step", "0.5", "--headings", "4"]) == 0
+    assert "every one identifies its pose" in capsys.readouterr().out

@@ -16,6 +16,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--step", type=float, default=0.25, help="coverage grid spacing [m] (default 0.25)")
     parser.add_argument("--headings", type=int, default=16, help="headings per grid position (default 16)")
     parser.add_argument("--margin", type=float, default=0.25, help="distance kept from the walls [m] (default 0.25)")
+    parser.add_argument("--views", action="store_true",
+                        help="also check that every view of the grid identifies its pose (localization without a prior)")
 
 
 def run(args) -> int:
@@ -37,6 +39,10 @@ def run(args) -> int:
     cov = coverage(world, step=args.step, headings=args.headings, margin=args.margin)
     data = world_to_dict(world)
     data["coverage"] = {"step_m": args.step, "headings": args.headings, "margin_m": args.margin, **cov.summary()}
+    if args.views:
+        from ..world.uniqueness import view_uniqueness
+
+        data["views"] = view_uniqueness(world, step=args.step, headings=args.headings, margin=args.margin).summary()
     if args.json:
         write_json(data, args.json)
         if args.json == "-":
@@ -62,4 +68,13 @@ def _format(data: dict) -> str:
         f"{cov['margin_m']} m from the walls): min {cov['min_visible']} / median {cov['median_visible']:g} "
         f"beacons in full view; {100 * cov['fraction_at_least_3']:.1f} % of poses see >= 3 non-collinear"
     )
+    views = data.get("views")
+    if views is not None:
+        margin = views["margin_beacons"]
+        lines.append(
+            f"views: {views['views']} distinct; "
+            + ("every one identifies its pose" if views["unique"]
+               else f"{views['ambiguous_views']} ambiguous at {views['ambiguous_poses']} poses (a prior is needed there)")
+            + (f"; any {margin} beacons seen together identify it" if margin else "")
+        )
     return "\n".join(lines)

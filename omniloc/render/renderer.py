@@ -46,6 +46,10 @@ _ROW_CHUNKS = 8
 #: the threads costs more than they save.
 PARALLEL_MIN_PIXELS = 2_000_000
 THREADS_MIN_PIXELS = 65_536
+#: Worlds with more beacons than this hand the kernels only those that can be in view: the ones
+#: within the camera footprint's reach of the robot, found in the world's uniform grid
+#: (omniloc.world.coverage.beacon_grid), so a frame's cost does not grow with the beacons out of view.
+CULL_MIN_BEACONS = 32
 
 
 @dataclass(frozen=True, eq=False)
@@ -411,8 +415,12 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             templates, ceiling = _palette(camera.width, profile.crosstalk)
             colours = _crosstalk_colours(colours, profile.crosstalk)
     threads = _use_threads(camera.width * camera.height, parallel)
-    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
     offsets = _blur_offsets(profile, velocity, camera, world, cz)
+    if len(centres) > CULL_MIN_BEACONS:
+        motion = (0.0, 0.0, 0.0) if len(offsets) == 1 else (*_check_velocity(velocity), float(np.ptp(offsets)))
+        centres, radii, rings, colours, outer = _in_reach(world, camera, p, (centres, radii, rings, colours, outer),
+                                                          motion)
+    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
     if len(offsets) > 1:
         rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
         _kernels._noise_image(rgb, depth, noise_vec, key, table)
@@ -425,6 +433,58 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     p.setflags(write=False)
     T.setflags(write=False)
     return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
+
+
+def _reach_of_camera(camera: Camera, ceiling: float) -> float:
+    """Largest distance [m] from the robot centre to a ceiling point the camera can see (inf: unbounded)."""
+    from ..world.coverage import footprint_reach
+
+    if not camera.distorted:
+        return footprint_reach(camera, ceiling)
+    # through a lens: the corners of the image's undistorted bounding box bound its footprint
+    _, (_, x0, x1, y0, y1) = _lens_of(camera)
+    T = camera.T_robot_camera
+    h = ceiling - T[2, 3]
+    reach = 0.0
+    for x in (x0, x1):
+        for y in (y0, y1):
+            ray = T[:3, :3] @ np.array([x, y, 1.0])
+            if not (h > 0 and ray[2] > 1e-12):
+                return math.inf
+            reach = max(reach, float(np.hypot(*(T[:2, 3] + ray[:2] * (h / ray[2])))))
+    return reach
+
+
+_reach_cache: dict = {}
+
+
+def _in_reach(world: World, camera: Camera, pose: np.ndarray, arrays: tuple, motion) -> tuple:
+    """The beacon arrays restricted (in map order, read-only) to the beacons whose disks can reach into the image.
+
+    ``motion`` = (vx, vy, omega, duration): the robot's twist over the exposure of a
+    motion-blurred frame, which widens the reach; (0, 0, 0) otherwise.
+    """
+    from ..world.coverage import beacon_grid
+    from ..world.grid import query_radius
+
+    key = (id(camera), world.room.height)
+    hit = _reach_cache.get(key)
+    if hit is None or hit[0]() is not camera:
+        hit = (weakref.ref(camera), _reach_of_camera(camera, world.room.height))
+        _reach_cache[key] = hit
+        weakref.finalize(camera, _reach_cache.pop, key, None)
+    reach = hit[1]
+    if not math.isfinite(reach):
+        return arrays
+    grid, outer = beacon_grid(world)
+    if len(motion) == 4:  # the footprint moves by speed * duration, and turns by omega * duration
+        vx, vy, w, duration = motion
+        reach += 0.5 * duration * (math.hypot(vx, vy) + abs(w) * reach)
+    keep = query_radius(grid, float(pose[0]), float(pose[1]), reach + float(outer.max()))
+    out = tuple(np.ascontiguousarray(a[keep]) for a in arrays)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def _draw(camera, world, T, M, scene, noise, threads) -> tuple[np.ndarray, np.ndarray]:

@@ -28,15 +28,24 @@ from numba import prange
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import CEILING, _GOLDEN, _disk_quad_area, _exit_face, _noise_row, _noise_setup, _splitmix64, _to_u8
+from ._kernels import CEILING, _GOLDEN, _disk_quad_area, _noise_row, _noise_setup, _splitmix64, _to_u8
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
-#: One camera pose: R (3, 3) world-from-camera rotation, c (3,) optical centre [m], bbox (B, 4) beacon boxes.
-LensView = namedtuple("LensView", ["R", "c", "bbox"])
+#: One camera pose: R (3, 3) world-from-camera rotation, c (3,) optical centre [m], bbox (B, 4) beacon and
+#: obox (N, 4) object image boxes (rows [v0, v1), columns [u0, u1)).
+LensView = namedtuple("LensView", ["R", "c", "bbox", "obox"])
 #: The scene: room box lo, hi (3,) [m]; templates (6, 3 W) face colours; beacon centres (B, 2) [m],
 #: radii (B, R) [m], nrings (B,), ring_rgb (B, R, 3) uint8; ceiling_rgb (3,) float.
-LensScene = namedtuple("LensScene", ["lo", "hi", "templates", "centres", "radii", "nrings", "ring_rgb", "ceiling_rgb"])
+#: objects (N, O_COLUMNS): the ceiling clutter, one row per object (columns O_*).
+LensScene = namedtuple("LensScene", ["lo", "hi", "templates", "centres", "radii", "nrings", "ring_rgb", "ceiling_rgb",
+                                     "objects"])
+
+# Columns of the object table: shape code, centre x, y [m], cos and sin of the length's direction,
+# half length, half width or radius [m], lowest z, top z [m], colour r, g, b, emitter (1: a lamp).
+(O_SHAPE, O_X, O_Y, O_COS, O_SIN, O_HL, O_HW, O_Z0, O_Z1, O_R, O_G, O_B, O_EMIT) = range(13)
+O_COLUMNS = 13
+SHAPE_RECT, SHAPE_DISK, SHAPE_CYLINDER, SHAPE_BOX = 0, 1, 2, 3
 #: Noise: params (empty or N_PARAMS), key (uint64), table (int16 deviates); see _kernels._noise_row.
 NoiseInput = namedtuple("NoiseInput", ["params", "key", "table"])
 
@@ -64,16 +73,19 @@ def lens_rays(fx, fy, cx, cy, width, height, k):
 
 
 @njit
-def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polygon):
+def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, extent, size, polygon):
     """Image boxes (B, 4) int64: rows [v0, v1) and columns [u0, u1) holding every pixel that touches a beacon.
 
     The outline ``polygon`` (N, 2) (unit, circumscribing) of each beacon's outer
-    disk is projected through the lens. A beacon with an outline point behind
-    the camera, or farther off axis than ``r_max`` (the largest undistorted
-    radius in the image, beyond which the lens model may fold back), gets the
-    whole image: its pixels are then tested one by one. ``size`` = (width, height).
+    disk is projected through the lens. ``extent`` = (r_max, x0, x1, y0, y1):
+    the largest undistorted radius in the image (beyond it the lens model may
+    fold back) and the image's undistorted bounding box. A beacon whose outline
+    misses that box is out of view (empty box); one with an outline point behind
+    the camera or beyond r_max gets the whole image (its pixels are then tested
+    one by one). ``size`` = (width, height).
     """
     k1, k2, p1, p2, k3 = k
+    r_max, ex0, ex1, ey0, ey1 = extent
     width, height = size
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
@@ -84,6 +96,11 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polyg
         vmin = np.inf
         vmax = -np.inf
         whole = False
+        behind = False
+        nx0 = np.inf
+        nx1 = -np.inf
+        ny0 = np.inf
+        ny1 = -np.inf
         for j in range(polygon.shape[0]):
             dx = centres[b, 0] + outer_radii[b] * polygon[j, 0] - c[0]
             dy = centres[b, 1] + outer_radii[b] * polygon[j, 1] - c[1]
@@ -91,13 +108,17 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polyg
             py = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * a
             pz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * a
             if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
-                whole = True
+                behind = True
                 break
             xn = px / pz
             yn = py / pz
+            nx0 = min(nx0, xn)
+            nx1 = max(nx1, xn)
+            ny0 = min(ny0, yn)
+            ny1 = max(ny1, yn)
             if xn * xn + yn * yn > r_max * r_max:
                 whole = True
-                break
+                continue
             xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
             u = K[0, 0] * xd + K[0, 2]
             v = K[1, 1] * yd + K[1, 2]
@@ -105,7 +126,9 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, r_max, size, polyg
             umax = max(umax, u)
             vmin = min(vmin, v)
             vmax = max(vmax, v)
-        if whole:
+        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
+            continue  # the outline's undistorted box misses the image's: out of view
+        if whole or behind:
             bbox[b, 1] = height
             bbox[b, 3] = width
             continue
@@ -195,25 +218,51 @@ def _beacon_pixel(scene, b, qx, qy, h, quad, area):
 
 
 @njit
+def _axis_exit(d, lo, hi):
+    """(t, upper) of the ray t * d leaving lo <= t d <= hi on one axis (inf when d = 0)."""
+    if d > 0.0:
+        return hi / d, 1
+    if d < 0.0:
+        return lo / d, 0
+    return np.inf, 0
+
+
+@njit
 def _background(flat, depth, v, view, scene, lens, faces):
-    """Walls, floor and ceiling of row v, one ray per pixel centre; the exit face of each pixel into ``faces``."""
+    """Walls, floor and ceiling of row v, one ray per pixel centre; the exit face of each pixel into ``faces``.
+
+    The exit face is the axis whose bound the ray reaches first (as _kernels._exit_face, written out per axis).
+    """
     W = depth.shape[1]
     R = view.R
     c = view.c
-    alo = (scene.lo[0] - c[0], scene.lo[1] - c[1], scene.lo[2] - c[2])
-    ahi = (scene.hi[0] - c[0], scene.hi[1] - c[1], scene.hi[2] - c[2])
+    lo = scene.lo
+    hi = scene.hi
+    l0, l1, l2 = lo[0] - c[0], lo[1] - c[1], lo[2] - c[2]
+    h0, h1, h2 = hi[0] - c[0], hi[1] - c[1], hi[2] - c[2]
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    templates = scene.templates
     for u in range(W):
         x = lens.centres[v, u, 0]
         y = lens.centres[v, u, 1]
-        d = (R[0, 0] * x + R[0, 1] * y + R[0, 2], R[1, 0] * x + R[1, 1] * y + R[1, 2], R[2, 0] * x + R[2, 1] * y + R[2, 2])
-        face = _exit_face(alo, ahi, d)
-        axis = face // 2
-        bound = ahi[axis] if face % 2 else alo[axis]
-        depth[v, u] = bound / d[axis]
+        tx, ux = _axis_exit(r00 * x + r01 * y + r02, l0, h0)
+        ty, uy = _axis_exit(r10 * x + r11 * y + r12, l1, h1)
+        tz, uz = _axis_exit(r20 * x + r21 * y + r22, l2, h2)
+        t = tx
+        face = ux
+        if ty < t:
+            t = ty
+            face = 2 + uy
+        if tz < t:
+            t = tz
+            face = 4 + uz
+        depth[v, u] = t
         faces[u] = face
-        flat[v, 3 * u] = scene.templates[face, 3 * u]
-        flat[v, 3 * u + 1] = scene.templates[face, 3 * u + 1]
-        flat[v, 3 * u + 2] = scene.templates[face, 3 * u + 2]
+        flat[v, 3 * u] = templates[face, 3 * u]
+        flat[v, 3 * u + 1] = templates[face, 3 * u + 1]
+        flat[v, 3 * u + 2] = templates[face, 3 * u + 2]
 
 
 @njit
@@ -235,6 +284,13 @@ def _beacons(flat, v, view, scene, lens, faces):
                 continue
             qx = px - bx
             qy = py - by
+            # cheap rejection from one corner: a pixel footprint's corners lie within a few times
+            # the distance of any one of them from its centre point
+            cx0, cy0, ok0 = _ceiling_point(view.R, view.c, a, lens.corners[v, u, 0], lens.corners[v, u, 1])
+            if ok0:
+                reach = R0 + 3.0 * math.hypot(cx0 - px, cy0 - py)
+                if qx * qx + qy * qy >= reach * reach:
+                    continue
             quad, area, ok = _footprint(view, lens, a, u, v, bx, by)
             if not ok:  # a corner ray misses the ceiling: the centre ray's point decides
                 quad = (qx, qy, qx, qy, qx, qy, qx, qy)
@@ -254,6 +310,173 @@ def _beacons(flat, v, view, scene, lens, faces):
 
 
 @njit
+def _slab(o, d, lo, hi, t0, t1):
+    """Clip the ray interval [t0, t1] to lo <= o + t d <= hi (one axis)."""
+    if d == 0.0:
+        if o < lo or o > hi:
+            return 1.0, 0.0
+        return t0, t1
+    a = (lo - o) / d
+    b = (hi - o) / d
+    if a > b:
+        a, b = b, a
+    return max(t0, a), min(t1, b)
+
+
+@njit
+def _hit_object(ob, c, d):
+    """Ray parameter t > 0 of the first hit of the ray c + t d with object row ``ob``; inf when it misses."""
+    ox = c[0] - ob[O_X]
+    oy = c[1] - ob[O_Y]
+    cs = ob[O_COS]
+    sn = ob[O_SIN]
+    px = cs * ox + sn * oy  # ray in the object's frame: x along its length
+    py = -sn * ox + cs * oy
+    dx = cs * d[0] + sn * d[1]
+    dy = -sn * d[0] + cs * d[1]
+    shape = int(ob[O_SHAPE])
+    hl = ob[O_HL]
+    hw = ob[O_HW]
+    if shape == SHAPE_RECT or shape == SHAPE_DISK:
+        if not d[2] > 0.0:
+            return np.inf
+        t = (ob[O_Z0] - c[2]) / d[2]
+        x = px + t * dx
+        y = py + t * dy
+        inside = (abs(x) <= hl and abs(y) <= hw) if shape == SHAPE_RECT else (x * x + y * y <= hw * hw)
+        return t if (t > 0.0 and inside) else np.inf
+    if shape == SHAPE_BOX:
+        t0, t1 = _slab(px, dx, -hl, hl, 0.0, np.inf)
+        t0, t1 = _slab(py, dy, -hw, hw, t0, t1)
+        t0, t1 = _slab(c[2], d[2], ob[O_Z0], ob[O_Z1], t0, t1)
+        return t0 if (t0 <= t1 and t0 > 0.0) else np.inf
+    # a cylinder along x of radius hw about (y, z) = (0, zc), between the caps x = +-hl
+    zc = 0.5 * (ob[O_Z0] + ob[O_Z1])
+    oz = c[2] - zc
+    best = np.inf
+    a = dy * dy + d[2] * d[2]
+    if a > 0.0:
+        b = py * dy + oz * d[2]
+        q = py * py + oz * oz - hw * hw
+        disc = b * b - a * q
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            for t in ((-b - sq) / a, (-b + sq) / a):
+                if t > 0.0 and abs(px + t * dx) <= hl and t < best:
+                    best = t
+    if dx != 0.0:
+        for cap in (-hl, hl):
+            t = (cap - px) / dx
+            if 0.0 < t < best:
+                y = py + t * dy
+                z = oz + t * d[2]
+                if y * y + z * z <= hw * hw:
+                    best = t
+    return best
+
+
+@njit
+def _objects(flat, depth, v, view, scene, lens, faces, emit):
+    """Draw the objects over row v: where a pixel's centre ray hits one before the room, its colour and depth.
+
+    ``faces[u]`` becomes -1 there (no beacon is drawn over it); ``emit[u]`` is 1
+    where the nearest hit is a lamp (drawn at full white after the sensor model).
+    """
+    obox = view.obox
+    objects = scene.objects
+    for u in range(depth.shape[1]):
+        emit[u] = 0
+    for k in range(objects.shape[0]):
+        if v < obox[k, 0] or v >= obox[k, 1]:
+            continue
+        for u in range(obox[k, 2], obox[k, 3]):
+            x = lens.centres[v, u, 0]
+            y = lens.centres[v, u, 1]
+            R = view.R
+            d = (R[0, 0] * x + R[0, 1] * y + R[0, 2], R[1, 0] * x + R[1, 1] * y + R[1, 2],
+                 R[2, 0] * x + R[2, 1] * y + R[2, 2])
+            t = _hit_object(objects[k], view.c, d)
+            # on-ceiling objects (drop 0) win the tie with the ceiling
+            if t <= depth[v, u] * (1.0 + 1e-6):  # (depth is float32)
+                depth[v, u] = t
+                faces[u] = -1
+                emit[u] = 1 if objects[k, O_EMIT] > 0.0 else 0
+                flat[v, 3 * u] = np.uint8(objects[k, O_R])
+                flat[v, 3 * u + 1] = np.uint8(objects[k, O_G])
+                flat[v, 3 * u + 2] = np.uint8(objects[k, O_B])
+
+
+@njit
+def object_boxes(R, c, ceiling_z, objects, K, k, extent, size):
+    """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the corners of their bounding boxes."""
+    k1, k2, p1, p2, k3 = k
+    r_max, ex0, ex1, ey0, ey1 = extent
+    width, height = size
+    N = objects.shape[0]
+    box = np.zeros((N, 4), dtype=np.int64)
+    for n in range(N):
+        ob = objects[n]
+        hl = ob[O_HL]
+        hw = ob[O_HW]
+        umin = np.inf
+        umax = -np.inf
+        vmin = np.inf
+        vmax = -np.inf
+        whole = False
+        behind = False
+        nx0 = np.inf
+        nx1 = -np.inf
+        ny0 = np.inf
+        ny1 = -np.inf
+        for j in range(8):
+            lx = hl if j & 1 else -hl
+            ly = hw if j & 2 else -hw
+            wz = ob[O_Z1] if j & 4 else ob[O_Z0]
+            wx = ob[O_X] + ob[O_COS] * lx - ob[O_SIN] * ly - c[0]
+            wy = ob[O_Y] + ob[O_SIN] * lx + ob[O_COS] * ly - c[1]
+            wz = wz - c[2]
+            px = R[0, 0] * wx + R[1, 0] * wy + R[2, 0] * wz
+            py = R[0, 1] * wx + R[1, 1] * wy + R[2, 1] * wz
+            pz = R[0, 2] * wx + R[1, 2] * wy + R[2, 2] * wz
+            if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
+                behind = True
+                break
+            xn = px / pz
+            yn = py / pz
+            nx0 = min(nx0, xn)
+            nx1 = max(nx1, xn)
+            ny0 = min(ny0, yn)
+            ny1 = max(ny1, yn)
+            if xn * xn + yn * yn > r_max * r_max:
+                whole = True
+                continue
+            xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
+            u = K[0, 0] * xd + K[0, 2]
+            v = K[1, 1] * yd + K[1, 2]
+            umin = min(umin, u)
+            umax = max(umax, u)
+            vmin = min(vmin, v)
+            vmax = max(vmax, v)
+        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
+            continue
+        if whole or behind:
+            box[n, 1] = height
+            box[n, 3] = width
+            continue
+        # the box's projection holds the object's; 2 px of margin cover its edges' curvature through the lens
+        v0 = max(math.floor(vmin - 2.0), 0.0)
+        v1 = min(math.ceil(vmax + 2.0) + 1.0, float(height))
+        u0 = max(math.floor(umin - 2.0), 0.0)
+        u1 = min(math.ceil(umax + 2.0) + 1.0, float(width))
+        if v1 > v0 and u1 > u0:
+            box[n, 0] = int(v0)
+            box[n, 1] = int(v1)
+            box[n, 2] = int(u0)
+            box[n, 3] = int(u1)
+    return box
+
+
+@njit
 def render_rows(first, step, rgb, depth, view, scene, lens, noise):
     """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens.
 
@@ -263,15 +486,23 @@ def render_rows(first, step, rgb, depth, view, scene, lens, noise):
     H, W = depth.shape
     flat = rgb.reshape(H, W * 3)
     faces = np.empty(W, np.int64)
+    emit = np.zeros(W, np.int64)
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
     span = np.uint64(max(noise.table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         _background(flat, depth, v, view, scene, lens, faces)
+        if scene.objects.shape[0] > 0:
+            _objects(flat, depth, v, view, scene, lens, faces, emit)
         if view.bbox.shape[0] > 0:
             _beacons(flat, v, view, scene, lens, faces)
         if noisy:
             off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
             _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
+        for u in range(W):  # lamps saturate the sensor whatever the exposure
+            if emit[u]:
+                flat[v, 3 * u] = 255
+                flat[v, 3 * u + 1] = 255
+                flat[v, 3 * u + 2] = 255
 
 
 @njit(parallel=True)

@@ -23,6 +23,7 @@ The result is checked once more with :func:`omniloc.coverage.visible_mask`.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -30,9 +31,11 @@ import numpy as np
 from .._jit import njit
 from .coverage import Coverage, coverage, pose_grid
 from ..geometry.camera import Camera
-from .model import DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
+from .uniqueness import Uniqueness, make_views_unique
+from ..errors import InputError
+from .model import RING_COUNTS, DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
-__all__ = ["LayoutConfig", "Layout", "propose_layout", "default_radii", "assign_codes", "tiled_world", "draw_layout",
+__all__ = ["LayoutConfig", "Layout", "propose_layout", "TooFewCodes", "LayoutTimeLimit", "default_radii", "assign_codes", "tiled_world", "draw_layout",
            "plot_layout"]
 
 
@@ -107,11 +110,15 @@ class Layout:
         Beacons in view on the check grid, from :func:`omniloc.coverage.visible_mask`.
     lattice_beacons : int
         Beacons of the best regular lattice, before the local search removed any.
+    uniqueness : Uniqueness, optional
+        Whether every view of the check grid identifies its pose, and the margin
+        (:func:`omniloc.world.uniqueness.view_uniqueness`).
     """
 
     world: World
     coverage: Coverage
     lattice_beacons: int
+    uniqueness: "Uniqueness | None" = None
 
     @property
     def complete(self) -> bool:
@@ -123,12 +130,26 @@ class Layout:
         codes = [b.code for b in self.world.beacons]
         return {
             "beacons": len(codes),
+            "rings": sorted({len(c) for c in codes}),
             "distinct_codes": len(set(codes)),
             "codes_reused": len(codes) > len(set(codes)),
             "lattice_beacons": self.lattice_beacons,
             "complete": self.complete,
             **self.coverage.summary(),
+            **({"views": self.uniqueness.summary()} if self.uniqueness is not None else {}),
         }
+
+
+class TooFewCodes(InputError):
+    """The codes of the ring count asked for cannot repeat far enough apart; ``rings_needed`` would do."""
+
+    def __init__(self, message: str, rings_needed: int):
+        super().__init__(message)
+        self.rings_needed = rings_needed
+
+
+class LayoutTimeLimit(RuntimeError):
+    """The time limit passed before any layout met the guarantees (three usable beacons at every pose)."""
 
 
 def default_radii(rings: int) -> tuple[float, ...]:
@@ -337,6 +358,7 @@ class _Problem:
     lim: np.ndarray  # |x|, |y| limits of a beacon centre [m]
     px_per_m: float
     min_gap: float  # any two beacons' centres at least this apart (disks must not touch) [m]
+    deadline: float = math.inf  # time.monotonic() at which the search stops [s]
 
 
 def _min_gap(radii) -> float:
@@ -405,7 +427,7 @@ def _optimise(state: _State, rng: np.random.Generator, iterations: int, sigma0: 
 
     best, e = state, energy(state)
     for it in range(iterations):
-        if best.score[0] == 0:
+        if best.score[0] == 0 or (it % 64 == 0 and time.monotonic() > p.deadline):
             break
         frac = it / iterations
         temperature, sigma = 2.0 * (1 - frac) + 1e-3, sigma0 * (1 - 0.95 * frac)
@@ -461,9 +483,16 @@ def _lattices(room: Room, radius: float, max_beacons: int):
                 yield count, np.array(pts)
 
 
-def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 3,
-                   radii: tuple[float, ...] | None = None, config: LayoutConfig | None = None) -> Layout:
+def propose_layout(room: Room, camera: CameraParams | None = None, rings: int | None = 3,
+                   radii: tuple[float, ...] | None = None, config: LayoutConfig | None = None,
+                   time_limit: float | None = None, progress=None) -> Layout:
     """Propose beacon positions and codes for ``room``.
+
+    ``rings=None`` picks the fewest disks per beacon (from ``RING_COUNTS``) whose
+    codes can repeat far enough apart. ``time_limit`` [s]: stop searching then and
+    return the best layout found so far that meets the guarantees (raise
+    :class:`LayoutTimeLimit` when none does yet). ``progress``: a callable that
+    receives a short line of text at every stage of the search.
 
     Parameters
     ----------
@@ -489,6 +518,26 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
         When no layout of up to ``config.max_beacons`` beacons covers the room
         (camera footprint too small for the beacons, or too few codes).
     """
+    deadline = time.monotonic() + time_limit if time_limit is not None else math.inf
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
+        raise InputError(f"time_limit: expected a number of seconds > 0, got {time_limit!r}")
+    if rings is None and radii is not None:
+        rings = len(tuple(radii))
+    if rings is None:
+        r = RING_COUNTS[0]
+        while True:
+            try:
+                return _propose(room, camera, r, None if radii is None else radii, config, deadline, progress)
+            except TooFewCodes as exc:
+                if exc.rings_needed > RING_COUNTS[-1] or r == RING_COUNTS[-1]:
+                    raise
+                r = max(r + 1, exc.rings_needed)
+    return _propose(room, camera, rings, radii, config, deadline, progress)
+
+
+def _propose(room, camera, rings, radii, config, deadline, progress) -> Layout:
+    """:func:`propose_layout` for one ring count, until ``deadline`` (``time.monotonic()`` [s])."""
+    say = progress or (lambda text: None)
     camera = camera or CameraParams()
     config = config or LayoutConfig()
     default = default_radii(rings)  # validates rings
@@ -504,13 +553,17 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
     check = pose_grid(base, config.check_step, config.check_headings, config.margin)[3].reshape(-1, 3)
     lim = np.array([room.length / 2 - radii[0], room.width / 2 - radii[0]])
     problem = _Problem(view, design, config.min_spread, code_reuse_spacing(room, camera) + radii[0],
-                       len(codes_all), lim, cam.K[0, 0] / (room.height - camera.mount_height), _min_gap(radii))
+                       len(codes_all), lim, cam.K[0, 0] / (room.height - camera.mount_height), _min_gap(radii),
+                       deadline)
+    say(f"{rings} rings: regular lattice")
     rng = np.random.default_rng(config.seed)
     sigma0 = min(room.length, room.width, 2 * (room.height - camera.mount_height)) / 3
 
     lattice = None
     fit = int((2 * lim[0] / problem.min_gap + 1) * (2 * lim[1] / problem.min_gap + 1) * 1.2) + 1
     for count, xy in _lattices(room, radii[0], min(config.max_beacons, fit)):
+        if time.monotonic() > deadline:
+            raise LayoutTimeLimit("the time limit passed while searching the regular lattice; no layout yet")
         if count < 3 or _closest(xy) < problem.min_gap:
             continue
         state = _State(problem, xy, np.zeros(len(xy), dtype=int))
@@ -523,27 +576,34 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
             f"the {room.length} x {room.width} m room; the camera sees too little of the ceiling "
             f"({room.height - camera.mount_height:g} m away) - widen hfov or raise the ceiling"
         )
+    say(f"{rings} rings: {len(lattice.xy)}-beacon lattice; assigning codes")
     state = _State(problem, lattice.xy, _assign_codes(problem, lattice.xy))
     if state._conflicts():
         state = _optimise(state, rng, config.iterations, sigma0)
         if state._conflicts():
             needed = int(_assign_codes(replace(problem, n_codes=len(lattice.xy)), lattice.xy, balanced=False).max()) + 1
             rings_needed = next(n for n in range(rings, 64) if 3 * 2 ** (n - 1) >= needed)
-            raise ValueError(
+            if time.monotonic() > deadline:
+                raise LayoutTimeLimit("the time limit passed while separating equal codes; no layout yet")
+            raise TooFewCodes(
                 f"the {room.length:g} x {room.width:g} m room needs about {len(lattice.xy)} beacons, and a code may "
                 f"repeat only {problem.reuse:.2f} m apart (camera footprint diagonal on the ceiling plus the disk "
                 f"radius): {len(codes_all)} codes of {rings} rings are too few, about {needed} are needed; "
-                f"use --rings {rings_needed}"
+                f"use --rings {rings_needed}", rings_needed
             )
+    say(f"{rings} rings: covering the check grid")
     state, problem = _robust(state, problem, check, rng, config, sigma0, grow=True)
     if state is None:
+        if time.monotonic() > deadline:
+            raise LayoutTimeLimit("the time limit passed before a layout covered every pose of the check grid")
         raise ValueError(
             f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with codes that repeat "
             f"only more than {problem.reuse:.2f} m apart ({len(codes_all)} codes); use more rings (--rings) "
             "or more --iterations"
         )
     best = state
-    while len(best.xy) > 3:
+    while len(best.xy) > 3 and time.monotonic() <= deadline:
+        say(f"{rings} rings: {len(best.xy)} beacons cover every pose; trying one fewer")
         found = None
         scores = [best.without(i).score for i in range(len(best.xy))]
         for i in sorted(range(len(scores)), key=scores.__getitem__)[: config.attempts]:
@@ -556,6 +616,7 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int = 
         if found is None:
             break
         best, problem = found
+    say(f"{rings} rings: {len(best.xy)} beacons; checking that every view is unique")
     return _finish(best, base, radii, codes_all, len(lattice.xy), config)
 
 
@@ -596,8 +657,11 @@ def _finish(state: _State, base: World, radii, codes_all, lattice_beacons: int, 
             codes = balanced
     beacons = tuple(Beacon(codes_all[c], float(x) + 0.0, float(y) + 0.0, radii) for c, (x, y) in zip(codes, xy))
     world = World(room=base.room, beacons=beacons, camera=base.camera, robot=base.robot)
+    # codes only move to codes no neighbour within the reuse distance has: coverage is unchanged
+    world, views = make_views_unique(world, step=max(config.check_step, 0.25), headings=8, margin=config.margin,
+                                     seed=config.seed)
     cov = coverage(world, config.check_step, config.check_headings, config.margin, min_spread=config.min_spread)
-    return Layout(world=world, coverage=cov, lattice_beacons=lattice_beacons)
+    return Layout(world=world, coverage=cov, lattice_beacons=lattice_beacons, uniqueness=views)
 
 
 # --------------------------------------------------------------------------- tiled worlds
@@ -654,7 +718,7 @@ def assign_codes(xy, n_codes: int, reuse: float) -> np.ndarray:
 
 
 def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams | None = None,
-                radii: tuple[float, ...] | None = None) -> World:
+                radii: tuple[float, ...] | None = None, seed: int | None = None) -> World:
     """A world with beacons on a staggered (triangular) lattice of spacing ``pitch`` [m] and codes from
     :func:`assign_codes`: quick large maps for tests and benchmarks (no coverage guarantee; see
     :func:`propose_layout` for that).
@@ -669,6 +733,10 @@ def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams |
     camera : CameraParams, optional
     radii : tuple of float, optional
         Default :func:`default_radii`.
+    seed : int, optional
+        None: codes are assigned in lattice order, so the arrangement of codes
+        repeats across the map (views are ambiguous without a prior). An
+        integer: in a seeded random order, so repeated arrangements are unlikely.
 
     Raises
     ------
@@ -693,6 +761,8 @@ def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams |
         xs = (np.arange(nx) - (nx - 1) / 2) * pitch + shift / 2
         pts += [(x, y) for x in xs if abs(x) <= half_x]
     xy = np.round(np.array(pts), 4)
+    if seed is not None:
+        xy = xy[np.random.default_rng(seed).permutation(len(xy))]
     codes = assign_codes(xy, len(codes_all), code_reuse_spacing(room, camera) + radii[0])
     beacons = tuple(Beacon(codes_all[c], float(x), float(y), radii) for c, (x, y) in zip(codes, xy))
     return World(room=room, beacons=beacons, camera=camera)

@@ -73,6 +73,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -302,6 +303,111 @@ def _prior_pose(prior):
     return p
 
 
+# --------------------------------------------------------------------------- measurements
+
+# columns of the per-detection measurement table built by _measurements
+_BEARING, _POINT, _RANGE, _NORMAL, _PIXELS = slice(0, 3), slice(3, 6), 6, slice(7, 10), 10
+_COLUMNS = 11
+
+
+class _Measurements(NamedTuple):
+    """What each detection whose code is in the map measured, camera frame, as arrays."""
+
+    bearing: np.ndarray  # (n, 3) unit direction to the beacon centre
+    point: np.ndarray  # (n, 3) beacon centre [m], NaN rows without depth
+    range: np.ndarray  # (n,) distance to the centre [m], NaN without depth
+    normal: np.ndarray  # (n, 3) ceiling normal, NaN rows without a plane fit
+    n_pixels: np.ndarray  # (n,) pixels of the beacon (weights), >= 1
+    has_point: np.ndarray  # (n,) bool: point and range known
+
+
+def _measurements(known) -> _Measurements:
+    """The measurement table of the detections ``known`` [(index, Detection)]; ValueError naming a bad field.
+
+    A range without a point, or a point without a range, gives the other.
+    """
+    try:
+        A = np.array(
+            [
+                (*d.bearing, *(_NAN_ROW if d.point_camera is None else d.point_camera),
+                 math.nan if d.range_m is None else d.range_m,
+                 *(_NAN_ROW if d.normal_camera is None else d.normal_camera), d.n_pixels)
+                for _, d in known
+            ],
+            dtype=float,
+        )
+        if A.shape != (len(known), _COLUMNS):
+            raise ValueError
+    except (TypeError, ValueError):
+        A = None
+    complete = A is not None and bool(np.isfinite(A).all())  # the usual case: every field given
+    if not complete and (A is None or not _fields_ok(A)):
+        _check_fields(known)  # raises, naming the detection
+    bear = np.ascontiguousarray(A[:, _BEARING])
+    pts = np.ascontiguousarray(A[:, _POINT])
+    rng = np.ascontiguousarray(A[:, _RANGE])
+    nrm = np.ascontiguousarray(A[:, _NORMAL])
+    given_r = ~np.isnan(rng)
+    if np.any(given_r & ~(rng > 0)):
+        k = int(np.flatnonzero(given_r & ~(rng > 0))[0])
+        raise ValueError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
+    if not complete:
+        no_pt = np.isnan(pts[:, 0]) & given_r
+        if no_pt.any():
+            pts[no_pt] = bear[no_pt] / np.linalg.norm(bear[no_pt], axis=1)[:, None] * rng[no_pt, None]
+        no_r = ~given_r & ~np.isnan(pts[:, 0])
+        if no_r.any():
+            rng[no_r] = np.linalg.norm(pts[no_r], axis=1)
+    return _Measurements(bear, pts, rng, nrm, np.maximum(A[:, _PIXELS], 1.0), np.isfinite(rng))
+
+
+class _Levelled(NamedTuple):
+    """The detections in the levelled robot frame, the attitude and the ceiling distance."""
+
+    src: np.ndarray  # (n, 2) beacon centres in the levelled robot frame at the ceiling distance [m]
+    nL: np.ndarray  # (n, 2) levelled normalised image coordinates
+    good: np.ndarray  # (n,) bool: usable (looking up, range consistent)
+    bad_range: np.ndarray  # (n,) bool: dropped for a wrong range
+    tilt: tuple  # (roll, pitch) [deg] relative to the nominal mount
+    tilt_std: float  # [rad]
+    h: float  # camera-to-ceiling distance [m]
+    h_std: float  # [m]
+
+
+def _level(meas: _Measurements, R_rc, t_rc, h0: float, cfg: LocalizerConfig) -> _Levelled:
+    """Attitude from the normals (or the plane through the points), levelled bearings, ceiling
+    distance and the range check, in one compiled pass."""
+    ref_up = np.ascontiguousarray(R_rc[2, :])  # nominal up, camera frame
+    has_n = np.isfinite(meas.normal[:, 0])
+    fallback_up = ref_up
+    measured_plane = False
+    if not has_n.any() and meas.has_point.sum() >= 3:
+        try:
+            cand = plane_normal(meas.point[meas.has_point])
+            if cand @ ref_up >= math.cos(math.radians(cfg.max_tilt_deg)):
+                fallback_up, measured_plane = cand, True
+        except ValueError:
+            pass
+    n = len(meas.range)
+    src = np.empty((n, 2))
+    nL = np.empty((n, 2))
+    good = np.empty(n, dtype=np.bool_)
+    bad_range = np.empty(n, dtype=np.bool_)
+    n_used, roll, pitch, tilt_std, h, h_std = _level_kernel(
+        meas.bearing, meas.point, meas.has_point, meas.normal, has_n, meas.n_pixels, np.ascontiguousarray(R_rc),
+        np.ascontiguousarray(t_rc), h0, math.cos(math.radians(cfg.max_tilt_deg)),
+        max(cfg.range_tolerance, 3 * cfg.range_std), 1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2,
+        ref_up, fallback_up, src, nL, good, bad_range,
+    )
+    if n_used == 0 and not measured_plane:
+        tilt = (0.0, 0.0)
+        tilt_std = math.radians(cfg.max_tilt_deg) / 3  # nothing measured it: as much as allowed
+    else:
+        tilt = (math.degrees(roll), math.degrees(pitch))
+    tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, math.radians(cfg.tilt_std_floor_deg))
+    return _Levelled(src, nL, good, bad_range, tilt, tilt_std, h, h_std)
+
+
 # --------------------------------------------------------------------------- main
 
 
@@ -367,76 +473,11 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         seen = sorted({str(d.code) for d in dets})
         return _fail(name, f"none of the detected beacons ({', '.join(seen)}) is in the map")
     codes = [d.code for _, d in known]
-    try:
-        A = np.array(
-            [
-                (*d.bearing, *(_NAN_ROW if d.point_camera is None else d.point_camera),
-                 math.nan if d.range_m is None else d.range_m,
-                 *(_NAN_ROW if d.normal_camera is None else d.normal_camera), d.n_pixels)
-                for _, d in known
-            ],
-            dtype=float,
-        )
-        if A.shape != (len(known), 11):
-            raise ValueError
-    except (TypeError, ValueError):
-        A = None
-    complete = A is not None and bool(np.isfinite(A).all())  # the usual case: every field given
-    if not complete and (A is None or not _fields_ok(A)):
-        _check_fields(known)  # raises, naming the detection
-    bear = np.ascontiguousarray(A[:, 0:3])
-    pts = np.ascontiguousarray(A[:, 3:6])
-    rng = np.ascontiguousarray(A[:, 6])
-    nrm = np.ascontiguousarray(A[:, 7:10])
-    npx = A[:, 10]
-    if complete:
-        if not (rng > 0).all():
-            k = int(np.flatnonzero(~(rng > 0))[0])
-            raise ValueError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
-    else:
-        given_r = ~np.isnan(rng)
-        if np.any(given_r & ~(rng > 0)):
-            k = int(np.flatnonzero(given_r & ~(rng > 0))[0])
-            raise ValueError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
-        # a range without a point, or a point without a range: make the other
-        no_pt = np.isnan(pts[:, 0]) & given_r
-        if no_pt.any():
-            pts[no_pt] = bear[no_pt] / np.linalg.norm(bear[no_pt], axis=1)[:, None] * rng[no_pt, None]
-        no_r = ~given_r & ~np.isnan(pts[:, 0])
-        if no_r.any():
-            rng[no_r] = np.linalg.norm(pts[no_r], axis=1)
-    npx = np.maximum(npx, 1.0)
-    has_pt = np.isfinite(rng)
-
-    # ---- attitude, levelled bearings, ceiling distance, wrong ranges (one compiled pass)
-    ref_up = np.ascontiguousarray(R_rc[2, :])  # nominal up, camera frame
-    has_n = np.isfinite(nrm[:, 0])
-    fallback_up = ref_up
-    measured_plane = False
-    if not has_n.any() and has_pt.sum() >= 3:
-        try:
-            cand = plane_normal(pts[has_pt])
-            if cand @ ref_up >= math.cos(math.radians(cfg.max_tilt_deg)):
-                fallback_up, measured_plane = cand, True
-        except ValueError:
-            pass
-    n = len(codes)
-    src = np.empty((n, 2))
-    nL = np.empty((n, 2))
-    good = np.empty(n, dtype=np.bool_)
-    bad_range = np.empty(n, dtype=np.bool_)
-    n_used, roll, pitch, tilt_std, h, h_std = _level_kernel(
-        bear, pts, has_pt, nrm, has_n, npx, np.ascontiguousarray(R_rc), np.ascontiguousarray(t_rc),
-        h0, math.cos(math.radians(cfg.max_tilt_deg)), max(cfg.range_tolerance, 3 * cfg.range_std),
-        1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2, ref_up, fallback_up,
-        src, nL, good, bad_range,
-    )
-    if n_used == 0 and not measured_plane:
-        tilt = (0.0, 0.0)
-        tilt_std = math.radians(cfg.max_tilt_deg) / 3  # nothing measured it: as much as allowed
-    else:
-        tilt = (math.degrees(roll), math.degrees(pitch))
-    tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, math.radians(cfg.tilt_std_floor_deg))
+    meas = _measurements(known)
+    lev = _level(meas, R_rc, t_rc, h0, cfg)
+    good, bad_range, tilt, h = lev.good, lev.bad_range, lev.tilt, lev.h
+    src, nL, tilt_std, h_std = lev.src, lev.nL, lev.tilt_std, lev.h_std
+    rng, has_pt = meas.range, meas.has_point
     sig_lat = cfg.pixel_std / focal * h
     thr = max(cfg.outlier_threshold, 6 * sig_lat)
 

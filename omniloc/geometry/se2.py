@@ -26,6 +26,7 @@ def wrap_angle(angle):
     """Wrap an angle or array of angles [rad] to (-pi, pi]."""
     a = np.asarray(angle, dtype=float)
     wrapped = np.pi - np.mod(np.pi - a, 2 * np.pi)
+    wrapped = np.where(wrapped <= -np.pi, wrapped + 2 * np.pi, wrapped)  # the modulo may round up to 2 pi
     return float(wrapped) if wrapped.ndim == 0 else wrapped
 
 

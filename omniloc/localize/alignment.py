@@ -80,10 +80,12 @@ def align_2d(source, target, weights=None) -> np.ndarray:
     [2.0, 0.0, 1.570796326795]
     """
     s, q, w = _check_pair(source, target, weights)
-    return _align(s, q, w)
+    return align_unchecked(s, q, w)
 
 
-def _align(s: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
+def align_unchecked(s: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """:func:`align_2d` for arrays already checked (N >= 2 finite points, weights >= 0): (x, y, theta)
+    [m, m, rad]; DegenerateGeometryError when the weighted source points coincide."""
     x, y, th, spread, scale2 = align_kernel(
         np.ascontiguousarray(s, dtype=np.float64), np.ascontiguousarray(q, dtype=np.float64),
         np.ascontiguousarray(w, dtype=np.float64))
@@ -206,7 +208,7 @@ def _refine(s, q, p, L, max_iter):
     p = np.array(p, dtype=np.float64)
     cov = np.empty((3, 3))
     e = np.empty_like(s)
-    _refine_kernel(s, q, L, p, max_iter, cov, e)
+    refine_kernel(s, q, L, p, max_iter, cov, e)
     return p, cov, e
 
 
@@ -232,8 +234,8 @@ def _inv3(H, out):
 
 
 @njit
-def _refine_kernel(s, q, L, p, max_iter, cov, e):
-    """Gauss-Newton for (x, y, theta) in place in ``p``; covariance into ``cov``, residuals into ``e``.
+def refine_kernel(s, q, L, p, max_iter, cov, e):
+    """Compiled core of :func:`refine_alignment` (no validation). Gauss-Newton for (x, y, theta) in place in ``p``; covariance into ``cov``, residuals into ``e``.
 
     Returns the number of iterations, or -1 when the normal matrix is singular
     (``cov`` is then inf).
@@ -295,12 +297,6 @@ def _wrap(a):
     if a <= -math.pi:
         a += 2.0 * math.pi
     return a
-
-
-def wrap(a: float) -> float:
-    """Angle [rad] wrapped to (-pi, pi], exactly: never returns -pi."""
-    a = math.pi - ((math.pi - float(a)) % (2.0 * math.pi))
-    return a + 2.0 * math.pi if a <= -math.pi else a
 
 
 @njit

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.se2 import wrap_angle
+
 from .._jit import njit
 
 __all__ = ["EKFParams", "PoseEKF", "RawEstimator", "make_estimator", "ESTIMATORS"]
@@ -26,10 +28,6 @@ ESTIMATORS = ("ekf", "raw")
 
 # Used when a fix comes without a usable covariance [m^2, m^2, rad^2].
 _DEFAULT_FIX_COV = np.diag([1e-3**2, 1e-3**2, math.radians(0.1) ** 2])
-
-
-def _wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -212,7 +210,7 @@ class PoseEKF:
     def reset(self, pose, cov) -> None:
         """Start from ``pose`` (3,) with covariance ``cov`` (3, 3)."""
         self.x = np.array(pose, dtype=np.float64)
-        self.x[2] = _wrap(self.x[2])
+        self.x[2] = wrap_angle(self.x[2])
         self.P = np.array(cov, dtype=np.float64)
         self.initialized = True
         self.rejects = 0
@@ -265,10 +263,10 @@ class RawEstimator:
         c, s = math.cos(self.x[2]), math.sin(self.x[2])
         self.x[0] += c * dx - s * dy
         self.x[1] += s * dx + c * dy
-        self.x[2] = _wrap(self.x[2] + dth)
+        self.x[2] = wrap_angle(self.x[2] + dth)
 
     def update(self, fix) -> bool:
-        self.x = np.array([fix.x, fix.y, _wrap(float(fix.theta))], dtype=float)
+        self.x = np.array([fix.x, fix.y, wrap_angle(float(fix.theta))], dtype=float)
         self.initialized = True
         return True
 

@@ -79,15 +79,15 @@ import numpy as np
 
 from .._jit import njit
 from ..geometry.se2 import wrap_angle
-from .alignment import _align, _refine_kernel, wrap
+from .alignment import align_unchecked, refine_kernel
 from .association import MAX_HYPOTHESES, hypotheses, inliers, map_index
 from .tilt import plane_normal
 from .trilateration import (
     MIN_FLATNESS,
     DegenerateGeometryError,
-    _triangle_flatness,
+    triangle_flatness,
     dop,
-    _multilaterate_unchecked,
+    multilaterate_unchecked,
     trilaterate,
     trilateration_covariance,
 )
@@ -543,7 +543,7 @@ def _associate(codes, index, src, the_map, thr, prior, gate):
         mapi = np.array([index[c][0] for c in codes])
         q = map_xy[mapi]
         try:
-            pose = _align(src, q, np.ones(n))
+            pose = align_unchecked(src, q, np.ones(n))
         except DegenerateGeometryError:
             return "the beacons' image positions coincide"
         r = _res_norm(src, q, pose)
@@ -571,12 +571,12 @@ def _associate(codes, index, src, the_map, thr, prior, gate):
     if isinstance(best, str):
         return best
     sel, mapi, _ = inliers(src, det_code, by_code, thr, best)
-    pose = _align(src[sel], map_xy[mapi], np.ones(len(sel)))
+    pose = align_unchecked(src[sel], map_xy[mapi], np.ones(len(sel)))
     # one more pass with the refitted pose
     sel2, mapi2, _ = inliers(src, det_code, by_code, thr, pose)
     if len(sel2) >= len(sel) and len(sel2) >= 2:
         sel, mapi = sel2, mapi2
-        pose = _align(src[sel], map_xy[mapi], np.ones(len(sel)))
+        pose = align_unchecked(src[sel], map_xy[mapi], np.ones(len(sel)))
     if len(sel) < 2:
         return f"no two of the {n} beacons ({', '.join(codes)}) agree with the map"
     return sel, mapi, pose
@@ -655,7 +655,7 @@ def _fix_pose(cm, det_i, mapi, map_xy, pose0):
         ok=True,
         x=float(pose[0]),
         y=float(pose[1]),
-        theta=wrap(pose[2]),
+        theta=wrap_angle(pose[2]),
         covariance=_tilt_cov(cov, cm),
         residual_m=resid,
         codes_used=tuple(cm.codes[i] for i in det_i),
@@ -678,7 +678,7 @@ def _pose_refine_kernel(s, q, nl, var_lat, var_h, pose, max_iter, cov, e):
         L[i, 0, 1] = -b / det
         L[i, 1, 0] = -b / det
         L[i, 1, 1] = a / det
-    return _refine_kernel(s, q, L, pose, max_iter, cov, e)
+    return refine_kernel(s, q, L, pose, max_iter, cov, e)
 
 
 def _heading_at(m, q):
@@ -715,7 +715,7 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
         if len(ri) > 3:
             triples = np.array(list(itertools.combinations(range(len(ri)), 3)))
             anchors3 = np.concatenate([Q[triples], np.full(triples.shape + (1,), h)], axis=-1)
-            ok = _triangle_flatness(Q[triples]) >= MIN_FLATNESS
+            ok = triangle_flatness(Q[triples]) >= MIN_FLATNESS
             dops = np.where(ok, dop(anchors3, np.append(cam0, 0.0)[None, :]), np.inf)
             k = int(np.argmin(dops))
             use = triples[k]
@@ -736,7 +736,7 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
         sig = cm.range_std * R / dd  # std of the horizontal range
         w = 1.0 / sig**2
         try:
-            cam, cov_c = _multilaterate_unchecked(Q, d, w / w.max(), sig)
+            cam, cov_c = multilaterate_unchecked(Q, d, w / w.max(), sig)
         except DegenerateGeometryError:
             return _fail(name, "the beacons with ranges are collinear", cm.tilt)
         head_i = det_i
@@ -763,7 +763,7 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
         ok=True,
         x=float(xy[0]),
         y=float(xy[1]),
-        theta=wrap(th),
+        theta=wrap_angle(th),
         covariance=cov3,  # ranges do not depend on the tilt
         residual_m=float(np.sqrt((rr**2).mean())),
         codes_used=tuple(cm.codes[i] for i in sorted(used_i)),

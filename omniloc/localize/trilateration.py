@@ -98,14 +98,14 @@ def flatness(anchors, weights=None) -> float:
 
 def _flatness(a: np.ndarray, w: np.ndarray) -> float:
     if a.shape[0] == 3 and np.all(w > 0):
-        return float(_triangle_flatness(a))
+        return float(triangle_flatness(a))
     sw = np.sqrt(w / w.sum())[:, None]
     c = (a * w[:, None]).sum(axis=0) / w.sum()
     s = np.linalg.svd((a - c) * sw, compute_uv=False)
     return float(s[-1] / s[0]) if s[0] > 0 else 0.0
 
 
-def _triangle_flatness(a: np.ndarray) -> np.ndarray:
+def triangle_flatness(a: np.ndarray) -> np.ndarray:
     """2 * area / longest side**2 of triangles (..., 3, 2); 0 for a zero-size triangle."""
     e1 = a[..., 1, :] - a[..., 0, :]
     e2 = a[..., 2, :] - a[..., 1, :]
@@ -159,7 +159,7 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     if a.shape[-2:] != (3, 2):
         raise ValueError(f"anchors: expected shape (..., 3, 2), got shape {a.shape}")
     d = _distances(distances, a.shape[:-1])
-    f = _triangle_flatness(a)
+    f = triangle_flatness(a)
     bad = ~(f >= min_flatness)
     if np.any(bad):
         idx = np.argwhere(bad)
@@ -217,9 +217,9 @@ def _scatter_flatness(a: np.ndarray, w: np.ndarray) -> float:
     return math.sqrt(lmin / lmax) if lmax > 0 else 0.0
 
 
-def _multilaterate_unchecked(a, d, w, s, min_flatness=MIN_FLATNESS):
+def multilaterate_unchecked(a, d, w, s, min_flatness=MIN_FLATNESS):
     """multilaterate_with_covariance for arrays already validated (N >= 3, finite, w > 0)."""
-    f = _triangle_flatness(a) if len(a) == 3 else _scatter_flatness(a, w)
+    f = triangle_flatness(a) if len(a) == 3 else _scatter_flatness(a, w)
     if not f >= min_flatness:
         raise DegenerateGeometryError(f"anchors: collinear, flatness {float(f):.3g} < {min_flatness:g}")
     c = (w @ a) / w.sum()

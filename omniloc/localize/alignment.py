@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .._jit import njit
+from ..geometry.linalg import inv_sym3
 from .trilateration import DegenerateGeometryError
 
 __all__ = ["align_2d", "refine_alignment", "alignment_residuals"]
@@ -213,27 +214,6 @@ def _refine(s, q, p, L, max_iter):
 
 
 @njit
-def _inv3(H, out):
-    """Inverse of a symmetric 3 x 3 matrix by cofactors into ``out``; False when singular."""
-    a, b, c = H[0, 0], H[0, 1], H[0, 2]
-    d, e, f = H[1, 1], H[1, 2], H[2, 2]
-    A = d * f - e * e
-    B = c * e - b * f
-    C = b * e - c * d
-    det = a * A + b * B + c * C
-    scale = abs(a * d * f) + abs(b * b * f) + abs(c * c * d) + abs(a * e * e) + 1e-300
-    if not abs(det) > 1e-14 * scale:
-        return False
-    out[0, 0] = A / det
-    out[0, 1] = out[1, 0] = B / det
-    out[0, 2] = out[2, 0] = C / det
-    out[1, 1] = (a * f - c * c) / det
-    out[1, 2] = out[2, 1] = (b * c - a * e) / det
-    out[2, 2] = (a * d - b * b) / det
-    return True
-
-
-@njit
 def refine_kernel(s, q, L, p, max_iter, cov, e):
     """Compiled core of :func:`refine_alignment` (no validation). Gauss-Newton for (x, y, theta) in place in ``p``; covariance into ``cov``, residuals into ``e``.
 
@@ -274,7 +254,7 @@ def refine_kernel(s, q, L, p, max_iter, cov, e):
                 g[k] += LJ[0, k] * e0 + LJ[1, k] * e1
                 for m in range(3):
                     H[k, m] += J[0, k] * LJ[0, m] + J[1, k] * LJ[1, m]
-        if not _inv3(H, cov):
+        if inv_sym3(H, cov) == 0.0:
             cov[:] = np.inf
             _residuals_into(s, q, p, e)
             return -1

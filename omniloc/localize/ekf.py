@@ -21,6 +21,7 @@ import numpy as np
 from ..geometry.se2 import wrap_angle
 
 from .._jit import njit
+from ..geometry.linalg import inv_sym3
 
 __all__ = ["EKFParams", "PoseEKF", "RawEstimator", "make_estimator", "ESTIMATORS"]
 
@@ -80,27 +81,6 @@ def _matmul3(A, B, out):
 
 
 @njit
-def _inv3(A, out):
-    """out = inv(A) for a 3 x 3 array by the adjugate; returns the determinant."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
-    if det == 0.0:
-        return det
-    out[0, 0] = c00 / det
-    out[1, 0] = c01 / det
-    out[2, 0] = c02 / det
-    out[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) / det
-    out[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) / det
-    out[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) / det
-    out[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) / det
-    out[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) / det
-    out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) / det
-    return det
-
-
-@njit
 def _predict(x, P, dx, dy, dth, st, sr):
     """x <- x (+) (dx, dy, dth); P <- F P F^T + diag(st^2, st^2, sr^2), in place."""
     c, s = math.cos(x[2]), math.sin(x[2])
@@ -131,7 +111,7 @@ def _update(x, P, z, R, gate):
     y[2] = math.pi - (math.pi - y[2]) % (2.0 * math.pi)
     S = P + R
     Sinv = np.empty((3, 3))
-    if _inv3(S, Sinv) <= 0.0:
+    if inv_sym3(S, Sinv) <= 0.0:  # singular, or not a covariance
         return False
     d2 = 0.0
     for i in range(3):

@@ -67,7 +67,7 @@ def test_simulate_reaches_a_target(world_file, capsys):
     world, path = world_file
     target = (0.4, 0.3, 20.0)
     code = main(["simulate", "--world", str(path), "--target", ",".join(map(str, target)), "--noise", "none",
-                 "--json", "-", "--max-time", "40"])
+                 "--json", "-", "--max-time", "40", "--camera-rate", "10"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0, out.get("reason")
     assert out["reached"] and out["fixes"] == out["frames"] > 0

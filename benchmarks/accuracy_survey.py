@@ -7,9 +7,10 @@ noise from the true world, detect, and survey them against a nominal map with
 a grid of poses against the true map, the surveyed map (put on the truth by
 the best rigid alignment: the survey's gauge) and the nominal map.
 
-Cases: the default corridor; a 10 x 6 m hall (``omniloc layout --room 10,6,4
---rings 4``, or ``--hall FILE``); the hall with two beacons moved by 0.3 m
-from where the nominal map has them.
+Cases: the default corridor (12 beacons); a 10 x 6 m hall (``--hall FILE``,
+for example from ``omniloc layout --room 10,6,4 --rings 4``; by default 40
+beacons on a 1.2 m grid with 5-ring codes); the hall with two beacons moved by
+0.3 m from where the nominal map has them.
 
     python benchmarks/accuracy_survey.py [--frames 200] [--hall hall.toml] [--runs 3]
 
@@ -83,11 +84,16 @@ def aligned_rms(xy, truth):
 
 
 def hall_world(path):
+    """The hall from ``path``, or 40 beacons on a 1.2 m grid with 5-ring codes (no code repeats)."""
     if path:
         return load_world(path)
-    from omniloc.world.layout import propose_layout
+    from omniloc.world.layout import default_radii
+    from omniloc.world.model import Beacon, World, valid_codes
 
-    return propose_layout(Room(10.0, 6.0, 4.0), rings=4).world
+    codes = iter(valid_codes(5))
+    beacons = [Beacon(next(codes), -4.2 + 1.2 * i + 0.1 * (j % 2), -2.4 + 1.2 * j, default_radii(5))
+               for i in range(8) for j in range(5)]
+    return World(room=Room(10.0, 6.0, 4.0), beacons=tuple(beacons))
 
 
 def moved_world(world, indices, distance):
@@ -133,7 +139,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--map-error", type=float, default=0.02, help="nominal map error per axis [m]")
-    parser.add_argument("--hall", help="world file of the 10 x 6 m hall (default: propose_layout, 4 rings)")
+    parser.add_argument("--hall", help="world file of the 10 x 6 m hall (default: 40 beacons on a 1.2 m grid)")
     parser.add_argument("--grid", type=float, default=0.5, help="localization grid step [m]")
     parser.add_argument("--headings", type=int, default=4)
     parser.add_argument("--runs", type=int, default=3, help="timed survey runs per case")

@@ -203,3 +203,22 @@ def test_cli_survey_of_a_recorded_sequence(tmp_path, nominal, capsys):
         assert err.count("\n") == 1 and word in err
     assert main(["survey", "--frames", str(tmp_path / "none"), "--world", str(nom), "--out", str(out)]) == 2
     assert "no such directory" in capsys.readouterr().err
+
+
+def test_analytic_jacobian_matches_finite_differences(drive, nominal):
+    from scipy.optimize._numdiff import approx_derivative
+
+    from omniloc.localize import survey as s
+
+    cfg = SurveyConfig()
+    frames, camera, _ = s._check_inputs(drive[1][:25], nominal, None, None)
+    poses, tilt = s._initial_poses(frames, nominal, camera, cfg)
+    obs, _ = s._associate(frames, poses, nominal, camera, tilt, cfg.gate_m)
+    pb, x0, _ = s._build(obs, poses, sorted({j for _, j, _ in obs}), nominal, camera, cfg, (0.4, -0.3))
+    x = x0 + np.random.default_rng(0).normal(0, 1e-3, x0.shape)
+    x[-2:] = np.radians([0.5, -0.2])  # a tilt away from zero
+    analytic = s._jacobian(x, pb).toarray()
+    numeric = approx_derivative(lambda p: s._residuals(p, pb), x, method="3-point",
+                                sparsity=s._sparsity(pb)).toarray()
+    assert np.abs(analytic - numeric).max() < 1e-5 * np.abs(numeric).max()
+    assert not analytic[s._sparsity(pb).toarray() == 0].any()

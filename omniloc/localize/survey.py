@@ -10,7 +10,9 @@ tape-measured one, off by centimetres), and estimates
 - and every frame's robot pose (x, y, theta) on the way,
 
 by one joint least-squares fit (:func:`scipy.optimize.least_squares`, trust
-region, a robust loss and a sparse Jacobian) of what the detector measured:
+region, a robust loss, and an analytic sparse Jacobian whose pattern
+:func:`_sparsity` gives, the ``jac_sparsity`` a finite-difference fit would
+use; the tests check one against the other) of what the detector measured:
 each beacon's bearing (as normalised image coordinates, weighted in pixels),
 its range, and, when the tilt is estimated, the ceiling normal of each frame.
 
@@ -307,6 +309,75 @@ def _residuals(p, pb: _Problem) -> np.ndarray:
     return np.concatenate(parts)
 
 
+def _d_rotation(angle: float, axis: str) -> np.ndarray:
+    """Derivative of :func:`rotation_x` / :func:`rotation_y` with respect to the angle."""
+    c, s = math.cos(angle), math.sin(angle)
+    if axis == "x":
+        return np.array([[0.0, 0.0, 0.0], [0.0, -s, -c], [0.0, c, -s]])
+    return np.array([[-s, 0.0, c], [0.0, 0.0, 0.0], [-c, 0.0, -s]])
+
+
+def _jacobian(p, pb: _Problem):
+    """The Jacobian of :func:`_residuals`, analytic, as a sparse CSR matrix of the pattern of :func:`_sparsity`."""
+    from scipy.sparse import coo_matrix
+
+    poses, bxy, H, tilt = _unpack(p, pb)
+    F, M, K = pb.n_frames, pb.n_beacons, len(pb.frame)
+    R = _R_rc(pb, tilt)
+    x, y, th = poses[pb.frame].T
+    dx, dy = bxy[pb.beacon, 0] - x, bxy[pb.beacon, 1] - y
+    c, s = np.cos(th), np.sin(th)
+    pr = np.stack([c * dx + s * dy - pb.t_rc[0], -s * dx + c * dy - pb.t_rc[1], np.full_like(dx, H - pb.t_rc[2])],
+                  axis=1)
+    pc = pr @ R
+    zero, one = np.zeros(K), np.ones(K)
+    # d pr / d (x, y, theta, X, Y, H): (K, 3) each
+    dpr = [np.stack([-c, s, zero], 1), np.stack([-s, -c, zero], 1),
+           np.stack([pr[:, 1] + pb.t_rc[1], -(pr[:, 0] + pb.t_rc[0]), zero], 1),
+           np.stack([c, -s, zero], 1), np.stack([s, c, zero], 1), np.stack([zero, zero, one], 1)]
+    dpc = [d @ R for d in dpr]
+    cols = [3 * pb.frame, 3 * pb.frame + 1, 3 * pb.frame + 2, 3 * F + 2 * pb.beacon, 3 * F + 2 * pb.beacon + 1,
+            np.full(K, 3 * F + 2 * M)]
+    if pb.tilt:
+        Rx, Ry = rotation_x(tilt[0]), rotation_y(tilt[1])
+        dR = [_d_rotation(tilt[0], "x") @ Ry @ pb.R_rc0, Rx @ _d_rotation(tilt[1], "y") @ pb.R_rc0]
+        dpc += [pr @ d for d in dR]
+        dpr += [np.zeros((K, 3))] * 2
+        cols += [np.full(K, 3 * F + 2 * M + 1), np.full(K, 3 * F + 2 * M + 2)]
+    z = pc[:, 2]
+    g_pix = pb.focal * pb.w[0]
+    kr = np.flatnonzero(pb.has_rng)
+    rn = np.linalg.norm(pr[kr], axis=1)
+    rows_i, cols_i, vals = [], [], []
+    for d_c, d_r, col in zip(dpc, dpr, cols):
+        for axis in (0, 1):  # bearings
+            rows_i.append(2 * np.arange(K) + axis)
+            cols_i.append(col)
+            vals.append(g_pix * (d_c[:, axis] - pc[:, axis] / z * d_c[:, 2]) / z)
+        rows_i.append(2 * K + np.arange(len(kr)))  # ranges (a rotation keeps them)
+        cols_i.append(col[kr])
+        vals.append(pb.w[1] * (pr[kr] * d_r[kr]).sum(axis=1) / rn)
+    r0 = 2 * K + len(kr)
+    n_norm = len(pb.normals) if pb.tilt else 0
+    if n_norm:
+        for t, d in enumerate(dR):
+            for axis in (0, 1):
+                rows_i.append(r0 + 2 * np.arange(n_norm) + axis)
+                cols_i.append(np.full(n_norm, 3 * F + 2 * M + 1 + t))
+                vals.append(np.full(n_norm, -pb.w[2] * d[2, axis]))
+    g0 = r0 + 2 * n_norm
+    a = pb.nominal_xy - pb.nominal_xy.mean(axis=0)
+    A = max(float((a * a).sum()), 1e-12)
+    bx, by = 3 * F + 2 * np.arange(M), 3 * F + 2 * np.arange(M) + 1
+    rows_i += [np.full(M, g0), np.full(M, g0 + 1), np.full(M, g0 + 2), np.full(M, g0 + 2)]
+    cols_i += [bx, by, bx, by]
+    vals += [np.full(M, _GAUGE_W / M), np.full(M, _GAUGE_W / M), -_GAUGE_W * a[:, 1] / A, _GAUGE_W * a[:, 0] / A]
+    n_par = len(p)
+    J = coo_matrix((np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))),
+                   shape=(g0 + 3, n_par))
+    return J.tocsr()
+
+
 def _sparsity(pb: _Problem):
     """Which parameters each residual depends on (the ``jac_sparsity`` of the fit)."""
     from scipy.sparse import lil_matrix
@@ -573,7 +644,7 @@ def survey(frames, nominal: World, camera: Camera | None = None, anchors: dict |
             raise SurveyError(f"anchor {a} (code {nominal.beacons[a].code}): seen in {views[a]} frames, fewer than "
                               f"min_views = {cfg.min_views}, so it is not surveyed")
     pb, x0, frames_used = _build(obs, poses0, est_idx, nominal, camera, cfg, tilt_nominal)
-    res = least_squares(_residuals, x0, jac_sparsity=_sparsity(pb), args=(pb,), method="trf", loss=cfg.loss,
+    res = least_squares(_residuals, x0, jac=_jacobian, args=(pb,), method="trf", loss=cfg.loss,
                         f_scale=cfg.loss_scale, x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
     return _finish(res, pb, x0, frames_used, len(frames), nominal, camera, cfg, tilt_nominal, anchors, views,
                    estimated, est_idx, unmatched, t0)

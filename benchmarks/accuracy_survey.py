@@ -47,8 +47,11 @@ def drive(world, legs, frames: int) -> np.ndarray:
     """True poses of a closed-loop drive through ``legs`` (targets in turn), ``frames`` evenly spread."""
     start, poses = legs[0], []
     for target in legs[1:]:
+        rings = world.ring_counts
         res = simulate(world, SimConfig(target=target, start=start, controller="holonomic", noise="realistic",
-                                        max_time_s=120.0))
+                                        max_time_s=120.0), detect_options={} if rings == (3,) else {"rings": rings})
+        if not res.reached:
+            raise SystemExit(f"the survey drive did not reach {target}: {res.reason}")
         poses.append(res.trace.true)
         start = tuple(res.final_true)
     all_poses = np.concatenate(poses)
@@ -126,7 +129,8 @@ def run_case(name, true_world, map_base, legs, args):
     loc_surv = evaluate(true_world, EvalConfig(**grid), map_world=rigid(sv.world, g)).position_rms_m
     ev_nom = evaluate(true_world, EvalConfig(**grid, map_error_m=args.map_error), map_world=map_base)
     return {
-        "case": name, "beacons": len(true_world.beacons), "frames": len(frames), "used": sv.frames_used,
+        "case": name, "beacons": f"{int(sv.estimated.sum())} of {len(true_world.beacons)}", "frames": len(frames),
+        "used": sv.frames_used,
         "nominal_mm": 1000 * rms_n, "surveyed_mm": 1000 * rms_s,
         "height_mm": 1000 * abs(sv.ceiling_height - true_world.room.height),
         "moved": sv.moved, "time_s": statistics.median(times),
@@ -151,18 +155,19 @@ def main(argv=None) -> int:
     cases = []
     if not args.only or "corridor" in args.only:
         cases.append(("corridor 8 x 3", corridor, corridor, [(-3.5, -0.9, 0.0), (3.5, 0.9, math.pi)]))
-    hall_legs = [(-4.5, -1.5, 0.0), (4.5, -1.5, math.pi / 2), (4.5, 1.5, math.pi), (-4.5, 1.5, -math.pi / 2)]
+    # headings 0 and pi on the lanes: the image is 4.5 m wide across the hall there
+    hall_legs = [(-4.5, -1.5, 0.0), (4.5, -1.5, 0.0), (4.5, 1.5, math.pi / 2), (-4.5, 1.5, math.pi)]
     if hall is not None and (not args.only or "hall" in args.only):
         cases.append(("hall 10 x 6", hall, hall, hall_legs))
     if hall is not None and (not args.only or "moved" in args.only):
         cases.append(("hall, 2 moved 0.3 m", moved_world(hall, (3, 11), 0.3), hall, hall_legs))
-    head = ("case", "beacons", "frames", "nominal RMS [mm]", "surveyed RMS [mm]", "height err [mm]", "moved",
+    head = ("case", "surveyed", "frames", "nominal RMS [mm]", "surveyed RMS [mm]", "height err [mm]", "moved",
             "survey [s]", "loc. true [mm]", "loc. surveyed [mm]", "loc. nominal [mm]", "surveyed/true",
             "nominal/true")
     rows = []
     for name, true_world, base, legs in cases:
         r = run_case(name, true_world, base, legs, args)
-        rows.append((r["case"], str(r["beacons"]), f"{r['frames']} ({r['used']} used)", f"{r['nominal_mm']:.2f}",
+        rows.append((r["case"], r["beacons"], f"{r['frames']} ({r['used']} used)", f"{r['nominal_mm']:.2f}",
                      f"{r['surveyed_mm']:.3f}", f"{r['height_mm']:.3f}", ",".join(map(str, r["moved"])) or "-",
                      f"{r['time_s']:.2f}", f"{r['loc_true_mm']:.3f}", f"{r['loc_surveyed_mm']:.3f}",
                      f"{r['loc_nominal_mm']:.2f} (fix {100 * r['nominal_fix_rate']:.0f} %)",

@@ -1,5 +1,8 @@
 """``omniloc locate``: the robot's pose from one RGB-D frame (image files and camera.json).
 
+The camera's mount comes from camera.json's ``T_robot_camera`` when the file has
+it, else from the world's ``[camera]`` (``--world``, or the default world).
+
 Exit status: 0 with a fix; 1 when the frame gives no fix (too few or
 inconsistent beacons: not an error, the reason is printed and, with ``--json``,
 written with ``"ok": false``); 2 for bad input (missing or corrupt files,
@@ -10,20 +13,23 @@ from __future__ import annotations
 
 import math
 
-from ._args import add_world_argument, load_world_arg, write_json
+from . import CLIError
+from ._args import add_world_argument, check_outputs, load_world_arg, write_json
 
 HELP = "estimate the robot pose (x, y, theta) from an RGB image, a depth image and camera.json"
 
-_METHODS = ("best", "pose", "lsq", "paper")
-
 
 def add_arguments(parser) -> None:
+    from ..localize import METHODS
+
     parser.add_argument("--rgb", metavar="FILE", required=True, help="8-bit RGB PNG")
     parser.add_argument("--depth", metavar="FILE", required=True,
                         help="depth image: float32 .npy in metres or 16-bit PNG (camera.json depth_scale)")
-    parser.add_argument("--camera", metavar="FILE", required=True, help="camera.json (K, T_robot_camera, ...)")
+    parser.add_argument("--camera", metavar="FILE", required=True,
+                        help="camera.json (width, height, K; the mount T_robot_camera when known, "
+                             "else the world's [camera] mount is used)")
     add_world_argument(parser)
-    parser.add_argument("--method", choices=_METHODS, default="best",
+    parser.add_argument("--method", choices=METHODS, default="best",
                         help="paper: closed-form trilateration of the best triple; lsq: range least squares; "
                              "pose: 3-D beacon points aligned with the map; best (default): the most accurate, pose")
     parser.add_argument("--json", metavar="PATH", help="write the result as JSON to PATH ('-' for stdout only)")
@@ -35,11 +41,16 @@ def run(args) -> int:
     from ..localize.estimate import estimate_pose
     from ..vision.detect import detect
 
+    check_outputs((args.json, "--json", None))
     world = load_world_arg(args.world)
     rgb, depth, camera = read_frame_files(args.rgb, args.depth, args.camera)
+    if not camera.has_mount:  # an intrinsics-only camera file: the mount is the world's [camera]
+        from ..geometry.camera import Camera
+
+        camera = camera.with_mount(Camera.from_params(world.camera).T_robot_camera)
     ceiling = world.room.height - float(camera.T_robot_camera[2, 3])
     if not ceiling > 0:
-        raise ValueError(
+        raise CLIError(
             f"{args.camera}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
             f"not below the world's ceiling at {world.room.height:g} m"
         )

@@ -3,18 +3,19 @@
 Everything is in SI units (metres, seconds, radians) except the few fields
 whose names say otherwise (``hfov_deg``, ``wheel_angles_deg``, ``tilt_deg``).
 The room is centred on the origin of the world frame: x along its length,
-y across its width, z up from the floor (see CONVENTIONS).
+y across its width, z up from the floor (see docs/conventions.md).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import os
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, InputTypeError
 
 __all__ = [
     "Room",
@@ -85,7 +86,10 @@ def is_valid_code(code: object) -> bool:
 def _finite(name: str, value: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise WorldError(f"{name}: expected a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise WorldError(f"{name}: {str(value)[:20]}... ({len(str(value))} digits) is too large a number") from None
     if not math.isfinite(value):
         raise WorldError(f"{name}: expected a finite number, got {value!r}")
     return value
@@ -199,6 +203,9 @@ class CameraParams:
     tilt_deg : tuple of float
         Mount error (roll about robot x, pitch about robot y) [degrees];
         (0, 0) looks straight up.
+    distortion : tuple of 5 float
+        Lens distortion ``[k1, k2, p1, p2, k3]`` in OpenCV's Brown-Conrady
+        order (see ``omniloc.geometry.distortion``); zeros: a pinhole lens.
     """
 
     width: int = 640
@@ -206,10 +213,18 @@ class CameraParams:
     hfov_deg: float = 60.0
     mount_height: float = 0.10
     tilt_deg: tuple[float, float] = (0.0, 0.0)
+    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self):
+        self._check_distortion()
         _positive_int("camera.width", self.width)
         _positive_int("camera.height", self.height)
+        from ..validate import check_image_size
+
+        try:
+            check_image_size(self.width, self.height, "camera.width x camera.height")
+        except InputError as exc:
+            raise WorldError(str(exc)) from None
         hfov = _finite("camera.hfov_deg", self.hfov_deg)
         if not 0 < hfov < 180:
             raise WorldError(f"camera.hfov_deg: must be in (0, 180) degrees, got {hfov!r}")
@@ -222,6 +237,17 @@ class CameraParams:
         if len(tilt) != 2 or any(abs(t) >= 45 for t in tilt):
             raise WorldError(f"camera.tilt_deg: expected [roll, pitch], each within +-45 degrees, got {list(tilt)}")
         object.__setattr__(self, "tilt_deg", tilt)
+
+    # --- lens distortion (its own block: [camera] distortion = [k1, k2, p1, p2, k3])
+    def _check_distortion(self):
+        d = self.distortion
+        if isinstance(d, (str, bytes)) or not hasattr(d, "__len__") or len(d) != 5:
+            raise WorldError(f"camera.distortion: expected 5 numbers [k1, k2, p1, p2, k3], got {d!r}")
+        try:
+            values = tuple(_finite("camera.distortion", v) for v in d)
+        except TypeError:
+            raise WorldError(f"camera.distortion: expected 5 numbers [k1, k2, p1, p2, k3], got {list(d)!r}") from None
+        object.__setattr__(self, "distortion", values)
 
 
 @dataclass(frozen=True)
@@ -375,7 +401,7 @@ def default_world() -> World:
 # --------------------------------------------------------------------------- files
 
 _TOP_KEYS = {"room", "beacons", "camera", "robot"}
-_TUPLE_FIELDS = {"radii", "tilt_deg", "wheel_angles_deg"}
+_TUPLE_FIELDS = {"radii", "tilt_deg", "wheel_angles_deg", "distortion"}
 
 
 def _table(cls, data: object, path: str, where: str):
@@ -408,7 +434,7 @@ def _table(cls, data: object, path: str, where: str):
 
 
 def world_from_dict(data: dict, source: str | None = None) -> World:
-    """Build a World from the TOML/JSON structure of CONVENTIONS.
+    """Build a World from the TOML/JSON structure of docs/conventions.md.
 
     Parameters
     ----------
@@ -456,24 +482,45 @@ def world_from_dict(data: dict, source: str | None = None) -> World:
             msg = msg.replace(f"{path}: beacon code", f"{path}.code").replace(f"{path}: beacon ", f"{path}.")
             raise WorldError(f"{where}{msg}") from None
     camera = _table(CameraParams, data.get("camera", {}), "camera", where)
-    spacing = code_reuse_spacing(room, camera)
-    seen: dict[str, list[int]] = {}
-    for i, b in enumerate(beacons):
-        for j in seen.get(b.code, []):
-            o = beacons[j]
-            gap, need = math.hypot(b.x - o.x, b.y - o.y), spacing + max(b.outer_radius, o.outer_radius)
-            if gap <= need:
-                raise WorldError(
-                    f"{where}beacons[{i}].code: {b.code!r} is already used by beacons[{j}] only {gap:.3g} m away; "
-                    f"a code may repeat only more than {need:.3g} m apart "
-                    "(camera footprint diagonal on the ceiling plus the outer radius)"
-                )
-        seen.setdefault(b.code, []).append(i)
+    _check_code_reuse(beacons, code_reuse_spacing(room, camera), where)
     robot = _table(RobotParams, data.get("robot", {}), "robot", where)
     try:
         return World(room=room, beacons=tuple(beacons), camera=camera, robot=robot)
     except WorldError as exc:
         raise WorldError(f"{where}{exc}") from None
+
+
+def _check_code_reuse(beacons, spacing: float, where: str) -> None:
+    """Raise WorldError for the first beacon (in file order) whose code an earlier beacon uses
+    ``spacing`` plus the larger outer radius or less away; linear in the beacons (spatial grid)."""
+    import numpy as np
+
+    from .grid import close_pairs
+
+    if len(beacons) < 2:
+        return
+    labels = np.unique([b.code for b in beacons], return_inverse=True)[1]
+    xy = np.array([[b.x, b.y] for b in beacons])
+    outer = np.array([b.outer_radius for b in beacons])
+    if math.isfinite(spacing):
+        pairs = close_pairs(xy, spacing + outer.max(), labels)
+    else:  # the footprint has no bound: a code may not repeat at all
+        order = np.lexsort((np.arange(len(labels)), labels))
+        same = labels[order[1:]] == labels[order[:-1]]
+        pairs = np.sort(np.column_stack([order[:-1][same], order[1:][same]]), axis=1)
+    if len(pairs):
+        j, i = pairs[:, 0], pairs[:, 1]
+        gap = np.hypot(*(xy[i] - xy[j]).T)
+        need = spacing + np.maximum(outer[i], outer[j])
+        bad = np.flatnonzero(gap <= need)
+        if len(bad):
+            k = bad[np.lexsort((j[bad], i[bad]))[0]]  # the first offender in file order, its earliest twin
+            b = beacons[i[k]]
+            raise WorldError(
+                f"{where}beacons[{i[k]}].code: {b.code!r} is already used by beacons[{j[k]}] only {gap[k]:.3g} m "
+                f"away; a code may repeat only more than {need[k]:.3g} m apart "
+                "(camera footprint diagonal on the ceiling plus the outer radius)"
+            )
 
 
 def code_reuse_spacing(room: Room, camera: CameraParams) -> float:
@@ -494,7 +541,7 @@ def code_reuse_spacing(room: Room, camera: CameraParams) -> float:
 
 
 def load_world(path: str | Path) -> World:
-    """Read a world file in the TOML format of CONVENTIONS.
+    """Read a world file in the TOML format of docs/conventions.md.
 
     Parameters
     ----------
@@ -507,6 +554,10 @@ def load_world(path: str | Path) -> World:
         When the file is missing, is not valid TOML, or describes an invalid
         world; the message names the file, the key path and the value.
     """
+    if isinstance(path, bytes):
+        path = os.fsdecode(path)
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputTypeError(f"path: expected a world file path (str or Path), got {type(path).__name__} {path!r}")
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -518,6 +569,8 @@ def load_world(path: str | Path) -> World:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise WorldError(f"{path}: not valid TOML: {exc}") from None
+    except ValueError as exc:  # e.g. an integer beyond Python's digit limit
+        raise WorldError(f"{path}: not a valid world file: {' '.join(str(exc).split())[:160]}") from None
     return world_from_dict(data, source=str(path))
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import CLIError
-from ._args import add_world_argument, load_world_arg
+from ._args import add_world_argument, check_outputs, load_world_arg
 
 HELP = "print every beacon at true scale (--out PDF, --svg DIR) and the installation plan (--plan PDF, --plan-csv)"
 
@@ -24,21 +24,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--plan-csv", metavar="PLAN.csv", help="the plan as CSV (positions from the corner in mm)")
 
 
-def _check_suffix(path, suffix, option):
-    if path is not None and not str(path).lower().endswith(suffix):
-        raise CLIError(f"{option}: expected a {suffix} file name, got {path!r}")
-
-
 def run(args) -> int:
     from ..deploy.page import paper_size, write_pdf, write_svg
     from ..deploy.plan import plan_pages, write_plan_csv
     from ..deploy.printing import beacon_pages
+    from ..io.output import atomic_path, check_output_dir
 
     if not any((args.out, args.svg, args.plan, args.plan_csv)):
         raise CLIError("nothing to write: give --out BEACONS.pdf, --svg DIR, --plan PLAN.pdf or --plan-csv PLAN.csv")
-    _check_suffix(args.out, ".pdf", "--out")
-    _check_suffix(args.plan, ".pdf", "--plan")
-    _check_suffix(args.plan_csv, ".csv", "--plan-csv")
+    check_outputs((args.out, "--out", (".pdf",)), (args.plan, "--plan", (".pdf",)),
+                  (args.plan_csv, "--plan-csv", (".csv",)))
+    if args.svg is not None:
+        check_output_dir(args.svg, "--svg")
     try:
         paper_size(args.paper)
     except ValueError as exc:
@@ -49,16 +46,19 @@ def run(args) -> int:
     if args.out or args.svg:
         pages = beacon_pages(world, args.paper, args.overlap)
         if args.out:
-            write_pdf(pages, args.out)
+            with atomic_path(args.out) as tmp:
+                write_pdf(pages, tmp)
             print(f"wrote {args.out}: {len(world.beacons)} beacons on {len(pages)} {args.paper} pages")
         if args.svg:
             paths = write_svg(pages, args.svg, stem="beacons")
             print(f"wrote {len(paths)} SVG pages to {Path(args.svg)}")
     if args.plan:
         pages = plan_pages(world, args.paper)
-        write_pdf(pages, args.plan)
+        with atomic_path(args.plan) as tmp:
+            write_pdf(pages, tmp)
         print(f"wrote {args.plan}: installation plan on {len(pages)} pages")
     if args.plan_csv:
-        write_plan_csv(world, args.plan_csv)
+        with atomic_path(args.plan_csv) as tmp:
+            write_plan_csv(world, tmp)
         print(f"wrote {args.plan_csv}: {len(world.beacons)} beacons")
     return 0

@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import math
 import sys
-from pathlib import Path
-
 from . import CLIError
-from ._args import load_world_arg, parse_vector, write_json
+from ._args import check_outputs, load_world_arg, parse_vector, write_json
 
 HELP = "survey the beacon positions, ceiling height and camera tilt from a recorded sequence (--frames DIR)"
 
@@ -90,14 +88,14 @@ def _detections(seq, world):
 
 
 def run(args) -> int:
+    from ..io.output import write_text
     from ..io.sequence import open_sequence
     from ..localize.survey import survey
     from ..world.model import world_to_toml
 
     config = _config(args)
     anchors = dict(parse_anchor(a) for a in args.anchor)
-    if not str(args.out).lower().endswith(".toml"):
-        raise CLIError(f"--out: expected a .toml file name, got {args.out!r}")
+    check_outputs((args.out, "--out", (".toml",)), (args.json, "--json", None))
     nominal = load_world_arg(args.world)
     for i in anchors:
         if i >= len(nominal.beacons):
@@ -106,7 +104,7 @@ def run(args) -> int:
     seq = open_sequence(args.frames)
     frames, skipped = _detections(seq, nominal)
     result = survey(frames, nominal, camera=seq.camera, anchors=anchors, config=config)
-    Path(args.out).write_text(world_to_toml(result.world))
+    write_text(args.out, world_to_toml(result.world))
     if args.json:
         data = result.to_dict()
         data["unreadable_frames"] = len(skipped)

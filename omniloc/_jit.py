@@ -26,6 +26,14 @@ Python has that directory in its run path, a venv's does not), so numba's
 ``CDLL("libtbb.so.12")`` fails and numba quietly takes OpenMP. Importing this
 module loads the library by its full path first (:func:`_load_tbb`); numba's
 lookup by name then finds the loaded copy.
+
+BLAS without ``scipy.linalg``. The first kernel a process loads makes numba
+check that BLAS is there by importing ``scipy.linalg.cython_blas``, which imports
+all of ``scipy.linalg`` first (and through it ``numpy.f2py``): the largest part of
+a warm command's start-up. numba only needs that one extension module (its
+BLAS function pointers), so :func:`_load_blas` loads it from its file under its
+own name before numba asks; anything unusual (no scipy, another layout) leaves
+numba to import it its own way.
 """
 
 import ctypes
@@ -66,6 +74,62 @@ def _load_tbb() -> str | None:
 
 
 TBB_LIBRARY = _load_tbb()
+
+
+def _load_blas() -> bool:
+    """Put ``scipy.linalg.cython_blas`` in ``sys.modules`` without importing ``scipy.linalg``.
+
+    Returns True when it did (or it was there already), False when numba is left to import it.
+    """
+    name = "scipy.linalg.cython_blas"
+    if name in sys.modules or "scipy.linalg" in sys.modules:
+        return True
+    try:
+        import glob
+        import importlib.machinery
+        import importlib.util
+
+        import scipy
+
+        found = sorted(glob.glob(os.path.join(os.path.dirname(scipy.__file__), "linalg", "cython_blas.*")))
+        found = [p for p in found if p.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES))]
+        if not found:
+            return False
+        loader = importlib.machinery.ExtensionFileLoader(name, found[0])
+        spec = importlib.util.spec_from_file_location(name, found[0], loader=loader)
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
+    except Exception:  # numba then imports scipy.linalg as usual
+        return False
+    sys.modules[name] = module
+    sys.meta_path.insert(0, _LinalgAttribute())
+    return True
+
+
+class _LinalgAttribute:
+    """Import hook: when ``scipy.linalg`` is imported after :func:`_load_blas`, give it its
+    ``cython_blas`` attribute, as an ordinary import of the package would."""
+
+    def find_spec(self, fullname, path, target=None):
+        if fullname != "scipy.linalg":
+            return None
+        sys.meta_path.remove(self)
+        import importlib.util
+
+        spec = importlib.util.find_spec(fullname)
+        if spec is None or spec.loader is None:
+            return spec
+        run = spec.loader.exec_module
+
+        def exec_module(module):
+            run(module)
+            module.cython_blas = sys.modules["scipy.linalg.cython_blas"]
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+BLAS_PRELOADED = _load_blas()
 _compile.install()
 
 

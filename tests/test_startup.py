@@ -132,7 +132,7 @@ def test_every_command_that_compiles_names_its_tasks():
 
 def _prepare_in_fresh_process(cache_dir, command: str):
     code = (f"from omniloc import _warmup; seconds = _warmup.prepare({command!r}, 'omniloc {command}'); "
-            "print(seconds > 0, _warmup.missing_tasks(_warmup.COMMAND_TASKS[{command!r}]))")
+            f"print(seconds > 0, _warmup.missing_tasks(_warmup.COMMAND_TASKS[{command!r}]))")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir),
            "PYTHONPATH": str(startup_runs.ROOT)}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)

@@ -41,29 +41,43 @@ def _env(cache: str | None) -> dict:
     return env
 
 
-#: CPU seconds (user + system) of the last :func:`whole_process` and its children.
+#: CPU seconds (user + system) of the last :func:`whole_process` and its children, and the
+#: seconds from its start to its first line on stderr (None: it printed none).
 LAST_CPU = [0.0]
+LAST_FIRST_LINE = [None]
 
 
 def whole_process(args, cache: str | None) -> float:
     """Wall time of ``python -m omniloc ARGS`` in a fresh process [s] (its CPU time in ``LAST_CPU``)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "omniloc", *args], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL, env=_env(cache), cwd=ROOT)
+    proc = subprocess.Popen([sys.executable, "-m", "omniloc", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, env=_env(cache), cwd=ROOT)
+    first = proc.stderr.readline()
+    LAST_FIRST_LINE[0] = time.perf_counter() - t if first else None
+    proc.stderr.read()
+    if proc.wait() != 0:
+        raise RuntimeError(f"omniloc {' '.join(args)} failed: {first.decode(errors='replace')}")
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     LAST_CPU[0] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return wall
 
 
+#: Seconds to the first stderr line (the compile notice) of the last empty-cache runs of :func:`timed`.
+TIMES_TO_NOTICE: list = []
+
+
 def timed(args, cache: str | None, runs: int) -> tuple[list[float], list[float]]:
     """Wall and CPU times of ``runs`` fresh processes (``cache`` None: a new empty cache each)."""
     walls, cpus = [], []
+    TIMES_TO_NOTICE.clear()
     for _ in range(runs):
         if cache is None:
             with tempfile.TemporaryDirectory() as empty:
                 walls.append(whole_process(args, empty))
+                if LAST_FIRST_LINE[0] is not None:
+                    TIMES_TO_NOTICE.append(LAST_FIRST_LINE[0])
         else:
             walls.append(whole_process(args, cache))
         cpus.append(LAST_CPU[0])
@@ -140,6 +154,9 @@ def startup(args) -> None:
         sim = ["simulate", "--target", TARGET]
         if args.cold_runs:
             print(_line("first run, empty cache (simulate)", timed(sim, None, args.cold_runs)), flush=True)
+            if TIMES_TO_NOTICE:
+                print(f"{'  its compile notice came after':40s} median {statistics.median(TIMES_TO_NOTICE):7.2f} s",
+                      flush=True)
         whole_process(["compile"], cache)  # warm
         locate = frame_files(folder, cache)
         print(_line("warm simulate --target 3,1,-11.6", timed(sim, cache, args.runs)), flush=True)

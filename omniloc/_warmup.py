@@ -61,6 +61,7 @@ COMMAND_TASKS = {
     "render": ("render-threads", "render"),
     "detect": ("vision-files",),
     "locate": ("vision-files", "localize"),
+    "survey": ("vision-files", "localize"),
     "evaluate": ("vision-serial", "render", "localize"),  # its worker processes run one thread each
     "sweep": ("vision-serial", "render", "localize"),
     "world": ("world",),

@@ -3,19 +3,19 @@ with old machine code, and a user's NUMBA_CACHE_DIR is where the cache goes."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
-import pytest
 
 from omniloc import _cache
 
 PACKAGE = Path(_cache.PACKAGE_DIR)
 
-# Runs the wheel drive (motors._advance, whose step is odometry._arc_step: a callee in another
+# Runs the wheel drive (motors._advance, whose step is a kernel of odometry.py: a callee in another
 # module) and prints the final state and how many kernels this process compiled.
 PROBE = textwrap.dedent("""
     import json, numpy as np
@@ -54,11 +54,14 @@ def test_editing_a_callee_in_another_module_recompiles_its_caller(tmp_path):
     assert first["compiles"] > 0
     again = _probe(root, cache)
     assert again["compiles"] == 0 and again["state"] == first["state"]  # loaded from the cache
+    # the kernel that motors._advance calls from odometry.py: make it move the last wheel twice as far
+    callee = re.search(r"^from \.odometry import (\w+)", (root / "omniloc" / "control" / "motors.py").read_text(),
+                       re.M).group(1)
     odometry = root / "omniloc" / "control" / "odometry.py"
     text = odometry.read_text()
-    head = "def _arc_step(x, y, th, B, d0, d1, d2):\n"
-    assert text.count(head) == 1
-    odometry.write_text(text.replace(head, head + "    d0 = 2.0 * d0\n"))  # the callee moves wheel 0 twice as far
+    head = re.search(rf"^def {callee}\(([^)]*)\):\n", text, re.M)
+    last = head.group(1).split(",")[-1].strip()
+    odometry.write_text(text[:head.end()] + f"    {last} = 2.0 * {last}\n" + text[head.end():])
     edited = _probe(root, cache)
     assert edited["compiles"] > 0
     assert edited["state"][:3] != first["state"][:3]  # the new callee's result, not the cached one

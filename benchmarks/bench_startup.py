@@ -150,14 +150,15 @@ print(f"  {sum(inclusive.values()):7.2f} s  in all")
 
 def startup(args) -> None:
     print(f"omniloc start-up, medians of fresh processes ({os.cpu_count()} CPUs; a shared machine: expect noise)")
-    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as folder:
+    with tempfile.TemporaryDirectory() as own, tempfile.TemporaryDirectory() as folder:
+        cache = own if args.cache is None else args.cache
         sim = ["simulate", "--target", TARGET]
         if args.cold_runs:
             print(_line("first run, empty cache (simulate)", timed(sim, None, args.cold_runs)), flush=True)
             if TIMES_TO_NOTICE:
                 print(f"{'  its compile notice came after':40s} median {statistics.median(TIMES_TO_NOTICE):7.2f} s",
                       flush=True)
-        whole_process(["compile"], cache)  # warm
+        whole_process(["compile"], cache)  # the warm runs' cache: compiled once (nothing to do if it is)
         locate = frame_files(folder, cache)
         print(_line("warm simulate --target 3,1,-11.6", timed(sim, cache, args.runs)), flush=True)
         print(_line("warm locate, one frame", timed(locate, cache, args.runs)), flush=True)
@@ -198,6 +199,8 @@ def main(argv=None) -> None:
                         help="compile time per entry point (default tasks: those of simulate)")
     parser.add_argument("--tasks", action="store_true", help="time each compile-ahead task alone")
     parser.add_argument("--no-startup", action="store_true", help="skip the start-up medians")
+    parser.add_argument("--cache", metavar="DIR", help="numba cache of the warm runs (default: a new one, "
+                        "filled by omniloc compile first)")
     args = parser.parse_args(argv)
     if not args.no_startup:
         startup(args)

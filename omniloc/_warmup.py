@@ -30,6 +30,7 @@ command's tasks in two processes and returns the seconds it took.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import subprocess
@@ -351,13 +352,17 @@ def prepare(command: str, prog: str, stream=None) -> float:
 
 def run_command(run, args, command: str, prog: str):
     """Run a subcommand's ``run(args)`` after its cold path (:func:`prepare`), with the
-    compile notice armed for any kernel that still compiles during the run."""
+    compile notice armed for any kernel that still compiles during the run.
+    ``OMNILOC_QUIET_COMPILE=1`` in the environment keeps both quiet (the test suite sets it,
+    so that a command's stderr holds only what the command says)."""
     from . import _compile
 
     if command == "compile":  # it says what it compiles itself
         return run(args)
-    _compile.note_ahead(prepare(command, prog))
-    _compile.watch(_compile.Notice(prog, estimate_s(COMMAND_TASKS.get(command, ())) or 5.0))
+    quiet = os.environ.get("OMNILOC_QUIET_COMPILE", "") not in ("", "0")
+    _compile.note_ahead(prepare(command, prog, stream=io.StringIO() if quiet else None))
+    if not quiet:
+        _compile.watch(_compile.Notice(prog, estimate_s(COMMAND_TASKS.get(command, ())) or 5.0))
     try:
         return run(args)
     finally:

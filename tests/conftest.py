@@ -16,6 +16,9 @@ settings.register_profile(
 )
 settings.load_profile("omniloc")
 
+# no compile notice in a command's stderr (tests/test_startup.py checks the notice with it unset)
+os.environ["OMNILOC_QUIET_COMPILE"] = "1"
+
 
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels(tmp_path_factory):

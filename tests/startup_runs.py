@@ -21,7 +21,7 @@ FRESH: dict = {}
 
 def run_simulate(cache_dir) -> dict:
     """``python -m omniloc simulate ...`` with ``NUMBA_CACHE_DIR=cache_dir``: its JSON and stderr."""
-    env = dict(os.environ)
+    env = {k: v for k, v in os.environ.items() if k != "OMNILOC_QUIET_COMPILE"}
     env["NUMBA_CACHE_DIR"] = str(cache_dir)
     env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     out = subprocess.run([sys.executable, "-m", "omniloc", *SIMULATE], env=env, capture_output=True, text=True,

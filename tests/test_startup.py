@@ -133,8 +133,8 @@ def test_every_command_that_compiles_names_its_tasks():
 def _prepare_in_fresh_process(cache_dir, command: str):
     code = (f"from omniloc import _warmup; seconds = _warmup.prepare({command!r}, 'omniloc {command}'); "
             f"print(seconds > 0, _warmup.missing_tasks(_warmup.COMMAND_TASKS[{command!r}]))")
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir),
-           "PYTHONPATH": str(startup_runs.ROOT)}
+    env = {k: v for k, v in os.environ.items() if k != "OMNILOC_QUIET_COMPILE"}
+    env.update(NUMBA_CACHE_DIR=str(cache_dir), PYTHONPATH=str(startup_runs.ROOT))
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr
     return out.stdout.strip(), out.stderr

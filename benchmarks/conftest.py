@@ -21,9 +21,13 @@ N_FRAMES = 8
 WARMUP_ROUNDS = 3
 
 
-def pytest_configure(config):
-    if getattr(config.option, "benchmark_autosave", None) is False and not config.option.benchmark_save:
-        config.option.benchmark_autosave = True
+def pytest_sessionstart(session):
+    """Save every run's results (``--benchmark-autosave``) unless ``--benchmark-save`` names it."""
+    bench = getattr(session.config, "_benchmarksession", None)
+    if bench is not None and not bench.save and not bench.autosave:
+        from pytest_benchmark.utils import get_tag
+
+        bench.autosave = get_tag()  # what --benchmark-autosave stores: commit and time
 
 
 @pytest.fixture(scope="session")

@@ -3,13 +3,13 @@ with old machine code, and a user's NUMBA_CACHE_DIR is where the cache goes."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
-import pytest
 
 from omniloc import _cache
 

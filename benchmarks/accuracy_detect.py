@@ -7,14 +7,22 @@ ground truth: the beacon centre (world z = room height) projected with the
 frame's camera and T_world_camera. A beacon counts for recall when its whole
 outer disk lies at least 1 px inside the image (``coverage.visible_mask``).
 
+Then the colour-constancy sweep: realistic frames of both worlds under every
+per-channel white-balance gain in {0.7, 1.0, 1.3}^3 and exposures 0.3-1.6
+(``tests/synthetic.camera_cast``: scaled, 2 levels of sensor noise, rounded and
+clipped), detected with the default automatic balance and without it.
+
     python benchmarks/accuracy_detect.py [--frames 300] [--seed 1]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -23,6 +31,9 @@ from omniloc.geometry.camera import Camera
 from omniloc.render.renderer import render
 from omniloc.vision import detect, fit_ceiling_plane
 from omniloc.world.model import Beacon, CameraParams, Room, World, default_world, valid_codes
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from synthetic import camera_cast  # noqa: E402 (the tests' camera model of casts and exposure)
 
 
 def other_world() -> World:
@@ -116,6 +127,48 @@ def plane_figures(world: World, n_frames: int, seed: int, row_steps=(1, 2, 4)) -
     return {r: (np.array(angle[r]), np.array(dist[r])) for r in row_steps}
 
 
+GAINS = list(itertools.product((0.7, 1.0, 1.3), repeat=3))
+EXPOSURES = (0.3, 0.6, 1.0, 1.6)
+
+
+def cast_sweep(worlds: dict, n_frames: int, seed: int) -> None:
+    """Recall and wrong codes under every gain of GAINS at each exposure, with and without the balance,
+    on the same ``n_frames`` realistic renders per world."""
+    print(f"\ncolour constancy, realistic, {n_frames} frames per world, gains {{0.7, 1, 1.3}}^3 (27 casts) "
+          "at each exposure:")
+    print(f"{'world':36s} {'exposure':>8s} {'balance':>8s} {'recall min':>10s} {'recall all':>10s} {'wrong':>5s}")
+    for name, world in worlds.items():
+        rng = np.random.default_rng(seed)
+        codes = [b.code for b in world.beacons]
+        frames = []
+        for pose in random_poses(world, n_frames, rng):
+            frame = render(world, pose, noise="realistic", rng=rng)
+            frames.append((frame, *truth(world, frame)))
+        for exposure in EXPOSURES:
+            for balance in ("auto", None):
+                found = expected = wrong = 0
+                worst = 1.0
+                for gains in GAINS:
+                    f_cast = e_cast = 0
+                    for frame, uv, _, visible in frames:
+                        rgb = camera_cast(frame.rgb, gains, exposure, 2.0, rng)
+                        matched = np.zeros(len(codes), bool)
+                        for d in detect(rgb, frame.depth, frame.camera.K, white_balance=balance):
+                            dist = np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)
+                            i = int(np.argmin(dist))
+                            if dist[i] > 2.0 or codes[i] != d.code:
+                                wrong += 1
+                            else:
+                                matched[i] = True
+                        f_cast += int((matched & visible).sum())
+                        e_cast += int(visible.sum())
+                    found, expected = found + f_cast, expected + e_cast
+                    worst = min(worst, f_cast / max(e_cast, 1))
+                print(f"{name:36s} {exposure:8.1f} {str(balance):>8s} {100 * worst:9.2f}% "
+                      f"{100 * found / max(expected, 1):9.2f}% {wrong:5d}")
+    print("target (automatic balance): recall >= 99 % and no wrong code under every cast and exposure")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300, help="frames per world and noise profile")
@@ -132,6 +185,7 @@ def main(argv=None) -> int:
                   f"{r['range_mean_mm']:9.3f}")
     print("targets: recall >= 99.9 %, no wrong code, centre RMS <= 0.05 px (none) / 0.15 px (realistic), "
           "range RMS <= 0.5 mm (none) / 2 mm (realistic)")
+    cast_sweep(worlds, max(4, args.frames // 10), args.seed)
     n = max(20, args.frames // 5)
     print(f"\nceiling plane, default world, realistic, {n} frames anywhere in the room, tilt within +-2 deg:")
     for r, (a, d) in plane_figures(worlds["default"], n, args.seed).items():

@@ -95,3 +95,20 @@ def synthetic_detections(
             )
         )
     return out
+
+
+def camera_cast(rgb, gains=(1.0, 1.0, 1.0), exposure: float = 1.0, noise_sd: float = 0.0,
+                rng: np.random.Generator | None = None) -> np.ndarray:
+    """``rgb`` as a camera with another white balance and exposure would give it.
+
+    Each channel is multiplied by ``exposure * gains[c]`` [dimensionless], then
+    Gaussian noise of ``noise_sd`` [8-bit levels] is added (sensor noise, which a
+    lower exposure does not scale down), and the result is rounded and clipped to
+    0..255, as a sensor saturates.
+    """
+    out = np.asarray(rgb, dtype=np.float64) * (float(exposure) * np.asarray(gains, dtype=np.float64))
+    if noise_sd:
+        if rng is None:
+            raise ValueError("rng: a Generator is needed for noise")
+        out = out + rng.normal(0.0, noise_sd, out.shape)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)

@@ -116,8 +116,7 @@ def full_blob_rows(classes):
 
 
 def sparse_blob_rows(rgb, step, tile):
-    args = SegmentationParams().kernel_args()
-    stats, _ = k._detect_blobs(rgb, *args, step, tile)
+    stats, _ = k._detect_blobs(rgb, SegmentationParams().rule(), step, tile)
     rows = set()
     for area, sx, sy, x0, y0, x1, y1, c in stats.tolist():
         rows.add((area, x0, y0, x1, y1, c, round(sx / area, 9), round(sy / area, 9)))
@@ -207,7 +206,7 @@ def test_group_beacons_on_rendered_frames_matches_the_plain_python_rules():
     for _ in range(12):
         pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-np.pi, np.pi))
         frame = render(world, pose, noise="realistic", rng=rng)
-        stats, _ = k._detect_blobs(frame.rgb, *SegmentationParams().kernel_args(), 4, 16)
+        stats, _ = k._detect_blobs(frame.rgb, SegmentationParams().rule(), 4, 16)
         got = group_beacons(stats, frame.rgb.shape, GroupingParams())
         assert got == group_beacons_reference(stats, frame.rgb.shape, GroupingParams())
         found += len(got)

@@ -663,5 +663,5 @@ def _blob_seeds(frame):
     from omniloc.vision import DetectOptions, _kernels, grouping
 
     opts = DetectOptions()
-    stats, _ = _kernels._detect_blobs(frame.rgb, *opts.segmentation.kernel_args(), opts.sample_step, opts.tile_px)
+    stats, _ = _kernels._detect_blobs(frame.rgb, opts.colour_rule(frame.rgb), opts.sample_step, opts.tile_px)
     return [(b.u, b.v, b.radii_px[0]) for b in grouping.group_beacons(stats, frame.rgb.shape, opts.grouping)]

@@ -113,11 +113,11 @@ def test_bad_images_are_rejected(img, match):
 
 
 @njit(cache=False)
-def _scalar_classes(rgb, a, b, c, out):
+def _scalar_classes(rgb, rule, out):
     """Every pixel through the single-pixel classifier of the detector's tile search."""
     for y in range(rgb.shape[0]):
         for x in range(rgb.shape[1]):
-            out[y, x] = kernels._classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], a, b, c)
+            out[y, x] = kernels._classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule)
 
 
 def _fixed_point_classes(rgb, min_chroma, sat_q, hue_q):
@@ -142,5 +142,5 @@ def test_every_24_bit_colour_gets_the_integer_rule(params):
     want = _fixed_point_classes(cube, *params.kernel_args())
     assert np.array_equal(segment(cube, params), want)
     scalar = np.empty_like(want)
-    _scalar_classes(cube, *params.kernel_args(), scalar)
+    _scalar_classes(cube, params.rule(), scalar)
     assert np.array_equal(scalar, want)

@@ -34,7 +34,7 @@ _SIN = np.sin(2.0 * np.pi * np.arange(N_DIRECTIONS) / N_DIRECTIONS)
 
 
 @njit
-def _enclosed(rgb, min_chroma, sat_q, hue_q, x0, y0, x1, y1):
+def _enclosed(rgb, rule, x0, y0, x1, y1):
     """True when at least half of the walks outward from the ellipse inscribed in the box
     x0..x1, y0..y1 [pixels, inclusive] meet a pixel of a beacon colour (see the module)."""
     h = rgb.shape[0]
@@ -53,8 +53,8 @@ def _enclosed(rgb, min_chroma, sat_q, hue_q, x0, y0, x1, y1):
         while d <= reach:
             x = int(math.floor(cx + (edge + d) * c + 0.5))
             y = int(math.floor(cy + (edge + d) * s + 0.5))
-            if 0 <= x < w and 0 <= y < h and _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma,
-                                                      sat_q, hue_q) != 0:
+            if 0 <= x < w and 0 <= y < h and _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2],
+                                                      rule) != 0:
                 hits += 1
                 break
             d += 1.0
@@ -62,14 +62,14 @@ def _enclosed(rgb, min_chroma, sat_q, hue_q, x0, y0, x1, y1):
 
 
 @njit
-def _drop_enclosed(rgb, min_chroma, sat_q, hue_q, stats, found):
+def _drop_enclosed(rgb, rule, stats, found):
     """``grouping._group``'s result ``found`` without the beacons whose outer ring (a row of
     ``stats``) is enclosed by colour (:func:`_enclosed`); the order is kept."""
     n, members, n_members, u, v, radii, n_pixels, classes = found
     k = 0
     for i in range(n):
         o = stats[members[i, 0]]
-        if _enclosed(rgb, min_chroma, sat_q, hue_q, o[X_MIN], o[Y_MIN], o[X_MAX], o[Y_MAX]):
+        if _enclosed(rgb, rule, o[X_MIN], o[Y_MIN], o[X_MAX], o[Y_MAX]):
             continue
         if k != i:
             members[k] = members[i]

@@ -22,96 +22,17 @@ import math
 import numpy as np
 
 from .._jit import njit, prefetch
+from ._colour import FIXED_ONE, _classify, _classify_span, _segment_image  # noqa: F401 (the kernels' classifier)
 
 #: Columns of a statistics row.
 AREA, SUM_X, SUM_Y, X_MIN, Y_MIN, X_MAX, Y_MAX, CLASS = range(8)
 N_STATS = 8
 
-#: Fixed-point scale of the saturation and hue thresholds.
-FIXED_ONE = 1024
 #: How far ahead [rows] the depth passes ask for the image (see omniloc._jit.prefetch).
 PREFETCH_ROWS = 4
 
 
 # --------------------------------------------------------------------------- pixels
-
-
-@njit(inline="always")
-def _classify(r, g, b, min_chroma, sat_q, hue_q):
-    """Class of one RGB pixel: 0 none, 1 red, 2 green, 3 blue.
-
-    A pixel is coloured when its chroma (max - min) is at least ``min_chroma``,
-    its saturation chroma / max at least ``sat_q / FIXED_ONE`` and its hue within
-    ``hue_q / FIXED_ONE`` degrees of the dominant primary. In the sector of a
-    primary the hue offset is 60 * |other1 - other2| / chroma degrees.
-    For single pixels; loops over a row use :func:`_classify_span`.
-    """
-    r = np.int32(r)
-    g = np.int32(g)
-    b = np.int32(b)
-    # branch-free max / min first: almost every pixel is neutral and stops here
-    mx = max(r, max(g, b))
-    c = mx - min(r, min(g, b))
-    if c < min_chroma:
-        return np.uint8(0)
-    if c * FIXED_ONE < sat_q * mx:
-        return np.uint8(0)
-    if r == mx:
-        k, off = 1, abs(g - b)
-    elif g == mx:
-        k, off = 2, abs(r - b)
-    else:
-        k, off = 3, abs(r - g)
-    if off * (60 * FIXED_ONE) > hue_q * c:
-        return np.uint8(0)
-    return np.uint8(k)
-
-
-@njit(inline="always")
-def _classify_vec(r, g, b, min_chroma, sat_q, hue_q):
-    """:func:`_classify` without branches, in float32, for loops that vectorise.
-
-    Every product is an integer below 2**24 (hue_q < 60 * FIXED_ONE), which
-    float32 holds exactly, so the tests and the classes are the same as the
-    integer ones (tests/test_segmentation.py checks all 2**24 colours).
-    """
-    r = np.float32(r)
-    g = np.float32(g)
-    b = np.float32(b)
-    mx = max(r, max(g, b))
-    c = mx - min(r, min(g, b))
-    is_r = r == mx
-    is_g = g == mx
-    off = abs(g - b) if is_r else (abs(r - b) if is_g else abs(r - g))
-    k = np.uint8(1) if is_r else (np.uint8(2) if is_g else np.uint8(3))
-    ok = ((c >= np.float32(min_chroma))
-          & (c * np.float32(FIXED_ONE) >= np.float32(sat_q) * mx)
-          & (off * np.float32(60 * FIXED_ONE) <= np.float32(hue_q) * c))
-    return k if ok else np.uint8(0)
-
-
-@njit(inline="always")
-def _classify_span(flat, y, xs, xe, min_chroma, sat_q, hue_q, out):
-    """Classes of pixels xs..xe-1 of row y of ``flat`` (H, 3 W) uint8 into ``out[xs:xe]``.
-
-    ``flat`` is the image as rows of bytes: the constant stride of 3 and unsigned
-    indices (no negative-index checks) let LLVM vectorise the loop, which it
-    cannot do on ``rgb[y, x, c]`` (its strides are only known at run time).
-    """
-    yy = np.uint64(y)
-    for x in range(np.uint64(xs), np.uint64(xe)):
-        i = np.uint64(3) * x
-        out[x] = _classify_vec(flat[yy, i], flat[yy, i + np.uint64(1)], flat[yy, i + np.uint64(2)],
-                               min_chroma, sat_q, hue_q)
-
-
-@njit
-def _segment_image(rgb, min_chroma, sat_q, hue_q, out):
-    """Classify every pixel of ``rgb`` (H, W, 3) uint8 into ``out`` (H, W) uint8."""
-    h, w = out.shape
-    flat = rgb.reshape(h, 3 * w)
-    for y in range(h):
-        _classify_span(flat, y, 0, w, min_chroma, sat_q, hue_q, out[y])
 
 
 # --------------------------------------------------------------------------- runs
@@ -175,7 +96,7 @@ def _mask_runs(flat, words, height, width):
 
 
 @njit
-def _seed_tiles(rgb, min_chroma, sat_q, hue_q, step, tile, state, queue):
+def _seed_tiles(rgb, rule, step, tile, state, queue):
     """Queue each tile that holds a coloured pixel of the sparse grid (every ``step``-th
     row and column); returns the queue length."""
     h = rgb.shape[0]
@@ -196,7 +117,7 @@ def _seed_tiles(rgb, min_chroma, sat_q, hue_q, step, tile, state, queue):
             found = False
             for y in range(y0, ye, step):
                 for x in range(first_x[tx], xe, step):
-                    if _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q) != 0:
+                    if _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule) != 0:
                         found = True
                         break
                 if found:
@@ -209,30 +130,30 @@ def _seed_tiles(rgb, min_chroma, sat_q, hue_q, step, tile, state, queue):
 
 
 @njit(inline="always")
-def _coloured(rgb, y, x, min_chroma, sat_q, hue_q):
-    return _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], min_chroma, sat_q, hue_q) != 0
+def _coloured(rgb, y, x, rule):
+    return _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule) != 0
 
 
 
 @njit
-def _row_coloured(rgb, y, x0, x1, min_chroma, sat_q, hue_q):
+def _row_coloured(rgb, y, x0, x1, rule):
     """True when any pixel of row y, columns x0..x1 (inclusive), is coloured."""
     for x in range(x0, x1 + 1):
-        if _coloured(rgb, y, x, min_chroma, sat_q, hue_q):
+        if _coloured(rgb, y, x, rule):
             return True
     return False
 
 
 @njit
-def _column_coloured(rgb, x, y0, y1, min_chroma, sat_q, hue_q):
+def _column_coloured(rgb, x, y0, y1, rule):
     """True when any pixel of column x, rows y0..y1 (inclusive), is coloured."""
     for y in range(y0, y1 + 1):
-        if _coloured(rgb, y, x, min_chroma, sat_q, hue_q):
+        if _coloured(rgb, y, x, rule):
             return True
     return False
 
 @njit
-def _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn):
+def _close_tiles(rgb, rule, tile, state, queue, qn):
     """Grow the queued tiles to every tile a coloured blob reaches: a tile whose
     edge row or column holds a coloured pixel queues the neighbour across that
     edge (and across a corner for a coloured corner pixel). Only edge pixels
@@ -251,10 +172,10 @@ def _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn):
         ye = min(ys + tile, h) - 1
         xe = min(xs + tile, w) - 1
         # which edges of the tile hold colour (image borders never need a neighbour)
-        top = ty > 0 and _row_coloured(rgb, ys, xs, xe, min_chroma, sat_q, hue_q)
-        bottom = ty < nty - 1 and _row_coloured(rgb, ye, xs, xe, min_chroma, sat_q, hue_q)
-        left = tx > 0 and _column_coloured(rgb, xs, ys, ye, min_chroma, sat_q, hue_q)
-        right = tx < ntx - 1 and _column_coloured(rgb, xe, ys, ye, min_chroma, sat_q, hue_q)
+        top = ty > 0 and _row_coloured(rgb, ys, xs, xe, rule)
+        bottom = ty < nty - 1 and _row_coloured(rgb, ye, xs, xe, rule)
+        left = tx > 0 and _column_coloured(rgb, xs, ys, ye, rule)
+        right = tx < ntx - 1 and _column_coloured(rgb, xe, ys, ye, rule)
         for dy in range(-1, 2):
             ny = ty + dy
             if ny < 0 or ny >= nty:
@@ -268,7 +189,7 @@ def _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn):
                 elif dx == 0:
                     need = top if dy < 0 else bottom
                 else:
-                    need = _coloured(rgb, ys if dy < 0 else ye, xs if dx < 0 else xe, min_chroma, sat_q, hue_q)
+                    need = _coloured(rgb, ys if dy < 0 else ye, xs if dx < 0 else xe, rule)
                 if need:
                     state[ny, nx] = 1
                     queue[qn] = ny * ntx + nx
@@ -325,7 +246,7 @@ def _prefetch_spans(flat, y, span_s, span_e, n_spans):
 
 
 @njit
-def _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state):
+def _encode_tiles(rgb, rule, tile, state):
     """Classify the pixels of the marked tiles and run-length encode them in raster
     order: (row, x0, x1, cls, n). Consecutive marked tiles of a tile row form one
     span, classified a row at a time (vectorised) before its runs are read off."""
@@ -370,13 +291,13 @@ def _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state):
                 x1 = _grow(x1, n, need)
                 cls = _grow(cls, n, need)
             for k in range(n_spans):
-                _classify_span(flat, y, span_s[k], span_e[k], min_chroma, sat_q, hue_q, classes)
+                _classify_span(flat, y, span_s[k], span_e[k], rule, classes)
                 n = _span_runs(classes, words, y, span_s[k], span_e[k], row, x0, x1, cls, n)
     return row, x0, x1, cls, n
 
 
 @njit
-def _sparse_runs(rgb, min_chroma, sat_q, hue_q, step, tile):
+def _sparse_runs(rgb, rule, step, tile):
     """Runs of coloured pixels, classifying only the tiles that hold them.
 
     1. Classify the pixels of a sparse grid (every ``step``-th row and column);
@@ -393,9 +314,9 @@ def _sparse_runs(rgb, min_chroma, sat_q, hue_q, step, tile):
     ntx = (rgb.shape[1] + tile - 1) // tile
     state = np.zeros((nty, ntx), np.uint8)
     queue = np.empty(nty * ntx, np.int32)
-    qn = _seed_tiles(rgb, min_chroma, sat_q, hue_q, step, tile, state, queue)
-    qn = _close_tiles(rgb, min_chroma, sat_q, hue_q, tile, state, queue, qn)
-    row, x0, x1, cls, n = _encode_tiles(rgb, min_chroma, sat_q, hue_q, tile, state)
+    qn = _seed_tiles(rgb, rule, step, tile, state, queue)
+    qn = _close_tiles(rgb, rule, tile, state, queue, qn)
+    row, x0, x1, cls, n = _encode_tiles(rgb, rule, tile, state)
     return row, x0, x1, cls, n, qn
 
 
@@ -483,9 +404,9 @@ def _label_runs(row, x0, x1, cls, n):
 
 
 @njit
-def _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile):
+def _detect_blobs(rgb, rule, step, tile):
     """Fused segmentation, run-length encoding and labelling: (stats, n_tiles)."""
-    row, x0, x1, cls, n, n_tiles = _sparse_runs(rgb, min_chroma, sat_q, hue_q, step, tile)
+    row, x0, x1, cls, n, n_tiles = _sparse_runs(rgb, rule, step, tile)
     stats, _ = _label_runs(row, x0, x1, cls, n)
     return stats, n_tiles
 

@@ -69,17 +69,17 @@ def depth_tasks(n_block_rows: int) -> int:
 
 
 @njit
-def _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
+def _frame_task(task, n_depth, rgb, rule, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
                 ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
                 depth, xs_col32, ys_row, row_step, block, sums):
     """Task ``task`` of the first pass: 0 the blobs (``_kernels._detect_blobs``) and beacons
     (``grouping._group``, less those ``_enclosure._drop_enclosed`` drops) of ``rgb`` into the buffers (:func:`_store_beacons`); 1 .. n_depth a
     share of the block rows of ``_kernels._block_sums_rows`` into ``sums``."""
     if task == 0:
-        stats, _ = _detect_blobs(rgb, min_chroma, sat_q, hue_q, step, tile)
+        stats, _ = _detect_blobs(rgb, rule, step, tile)
         found = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
                        fill_lo, fill_hi, border)
-        found = _drop_enclosed(rgb, min_chroma, sat_q, hue_q, stats, found)
+        found = _drop_enclosed(rgb, rule, stats, found)
         _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count)
     else:
         n_rows = sums.shape[0]
@@ -88,7 +88,7 @@ def _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowe
 
 
 @njit(parallel=True)
-def _frame_parallel(n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
+def _frame_parallel(n_depth, rgb, rule, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
                     ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
                     depth, xs_col32, ys_row, row_step, block, sums):
     """The first pass (:func:`_frame_task`) on numba's threads: the beacons as one task, the
@@ -96,7 +96,7 @@ def _frame_parallel(n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed,
     (``detect`` sets it) go one at a time to whichever thread is free.
     (``numba.set_parallel_chunksize`` inside the kernel would stop numba caching it.)"""
     for task in prange(1 + n_depth):
-        _frame_task(task, n_depth, rgb, min_chroma, sat_q, hue_q, step, tile, allowed, min_px, tol_rel, tol_px,
+        _frame_task(task, n_depth, rgb, rule, step, tile, allowed, min_px, tol_rel, tol_px,
                     ratio_lo, ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes,
                     count, depth, xs_col32, ys_row, row_step, block, sums)
 

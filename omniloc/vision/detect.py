@@ -28,6 +28,7 @@ import numpy as np
 from .._jit import threads_pay
 from . import _kernels as k
 from . import _passes
+from ._colour import BALANCE_STEP, ColourRule, _ceiling_gains, check_white_balance
 from .detection import Detection
 from .grouping import GroupingParams, _allowed_rings, _code, _group_arrays
 from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, BLOCK_PX, MIN_SEED_PIXELS, CeilingPlane, _pixel_coordinates,
@@ -67,6 +68,14 @@ class DetectOptions:
         Distance from the optical centre to the ceiling [m], perpendicular to
         the optical axis, used when there is no depth image or it holds no
         usable ceiling. None: no range then.
+    white_balance : "auto", tuple of 3 float, or None
+        How colours are balanced before they are classified. "auto": each
+        frame's gains bring the ceiling's colour (the median over a sparse grid)
+        to a neutral grey of level 220, so white-balance casts and exposure do
+        not move colours across the thresholds; a frame whose median is dark or
+        far from grey keeps gains of 1 (see ``omniloc.vision._colour``). Three
+        numbers: fixed per-channel gains (r, g, b) [dimensionless], e.g. from a
+        calibration. None: the raw channels.
     parallel : bool or None
         Run the blob pass and the depth image's block sums on two numba threads
         (True), on the calling thread (False), or on threads when they pay
@@ -91,6 +100,7 @@ class DetectOptions:
     depth_coarse_step: int = 24
     refine_centre: bool = True
     ceiling_distance_m: float | None = None
+    white_balance: str | tuple[float, float, float] | None = "auto"
     parallel: bool | None = None
 
     def __post_init__(self):
@@ -113,14 +123,22 @@ class DetectOptions:
             raise ValueError(f"parallel: expected True, False or None, got {self.parallel!r}")
         g = self._grouping
         # the colour and grouping arguments of the first pass, made once per set of options
+        object.__setattr__(self, "_gains", check_white_balance(self.white_balance))
         object.__setattr__(self, "_pass_args", (
-            *self._segmentation.kernel_args(), int(self.sample_step), int(self.tile_px), _allowed_rings(g.rings),
+            int(self.sample_step), int(self.tile_px), _allowed_rings(g.rings),
             g.min_blob_pixels, g.centre_tolerance, g.centre_tolerance_px, g.ring_ratio[0], g.ring_ratio[1],
             g.fill_range[0], g.fill_range[1], g.border_px))
 
     @property
     def segmentation(self) -> SegmentationParams:
         return self._segmentation
+
+    def colour_rule(self, rgb) -> ColourRule:
+        """The classifier's rule for the frame ``rgb`` (checked): the thresholds and this frame's gains."""
+        gains = self._gains
+        if gains is None:
+            gains = _ceiling_gains(rgb, BALANCE_STEP)
+        return self._segmentation.rule(gains)
 
     @property
     def grouping(self) -> GroupingParams:
@@ -238,15 +256,16 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, k.BLOCK_STATS))
     else:  # empty stand-ins: the kernels skip the depth tasks
         depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
-    args = (_passes.depth_tasks(sums.shape[0]), rgb, *opts._pass_args, members, n_members, u_c, v_c, radii,
+    rule = opts.colour_rule(rgb)
+    args = (_passes.depth_tasks(sums.shape[0]), rgb, rule, *opts._pass_args, members, n_members, u_c, v_c, radii,
             n_pixels, classes, count, depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums)
     threads = threads_pay(opts.parallel)
     _run(_passes._frame_parallel, _passes._frame_serial, args, threads)
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
-        stats, _ = k._detect_blobs(rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
+        stats, _ = k._detect_blobs(rgb, rule, int(opts.sample_step), int(opts.tile_px))
         n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, opts.grouping,
-                                                                                  rgb, opts.segmentation)
+                                                                                  rgb, rule)
     if n == 0:
         return []
     u_r, v_r = u_c[:n].copy(), v_c[:n].copy()

@@ -161,12 +161,14 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
         enclosed by pixels of a beacon colour (the inside of a larger target) is
         dropped, as :func:`~omniloc.vision.detect` does; None skips that test.
     segmentation : SegmentationParams or None
-        The colour classes of that test (default: ``SegmentationParams()``).
+        The colour classes of that test, on the raw channels (default:
+        ``SegmentationParams()``).
 
     Returns
     -------
     list of BeaconBlobs
     """
+    rule = None
     if rgb is not None:
         from .segmentation import SegmentationParams, check_rgb
 
@@ -174,8 +176,9 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
         if rgb.shape[:2] != (int(image_shape[0]), int(image_shape[1])):
             raise ValueError(f"rgb: shape {rgb.shape[:2]} does not match image_shape {tuple(image_shape[:2])}")
         segmentation = SegmentationParams() if segmentation is None else segmentation
+        rule = segmentation.rule()
     found = _group_arrays(np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]),
-                          params, rgb, segmentation)
+                          params, rgb, rule)
     n, members, n_members, u, v, radii, n_pixels, classes = found
     out = []
     for i in range(n):
@@ -200,14 +203,14 @@ def _code(classes) -> str:
     return "".join([_DIGITS[c] for c in classes])
 
 
-def _group_arrays(stats, height, width, params: GroupingParams, rgb=None, segmentation=None):
-    """:func:`_group` with the rules of ``params``; with ``rgb`` (checked) and its ``segmentation``
-    less the beacons that are the inside of a larger target (``_enclosure``)."""
+def _group_arrays(stats, height, width, params: GroupingParams, rgb=None, rule=None):
+    """:func:`_group` with the rules of ``params``; with ``rgb`` (checked) and its colour ``rule``
+    (``_colour.ColourRule``) less the beacons that are the inside of a larger target (``_enclosure``)."""
     found = _group(stats, height, width, _allowed_rings(params.rings), params.min_blob_pixels,
                    params.centre_tolerance, params.centre_tolerance_px, params.ring_ratio[0], params.ring_ratio[1],
                    params.fill_range[0], params.fill_range[1], params.border_px)
     if rgb is not None:
-        found = _drop_enclosed(rgb, *segmentation.kernel_args(), stats, found)
+        found = _drop_enclosed(rgb, rule, stats, found)
     return found
 
 

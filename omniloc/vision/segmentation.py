@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels as k
+from ._colour import BALANCE_STEP, FIXED_ONE, ColourRule, _ceiling_gains, _segment_image, check_white_balance
 
 __all__ = ["SegmentationParams", "segment", "colour_masks", "NONE", "RED", "GREEN", "BLUE"]
 
@@ -65,9 +65,14 @@ class SegmentationParams:
         """(min_chroma, saturation, hue tolerance) as the fixed-point integers of the kernels."""
         return (
             self.min_chroma,
-            int(round(self.min_saturation * k.FIXED_ONE)),
-            int(round(self.hue_tolerance_deg * k.FIXED_ONE)),
+            int(round(self.min_saturation * FIXED_ONE)),
+            int(round(self.hue_tolerance_deg * FIXED_ONE)),
         )
+
+    def rule(self, gains=(1.0, 1.0, 1.0)) -> ColourRule:
+        """The kernels' classifier: these thresholds after per-channel ``gains`` (r, g, b) [dimensionless]."""
+        gr, gg, gb = (float(g) for g in gains)
+        return ColourRule(*(float(a) for a in self.kernel_args()), gr, gg, gb, 255.0 * min(gr, gg, gb))
 
 
 def _number(name, value) -> float:
@@ -91,7 +96,7 @@ def check_rgb(rgb) -> np.ndarray:
     return np.ascontiguousarray(rgb)
 
 
-def segment(rgb, params: SegmentationParams | None = None, **thresholds) -> np.ndarray:
+def segment(rgb, params: SegmentationParams | None = None, white_balance=None, **thresholds) -> np.ndarray:
     """Classify every pixel of an RGB image.
 
     Parameters
@@ -100,6 +105,10 @@ def segment(rgb, params: SegmentationParams | None = None, **thresholds) -> np.n
         Image in RGB order. Not modified.
     params : SegmentationParams, optional
         Thresholds; the defaults work on ``realistic`` renders.
+    white_balance : None, "auto" or tuple of 3 float
+        None (default): the raw channels. "auto": balanced by the frame's
+        ceiling colour as :func:`~omniloc.vision.detect` does by default; three
+        numbers: fixed per-channel gains (r, g, b) [dimensionless].
     **thresholds
         Fields of :class:`SegmentationParams` overriding ``params``.
 
@@ -117,14 +126,18 @@ def segment(rgb, params: SegmentationParams | None = None, **thresholds) -> np.n
     """
     rgb = check_rgb(rgb)
     params = _params(params, thresholds)
+    if isinstance(white_balance, str) and white_balance == "auto":
+        gains = _ceiling_gains(rgb, BALANCE_STEP)
+    else:
+        gains = check_white_balance(white_balance)
     out = np.empty(rgb.shape[:2], np.uint8)
-    k._segment_image(rgb, *params.kernel_args(), out)
+    _segment_image(rgb, params.rule(gains), out)
     return out
 
 
-def colour_masks(rgb, params: SegmentationParams | None = None, **thresholds) -> np.ndarray:
+def colour_masks(rgb, params: SegmentationParams | None = None, white_balance=None, **thresholds) -> np.ndarray:
     """Boolean masks (3, H, W) of the red, green and blue pixels of ``rgb`` (see :func:`segment`)."""
-    labels = segment(rgb, params, **thresholds)
+    labels = segment(rgb, params, white_balance, **thresholds)
     return np.stack([labels == RED, labels == GREEN, labels == BLUE])
 
 

@@ -4,9 +4,11 @@ Two compiled passes (``_passes``), each of two tasks that numba's threads share
 when threads pay (``omniloc._jit.threads_pay``; ``parallel=False`` keeps them on
 the calling thread, with the same results):
 
-1. the colour image's blobs, which one loop classifies and run-length encodes
-   only in the tiles that hold colour (``_kernels._sparse_runs``), labelled on
-   the runs and grouped into decoded beacons (``grouping``); beside them, the
+1. the colour image's blobs, which one loop classifies (after the frame's
+   white balance, ``_colour``) and run-length encodes only in the tiles that
+   hold colour (``_kernels._sparse_runs``), labelled on the runs and grouped
+   into decoded beacons (``grouping``, less the insides of larger targets,
+   ``_enclosure``); beside them, the
    depth image's per-block least-squares sums (``_kernels._block_sums_rows``);
 2. after the start plane through the depth pixels of the beacons' disks: the
    beacons' sub-pixel centres beside the block fit of the ceiling plane grown

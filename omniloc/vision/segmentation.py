@@ -11,7 +11,10 @@ A pixel is coloured when it is both vivid and close in hue to a primary:
   edge between two rings, are not taken for either neighbour.
 
 These are ratios of the channels, so a red disk that a real camera sees as
-(150, 0, 0) or (200, 60, 50), in dim or bright light, is still red.
+(150, 0, 0) or (200, 60, 50), in dim or bright light, is still red. A camera's
+white-balance cast changes the ratios, so :func:`~omniloc.vision.detect` first
+balances each frame by its ceiling's colour (``white_balance="auto"``, see
+``omniloc.vision._colour``); :func:`segment` does when asked.
 """
 
 from __future__ import annotations

@@ -3,7 +3,6 @@ with old machine code, and a user's NUMBA_CACHE_DIR is where the cache goes."""
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys

@@ -20,9 +20,11 @@ Pipeline of :func:`estimate_pose`:
    scaled to ``h``: the bearing is far more precise than one range.
 4. **Consensus.** All beacons are aligned at once (closed-form 2-D rigid
    alignment); if a code is ambiguous or any beacon's residual exceeds
-   ``outlier_threshold``, every pair of beacon-to-map correspondences proposes a
-   pose, the pose with most beacons within the threshold wins, and ties
-   between different associations are broken by the ``prior`` or give no fix.
+   ``outlier_threshold``, pairs of beacon-to-map correspondences propose poses
+   (:mod:`omniloc.localize.association`, through a per-code index of the map,
+   so the cost does not grow with the beacons out of view), the pose with most
+   beacons within the threshold wins, and ties between different places are
+   broken by the ``prior`` or give no fix.
    Moved beacons, wrong detections and duplicate codes drop out here.
 5. **Fix**, by method, from the consistent beacons:
 
@@ -41,25 +43,14 @@ Pipeline of :func:`estimate_pose`:
        ranges (equal to horizontal ranges, PAPER-NOTES), heading from the
        triple's bearings. Needs 3.
    ``"best"`` (default)
-       ``"pose"``, the most accurate in position and heading, measured with
-       ``python benchmarks/accuracy_localization.py`` (768 poses: 0.5 m grid over
-       the default corridor, 0.25 m from the walls, 8 headings; render ->
-       detect -> estimate; tilt: an unknown roll/pitch of up to 2 degrees per pose)::
+       ``"pose"``, the most accurate in position and heading over render ->
+       detect -> estimate on a grid of poses of the default corridor, with and
+       without noise and an unknown camera tilt: ``python
+       benchmarks/accuracy_localization.py`` prints the table for every method
+       (the README's figures table quotes it).
 
-           noise      tilt  method  pos RMS  pos max [mm]  hdg RMS [deg]  fix|>=3 in view
-           none       0     pose     0.004    0.014         0.0001          100 %
-           none       0     lsq      0.004    0.013         0.0001          100 %
-           none       0     paper    0.040    0.464         0.0003          100 %
-           none       <=2   pose     0.254    0.360         0.0001          100 %
-           realistic  0     pose     0.975    3.760         0.0019          100 %
-           realistic  0     lsq      1.005    3.754         0.0029          100 %
-           realistic  0     paper    1.265    8.717         0.0061          100 %
-           realistic  <=2   pose     0.954    3.863         0.0019          100 %
-           realistic  <=2   lsq      0.986    3.989         0.0030          100 %
-           realistic  <=2   paper    1.227    9.352         0.0065          100 %
-
-       (The 0.25 mm with tilt and no noise is the detector's centroid of a disk
-       seen obliquely, not the projection of its centre.) The range methods come
+       With a tilt and no noise the error is the detector's centroid of a disk
+       seen obliquely, not the projection of its centre. The range methods come
        close only because the detector intersects each bearing with one ceiling
        plane fitted to the whole depth image; with independent per-beacon range
        noise they degrade by ``range / horizontal distance`` (tests show it).

@@ -115,3 +115,13 @@ def test_world_views_reports_ambiguity(tmp_path, capsys):
     assert not views["unique"] and views["ambiguous_poses"] > 0
     assert main(["world", "--world", str(EXAMPLES / "hall.toml"), "--views", "--step", "0.5", "--headings", "4"]) == 0
     assert "every one identifies its pose" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("name", ["rings2", "mixed"])
+def test_sweep_uses_the_world_ring_counts(name, tmp_path, capsys):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(world_to_toml(WORLDS[name]()))
+    assert main(["sweep", "hfov", "58", "60", "--world", str(path), "--grid", "1.0", "--headings", "2",
+                 "--noise", "none", "--workers", "1", "--json", "-"]) == 0
+    results = json.loads(capsys.readouterr().out)["results"]
+    assert len(results) == 2 and all(r["fix_rate"] > 0.6 and r["position_max_m"] < 0.001 for r in results)

@@ -21,7 +21,9 @@ def add_arguments(parser) -> None:
                             "ignored, e.g. a trajectory from locate --frames) into --out as rgb_NNNNNN.png, "
                             "depth_NNNNNN.png, camera.json, times.csv")
     add_world_argument(parser)
-    parser.add_argument("--noise", choices=("none", "realistic", "harsh"), default="none",
+    from ..render.noise import NOISE_LEVELS
+
+    parser.add_argument("--noise", choices=NOISE_LEVELS, default="none",
                         help="camera model (default: none, exact images); harsh adds white-balance and exposure "
                              "drift, motion blur (with --velocity), JPEG 4:2:0, depth holes and flying pixels")
     parser.add_argument("--velocity", metavar="VX,VY,OMEGA_DEG",

@@ -16,7 +16,7 @@ def add_arguments(parser) -> None:
                         help="target pose [m, m, degrees]; a leading minus needs --target=-1,0,0")
     parser.add_argument("--start", default="0,0,0", metavar="X,Y,THETA_DEG", help="start pose (default 0,0,0)")
     add_world_argument(parser)
-    parser.add_argument("--noise", default="realistic", help="none | realistic (default): image noise and wheel slip")
+    parser.add_argument("--noise", default="realistic", help="none | realistic (default) | harsh: image noise (harsh: real cameras' troubles too) and wheel slip")
     parser.add_argument("--seed", default="0", help="seed of all randomness (default 0)")
     parser.add_argument("--controller", default="paper",
                         help="paper (default: rotate, drive, rotate) | holonomic (translate and rotate at once)")

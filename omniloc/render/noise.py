@@ -60,7 +60,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["NoiseProfile", "NONE", "REALISTIC", "HARSH", "PROFILES", "noise_profile", "normal_table", "TABLE_SEED"]
+__all__ = ["NoiseProfile", "NONE", "REALISTIC", "HARSH", "PROFILES", "NOISE_LEVELS", "noise_profile", "normal_table", "TABLE_SEED"]
 
 #: Seed of the fixed table of normal deviates.
 TABLE_SEED = 20240611
@@ -230,6 +230,8 @@ HARSH = replace(
 
 #: Profiles by the names the command line accepts.
 PROFILES = {"none": NONE, "realistic": REALISTIC, "harsh": HARSH}
+#: The names of the noise levels, in order of severity: the one list every command and config accepts.
+NOISE_LEVELS = tuple(PROFILES)
 
 
 def noise_profile(noise) -> NoiseProfile:

@@ -21,12 +21,11 @@ from ..world.coverage import pose_grid, visible_mask
 from ..geometry.se2 import wrap_angle
 from ..geometry.camera import Camera
 from ..world.model import World
+from ..render.noise import NOISE_LEVELS
 
 __all__ = ["EvalConfig", "EvalTask", "Evaluation", "evaluate", "evaluate_poses", "make_tasks", "aggregate",
            "plot_evaluation", "NOISE_LEVELS"]
 
-#: Accepted values of ``EvalConfig.noise``.
-NOISE_LEVELS = ("none", "realistic")
 
 
 @dataclass(frozen=True)
@@ -43,7 +42,7 @@ class EvalConfig:
         Distance of the grid from the walls [m].
     trials : int
         Noise draws per pose; without noise one frame per pose is rendered (see ``draws``).
-    noise : {"none", "realistic"}
+    noise : {"none", "realistic", "harsh"}
         Sensor noise of the renderer.
     depth_noise_scale, colour_noise_scale : float
         Multipliers of the realistic noise profile's depth and colour noise [-].

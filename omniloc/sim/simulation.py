@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..geometry.se2 import wrap_angle
+from ..render.noise import NOISE_LEVELS
 from ..world.model import World
 
 __all__ = ["SimConfig", "Checkpoint", "SimResult", "simulate", "result_to_dict", "write_log_csv",
@@ -44,9 +45,8 @@ __all__ = ["SimConfig", "Checkpoint", "SimResult", "simulate", "result_to_dict",
 
 #: Targets and starts must keep this far from the walls [m] (the coverage guarantee).
 WALL_MARGIN_M = 0.25
-NOISE_LEVELS = ("none", "realistic")
-#: Per-wheel odometry slip (1 sigma, fraction of the rotation) for each noise level.
-SLIP_STD = {"none": 0.0, "realistic": 0.01}
+#: Per-wheel odometry slip (1 sigma, fraction of the rotation) with any noise but ``none``.
+SLIP_STD = 0.01
 
 
 def _pose3(value, name: str) -> tuple[float, float, float]:
@@ -175,7 +175,9 @@ class SimConfig:
 
     @property
     def effective_slip_std(self) -> float:
-        return SLIP_STD[self.noise] if self.slip_std is None else self.slip_std
+        if self.slip_std is not None:
+            return self.slip_std
+        return 0.0 if self.noise == "none" else SLIP_STD
 
 
 @dataclass(frozen=True)

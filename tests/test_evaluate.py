@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from omniloc.cli import main
-from omniloc.sim.evaluate import EvalConfig, aggregate, evaluate, evaluate_poses, make_tasks, plot_evaluation
+from omniloc.io.plots import plot_evaluation
+from omniloc.sim.evaluate import EvalConfig, aggregate, evaluate, evaluate_poses, make_tasks
 from omniloc.world.model import Beacon, World, default_world
 from plot_checks import assert_real_plot
 

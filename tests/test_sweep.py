@@ -10,7 +10,8 @@ import pytest
 
 from omniloc.cli import main
 from omniloc.sim.evaluate import EvalConfig
-from omniloc.sim.sweep import PARAMETERS, apply_parameter, load_sweep_file, parse_value, plot_sweep, run_sweep
+from omniloc.io.plots import plot_sweep
+from omniloc.sim.sweep import PARAMETERS, apply_parameter, load_sweep_file, parse_value, run_sweep
 from omniloc.world.model import default_world, world_to_toml
 from plot_checks import assert_real_plot
 
@@ -170,7 +171,7 @@ def test_every_parameter_is_documented():
     [([100.0, 100.0], 95.0, 100.0), ([50.0, 100.0], 50.0, 100.0), ([0.0, 0.0], 0.0, 5.0), ([97.0, 99.5], 97.0, 99.5)],
 )
 def test_fix_rate_axis_stays_within_0_and_101_percent(rates, lo_max, hi_min):
-    from omniloc.sim.sweep import fix_rate_limits
+    from omniloc.io.plots import fix_rate_limits
 
     lo, hi = fix_rate_limits(rates)
     assert 0.0 <= lo <= lo_max and hi_min <= hi <= 101.0 and hi - lo >= 1.0

@@ -108,7 +108,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from ..sim.evaluate import evaluate, plot_evaluation
+    from ..io.plots import plot_evaluation
+    from ..sim.evaluate import evaluate
 
     check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None))
     from .simulate_cmd import map_error_arg

@@ -27,7 +27,8 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from ..io.output import atomic_path
-    from ..sim.sweep import apply_parameter, load_sweep_file, parse_value, plot_sweep, run_sweep
+    from ..io.plots import plot_sweep
+    from ..sim.sweep import apply_parameter, load_sweep_file, parse_value, run_sweep
 
     check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None))
     if args.param.lower().endswith(".toml"):

@@ -1,4 +1,4 @@
-"""Figures of a simulated run: ``--plot`` (PNG) and ``--animate`` (GIF).
+"""Figures: a simulated run (``--plot`` PNG, ``--animate`` GIF), a recorded trajectory, an evaluation's heat maps, a sweep.
 
 Imported only when a figure is asked for, so matplotlib never slows down a
 plain ``omniloc simulate``.
@@ -10,7 +10,8 @@ import math
 
 import numpy as np
 
-__all__ = ["plot_run", "animate_run", "camera_footprint", "plot_trajectory"]
+__all__ = ["plot_run", "animate_run", "camera_footprint", "plot_trajectory", "plot_evaluation", "plot_sweep",
+           "fix_rate_limits"]
 
 _COLOURS = {"1": "#e41a1c", "2": "#2ca02c", "3": "#1f5fd6"}
 _TRUE, _EST, _TARGET = "#222222", "#ff7f0e", "#7b3294"
@@ -249,6 +250,100 @@ def plot_trajectory(traj, world, path) -> None:
     ax.set_title(f"{len(traj)} frames, {traj.fixes} with a fix, {lost} without"
                  + (" (constant-velocity smoothing)" if traj.smoothed else ""))
     ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------- evaluation and sweep
+
+
+def plot_evaluation(ev, world, path) -> None:
+    """Save one figure for an ``omniloc.sim.evaluate.Evaluation`` in ``world``: heat maps (worst over headings) of position error, heading error, visible beacons, DOP."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..world.layout import draw_layout
+
+    maps = [
+        (ev.cell_position_error_m() * 1000, "worst position error [mm]", "magma"),
+        (ev.cell_heading_error_deg(), "worst heading error [deg]", "magma"),
+        (ev.cell_visible().astype(float), "fewest beacons in view", "viridis"),
+        (np.where(np.isfinite(ev.cell_dop()), ev.cell_dop(), np.nan), "largest range DOP", "cividis"),
+    ]
+    L, W = world.room.length, world.room.width
+    fig, axes = plt.subplots(len(maps), 1, figsize=(8, len(maps) * (8 * W / L + 1.0)), squeeze=False)
+    dx = ev.xs[1] - ev.xs[0] if len(ev.xs) > 1 else ev.config.step
+    dy = ev.ys[1] - ev.ys[0] if len(ev.ys) > 1 else ev.config.step
+    extent = (ev.xs[0] - dx / 2, ev.xs[-1] + dx / 2, ev.ys[0] - dy / 2, ev.ys[-1] + dy / 2)
+    for ax, (data, title, cmap) in zip(axes[:, 0], maps):
+        im = ax.imshow(np.ma.masked_invalid(data).T, origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
+        no_fix = ev.cell_fix_rate() < 1
+        if no_fix.any():
+            X, Y = np.meshgrid(ev.xs, ev.ys, indexing="ij")
+            ax.plot(X[no_fix], Y[no_fix], "x", color="cyan", markersize=3)
+        draw_layout(ax, world, labels=False)
+        fig.colorbar(im, ax=ax, label=title, shrink=0.9)
+    s = ev.summary()
+    axes[0, 0].set_title(
+        f"{s['poses']} poses, {ev.config.noise} noise: fix {100 * ev.fix_rate:.1f}%, "
+        f"position RMS {1000 * ev.position_rms_m:.1f} mm, heading RMS {ev.heading_rms_deg:.2f} deg"
+        "  (x: cells with a missed fix)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fix_rate_limits(rates_percent) -> tuple[float, float]:
+    """The fix-rate axis [%]: from a little below the lowest value, never above 100 % plus a small margin.
+
+    A fix rate lies in 0-100 %, so the axis never shows values past 100 % (or below 0 %); when
+    every value is the same (e.g. all 100 %) the axis still spans at least 10 percentage points.
+    """
+    finite = [r for r in rates_percent if math.isfinite(r)]
+    if not finite:
+        return 0.0, 101.0
+    lo, hi = min(finite), max(finite)
+    span = max(hi - lo, 10.0)
+    bottom = max(0.0, lo - 0.1 * span) if hi - lo >= 10.0 else max(0.0, hi - span)
+    return bottom, min(101.0, max(hi + 0.05 * span, bottom + span))
+
+
+def plot_sweep(sweep, path) -> None:
+    """Save one figure for an ``omniloc.sim.sweep.Sweep``: position error (RMS, p95, max), heading error RMS and fix rate against the parameter."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..sim.sweep import PARAMETERS
+
+    d = sweep.to_dict()["results"]
+    x = [r["x"] for r in d]
+
+    def col(key, scale=1.0):
+        return [math.nan if r[key] is None else r[key] * scale for r in d]
+
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    for key, style in (("position_rms_m", "o-"), ("position_p95_m", "s--"), ("position_max_m", "^:")):
+        ax1.plot(x, col(key, 1000), style, label=key.replace("position_", "").replace("_m", ""))
+    ax1.set_ylabel("position error [mm]")
+    ax1.legend(fontsize=8)
+    ax2.plot(x, col("heading_rms_deg"), "o-", label="rms")
+    ax2.plot(x, col("heading_p95_deg"), "s--", label="p95")
+    ax2.set_ylabel("heading error [deg]")
+    ax2.legend(fontsize=8)
+    ax3.plot(x, col("fix_rate", 100), "o-")
+    ax3.set_ylim(*fix_rate_limits(col("fix_rate", 100)))
+    ax3.set_ylabel("fix rate [%]")
+    ax3.set_xlabel(PARAMETERS[sweep.param])
+    for ax in (ax1, ax2, ax3):
+        ax.grid(alpha=0.3)
+    if sweep.param == "image-size":
+        ax3.set_xticks(x, [r["value"] for r in d])
+    fig.suptitle(f"sweep of {sweep.param}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

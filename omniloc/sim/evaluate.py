@@ -24,7 +24,7 @@ from ..world.model import World
 from ..render.noise import NOISE_LEVELS
 
 __all__ = ["EvalConfig", "EvalTask", "Evaluation", "evaluate", "evaluate_poses", "make_tasks", "aggregate",
-           "plot_evaluation", "NOISE_LEVELS"]
+           "NOISE_LEVELS"]
 
 
 
@@ -499,46 +499,5 @@ def evaluate(world: World, config: EvalConfig | None = None, workers: int | None
     t0 = time.perf_counter()
     results = run_tasks(tasks, workers=n_workers, scheduler=scheduler, on_done=done)
     return aggregate(xs, ys, thetas, results, config, time.perf_counter() - t0, label)
-
-
-# --------------------------------------------------------------------------- plot
-
-
-def plot_evaluation(ev: Evaluation, world: World, path) -> None:
-    """Save one figure: heat maps (worst over headings) of position error, heading error, visible beacons, DOP."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..world.layout import draw_layout
-
-    maps = [
-        (ev.cell_position_error_m() * 1000, "worst position error [mm]", "magma"),
-        (ev.cell_heading_error_deg(), "worst heading error [deg]", "magma"),
-        (ev.cell_visible().astype(float), "fewest beacons in view", "viridis"),
-        (np.where(np.isfinite(ev.cell_dop()), ev.cell_dop(), np.nan), "largest range DOP", "cividis"),
-    ]
-    L, W = world.room.length, world.room.width
-    fig, axes = plt.subplots(len(maps), 1, figsize=(8, len(maps) * (8 * W / L + 1.0)), squeeze=False)
-    dx = ev.xs[1] - ev.xs[0] if len(ev.xs) > 1 else ev.config.step
-    dy = ev.ys[1] - ev.ys[0] if len(ev.ys) > 1 else ev.config.step
-    extent = (ev.xs[0] - dx / 2, ev.xs[-1] + dx / 2, ev.ys[0] - dy / 2, ev.ys[-1] + dy / 2)
-    for ax, (data, title, cmap) in zip(axes[:, 0], maps):
-        im = ax.imshow(np.ma.masked_invalid(data).T, origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
-        no_fix = ev.cell_fix_rate() < 1
-        if no_fix.any():
-            X, Y = np.meshgrid(ev.xs, ev.ys, indexing="ij")
-            ax.plot(X[no_fix], Y[no_fix], "x", color="cyan", markersize=3)
-        draw_layout(ax, world, labels=False)
-        fig.colorbar(im, ax=ax, label=title, shrink=0.9)
-    s = ev.summary()
-    axes[0, 0].set_title(
-        f"{s['poses']} poses, {ev.config.noise} noise: fix {100 * ev.fix_rate:.1f}%, "
-        f"position RMS {1000 * ev.position_rms_m:.1f} mm, heading RMS {ev.heading_rms_deg:.2f} deg"
-        "  (x: cells with a missed fix)", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 

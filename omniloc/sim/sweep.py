@@ -35,7 +35,7 @@ from .evaluate import EvalConfig, Evaluation, evaluate
 from ..world.model import World, WorldError
 
 __all__ = ["PARAMETERS", "SweepFile", "SweepPoint", "Sweep", "parse_value", "apply_parameter", "run_sweep",
-           "load_sweep_file", "plot_sweep"]
+           "load_sweep_file"]
 
 #: Sweepable parameters -> what a value means (for help texts and errors).
 PARAMETERS = {
@@ -329,54 +329,3 @@ def load_sweep_file(path) -> SweepFile:
     if world is not None and not Path(world).is_absolute():
         world = str(path.parent / world)
     return SweepFile(param, values, dict(settings), world)
-
-
-def fix_rate_limits(rates_percent) -> tuple[float, float]:
-    """The fix-rate axis [%]: from a little below the lowest value, never above 100 % plus a small margin.
-
-    A fix rate lies in 0-100 %, so the axis never shows values past 100 % (or below 0 %); when
-    every value is the same (e.g. all 100 %) the axis still spans at least 10 percentage points.
-    """
-    finite = [r for r in rates_percent if math.isfinite(r)]
-    if not finite:
-        return 0.0, 101.0
-    lo, hi = min(finite), max(finite)
-    span = max(hi - lo, 10.0)
-    bottom = max(0.0, lo - 0.1 * span) if hi - lo >= 10.0 else max(0.0, hi - span)
-    return bottom, min(101.0, max(hi + 0.05 * span, bottom + span))
-
-
-def plot_sweep(sweep: Sweep, path) -> None:
-    """Save one figure: position error (RMS, p95, max), heading error RMS and fix rate against the parameter."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    d = sweep.to_dict()["results"]
-    x = [r["x"] for r in d]
-
-    def col(key, scale=1.0):
-        return [math.nan if r[key] is None else r[key] * scale for r in d]
-
-    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
-    for key, style in (("position_rms_m", "o-"), ("position_p95_m", "s--"), ("position_max_m", "^:")):
-        ax1.plot(x, col(key, 1000), style, label=key.replace("position_", "").replace("_m", ""))
-    ax1.set_ylabel("position error [mm]")
-    ax1.legend(fontsize=8)
-    ax2.plot(x, col("heading_rms_deg"), "o-", label="rms")
-    ax2.plot(x, col("heading_p95_deg"), "s--", label="p95")
-    ax2.set_ylabel("heading error [deg]")
-    ax2.legend(fontsize=8)
-    ax3.plot(x, col("fix_rate", 100), "o-")
-    ax3.set_ylim(*fix_rate_limits(col("fix_rate", 100)))
-    ax3.set_ylabel("fix rate [%]")
-    ax3.set_xlabel(PARAMETERS[sweep.param])
-    for ax in (ax1, ax2, ax3):
-        ax.grid(alpha=0.3)
-    if sweep.param == "image-size":
-        ax3.set_xticks(x, [r["value"] for r in d])
-    fig.suptitle(f"sweep of {sweep.param}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -1,22 +1,36 @@
-"""``omniloc render``: render one RGB-D frame at a pose and write rgb.png, depth.png, depth.npy, camera.json."""
+"""``omniloc render``: render one RGB-D frame at a pose (rgb.png, depth.png, depth.npy, camera.json),
+or a recorded sequence along a path (``--path traj.csv``: the folder format ``locate --frames`` reads)."""
 
 from __future__ import annotations
 
+import math
 
 import numpy as np
 
 from . import CLIError
-from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed
+from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed, parse_vector
 
 HELP = "render the camera's RGB and depth images at a robot pose and write them as files"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--pose", required=True, metavar="X,Y,THETA_DEG",
-                        help="robot pose: x, y [m] and heading [degrees]")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--pose", metavar="X,Y,THETA_DEG", help="robot pose: x, y [m] and heading [degrees]")
+    where.add_argument("--path", metavar="TRAJ.csv",
+                       help="render a sequence: one frame per row of t_s,x_m,y_m,theta_rad (further columns "
+                            "ignored, e.g. a trajectory from locate --frames) into --out as rgb_NNNNNN.png, "
+                            "depth_NNNNNN.png, camera.json, times.csv")
     add_world_argument(parser)
-    parser.add_argument("--noise", choices=("none", "realistic"), default="none",
-                        help="camera model (default: none, exact images)")
+    parser.add_argument("--noise", choices=("none", "realistic", "harsh"), default="none",
+                        help="camera model (default: none, exact images); harsh adds white-balance and exposure "
+                             "drift, motion blur (with --velocity), JPEG 4:2:0, depth holes and flying pixels")
+    parser.add_argument("--velocity", metavar="VX,VY,OMEGA_DEG",
+                        help="the robot's body velocity during the exposure [m/s, m/s, deg/s], for motion blur")
+    parser.add_argument("--time", type=float, metavar="S",
+                        help="time of the frame [s]: white balance and exposure follow their drift path")
+    parser.add_argument("--render-distortion", metavar="K1,K2,P1,P2,K3",
+                        help="render through this lens instead of the world's [camera] distortion; camera.json "
+                             "still gets the world's (a miscalibrated lens, as the localizer would see it)")
     parser.add_argument("--seed", default="0", metavar="N",
                         help="seed of the noise (default 0); the same seed gives the same images")
     parser.add_argument("--out", required=True, metavar="DIR",
@@ -24,6 +38,8 @@ def add_arguments(parser) -> None:
                              "its parent must exist)")
     parser.add_argument("--preview", metavar="PNG",
                         help="also write one picture with the RGB image and the depth map side by side")
+    parser.add_argument("--depth-format", choices=("png", "npy"), default="png",
+                        help="with --path: depth as 16-bit PNG in mm (default) or float32 .npy in metres")
 
 
 def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> None:
@@ -55,11 +71,14 @@ def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> 
 
 
 def run(args) -> int:
+    from ..geometry.camera import Camera
     from ..io.files import write_camera_json, write_depth, write_rgb
     from ..render import render
 
     from ..io.output import check_output_dir
 
+    if args.path is not None:
+        return run_path(args)
     pose = parse_pose_deg(args.pose, "--pose")
     seed = parse_seed(args.seed)
     out = check_output_dir(args.out, "--out")
@@ -68,13 +87,23 @@ def run(args) -> int:
     x, y, _ = pose
     if not world.room.contains(x, y):
         raise CLIError(f"--pose: ({x:g}, {y:g}) m is outside the {world.room.length:g} x {world.room.width:g} m room")
+    velocity = None
+    if args.velocity is not None:
+        vx, vy, w = parse_vector(args.velocity, 3, "--velocity")
+        velocity = (vx, vy, math.radians(w))
+    if args.time is not None and not math.isfinite(args.time):
+        raise CLIError(f"--time: expected a finite time in seconds, got {args.time!r}")
+    camera = Camera.from_params(world.camera)  # what camera.json says: the localizer's lens
+    lens = camera
+    if args.render_distortion is not None:
+        lens = camera.with_distortion(parse_vector(args.render_distortion, 5, "--render-distortion"))
     rng = np.random.default_rng(seed)
-    frame = render(world, pose, noise=args.noise, rng=rng)
+    frame = render(world, pose, noise=args.noise, rng=rng, camera=lens, time_s=args.time, velocity=velocity)
     out.mkdir(exist_ok=True)
     write_rgb(out / "rgb.png", frame.rgb)
     write_depth(out / "depth.png", frame.depth, frame.camera.depth_scale)
     write_depth(out / "depth.npy", frame.depth)
-    write_camera_json(out / "camera.json", frame.camera, frame.T_world_camera)
+    write_camera_json(out / "camera.json", camera, frame.T_world_camera)
     written = ["rgb.png", "depth.png", "depth.npy", "camera.json"]
     if args.preview is not None:
         x, y, th = pose
@@ -82,4 +111,37 @@ def run(args) -> int:
                       f"pose ({x:g} m, {y:g} m, {np.degrees(th):g} deg), noise {args.noise}")
         written.append(str(args.preview))
     print(f"wrote {', '.join(written[:4])} to {out}" + (f" and {written[4]}" if len(written) > 4 else ""))
+    return 0
+
+
+def run_path(args) -> int:
+    """``render --path``: a sequence folder along the poses of a trajectory CSV."""
+    from ..io.files import write_camera_json
+    from ..io.output import check_output_dir
+    from ..io.sequence import write_frame, write_times
+    from ..io.trajectory import read_path
+    from ..render import render
+
+    if args.preview is not None:
+        raise CLIError("--preview: only for one frame (--pose)")
+    seed = parse_seed(args.seed)
+    out = check_output_dir(args.out, "--out")
+    if out.is_dir() and any(out.glob("rgb_*.png")) or (out / "times.csv").exists():
+        raise CLIError(f"--out: {out} already holds a sequence; give an empty or new directory")
+    times, poses = read_path(args.path)
+    world = load_world_arg(args.world)
+    for i, (x, y, _) in enumerate(poses):
+        if not world.room.contains(x, y):
+            raise CLIError(f"--path: {args.path}, line {i + 2}: ({x:g}, {y:g}) m is outside the "
+                           f"{world.room.length:g} x {world.room.width:g} m room")
+    rng = np.random.default_rng(seed)
+    out.mkdir(exist_ok=True)
+    camera = None
+    for i, pose in enumerate(poses):  # white balance and exposure drift along the sequence's times
+        frame = render(world, tuple(pose), noise=args.noise, rng=rng, time_s=float(times[i]))
+        camera = frame.camera
+        write_frame(out, i, frame.rgb, frame.depth, args.depth_format, camera.depth_scale)
+    write_times(out, times)
+    write_camera_json(out / "camera.json", camera)
+    print(f"wrote {len(poses)} frames ({args.depth_format} depth), camera.json and times.csv to {out}")
     return 0

@@ -18,7 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.se2 import wrap_angle
+
 from .._jit import njit
+from ..geometry.linalg import inv_sym3
 
 __all__ = ["EKFParams", "PoseEKF", "RawEstimator", "make_estimator", "ESTIMATORS"]
 
@@ -26,10 +29,6 @@ ESTIMATORS = ("ekf", "raw")
 
 # Used when a fix comes without a usable covariance [m^2, m^2, rad^2].
 _DEFAULT_FIX_COV = np.diag([1e-3**2, 1e-3**2, math.radians(0.1) ** 2])
-
-
-def _wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -82,27 +81,6 @@ def _matmul3(A, B, out):
 
 
 @njit
-def _inv3(A, out):
-    """out = inv(A) for a 3 x 3 array by the adjugate; returns the determinant."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
-    if det == 0.0:
-        return det
-    out[0, 0] = c00 / det
-    out[1, 0] = c01 / det
-    out[2, 0] = c02 / det
-    out[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) / det
-    out[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) / det
-    out[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) / det
-    out[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) / det
-    out[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) / det
-    out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) / det
-    return det
-
-
-@njit
 def _predict(x, P, dx, dy, dth, st, sr):
     """x <- x (+) (dx, dy, dth); P <- F P F^T + diag(st^2, st^2, sr^2), in place."""
     c, s = math.cos(x[2]), math.sin(x[2])
@@ -133,7 +111,7 @@ def _update(x, P, z, R, gate):
     y[2] = math.pi - (math.pi - y[2]) % (2.0 * math.pi)
     S = P + R
     Sinv = np.empty((3, 3))
-    if _inv3(S, Sinv) <= 0.0:
+    if inv_sym3(S, Sinv) <= 0.0:  # singular, or not a covariance
         return False
     d2 = 0.0
     for i in range(3):
@@ -212,7 +190,7 @@ class PoseEKF:
     def reset(self, pose, cov) -> None:
         """Start from ``pose`` (3,) with covariance ``cov`` (3, 3)."""
         self.x = np.array(pose, dtype=np.float64)
-        self.x[2] = _wrap(self.x[2])
+        self.x[2] = wrap_angle(self.x[2])
         self.P = np.array(cov, dtype=np.float64)
         self.initialized = True
         self.rejects = 0
@@ -265,10 +243,10 @@ class RawEstimator:
         c, s = math.cos(self.x[2]), math.sin(self.x[2])
         self.x[0] += c * dx - s * dy
         self.x[1] += s * dx + c * dy
-        self.x[2] = _wrap(self.x[2] + dth)
+        self.x[2] = wrap_angle(self.x[2] + dth)
 
     def update(self, fix) -> bool:
-        self.x = np.array([fix.x, fix.y, _wrap(float(fix.theta))], dtype=float)
+        self.x = np.array([fix.x, fix.y, wrap_angle(float(fix.theta))], dtype=float)
         self.initialized = True
         return True
 

@@ -24,7 +24,7 @@ import numpy as np
 from .._jit import threads_pay
 from ..errors import InputError
 from ..world.model import CameraParams, World
-from . import _kernels
+from . import _kernels, effects
 from ..geometry.camera import Camera
 from .noise import NoiseProfile, apply_crosstalk, noise_profile, normal_table
 
@@ -46,6 +46,10 @@ _ROW_CHUNKS = 8
 #: the threads costs more than they save.
 PARALLEL_MIN_PIXELS = 2_000_000
 THREADS_MIN_PIXELS = 65_536
+#: Worlds with more beacons than this hand the kernels only those that can be in view: the ones
+#: within the camera footprint's reach of the robot, found in the world's uniform grid
+#: (omniloc.world.coverage.beacon_grid), so a frame's cost does not grow with the beacons out of view.
+CULL_MIN_BEACONS = 32
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,17 +132,40 @@ def _camera_constants(camera: Camera) -> tuple:
 
 
 def _world_constants(world: World) -> tuple:
-    """Scene arrays, room box (lo, hi) and the default camera of a world."""
+    """Scene arrays, room box (lo, hi), the default camera and the object table of a world."""
     room = world.room
     lo = np.array([-room.length / 2, -room.width / 2, 0.0])
     hi = np.array([room.length / 2, room.width / 2, room.height])
     lo.setflags(write=False)
     hi.setflags(write=False)
-    return _build_scene(world.beacons), lo, hi, _default_camera(world.camera)
+    return _build_scene(world.beacons), lo, hi, _default_camera(world.camera), _object_table(world)
+
+
+_SHAPE_CODES = {"rect": 0, "disk": 1, "cylinder": 2, "box": 3}  # _lens.SHAPE_*
+
+
+def _object_table(world: World) -> np.ndarray:
+    """(N, 13) float rows of the world's ceiling objects in the layout of _lens.O_* (read-only)."""
+    rows = []
+    for o in world.objects:
+        a = math.radians(o.angle_deg)
+        z0 = world.room.height - o.drop
+        if o.shape == "disk":
+            hl = hw = o.size[0] / 2
+        elif o.shape == "cylinder":
+            hl, hw = o.size[0] / 2, o.size[1] / 2
+        else:
+            hl, hw = o.size[0] / 2, o.size[1] / 2
+        rows.append([_SHAPE_CODES[o.shape], o.x, o.y, math.cos(a), math.sin(a), hl, hw, z0, z0 + o.thickness,
+                     *o.colour, 1.0 if o.kind == "lamp" else 0.0])
+    table = np.array(rows, dtype=float).reshape(len(rows), 13)
+    table.setflags(write=False)
+    return table
 
 
 def _lens_constants(camera: Camera) -> tuple:
-    """(LensRays, largest undistorted radius in the image) of a camera with distortion."""
+    """(LensRays, extent) of a camera: extent = (largest undistorted radius, x0, x1, y0, y1 of the image's
+    undistorted bounding box) over the pixel corners."""
     from ._lens import lens_rays
 
     K = camera.K
@@ -158,7 +185,8 @@ def _lens_constants(camera: Camera) -> tuple:
     for a in rays:
         a.setflags(write=False)
     r_max = float(np.sqrt((rays.corners**2).sum(-1)).max()) * (1.0 + 1e-9)
-    return rays, r_max
+    x, y = rays.corners[..., 0], rays.corners[..., 1]
+    return rays, (r_max, float(x.min()), float(x.max()), float(y.min()), float(y.max()))
 
 
 _scene_of = _IdentityCache(_world_constants)
@@ -219,8 +247,12 @@ def _check_pose(pose, world: World) -> np.ndarray:
     return np.array([x, y, th])
 
 
-def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarray, np.uint64]:
-    """Kernel parameters of a noise profile (see _kernels.N_*) and the per-frame key."""
+def _noise_vector(profile: NoiseProfile, camera: Camera, rng, time_s=None) -> tuple[np.ndarray, np.uint64]:
+    """Kernel parameters of a noise profile (see _kernels.N_*) and the per-frame key.
+
+    Draws the key and the gradient's direction from ``rng``, then (only when the
+    profile drifts) the white balance and exposure (effects.drift_gains).
+    """
     if not isinstance(rng, np.random.Generator):
         raise ValueError(
             f"rng: noise {profile.name!r} needs a numpy.random.Generator "
@@ -232,6 +264,10 @@ def _noise_vector(profile: NoiseProfile, camera: Camera, rng) -> tuple[np.ndarra
     n = base.copy()
     n[_kernels.N_GX] = gradient * math.cos(phi)
     n[_kernels.N_GY] = gradient * math.sin(phi)
+    if profile.wb_gain_sd or profile.exposure_sd:
+        exposure, wb = effects.drift_gains(profile, rng, time_s)
+        n[_kernels.N_GAIN] *= exposure
+        n[_kernels.N_WB_R], n[_kernels.N_WB_G], n[_kernels.N_WB_B] = wb
     return n, np.uint64(key)
 
 
@@ -250,6 +286,7 @@ def _noise_base(profile: NoiseProfile, cx: float, cy: float, width: int, height:
     n[_kernels.N_DEPTH_K] = profile.depth_sd_coeff
     n[_kernels.N_INVALID] = _dropout_threshold(profile.invalid_fraction)
     n[_kernels.N_QUANTUM] = profile.depth_quantum
+    n[_kernels.N_WB_R] = n[_kernels.N_WB_G] = n[_kernels.N_WB_B] = 1.0
     n.setflags(write=False)
     return n, profile.gradient / rho
 
@@ -289,7 +326,8 @@ def _use_threads(pixels: int, parallel) -> bool:
     return threads_pay(parallel)
 
 
-def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None) -> Frame:
+def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None,
+           time_s=None, velocity=None) -> Frame:
     """Render the RGB image and planar depth the robot's camera sees at ``pose``.
 
     Parameters
@@ -298,9 +336,11 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         Room, beacons and (unless ``camera`` is given) camera parameters.
     pose : array_like (3,)
         Robot pose (x, y, theta) [m, m, rad]; (x, y) must lie inside the room.
-    noise : {"none", "realistic"} or NoiseProfile
-        Camera model, see :mod:`omniloc.render.noise`. "none" gives exact
-        colours and exact depth.
+    noise : {"none", "realistic", "harsh"} or NoiseProfile
+        Camera model, see :mod:`omniloc.render.noise` and, for the effects a
+        profile may switch on (white balance and exposure drift, motion blur,
+        JPEG, stereo depth holes and flying pixels), :mod:`omniloc.render.effects`.
+        "none" gives exact colours and exact depth.
     rng : numpy.random.Generator, optional
         Source of the noise; required unless the profile is exact. The same
         Generator state gives the identical frame.
@@ -313,6 +353,13 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         ``THREADS_MIN_PIXELS`` pixels), otherwise only for frames of at least
         ``PARALLEL_MIN_PIXELS``: OpenMP threads make a small frame wait on a
         busy machine. The frame is the same either way.
+    time_s : float, optional
+        Time of the frame [s]: white balance and exposure follow the profile's
+        drift path at this time (same seed and time, same gains). Without it
+        each frame draws its own from ``rng``.
+    velocity : array_like (3,), optional
+        The robot's body twist (vx, vy, omega) [m/s, m/s, rad/s] during the
+        exposure, for the profile's motion blur (``exposure_time_s``).
 
     Returns
     -------
@@ -337,7 +384,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     if not isinstance(world, World):
         raise ValueError(f"world: expected an omniloc World, got {type(world).__name__}")
     p = _check_pose(pose, world)
-    (centres, radii, rings, colours, outer), lo, hi, default_camera = _scene_of(world)
+    (centres, radii, rings, colours, outer), lo, hi, default_camera, objects = _scene_of(world)
     if camera is None:
         camera = default_camera
     elif not isinstance(camera, Camera):
@@ -360,21 +407,27 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     if profile.is_exact:
         noise_vec, key = _EMPTY, np.uint64(0)
     else:
-        noise_vec, key = _noise_vector(profile, camera, rng)
+        noise_vec, key = _noise_vector(profile, camera, rng, time_s)
         table = normal_table()
         if table.shape[0] < 10 * camera.width:
             table = normal_table(16 * camera.width)
         if profile.crosstalk:
             templates, ceiling = _palette(camera.width, profile.crosstalk)
             colours = _crosstalk_colours(colours, profile.crosstalk)
-    rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
-    depth = np.empty((camera.height, camera.width), dtype=np.float32)
     threads = _use_threads(camera.width * camera.height, parallel)
-    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi)
-    if camera.distorted:
-        _render_lens(rgb, depth, camera, world, T, scene, (noise_vec, key, table), threads)
+    offsets = _blur_offsets(profile, velocity, camera, world, cz)
+    if len(centres) > CULL_MIN_BEACONS:
+        motion = (0.0, 0.0, 0.0) if len(offsets) == 1 else (*_check_velocity(velocity), float(np.ptp(offsets)))
+        centres, radii, rings, colours, outer = _in_reach(world, camera, p, (centres, radii, rings, colours, outer),
+                                                          motion)
+    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
+    if len(offsets) > 1:
+        rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
+        _kernels._noise_image(rgb, depth, noise_vec, key, table)
     else:
-        _render_pinhole(rgb, depth, camera, world, T, M, scene, (noise_vec, key, table), threads)
+        rgb, depth = _draw(camera, world, T, M, scene, (noise_vec, key, table), threads)
+    if profile.has_effects:
+        rgb, depth = _after_effects(profile, rgb, depth, rng)
     rgb.setflags(write=False)
     depth.setflags(write=False)
     p.setflags(write=False)
@@ -382,9 +435,127 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
 
 
+def _reach_of_camera(camera: Camera, ceiling: float) -> float:
+    """Largest distance [m] from the robot centre to a ceiling point the camera can see (inf: unbounded)."""
+    from ..world.coverage import footprint_reach
+
+    if not camera.distorted:
+        return footprint_reach(camera, ceiling)
+    # through a lens: the corners of the image's undistorted bounding box bound its footprint
+    _, (_, x0, x1, y0, y1) = _lens_of(camera)
+    T = camera.T_robot_camera
+    h = ceiling - T[2, 3]
+    reach = 0.0
+    for x in (x0, x1):
+        for y in (y0, y1):
+            ray = T[:3, :3] @ np.array([x, y, 1.0])
+            if not (h > 0 and ray[2] > 1e-12):
+                return math.inf
+            reach = max(reach, float(np.hypot(*(T[:2, 3] + ray[:2] * (h / ray[2])))))
+    return reach
+
+
+_reach_cache: dict = {}
+
+
+def _in_reach(world: World, camera: Camera, pose: np.ndarray, arrays: tuple, motion) -> tuple:
+    """The beacon arrays restricted (in map order, read-only) to the beacons whose disks can reach into the image.
+
+    ``motion`` = (vx, vy, omega, duration): the robot's twist over the exposure of a
+    motion-blurred frame, which widens the reach; (0, 0, 0) otherwise.
+    """
+    from ..world.coverage import beacon_grid
+    from ..world.grid import query_radius
+
+    key = (id(camera), world.room.height)
+    hit = _reach_cache.get(key)
+    if hit is None or hit[0]() is not camera:
+        hit = (weakref.ref(camera), _reach_of_camera(camera, world.room.height))
+        _reach_cache[key] = hit
+        weakref.finalize(camera, _reach_cache.pop, key, None)
+    reach = hit[1]
+    if not math.isfinite(reach):
+        return arrays
+    grid, outer = beacon_grid(world)
+    if len(motion) == 4:  # the footprint moves by speed * duration, and turns by omega * duration
+        vx, vy, w, duration = motion
+        reach += 0.5 * duration * (math.hypot(vx, vy) + abs(w) * reach)
+    keep = query_radius(grid, float(pose[0]), float(pose[1]), reach + float(outer.max()))
+    out = tuple(np.ascontiguousarray(a[keep]) for a in arrays)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _draw(camera, world, T, M, scene, noise, threads) -> tuple[np.ndarray, np.ndarray]:
+    """A new (rgb, depth) pair rendered from camera pose T (M = R @ inv(K)), through the lens if it has distortion."""
+    rgb = np.empty((camera.height, camera.width, 3), dtype=np.uint8)
+    depth = np.empty((camera.height, camera.width), dtype=np.float32)
+    if camera.distorted or scene[-1].shape[0]:
+        _render_lens(rgb, depth, camera, world, T, scene, noise, threads)
+    else:
+        _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads)
+    return rgb, depth
+
+
+def _check_velocity(velocity) -> tuple[float, float, float]:
+    try:
+        v = tuple(float(x) for x in velocity)
+    except (TypeError, ValueError):
+        raise InputError(f"velocity: expected (vx, vy, omega) [m/s, m/s, rad/s], got {velocity!r}") from None
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise InputError(f"velocity: expected 3 finite numbers (vx, vy, omega) [m/s, m/s, rad/s], got {velocity!r}")
+    return v
+
+
+def _blur_offsets(profile, velocity, camera, world, cz) -> np.ndarray:
+    """Sub-frame times of the motion blur (one: no blur)."""
+    if velocity is None:
+        return np.zeros(1)
+    v = _check_velocity(velocity)
+    if not profile.exposure_time_s or not any(v):
+        return np.zeros(1)
+    pixels_per_m = float(camera.K[0, 0]) / max(world.room.height - cz, 1e-3)
+    radius = math.hypot(camera.width / 2, camera.height / 2)
+    return effects.blur_offsets(v, profile.exposure_time_s, pixels_per_m, radius)
+
+
+def _motion_blurred(camera, world, pose, velocity, offsets, scene, threads) -> tuple[np.ndarray, np.ndarray]:
+    """Clean frame averaged over the sub-frame poses (those inside the room); depth of the middle one."""
+    _, Kinv, _ = _camera_of(camera)
+    clean = (_EMPTY, np.uint64(0), _NO_TABLE)
+    total = np.zeros((camera.height, camera.width, 3))
+    count = 0
+    depth = None
+    for i, q in enumerate(effects.blur_poses(pose, _check_velocity(velocity), offsets)):
+        if not world.room.contains(q[0], q[1]):
+            continue
+        T, M = _kernels._camera_pose(q, camera.T_robot_camera, Kinv)
+        if not 0.0 < T[2, 3] < world.room.height:
+            continue
+        rgb_i, depth_i = _draw(camera, world, T, M, scene, clean, threads)
+        total += rgb_i
+        count += 1
+        if i == len(offsets) // 2:
+            depth = depth_i
+    rgb = np.clip(np.rint(total / count), 0, 255).astype(np.uint8)
+    return rgb, depth
+
+
+def _after_effects(profile, rgb, depth, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Depth holes, flying pixels and JPEG, in that order, from ``rng`` (see effects)."""
+    if profile.depth_holes:
+        depth = effects.depth_holes(depth, profile.depth_holes, profile.hole_radius_px, rng)
+    if profile.flying_pixels:
+        depth = effects.flying_pixels(depth, profile.flying_pixels, rng)
+    if profile.jpeg_quality:
+        rgb = effects.jpeg_round_trip(rgb, profile.jpeg_quality)
+    return np.ascontiguousarray(rgb), np.ascontiguousarray(depth, dtype=np.float32)
+
+
 def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> None:
     """Fill rgb and depth for a camera without distortion (row runs, see _kernels)."""
-    templates, ceiling, centres, radii, rings, colours, outer, lo, hi = scene
+    templates, ceiling, centres, radii, rings, colours, outer, lo, hi, _ = scene
     K, _, plain = _camera_of(camera)
     upright = plain and T[2, 0] == 0.0 and T[2, 1] == 0.0 and T[2, 2] > 0.0
     cz = T[2, 3]
@@ -404,17 +575,19 @@ def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> N
 
 
 def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
-    """Fill rgb and depth through the camera's lens distortion, one ray per pixel (see _lens)."""
+    """Fill rgb and depth one ray per pixel, through the lens distortion and with the ceiling objects (see _lens)."""
     from . import _lens
 
-    templates, ceiling, centres, radii, rings, colours, outer, lo, hi = scene
-    rays, r_max = _lens_of(camera)
+    templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects = scene
+    rays, extent = _lens_of(camera)
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
-    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, r_max,
-                              (camera.width, camera.height), _polygon())
-    view = _lens.LensView(R, c, bbox)
-    lens_scene = _lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling)
+    size = (camera.width, camera.height)
+    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, extent, size,
+                              _polygon())
+    obox = _lens.object_boxes(R, c, world.room.height, objects, camera.K, camera.distortion, extent, size)
+    view = _lens.LensView(R, c, bbox, obox)
+    lens_scene = _lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects)
     noise_in = _lens.NoiseInput(*noise)
     if threads:
         _lens.render_parallel(rgb, depth, view, lens_scene, rays, noise_in, _ROW_CHUNKS)

@@ -39,7 +39,7 @@ import time
 
 from . import _cache
 
-__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "missing_tasks", "used_kernel_modules",
+__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inputs_checked", "missing_tasks", "used_kernel_modules",
            "estimate_s"]
 
 #: Seconds each task takes to compile on a quiet 2-core x86-64 machine, longest first: the
@@ -350,9 +350,17 @@ def prepare(command: str, prog: str, stream=None) -> float:
     return seconds
 
 
+# The cold path of the command being run, until the command says its inputs are checked.
+_cold_path: list = []
+
+
 def run_command(run, args, command: str, prog: str):
-    """Run a subcommand's ``run(args)`` after its cold path (:func:`prepare`), with the
-    compile notice armed for any kernel that still compiles during the run.
+    """Run a subcommand's ``run(args)`` with its cold path armed and the compile notice watching.
+
+    The cold path (:func:`prepare`: compiling the command's kernels ahead, in two processes)
+    runs when the command calls :func:`inputs_checked`, after it has read and checked its
+    input and output paths, so bad input is reported at once, never after a compile. Any
+    kernel that still compiles during the run shows the notice as its compile starts.
     ``OMNILOC_QUIET_COMPILE=1`` in the environment keeps both quiet (the test suite sets it,
     so that a command's stderr holds only what the command says)."""
     from . import _compile
@@ -360,13 +368,27 @@ def run_command(run, args, command: str, prog: str):
     if command == "compile":  # it says what it compiles itself
         return run(args)
     quiet = os.environ.get("OMNILOC_QUIET_COMPILE", "") not in ("", "0")
-    _compile.note_ahead(prepare(command, prog, stream=io.StringIO() if quiet else None))
+    _cold_path[:] = [(command, prog, quiet)]
     if not quiet:
         _compile.watch(_compile.Notice(prog, estimate_s(COMMAND_TASKS.get(command, ())) or 5.0))
     try:
         return run(args)
     finally:
+        _cold_path.clear()
         _compile.watch(None)
+
+
+def inputs_checked() -> None:
+    """Say that the running command has checked its inputs: run its cold path now, once.
+
+    Outside :func:`run_command` (a library user calling the functions directly) it does nothing.
+    """
+    from . import _compile
+
+    if not _cold_path:
+        return
+    command, prog, quiet = _cold_path.pop()
+    _compile.note_ahead(prepare(command, prog, stream=io.StringIO() if quiet else None))
 
 
 def _main(argv) -> int:

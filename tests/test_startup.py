@@ -150,3 +150,20 @@ def test_the_cold_path_says_so_first_and_compiles_what_the_command_uses(tmp_path
     assert not any(n.startswith(("omniloc.vision", "omniloc.render")) for n in names)  # only what it uses
     out, err = _prepare_in_fresh_process(tmp_path, "world")  # now warm: silent, nothing to do
     assert (out, err) == ("False []", "")
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--target", "100,0,0"],
+    ["locate", "--rgb", "missing.png", "--depth", "missing.npy", "--camera", "missing.json"],
+    ["render", "--pose=-100,0,0", "--out", "out"],
+])
+def test_bad_input_on_a_cold_cache_is_reported_at_once_without_compiling(tmp_path, argv):
+    env = {k: v for k, v in os.environ.items() if k not in ("OMNILOC_QUIET_COMPILE", "OMNILOC_NO_PRECOMPILE")}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "empty cache")
+    out = subprocess.run([sys.executable, "-m", "omniloc", *argv], env=env, capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0] and "compiling" not in out.stderr, out.stderr
+    cache = tmp_path / "empty cache"
+    assert not cache.exists() or not any(cache.rglob("*.nbi"))  # nothing was compiled

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from . import CLIError
+from .._warmup import inputs_checked
 from ._args import check_outputs, load_world_arg, write_json
 
 HELP = "find and decode the ceiling beacons in an RGB image (+ depth): centres, bearings, ranges"
@@ -107,6 +108,7 @@ def run(args) -> int:
 
     options = _options(args)
     rgb, depth, camera = _read(args)
+    inputs_checked()
     detections = detect(rgb, depth, camera.K, **options)
     if args.overlay:
         from ..io import files as imageio

@@ -7,6 +7,7 @@ import sys
 
 from . import CLIError
 from ..io.output import atomic_path
+from .._warmup import inputs_checked
 from ._args import add_world_argument, check_grid_poses, check_outputs, load_world_arg, parse_int, parse_seed, write_json
 
 HELP = "render, detect and localize over a grid of poses; report fix rate and error RMS / p95 / max"
@@ -118,6 +119,7 @@ def run(args) -> int:
     config = config_from_args(args, map_error_m=map_error_arg(args.map_error))
     map_world = None if args.map is None else load_world_arg(args.map)
     poses = check_grid(world, config)
+    inputs_checked()
     with make_progress(args, poses * config.draws, "evaluate") as bar:
         try:
             ev = evaluate(world, config, workers=args.workers, scheduler=args.scheduler, progress=bar,

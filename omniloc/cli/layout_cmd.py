@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from . import CLIError
+from .._warmup import inputs_checked
 from ._args import check_outputs, parse_vector, write_json
 
 HELP = "propose a ceiling layout with >= 3 usable beacons everywhere, as few as possible; write a world file"
@@ -74,6 +75,7 @@ def run(args) -> int:
     except ValueError as exc:  # name the option as typed: "min_spread: ..." -> "--min-spread: ..."
         name, _, rest = str(exc).partition(":")
         raise CLIError(f"--{name.replace('_', '-')}:{rest}") from None
+    inputs_checked()
     status = _status_line() if sys.stderr.isatty() else None
     try:
         layout = propose_layout(room, camera, rings=args.rings, radii=radii, config=config,

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 from . import CLIError
+from .._warmup import inputs_checked
 from ._args import add_world_argument, check_outputs, load_world_arg, write_json
 
 HELP = "estimate the robot pose (x, y, theta) from an RGB image, a depth image and camera.json"
@@ -78,6 +79,7 @@ def run(args) -> int:
             f"{args.camera}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
             f"not below the world's ceiling at {world.room.height:g} m"
         )
+    inputs_checked()
     detections = detect(rgb, depth, camera.K, ceiling_distance_m=ceiling, rings=world.ring_counts)
     fix = estimate_pose(detections, world, camera, method=args.method)
     data = fix.to_dict()
@@ -142,6 +144,7 @@ def report_frames(args, sequence, world, camera) -> int:
     if not world.room.height - float(camera.T_robot_camera[2, 3]) > 0:
         raise CLIError(f"{args.frames}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
                        f"not below the world's ceiling at {world.room.height:g} m")
+    inputs_checked()
     traj = locate_sequence(sequence, world, camera, method=args.method, smooth=args.ekf)
     if args.out:
         write_trajectory(args.out, traj)

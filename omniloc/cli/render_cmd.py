@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from . import CLIError
+from .._warmup import inputs_checked
 from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed, parse_vector
 
 HELP = "render the camera's RGB and depth images at a robot pose and write them as files"
@@ -99,6 +100,7 @@ def run(args) -> int:
     lens = camera
     if args.render_distortion is not None:
         lens = camera.with_distortion(parse_vector(args.render_distortion, 5, "--render-distortion"))
+    inputs_checked()
     rng = np.random.default_rng(seed)
     frame = render(world, pose, noise=args.noise, rng=rng, camera=lens, time_s=args.time, velocity=velocity)
     out.mkdir(exist_ok=True)
@@ -136,6 +138,7 @@ def run_path(args) -> int:
         if not world.room.contains(x, y):
             raise CLIError(f"--path: {args.path}, line {i + 2}: ({x:g}, {y:g}) m is outside the "
                            f"{world.room.length:g} x {world.room.width:g} m room")
+    inputs_checked()
     rng = np.random.default_rng(seed)
     out.mkdir(exist_ok=True)
     camera = None

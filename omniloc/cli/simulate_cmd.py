@@ -6,6 +6,7 @@ import math
 import sys
 
 from . import CLIError
+from .._warmup import inputs_checked
 from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed, parse_vector, write_json
 
 HELP = "drive the robot to --target in closed loop (camera, detection, localization, EKF, control) and report"
@@ -108,11 +109,16 @@ def config_from_args(args):
 
 def run(args) -> int:
     from ..io.output import atomic_path
-    from ..sim.simulation import result_to_dict, simulate, write_log_csv
+    from ..sim.simulation import check_start_and_target, result_to_dict, simulate, write_log_csv
 
     config = config_from_args(args)
     world = load_world_arg(args.world)
     map_world = None if args.map is None else load_world_arg(args.map)
+    try:
+        check_start_and_target(world, config)
+    except ValueError as exc:
+        raise CLIError(f"--{exc}") from None
+    inputs_checked()
     try:
         result = simulate(world, config, map_world=map_world)
     except ValueError as exc:

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 from . import CLIError
+from .._warmup import inputs_checked
 from ._args import check_outputs, load_world_arg, write_json
 from .evaluate_cmd import add_eval_arguments, check_grid, config_from_args, make_progress
 
@@ -55,6 +56,7 @@ def run(args) -> int:
     for v in values:  # every value gives a valid world and grid before any work
         w, c = apply_parameter(world, config, param, v)
         check_grid(w, c)
+    inputs_checked()
     poses = check_grid(world, config)
     total = poses * (config.trials if param in ("depth-noise", "colour-noise") else config.draws)
     with make_progress(args, total * len(values), "sweep") as bar:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from . import CLIError
+from .._warmup import inputs_checked
 from ._args import add_world_argument, check_grid_poses, check_outputs, load_world_arg, parse_int, parse_vector, write_json
 
 HELP = "print the world (default corridor or a TOML file) and its beacon coverage; --check validates a file"
@@ -41,6 +42,7 @@ def run(args) -> int:
         raise CLIError(f"--margin: must be >= 0 metres, got {args.margin:g}")
     world = load_world_arg(args.world)
     check_grid_poses(world, args.step, args.headings, args.margin, "--step/--headings/--margin")
+    inputs_checked()
     cov = coverage(world, step=args.step, headings=args.headings, margin=args.margin)
     data = world_to_dict(world)
     data["coverage"] = {"step_m": args.step, "headings": args.headings, "margin_m": args.margin, **cov.summary()}

@@ -40,7 +40,7 @@ from ..geometry.se2 import wrap_angle
 from ..render.noise import NOISE_LEVELS
 from ..world.model import World
 
-__all__ = ["SimConfig", "Checkpoint", "SimResult", "simulate", "result_to_dict", "write_log_csv",
+__all__ = ["SimConfig", "Checkpoint", "SimResult", "simulate", "check_start_and_target", "result_to_dict", "write_log_csv",
            "WALL_MARGIN_M", "NOISE_LEVELS"]
 
 #: Targets and starts must keep this far from the walls [m] (the coverage guarantee).
@@ -345,6 +345,13 @@ class SimResult:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else float("inf")
 
 
+def check_start_and_target(world: World, config: SimConfig) -> None:
+    """Raise ``ValueError`` (``target: ...`` / ``start: ...``) when either pose is outside the room or within
+    ``WALL_MARGIN_M`` [m] of a wall; :func:`simulate` checks this first."""
+    _check_pose_in_room(world, config.target, "target")
+    _check_pose_in_room(world, config.start, "start")
+
+
 def _check_pose_in_room(world: World, pose, name: str) -> None:
     if not world.room.contains(pose[0], pose[1], WALL_MARGIN_M):
         hx, hy = world.room.length / 2 - WALL_MARGIN_M, world.room.width / 2 - WALL_MARGIN_M
@@ -582,8 +589,7 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     ValueError
         When the start or target is outside the room or too close to a wall.
     """
-    _check_pose_in_room(world, config.target, "target")
-    _check_pose_in_room(world, config.start, "start")
+    check_start_and_target(world, config)
     from .. import _compile
 
     compile0 = _compile.seconds()

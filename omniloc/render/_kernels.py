@@ -34,6 +34,7 @@ random draw would not. Same key, same image.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import prange
@@ -58,6 +59,23 @@ _S31 = np.uint64(31)
 N_PARAMS = 15
 #: The noise table holds round(TABLE_SCALE * N(0, 1)) as int16.
 TABLE_SCALE = 4096.0
+
+# Named inputs of the kernels. Python hands them to the entry kernels as plain tuples (``tuple(x)``),
+# which numba's dispatcher types several times faster than named ones, and the entry kernels
+# name them again (``RoomView(*room)``): the field order lives only in these definitions.
+#: The beacons' disks: radii (B, R) [m], nrings (B,), ring_rgb (B, R, 3) uint8, largest disk first;
+#: ceiling (3,) float, the colour around them.
+Disks = namedtuple("Disks", ["radii", "nrings", "ring_rgb", "ceiling"])
+#: The room in one frame: M (3, 3) = R_world_camera @ inv(K); c (3,) camera centre [m]; lo, hi (3,)
+#: the room box [m]; templates (6, 3 W) uint8 rows of each face's colour.
+RoomView = namedtuple("RoomView", ["M", "c", "lo", "hi", "templates"])
+#: The beacons in one frame: bbox (B, 4) rows [v0, v1) and columns [u0, u1); centre_px (B, 2) projected
+#: centres and scale (2,) ceiling metres per pixel (upright camera); G (B, 3, 3) pixel-to-ceiling
+#: homographies relative to each beacon centre; upright: the camera's z axis is the world's.
+BeaconView = namedtuple("BeaconView", ["bbox", "centre_px", "scale", "G", "upright"])
+#: Noise: params (empty, or the N_PARAMS vector), key (uint64: places each row's window in the
+#: table), table (int16 normal deviates times TABLE_SCALE, length > 5 W).
+NoiseInput = namedtuple("NoiseInput", ["params", "key", "table"])
 
 
 # --------------------------------------------------------------------------- coverage
@@ -284,18 +302,22 @@ def _to_u8(x):
 
 
 @njit
-def _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks, faces):
+def _background_row(flat, depth, v, W, ray, box, templates, scratch):
     """Fill row v of ``flat`` (H, 3 W) uint8 and ``depth`` (H, W) float32 with the walls, floor and ceiling.
 
-    The rays of the row are ``e + u f`` (world directions, third camera coordinate 1);
-    ``templates`` (6, 3 W) the faces' colour rows; ``breaks`` (16,) float and
-    ``faces`` (16,) int64 scratch. Returns the ceiling's columns [ceil0, ceil1).
+    The rays of the row are ``e + u f`` with ``ray`` = (e, f) (world directions, third
+    camera coordinate 1); ``box`` = (alo, ahi) the room's bounds minus the camera
+    centre; ``templates`` (6, 3 W) the faces' colour rows; ``scratch`` = (breaks (16,)
+    float, faces (16,) int64). Returns the ceiling's columns [ceil0, ceil1).
     When the ceiling's depth is the same along the row (an upright camera), the
     whole row is first filled with the ceiling in two full-width loops and only
     the other faces' runs are written over it: the runs' short loops, not the
     pixels, are what a row costs. Unsigned loop indices spare numba's
     negative-index checks.
     """
+    e, f = ray
+    alo, ahi = box
+    breaks, faces = scratch
     nb = _row_breaks(alo, ahi, e, f, W, breaks)
     ceil0 = W
     ceil1 = 0
@@ -342,16 +364,25 @@ def _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks, faces)
 
 
 @njit
-def _pixel_colour(b, u, v, qx, qy, h, upright, g, x0, x1, y0, y1, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b,
-                  kk, cov_kk):
+def _pixel_colour(disks, b, u, v, q, foot, known):
     """Coverage-weighted colour of pixel (u, v) near beacon b.
 
-    (qx, qy): the footprint centre relative to the beacon centre [m]; h: the
-    footprint radius [m]; [x0, x1] x [y0, y1]: the footprint (upright camera) [m].
+    ``q`` = (qx, qy, h): the footprint centre relative to the beacon centre and the
+    footprint radius [m]; ``foot`` = (upright, g, x0, x1, y0, y1): an upright camera's
+    footprint [x0, x1] x [y0, y1] [m], else the homography g (9-tuple).
     colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour;
     only disks whose edge passes within h of the centre need the exact area, and
-    the caller may pass that of disk ``kk`` as ``cov_kk`` (kk = -1: none).
+    the caller may pass that of disk kk as ``known`` = (kk, cov_kk) (kk = -1: none).
     """
+    qx, qy, h = q
+    upright, g, x0, x1, y0, y1 = foot
+    kk, cov_kk = known
+    radii = disks.radii
+    ring_rgb = disks.ring_rgb
+    nr = disks.nrings[b]
+    ceil_r = disks.ceiling[0]
+    ceil_g = disks.ceiling[1]
+    ceil_b = disks.ceiling[2]
     r2 = qx * qx + qy * qy
     acc0 = 0.0
     acc1 = 0.0
@@ -394,8 +425,11 @@ _BAND_EPS = 1e-6
 
 
 @njit
-def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords):
-    """Paint columns [ua, ue) of row v, which disk k's edge crosses, upright camera (see _upright_beacon_row).
+def _edge_band(flat, v, cols, b, k, band, disks, ychords):
+    """Paint columns ``cols`` = [ua, ue) of row v, which disk k's edge crosses, upright camera (see _upright_beacon_row).
+
+    ``band`` = (ub, qy, sx, hx, hy, h): the beacon's centre column, the row's offset
+    from it [m], ceiling metres per column, the footprint's half sides and half-diagonal [m].
 
     Disk k's area over a pixel's footprint [x0, x1] x [y0, y1] is Q(x1, y1) - Q(x0, y1)
     - Q(x1, y0) + Q(x0, y0) (:func:`_disk_rect_area`). Neighbours share the corners
@@ -404,6 +438,14 @@ def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb
     ``ychords``: :func:`_chord` of disk k at the footprint's rows y0 = qy - hy and
     y1 = qy + hy, shared by the row's two bands of the disk.
     """
+    ua, ue = cols
+    ub, qy, sx, hx, hy, h = band
+    radii = disks.radii
+    ring_rgb = disks.ring_rgb
+    nr = disks.nrings[b]
+    ceil_r = disks.ceiling[0]
+    ceil_g = disks.ceiling[1]
+    ceil_b = disks.ceiling[2]
     Rk = radii[b, k]
     # the colours outside and inside disk k, and the squared distances [m^2] from the beacon centre
     # within which disk k - 1 covers a pixel and beyond which disk k + 1 does not touch it
@@ -447,8 +489,7 @@ def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb
             cg = _to_u8((1.0 - cov) * out_g + cov * in_g)
             cb = _to_u8((1.0 - cov) * out_b + cov * in_b)
         else:
-            cr, cg, cb = _pixel_colour(b, u, v, qx, qy, h, True, (0.0,) * 9, x0, x1, y0, y1,
-                                       radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, k, cov)
+            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (True, (0.0,) * 9, x0, x1, y0, y1), (k, cov))
         flat[v, 3 * u] = cr
         flat[v, 3 * u + 1] = cg
         flat[v, 3 * u + 2] = cb
@@ -458,14 +499,22 @@ def _edge_band(flat, v, ua, ue, b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb
 
 
 @njit
-def _upright_beacon_row(flat, v, u0, u1, b, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b):
-    """Paint beacon b (image centre column ub, row offset qy [m]) onto columns [u0, u1) of row v, upright camera.
+def _upright_beacon_row(flat, v, cols, b, band, disks):
+    """Paint beacon b onto columns ``cols`` = [u0, u1) of row v, upright camera.
+
+    ``band`` = (ub, qy, sx, hx, hy, h): the beacon's image centre column ub, the row's
+    offset qy [m] from it, metres per column, the footprint's half sides and half-diagonal [m].
 
     The footprint is a rectangle of half-diagonal h [m]; along the row disk k is
     crossed where (R_k - h)^2 < qx^2 + qy^2 < (R_k + h)^2, i.e. in two short bands of
     columns (one across the chord near the disk's top and bottom). Between them the
     pixels are solid colour: fill those plainly, outer disk first, then paint the bands.
     """
+    u0, u1 = cols
+    ub, qy, sx, hx, hy, h = band
+    radii = disks.radii
+    ring_rgb = disks.ring_rgb
+    nr = disks.nrings[b]
     qy2 = qy * qy
     for k in range(nr):  # solid interiors: |qx| <= sqrt((R_k - h)^2 - qy^2)
         Rk = radii[b, k]
@@ -490,20 +539,18 @@ def _upright_beacon_row(flat, v, u0, u1, b, ub, qy, sx, hx, hy, h, radii, nr, ri
         ychords = _chord(Rk, qy - hy, Rk + 1.0) + _chord(Rk, qy + hy, Rk + 1.0)
         if Rk > h and c2 > 0.0:
             inner = math.sqrt(c2) / sx - _BAND_EPS
-            _edge_band(flat, v, max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub - inner)) + 1),
-                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords)
-            _edge_band(flat, v, max(u0, int(math.ceil(ub + inner))), min(u1, int(math.floor(ub + outer)) + 1),
-                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords)
+            _edge_band(flat, v, (max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub - inner)) + 1)),
+                       b, k, band, disks, ychords)
+            _edge_band(flat, v, (max(u0, int(math.ceil(ub + inner))), min(u1, int(math.floor(ub + outer)) + 1)),
+                       b, k, band, disks, ychords)
         else:  # one band across the whole chord
-            _edge_band(flat, v, max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub + outer)) + 1),
-                       b, k, ub, qy, sx, hx, hy, h, radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, ychords)
+            _edge_band(flat, v, (max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub + outer)) + 1)),
+                       b, k, band, disks, ychords)
 
 
 @njit
-def _beacons_row(
-    v, flat, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
-):
-    """Paint the beacon disks onto the ceiling columns [ceil0, ceil1) of row v of ``flat`` (H, 3 W).
+def _beacons_row(flat, v, cols, beacons, disks):
+    """Paint the beacon disks onto the ceiling columns ``cols`` = [ceil0, ceil1) of row v of ``flat`` (H, 3 W).
 
     A pixel takes the coverage-weighted colour of the disks its footprint overlaps
     (:func:`_pixel_colour`). Upright camera: the footprint is a rectangle of
@@ -512,28 +559,31 @@ def _beacons_row(
     in between are solid colour and are filled plainly, outer disk first. A
     tilted camera tests every pixel of the beacon's bounding box.
     """
+    ceil0, ceil1 = cols
     if ceil1 <= ceil0:
         return
+    bbox = beacons.bbox
+    centre_px = beacons.centre_px
+    scale = beacons.scale
+    G = beacons.G
+    upright = beacons.upright
+    radii = disks.radii
     B = bbox.shape[0]
     sx = scale[0]
     sy = scale[1]
     hx = 0.5 * sx
     hy = 0.5 * sy
     h_up = math.sqrt(hx * hx + hy * hy)  # farthest footprint corner from its centre (upright)
-    ceil_r = ceiling_rgb[0]
-    ceil_g = ceiling_rgb[1]
-    ceil_b = ceiling_rgb[2]
     for b in range(B):
         if v < bbox[b, 0] or v >= bbox[b, 1]:
             continue
-        nr = nrings[b]
         u0 = max(bbox[b, 2], ceil0)
         u1 = min(bbox[b, 3], ceil1)
         g = (G[b, 0, 0], G[b, 0, 1], G[b, 0, 2], G[b, 1, 0], G[b, 1, 1], G[b, 1, 2],
              G[b, 2, 0], G[b, 2, 1], G[b, 2, 2])
         if upright:
-            _upright_beacon_row(flat, v, u0, u1, b, centre_px[b, 0], (v - centre_px[b, 1]) * sy, sx, hx, hy, h_up,
-                                radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b)
+            _upright_beacon_row(flat, v, (u0, u1), b, (centre_px[b, 0], (v - centre_px[b, 1]) * sy, sx, hx, hy, h_up),
+                                disks)
             continue
         for u in range(u0, u1):
             w = g[6] * u + g[7] * v + g[8]
@@ -550,8 +600,7 @@ def _beacons_row(
             R0 = radii[b, 0]
             if qx * qx + qy * qy >= (R0 + h) * (R0 + h):
                 continue
-            cr, cg, cb = _pixel_colour(b, u, v, qx, qy, h, False, g, 0.0, 0.0, 0.0, 0.0,
-                                       radii, nr, ring_rgb, ceil_r, ceil_g, ceil_b, -1, 0.0)
+            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (False, g, 0.0, 0.0, 0.0, 0.0), (-1, 0.0))
             flat[v, 3 * u] = cr
             flat[v, 3 * u + 1] = cg
             flat[v, 3 * u + 2] = cb
@@ -564,7 +613,7 @@ def _noise_row(flat, depth, v, W, table, off, col_x, dv, p):
     ``off``: start of the row's window in ``table`` (3 W colour deviates, then W depth
     deviates, then W dropout deviates); ``col_x``: the illumination's column factor
     X(du) of every byte (see noise.py); ``dv``: the row's offset from the principal
-    point [px]; ``p``: the parameters (see _render_rows). Multiply-adds may be fused
+    point [px]; ``p``: the parameters (see _noise_setup). Multiply-adds may be fused
     (``contract``), which only changes the noise's last bits.
     """
     gain, gx, gy, vig, black, sd0, sd1, dk, inv_q, q, inv_thr = p
@@ -625,45 +674,39 @@ def _noise_setup(noise, W):
 
 
 @njit
-def _render_rows(
-    first, step, rgb, depth, M, c, lo, hi, templates, upright,
-    bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
-    noise, key, table,
-):
+def _render_rows(first, step, rgb, depth, room, beacons, disks, noise):
     """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32.
 
-    Parameters (all contiguous): M (3, 3) = R_world_camera @ inv(K); c (3,) camera
-    centre [m]; lo, hi (3,) room box [m]; templates (6, 3 W) uint8 rows of each
-    face's colour; upright: the camera's z axis is the world's; bbox (B, 4) rows
-    [v0, v1) and columns [u0, u1) of each beacon; centre_px (B, 2) projected
-    centres and scale (2,) ceiling metres per pixel (upright camera); G (B, 3, 3)
-    pixel-to-ceiling homographies relative to each beacon centre; radii (B, R)
-    [m], nrings (B,), ring_rgb (B, R, 3) uint8 the disks, largest first;
-    ceiling_rgb (3,) float; noise: empty or the N_PARAMS vector; key: uint64
-    hash key that places each row's window in ``table``, int16 normal deviates
-    times TABLE_SCALE (length > 5 W).
-
-    Called directly this is the serial renderer (first = 0, step = 1);
-    :func:`_render_parallel` deals interleaved row sets out to threads.
+    ``room`` RoomView, ``beacons`` BeaconView, ``disks`` Disks, ``noise`` NoiseInput,
+    each as a named or a plain tuple in field order (all arrays contiguous). Called
+    directly this is the serial renderer (first = 0, step = 1); :func:`_render_parallel`
+    deals interleaved row sets out to threads.
     """
+    room = RoomView(*room)
+    beacons = BeaconView(*beacons)
+    disks = Disks(*disks)
+    noise = NoiseInput(*noise)
     H, W = depth.shape
     flat = rgb.reshape(H, W * 3)
+    M = room.M
+    c = room.c
+    lo = room.lo
+    hi = room.hi
     f = (M[0, 0], M[1, 0], M[2, 0])
-    alo = (lo[0] - c[0], lo[1] - c[1], lo[2] - c[2])
-    ahi = (hi[0] - c[0], hi[1] - c[1], hi[2] - c[2])
-    B = bbox.shape[0]
-    breaks = np.empty(16)
-    faces = np.empty(16, np.int64)
-    noisy, p, col_x, ncy = _noise_setup(noise, W)
+    box = ((lo[0] - c[0], lo[1] - c[1], lo[2] - c[2]), (hi[0] - c[0], hi[1] - c[1], hi[2] - c[2]))
+    B = beacons.bbox.shape[0]
+    scratch = (np.empty(16), np.empty(16, np.int64))
+    table = noise.table
+    noisy, p, col_x, ncy = _noise_setup(noise.params, W)
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
     for v in range(first, H, step):
         e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
-        ceil0, ceil1 = _background_row(flat, depth, v, W, e, f, alo, ahi, templates, breaks, faces)
+        cols = _background_row(flat, depth, v, W, (e, f), box, room.templates, scratch)
         if B > 0:
-            _beacons_row(v, flat, ceil0, ceil1, upright, bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb)
+            _beacons_row(flat, v, cols, beacons, disks)
         if noisy:
             # this row's window into the table of normal deviates
-            off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
+            off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
             _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
 
 
@@ -682,32 +725,26 @@ def _noise_image(rgb, depth, noise, key, table):
 
 
 @njit(parallel=True)
-def _render_parallel(
-    rgb, depth, M, c, lo, hi, templates, upright,
-    bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb,
-    noise, key, table, nchunks,
-):
+def _render_parallel(rgb, depth, room, beacons, disks, noise, nchunks):
     """:func:`_render_rows` on all rows, in ``nchunks`` interleaved row sets (rows k, k + nchunks, ...)
 
     so the threads share the beacon-heavy rows evenly.
     """
     for ch in prange(nchunks):
-        _render_rows(
-            ch, nchunks, rgb, depth, M, c, lo, hi, templates, upright,
-            bbox, centre_px, scale, G, radii, nrings, ring_rgb, ceiling_rgb, noise, key, table,
-        )
+        _render_rows(ch, nchunks, rgb, depth, room, beacons, disks, noise)
 
 
 @njit
-def _beacon_setup(M, R, c, K, ceiling_z, centres, outer_radii, width, height, upright, polygon):
+def _beacon_setup(M, R, c, K, ceiling_z, centres, outer_radii, size, upright, polygon):
     """Per-beacon image bounding boxes and ceiling parametrisations for one camera pose.
 
     Returns ``bbox`` (B, 4) int64 rows [v0, v1) and columns [u0, u1) that hold every
     pixel touching the beacon (empty when it is out of view), ``centre_px`` (B, 2)
     its projected centre (upright camera) and ``G`` (B, 3, 3) the homography from
     pixel (u, v, 1) to ceiling coordinates relative to the beacon centre [m].
-    ``polygon`` (N, 2) is a unit polygon circumscribing the unit circle.
+    ``polygon`` (N, 2) is a unit polygon circumscribing the unit circle; ``size`` = (width, height).
     """
+    width, height = size
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
     centre_px = np.zeros((B, 2))

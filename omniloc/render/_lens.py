@@ -28,7 +28,7 @@ from numba import prange
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import CEILING, _GOLDEN, _disk_quad_area, _noise_row, _noise_setup, _splitmix64, _to_u8
+from ._kernels import CEILING, _GOLDEN, NoiseInput, _disk_quad_area, _noise_row, _noise_setup, _splitmix64, _to_u8
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
@@ -46,8 +46,6 @@ LensScene = namedtuple("LensScene", ["lo", "hi", "templates", "centres", "radii"
 (O_SHAPE, O_X, O_Y, O_COS, O_SIN, O_HL, O_HW, O_Z0, O_Z1, O_R, O_G, O_B, O_EMIT) = range(13)
 O_COLUMNS = 13
 SHAPE_RECT, SHAPE_DISK, SHAPE_CYLINDER, SHAPE_BOX = 0, 1, 2, 3
-#: Noise: params (empty or N_PARAMS), key (uint64), table (int16 deviates); see _kernels._noise_row.
-NoiseInput = namedtuple("NoiseInput", ["params", "key", "table"])
 
 
 @njit
@@ -480,9 +478,14 @@ def object_boxes(R, c, ceiling_z, objects, K, k, extent, size):
 def render_rows(first, step, rgb, depth, view, scene, lens, noise):
     """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens.
 
-    ``view`` LensView, ``scene`` LensScene, ``lens`` LensRays, ``noise`` NoiseInput
-    (the same camera model and random windows as the undistorted renderer).
+    ``view`` LensView, ``scene`` LensScene, ``lens`` LensRays, ``noise`` _kernels.NoiseInput,
+    each a named or a plain tuple in field order (see _kernels); the same camera model
+    and random windows as the undistorted renderer.
     """
+    view = LensView(*view)
+    scene = LensScene(*scene)
+    lens = LensRays(*lens)
+    noise = NoiseInput(*noise)
     H, W = depth.shape
     flat = rgb.reshape(H, W * 3)
     faces = np.empty(W, np.int64)

@@ -403,17 +403,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             f"camera: its optical centre ({cx:g}, {cy:g}, {cz:g}) m is not strictly inside the room "
             f"(|x| < {room.length / 2:g}, |y| < {room.width / 2:g}, 0 < z < ceiling at {room.height:g})"
         )
-    templates, ceiling, table = _templates(camera.width), _CEILING, _NO_TABLE
-    if profile.is_exact:
-        noise_vec, key = _EMPTY, np.uint64(0)
-    else:
-        noise_vec, key = _noise_vector(profile, camera, rng, time_s)
-        table = normal_table()
-        if table.shape[0] < 10 * camera.width:
-            table = normal_table(16 * camera.width)
-        if profile.crosstalk:
-            templates, ceiling = _palette(camera.width, profile.crosstalk)
-            colours = _crosstalk_colours(colours, profile.crosstalk)
+    (templates, ceiling, colours), (noise_vec, key, table) = _sensor(profile, camera, rng, time_s, colours)
     threads = _use_threads(camera.width * camera.height, parallel)
     offsets = _blur_offsets(profile, velocity, camera, world, cz)
     if len(centres) > CULL_MIN_BEACONS:
@@ -485,6 +475,21 @@ def _in_reach(world: World, camera: Camera, pose: np.ndarray, arrays: tuple, mot
     for a in out:
         a.setflags(write=False)
     return out
+
+
+def _sensor(profile: NoiseProfile, camera: Camera, rng, time_s, colours) -> tuple:
+    """((face templates, ceiling colour, disk colours) after crosstalk, (noise vector, key, deviate table))."""
+    templates, ceiling, table = _templates(camera.width), _CEILING, _NO_TABLE
+    if profile.is_exact:
+        return (templates, ceiling, colours), (_EMPTY, np.uint64(0), table)
+    noise_vec, key = _noise_vector(profile, camera, rng, time_s)
+    table = normal_table()
+    if table.shape[0] < 10 * camera.width:
+        table = normal_table(16 * camera.width)
+    if profile.crosstalk:
+        templates, ceiling = _palette(camera.width, profile.crosstalk)
+        colours = _crosstalk_colours(colours, profile.crosstalk)
+    return (templates, ceiling, colours), (noise_vec, key, table)
 
 
 def _draw(camera, world, T, M, scene, noise, threads) -> tuple[np.ndarray, np.ndarray]:
@@ -564,14 +569,17 @@ def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> N
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
     bbox, centre_px, G = _kernels._beacon_setup(
-        M, R, c, K, world.room.height, centres, outer, camera.width, camera.height, upright, _polygon(),
+        M, R, c, K, world.room.height, centres, outer, (camera.width, camera.height), upright, _polygon(),
     )
-    args = (rgb, depth, M, c, lo, hi, templates, upright, bbox, centre_px, scale, G, radii, rings, colours,
-            ceiling, *noise)
+    # plain tuples in the named tuples' field order: numba types them faster (see _kernels)
+    room = tuple(_kernels.RoomView(M, c, lo, hi, templates))
+    beacons = tuple(_kernels.BeaconView(bbox, centre_px, scale, G, upright))
+    disks = tuple(_kernels.Disks(radii, rings, colours, ceiling))
+    noise_in = tuple(_kernels.NoiseInput(*noise))
     if threads:
-        _kernels._render_parallel(*args, _ROW_CHUNKS)
+        _kernels._render_parallel(rgb, depth, room, beacons, disks, noise_in, _ROW_CHUNKS)
     else:
-        _kernels._render_rows(0, 1, *args)
+        _kernels._render_rows(0, 1, rgb, depth, room, beacons, disks, noise_in)
 
 
 def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
@@ -586,10 +594,10 @@ def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
     bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, extent, size,
                               _polygon())
     obox = _lens.object_boxes(R, c, world.room.height, objects, camera.K, camera.distortion, extent, size)
-    view = _lens.LensView(R, c, bbox, obox)
-    lens_scene = _lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects)
-    noise_in = _lens.NoiseInput(*noise)
+    view = tuple(_lens.LensView(R, c, bbox, obox))
+    lens_scene = tuple(_lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects))
+    noise_in = tuple(_kernels.NoiseInput(*noise))
     if threads:
-        _lens.render_parallel(rgb, depth, view, lens_scene, rays, noise_in, _ROW_CHUNKS)
+        _lens.render_parallel(rgb, depth, view, lens_scene, tuple(rays), noise_in, _ROW_CHUNKS)
     else:
-        _lens.render_rows(0, 1, rgb, depth, view, lens_scene, rays, noise_in)
+        _lens.render_rows(0, 1, rgb, depth, view, lens_scene, tuple(rays), noise_in)

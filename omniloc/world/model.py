@@ -743,6 +743,8 @@ def world_to_toml(world: World) -> str:
 
     d = world_to_dict(world)
     lines = []
+    if not any(d["camera"]["distortion"]):  # a pinhole lens: the key is left out, as files without it read
+        del d["camera"]["distortion"]
     for table in ("room", "camera", "robot"):
         lines.append(f"[{table}]")
         lines += [f"{k} = {fmt(v)}" for k, v in d[table].items()]

@@ -49,6 +49,7 @@ from . import _cache, _compile
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+from .errors import InputError
 
 OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -171,7 +172,7 @@ def threads_pay(parallel) -> bool:
     if parallel is None:
         return numba.get_num_threads() > 1 and work_stealing_threads()
     if not isinstance(parallel, bool):
-        raise ValueError(f"parallel: expected True, False or None, got {parallel!r}")
+        raise InputError(f"parallel: expected True, False or None, got {parallel!r}")
     return parallel and numba.get_num_threads() > 1
 
 

@@ -38,6 +38,7 @@ import sys
 import time
 
 from . import _cache
+from .errors import InputError
 
 __all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inputs_checked", "missing_tasks", "used_kernel_modules",
            "estimate_s"]
@@ -270,7 +271,7 @@ def _task_world() -> None:
 def run_task(name: str) -> None:
     """Compile the kernels of task ``name`` (see the module's table) in this process."""
     if name not in TASKS:
-        raise ValueError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
+        raise InputError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
     t0 = time.perf_counter()
     {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
      "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
@@ -302,7 +303,7 @@ def run_tasks(tasks, processes: int = 2) -> float:
     tasks = list(dict.fromkeys(tasks))
     for t in tasks:
         if t not in TASKS:
-            raise ValueError(f"task: expected one of {', '.join(TASKS)}, got {t!r}")
+            raise InputError(f"task: expected one of {', '.join(TASKS)}, got {t!r}")
     t0 = time.perf_counter()
     parts = [p for p in _split(tasks, max(1, int(processes))) if p]
     if not parts:

@@ -13,6 +13,7 @@ import math
 from . import CLIError
 from .._warmup import inputs_checked
 from ._args import check_outputs, load_world_arg, write_json
+from ..errors import InputError
 
 HELP = "find and decode the ceiling beacons in an RGB image (+ depth): centres, bearings, ranges"
 
@@ -21,9 +22,9 @@ def _positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ValueError(f"expected a number, got {text!r:.60}") from None
+        raise InputError(f"expected a number, got {text!r:.60}") from None
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"expected a positive number, got {text!r:.60}")
+        raise InputError(f"expected a positive number, got {text!r:.60}")
     return value
 
 

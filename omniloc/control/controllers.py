@@ -37,6 +37,7 @@ import numpy as np
 from ..geometry.se2 import wrap_angle
 from ..world.model import RobotParams
 from .kinematics import wheel_matrix
+from ..errors import InputError
 
 __all__ = ["PaperGains", "HolonomicGains", "Controller", "PaperController", "HolonomicController",
            "make_controller", "CONTROLLERS"]
@@ -46,7 +47,7 @@ CONTROLLERS = ("paper", "holonomic")
 
 def _positive(name: str, value: float) -> None:
     if not (value > 0 and math.isfinite(value)):
-        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
+        raise InputError(f"{name}: must be a positive finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,7 @@ class Controller:
     def __init__(self, target, robot: RobotParams | None = None):
         t = np.asarray(target, dtype=float)
         if t.shape != (3,) or not np.all(np.isfinite(t)):
-            raise ValueError(f"target: expected (x, y, theta) finite [m, m, rad], got {np.asarray(target).tolist()}")
+            raise InputError(f"target: expected (x, y, theta) finite [m, m, rad], got {np.asarray(target).tolist()}")
         self.target = (float(t[0]), float(t[1]), wrap_angle(float(t[2])))
         self.robot = RobotParams() if robot is None else robot
         W = wheel_matrix(self.robot)[0]
@@ -231,4 +232,4 @@ def make_controller(name: str, target, robot: RobotParams | None = None) -> Cont
         return PaperController(target, robot)
     if name == "holonomic":
         return HolonomicController(target, robot)
-    raise ValueError(f"controller: {name!r} is not known; choose one of {', '.join(CONTROLLERS)}")
+    raise InputError(f"controller: {name!r} is not known; choose one of {', '.join(CONTROLLERS)}")

@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from ..world.model import RobotParams
+from ..errors import InputError
 
 __all__ = ["wheel_matrix", "wheel_speeds", "body_twist", "saturate_twist", "max_wheel_ratio"]
 
@@ -30,7 +31,7 @@ def _matrices(r: float, l: float, angles_deg: tuple[float, float, float]):
     a = np.radians(np.asarray(angles_deg, dtype=float))
     H = np.stack([-np.sin(a), np.cos(a), np.full(3, l)], axis=1)
     if abs(np.linalg.det(H)) < 1e-12:
-        raise ValueError(f"robot.wheel_angles_deg: {list(angles_deg)} gives singular kinematics; "
+        raise InputError(f"robot.wheel_angles_deg: {list(angles_deg)} gives singular kinematics; "
                          "use three distinct mounting angles such as (0, 120, 240)")
     W = H / r
     B = np.linalg.inv(W)
@@ -56,9 +57,9 @@ def wheel_matrix(robot: RobotParams | None = None) -> tuple[np.ndarray, np.ndarr
 def _triples(value, name: str) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.shape[-1:] != (3,):
-        raise ValueError(f"{name}: expected shape (3,) or (..., 3), got shape {a.shape}")
+        raise InputError(f"{name}: expected shape (3,) or (..., 3), got shape {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: expected finite numbers, got {a.tolist()}")
+        raise InputError(f"{name}: expected finite numbers, got {a.tolist()}")
     return a
 
 
@@ -123,10 +124,10 @@ def saturate_twist(twist, robot: RobotParams | None = None, max_wheel_speed: flo
     robot = _DEFAULT_ROBOT if robot is None else robot
     limit = robot.max_wheel_speed if max_wheel_speed is None else float(max_wheel_speed)
     if not (limit > 0 and math.isfinite(limit)):
-        raise ValueError(f"max_wheel_speed: must be a positive number of rad/s, got {max_wheel_speed!r}")
+        raise InputError(f"max_wheel_speed: must be a positive number of rad/s, got {max_wheel_speed!r}")
     t = _triples(twist, "twist")
     if t.shape != (3,):
-        raise ValueError(f"twist: expected shape (3,), got shape {t.shape}")
+        raise InputError(f"twist: expected shape (3,), got shape {t.shape}")
     peak = float(np.max(np.abs(wheel_speeds(t, robot))))
     if peak <= limit:
         return t.copy()

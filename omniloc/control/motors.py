@@ -28,6 +28,7 @@ from .._jit import njit
 from ..world.model import RobotParams
 from .kinematics import wheel_matrix
 from .odometry import _wheel_arc_step
+from ..errors import InputError
 
 __all__ = ["Drive", "advance", "STATE_FIELDS"]
 
@@ -82,7 +83,7 @@ def _params(robot: RobotParams, dt: float) -> np.ndarray:
 def _check_dt(dt: float) -> float:
     dt = float(dt)
     if not (dt > 0 and math.isfinite(dt)):
-        raise ValueError(f"dt: must be a positive number of seconds, got {dt!r}")
+        raise InputError(f"dt: must be a positive number of seconds, got {dt!r}")
     return dt
 
 
@@ -114,12 +115,12 @@ def advance(state, wheel_ref, n_steps: int, dt: float = 1e-3, robot: RobotParams
     robot = RobotParams() if robot is None else robot
     s = np.array(state, dtype=np.float64)
     if s.shape != (9,) or not np.all(np.isfinite(s)):
-        raise ValueError(f"state: expected 9 finite numbers {STATE_FIELDS}, got {np.asarray(state).tolist()}")
+        raise InputError(f"state: expected 9 finite numbers {STATE_FIELDS}, got {np.asarray(state).tolist()}")
     ref = np.asarray(wheel_ref, dtype=np.float64)
     if ref.shape != (3,) or not np.all(np.isfinite(ref)):
-        raise ValueError(f"wheel_ref: expected 3 finite wheel speeds [rad/s], got {np.asarray(wheel_ref).tolist()}")
+        raise InputError(f"wheel_ref: expected 3 finite wheel speeds [rad/s], got {np.asarray(wheel_ref).tolist()}")
     if int(n_steps) != n_steps or n_steps < 0:
-        raise ValueError(f"n_steps: expected a non-negative integer, got {n_steps!r}")
+        raise InputError(f"n_steps: expected a non-negative integer, got {n_steps!r}")
     ref = np.clip(ref, -robot.max_wheel_speed, robot.max_wheel_speed)
     _, B = wheel_matrix(robot)
     dt = _check_dt(dt)
@@ -148,7 +149,7 @@ class Drive:
         self.dt = _check_dt(dt)
         pose = np.asarray(pose, dtype=np.float64)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"pose: expected (x, y, theta) finite, got {pose.tolist()}")
+            raise InputError(f"pose: expected (x, y, theta) finite, got {pose.tolist()}")
         self.state = np.zeros(9)
         self.state[:3] = pose
         self._B = np.array(wheel_matrix(self.robot)[1])
@@ -175,7 +176,7 @@ class Drive:
         """
         n = int(n_steps)
         if not 0 <= n <= len(self._inc):
-            raise ValueError(f"n_steps: must be in [0, {len(self._inc)}], got {n_steps!r}")
+            raise InputError(f"n_steps: must be in [0, {len(self._inc)}], got {n_steps!r}")
         ref = self._ref
         lim = self._limit
         for i in range(3):

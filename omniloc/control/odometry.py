@@ -19,6 +19,7 @@ from .._jit import njit
 from ..world.model import RobotParams
 from ..geometry.arc import arc_step
 from .kinematics import wheel_matrix
+from ..errors import InputError
 
 __all__ = ["Odometry", "dead_reckon"]
 
@@ -45,7 +46,7 @@ def _dead_reckon(pose, increments, n, B, slip):
 def _increments(increments) -> np.ndarray:
     inc = np.ascontiguousarray(increments, dtype=np.float64)
     if inc.ndim != 2 or inc.shape[1] != 3 or not np.all(np.isfinite(inc)):
-        raise ValueError(f"increments: expected finite wheel rotations of shape (n, 3) [rad], got shape {inc.shape}")
+        raise InputError(f"increments: expected finite wheel rotations of shape (n, 3) [rad], got shape {inc.shape}")
     return inc
 
 
@@ -70,10 +71,10 @@ def dead_reckon(pose, increments, robot: RobotParams | None = None, slip=(1.0, 1
     """
     p = np.array(pose, dtype=np.float64)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"pose: expected (x, y, theta) finite, got {np.asarray(pose).tolist()}")
+        raise InputError(f"pose: expected (x, y, theta) finite, got {np.asarray(pose).tolist()}")
     sl = np.asarray(slip, dtype=np.float64)
     if sl.shape != (3,) or not np.all(np.isfinite(sl)):
-        raise ValueError(f"slip: expected three finite factors, got {np.asarray(slip).tolist()}")
+        raise InputError(f"slip: expected three finite factors, got {np.asarray(slip).tolist()}")
     inc = _increments(increments)
     _dead_reckon(p, inc, len(inc), np.array(wheel_matrix(robot)[1]), sl)
     return p
@@ -96,9 +97,9 @@ class Odometry:
     def __init__(self, robot: RobotParams | None = None, slip_std: float = 0.0, rng: np.random.Generator | None = None):
         slip_std = float(slip_std)
         if not (slip_std >= 0 and math.isfinite(slip_std)):
-            raise ValueError(f"slip_std: must be a finite fraction >= 0, got {slip_std!r}")
+            raise InputError(f"slip_std: must be a finite fraction >= 0, got {slip_std!r}")
         if slip_std > 0 and rng is None:
-            raise ValueError("rng: a numpy.random.Generator is required when slip_std > 0")
+            raise InputError("rng: a numpy.random.Generator is required when slip_std > 0")
         self.slip_std = slip_std
         self.rng = rng
         self._B = np.array(wheel_matrix(robot)[1])

@@ -42,9 +42,9 @@ def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
         Horizontal field of view [degrees], in (0, 180).
     """
     if not 0 < hfov_deg < 180:
-        raise ValueError(f"hfov_deg: must be in (0, 180) degrees, got {hfov_deg!r}")
+        raise InputError(f"hfov_deg: must be in (0, 180) degrees, got {hfov_deg!r}")
     if width <= 0 or height <= 0:
-        raise ValueError(f"image size: width and height must be positive, got {width} x {height}")
+        raise InputError(f"image size: width and height must be positive, got {width} x {height}")
     f = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
     return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from ..errors import InputError
 
 __all__ = [
     "wrap_angle",
@@ -41,7 +42,7 @@ def wrap_angle(angle):
 def _pose(p, name="pose") -> np.ndarray:
     p = np.asarray(p, dtype=float)
     if p.shape[-1:] != (3,):
-        raise ValueError(f"{name}: expected (..., 3) as (x, y, theta), got shape {p.shape}")
+        raise InputError(f"{name}: expected (..., 3) as (x, y, theta), got shape {p.shape}")
     return p
 
 
@@ -68,7 +69,7 @@ def apply(a_b, points_b) -> np.ndarray:
     a_b = _pose(a_b, "a_b")
     p = np.asarray(points_b, dtype=float)
     if p.shape[-1:] != (2,):
-        raise ValueError(f"points_b: expected (..., 2), got shape {p.shape}")
+        raise InputError(f"points_b: expected (..., 2), got shape {p.shape}")
     c, s = np.cos(a_b[..., 2]), np.sin(a_b[..., 2])
     px, py = p[..., 0], p[..., 1]
     return np.stack(
@@ -102,7 +103,7 @@ def matrix_to_xyt(T) -> np.ndarray:
     """(x, y, theta) of a 3 x 3 homogeneous SE(2) matrix."""
     T = np.asarray(T, dtype=float)
     if T.shape != (3, 3):
-        raise ValueError(f"T: expected a 3 x 3 matrix, got shape {T.shape}")
+        raise InputError(f"T: expected a 3 x 3 matrix, got shape {T.shape}")
     return np.array([T[0, 2], T[1, 2], math.atan2(T[1, 0], T[0, 0])])
 
 

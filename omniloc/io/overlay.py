@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from ..errors import InputError
 
 __all__ = ["draw_detections"]
 
@@ -28,7 +29,7 @@ def draw_detections(rgb, detections) -> np.ndarray:
 
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-        raise ValueError(f"rgb: expected an (H, W, 3) uint8 image, got shape {rgb.shape} dtype {rgb.dtype}")
+        raise InputError(f"rgb: expected an (H, W, 3) uint8 image, got shape {rgb.shape} dtype {rgb.dtype}")
     image = Image.fromarray(np.ascontiguousarray(rgb), mode="RGB")
     draw = ImageDraw.Draw(image)
     for d in detections:

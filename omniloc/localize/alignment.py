@@ -15,6 +15,7 @@ import numpy as np
 from .._jit import njit
 from ..geometry.linalg import inv_sym3
 from .trilateration import DegenerateGeometryError
+from ..errors import InputError
 
 __all__ = ["align_2d", "refine_alignment", "alignment_residuals"]
 
@@ -22,9 +23,9 @@ __all__ = ["align_2d", "refine_alignment", "alignment_residuals"]
 def _points(p, name) -> np.ndarray:
     p = np.asarray(p, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f"{name}: expected an array of shape (N, 2) [m], got shape {p.shape}")
+        raise InputError(f"{name}: expected an array of shape (N, 2) [m], got shape {p.shape}")
     if not np.all(np.isfinite(p)):
-        raise ValueError(f"{name}: every coordinate must be finite, got {p.tolist()}")
+        raise InputError(f"{name}: every coordinate must be finite, got {p.tolist()}")
     return p
 
 
@@ -32,15 +33,15 @@ def _check_pair(source, target, weights):
     s = _points(source, "source")
     t = _points(target, "target")
     if s.shape != t.shape:
-        raise ValueError(f"source and target: need the same number of points, got shapes {s.shape} and {t.shape}")
+        raise InputError(f"source and target: need the same number of points, got shapes {s.shape} and {t.shape}")
     if s.shape[0] < 2:
-        raise ValueError(f"source: need at least two points, got shape {s.shape}")
+        raise InputError(f"source: need at least two points, got shape {s.shape}")
     if weights is None:
         w = np.ones(s.shape[0])
     else:
         w = np.asarray(weights, dtype=float)
         if w.shape != (s.shape[0],) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
-            raise ValueError(
+            raise InputError(
                 f"weights: expected {s.shape[0]} finite numbers >= 0, not all 0, got {np.asarray(weights).tolist()}"
             )
     return s, t, w
@@ -185,10 +186,10 @@ def refine_alignment(source, target, pose0, information=None, max_iter: int = 10
     s = _points(source, "source")
     q = _points(target, "target")
     if s.shape != q.shape or s.shape[0] < 2:
-        raise ValueError(f"source and target: need the same number (>= 2) of points, got shapes {s.shape} and {q.shape}")
+        raise InputError(f"source and target: need the same number (>= 2) of points, got shapes {s.shape} and {q.shape}")
     p = np.asarray(pose0, dtype=float)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"pose0: expected 3 finite numbers (x, y, theta), got {np.asarray(pose0).tolist()}")
+        raise InputError(f"pose0: expected 3 finite numbers (x, y, theta), got {np.asarray(pose0).tolist()}")
     n = s.shape[0]
     if information is None:
         L = np.broadcast_to(np.eye(2), (n, 2, 2))
@@ -197,7 +198,7 @@ def refine_alignment(source, target, pose0, information=None, max_iter: int = 10
         if L.shape == (n,):
             L = L[:, None, None] * np.eye(2)
         if L.shape != (n, 2, 2) or not np.all(np.isfinite(L)):
-            raise ValueError(f"information: expected shape ({n},) or ({n}, 2, 2), finite, got shape {L.shape}")
+            raise InputError(f"information: expected shape ({n},) or ({n}, 2, 2), finite, got shape {L.shape}")
     return _refine(s, q, p.copy(), L, int(max_iter))
 
 

@@ -22,6 +22,7 @@ from ..geometry.se2 import wrap_angle
 
 from .._jit import njit
 from ..geometry.linalg import inv_sym3
+from ..errors import InputError
 
 __all__ = ["EKFParams", "PoseEKF", "RawEstimator", "make_estimator", "ESTIMATORS"]
 
@@ -67,9 +68,9 @@ class EKFParams:
         for name in ("trans_frac", "rot_frac", "rot_per_m", "floor_m", "floor_rad", "gate", "fix_cov_scale"):
             v = getattr(self, name)
             if not (v >= 0 and math.isfinite(v)):
-                raise ValueError(f"EKFParams.{name}: must be a finite number >= 0, got {v!r}")
+                raise InputError(f"EKFParams.{name}: must be a finite number >= 0, got {v!r}")
         if not (isinstance(self.max_rejects, int) and self.max_rejects >= 1):
-            raise ValueError(f"EKFParams.max_rejects: must be an integer >= 1, got {self.max_rejects!r}")
+            raise InputError(f"EKFParams.max_rejects: must be an integer >= 1, got {self.max_rejects!r}")
 
 
 @njit
@@ -151,7 +152,7 @@ def _usable(R):
     return a > 0 and a * d - b * b > 0 and a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c) > 0
 
 
-def _fix_covariance(fix, scale: float) -> np.ndarray:
+def fix_covariance(fix, scale: float) -> np.ndarray:
     """The fix's covariance times ``scale``, or a default when it has none that is usable."""
     cov = getattr(fix, "covariance", None)
     if cov is not None:
@@ -208,7 +209,7 @@ class PoseEKF:
 
     def update(self, fix) -> bool:
         """Fuse a pose fix (``fix.x``, ``fix.y``, ``fix.theta``, ``fix.covariance``); True when accepted."""
-        R = _fix_covariance(fix, self.params.fix_cov_scale)
+        R = fix_covariance(fix, self.params.fix_cov_scale)
         z = np.array([fix.x, fix.y, fix.theta], dtype=float)
         if not self.initialized:
             self.reset(z, R)
@@ -257,4 +258,4 @@ def make_estimator(name: str):
         return PoseEKF()
     if name == "raw":
         return RawEstimator()
-    raise ValueError(f"estimator: {name!r} is not known; choose one of {', '.join(ESTIMATORS)}")
+    raise InputError(f"estimator: {name!r} is not known; choose one of {', '.join(ESTIMATORS)}")

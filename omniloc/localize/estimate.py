@@ -86,6 +86,7 @@ from .trilateration import (
 __all__ = ["PoseFix", "LocalizerConfig", "estimate_pose", "METHODS"]
 
 from . import METHODS  # noqa: E402  accepted values of ``method``, defined where importing is free
+from ..errors import InputError
 _BEST = "pose"
 _NEEDS = {"pose": 2, "lsq": 3, "paper": 3}
 
@@ -134,7 +135,7 @@ class LocalizerConfig:
         ):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"LocalizerConfig.{name}: must be a finite number > 0, got {v!r}")
+                raise InputError(f"LocalizerConfig.{name}: must be a finite number > 0, got {v!r}")
 
 
 _DEFAULT_CONFIG = LocalizerConfig()
@@ -269,7 +270,7 @@ def _check_fields(known) -> None:
             except (TypeError, ValueError):
                 a = None
             if a is None or a.shape != (3,) or not np.isfinite(a).all():
-                raise ValueError(f"detections[{i}].{name}: expected 3 finite numbers, got {v!r}")
+                raise InputError(f"detections[{i}].{name}: expected 3 finite numbers, got {v!r}")
         for name, v, optional in (("range_m", d.range_m, True), ("n_pixels", d.n_pixels, False)):
             if v is None and optional:
                 continue
@@ -278,8 +279,8 @@ def _check_fields(known) -> None:
             except (TypeError, ValueError):
                 f = math.nan
             if not math.isfinite(f):
-                raise ValueError(f"detections[{i}].{name}: expected a finite number, got {v!r}")
-    raise ValueError("detections: malformed fields")  # pragma: no cover (a check above fires)
+                raise InputError(f"detections[{i}].{name}: expected a finite number, got {v!r}")
+    raise InputError("detections: malformed fields")  # pragma: no cover (a check above fires)
 
 
 def _prior_pose(prior):
@@ -289,7 +290,7 @@ def _prior_pose(prior):
         return prior.pose if prior.ok else None
     p = np.asarray(prior, dtype=float)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"prior: expected (x, y, theta) [m, m, rad] or a PoseFix, got {prior!r}")
+        raise InputError(f"prior: expected (x, y, theta) [m, m, rad] or a PoseFix, got {prior!r}")
     return p
 
 
@@ -340,7 +341,7 @@ def _measurements(known) -> _Measurements:
     given_r = ~np.isnan(rng)
     if np.any(given_r & ~(rng > 0)):
         k = int(np.flatnonzero(given_r & ~(rng > 0))[0])
-        raise ValueError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
+        raise InputError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
     if not complete:
         no_pt = np.isnan(pts[:, 0]) & given_r
         if no_pt.any():
@@ -445,18 +446,18 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
     if not (hasattr(world, "room") and hasattr(world, "beacons")):
         raise InputTypeError(f"world: expected an omniloc World, got {type(world).__name__}")
     if not isinstance(method, str) or method not in METHODS:
-        raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+        raise InputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     cfg = _DEFAULT_CONFIG if config is None else config
     name = _BEST if method == "best" else method
     T = getattr(camera, "T_robot_camera", None)
     K = getattr(camera, "K", None)
     if T is None or K is None:
-        raise ValueError(f"camera: expected an omniloc Camera (with K and T_robot_camera), got {type(camera).__name__}")
+        raise InputError(f"camera: expected an omniloc Camera (with K and T_robot_camera), got {type(camera).__name__}")
     R_rc = T[:3, :3]
     t_rc = T[:3, 3]
     h0 = float(world.room.height - t_rc[2])
     if not h0 > 0:
-        raise ValueError(
+        raise InputError(
             f"camera: optical centre at {t_rc[2]:g} m is not below the ceiling (room.height = {world.room.height:g} m)"
         )
     focal = 0.5 * float(K[0, 0] + K[1, 1])

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from ..geometry.camera import rotation_x, rotation_y
+from ..errors import InputError
 
 __all__ = ["estimate_up", "plane_normal", "tilt_from_up", "levelling_rotation"]
 
@@ -27,12 +28,12 @@ __all__ = ["estimate_up", "plane_normal", "tilt_from_up", "levelling_rotation"]
 def _unit_rows(v, name) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"{name}: expected an array of shape (N, 3), got shape {v.shape}")
+        raise InputError(f"{name}: expected an array of shape (N, 3), got shape {v.shape}")
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"{name}: must be finite, got {v.tolist()}")
+        raise InputError(f"{name}: must be finite, got {v.tolist()}")
     n = np.sqrt((v**2).sum(axis=1))
     if np.any(n <= 0):
-        raise ValueError(f"{name}: zero-length vector in {v.tolist()}")
+        raise InputError(f"{name}: zero-length vector in {v.tolist()}")
     return v / n[:, None]
 
 
@@ -66,16 +67,16 @@ def estimate_up(normals_camera, weights=None, reference=None, max_angle_deg: flo
     n = _unit_rows(normals_camera, "normals_camera")
     w = np.ones(len(n)) if weights is None else np.asarray(weights, dtype=float)
     if w.shape != (len(n),) or not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise ValueError(f"weights: expected {len(n)} finite numbers >= 0, got {np.asarray(weights).tolist()}")
+        raise InputError(f"weights: expected {len(n)} finite numbers >= 0, got {np.asarray(weights).tolist()}")
     if not 0 < max_angle_deg <= 90:
-        raise ValueError(f"max_angle_deg: must be in (0, 90] degrees, got {max_angle_deg!r}")
+        raise InputError(f"max_angle_deg: must be in (0, 90] degrees, got {max_angle_deg!r}")
     cos_max = math.cos(math.radians(max_angle_deg))
     if reference is None:
         ref = n.sum(axis=0)
     else:
         ref = np.asarray(reference, dtype=float)
         if ref.shape != (3,) or not np.all(np.isfinite(ref)):
-            raise ValueError(f"reference: expected 3 finite numbers, got {np.asarray(reference).tolist()}")
+            raise InputError(f"reference: expected 3 finite numbers, got {np.asarray(reference).tolist()}")
     up, used = None, np.zeros(len(n), dtype=bool)
     for _ in range(2):
         norm = math.sqrt(float(ref @ ref))
@@ -115,11 +116,11 @@ def plane_normal(points_camera) -> np.ndarray:
     """
     p = np.asarray(points_camera, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 3 or not np.all(np.isfinite(p)):
-        raise ValueError(f"points_camera: expected (N >= 3, 3) finite points [m], got shape {p.shape}")
+        raise InputError(f"points_camera: expected (N >= 3, 3) finite points [m], got shape {p.shape}")
     c = p.mean(axis=0)
     _, s, vt = np.linalg.svd(p - c)
     if not s[1] > 1e-9 * max(s[0], 1e-300):
-        raise ValueError("points_camera: the points are collinear, they define no plane")
+        raise InputError("points_camera: the points are collinear, they define no plane")
     nrm = vt[2]
     return -nrm if nrm @ c < 0 else nrm
 
@@ -141,7 +142,7 @@ def tilt_from_up(up_camera, R_robot_camera) -> tuple[float, float]:
     u = np.asarray(R_robot_camera, dtype=float) @ np.asarray(up_camera, dtype=float)
     norm = math.sqrt(float(u @ u))
     if not norm > 0 or not math.isfinite(norm):
-        raise ValueError(f"up_camera: expected a finite non-zero vector, got {np.asarray(up_camera).tolist()}")
+        raise InputError(f"up_camera: expected a finite non-zero vector, got {np.asarray(up_camera).tolist()}")
     u = u / norm
     roll = math.asin(max(-1.0, min(1.0, float(u[1]))))
     pitch = math.atan2(-float(u[0]), float(u[2]))

@@ -18,7 +18,8 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import InputError, InputTypeError
-from .ekf import EKFParams, _fix_covariance, _inv3
+from ..geometry.linalg import inv_sym3
+from .ekf import EKFParams, fix_covariance
 
 __all__ = ["CVParams", "ConstantVelocityFilter", "Trajectory", "locate_sequence"]
 
@@ -91,7 +92,7 @@ def _cv_update(x, P, z, R, gate):
         for j in range(3):
             S[i, j] = P[i, j] + R[i, j]
     Sinv = np.empty((3, 3))
-    if _inv3(S, Sinv) <= 0.0:
+    if inv_sym3(S, Sinv) <= 0.0:  # S is a covariance: positive definite or unusable
         return False
     d2 = 0.0
     for i in range(3):
@@ -168,7 +169,7 @@ class ConstantVelocityFilter:
     def update(self, t: float, fix) -> bool:
         """Predict to ``t`` [s] and fuse the pose fix (``x``, ``y``, ``theta``, ``covariance``); True if accepted."""
         p = self.params.ekf
-        R = _fix_covariance(fix, p.fix_cov_scale)
+        R = fix_covariance(fix, p.fix_cov_scale)
         z = np.array([fix.x, fix.y, _wrap(float(fix.theta))])
         if self.t is None:
             self._reset(float(t), z, R)

@@ -44,20 +44,20 @@ def _anchors(anchors, name="anchors", dims=(2,)) -> np.ndarray:
     a = np.asarray(anchors, dtype=float)
     if a.ndim < 2 or a.shape[-1] not in dims:
         want = " or ".join(f"(N, {d})" for d in dims)
-        raise ValueError(f"{name}: expected an array of shape {want}, got shape {a.shape}")
+        raise InputError(f"{name}: expected an array of shape {want}, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: every coordinate must be finite, got {a.tolist()}")
+        raise InputError(f"{name}: every coordinate must be finite, got {a.tolist()}")
     return a
 
 
 def _distances(distances, shape, name="distances") -> np.ndarray:
     d = np.asarray(distances, dtype=float)
     if d.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape} (one per anchor), got shape {d.shape}")
+        raise InputError(f"{name}: expected shape {shape} (one per anchor), got shape {d.shape}")
     if not np.all(np.isfinite(d)):
-        raise ValueError(f"{name}: every distance must be finite, got {d.tolist()}")
+        raise InputError(f"{name}: every distance must be finite, got {d.tolist()}")
     if np.any(d < 0):
-        raise ValueError(f"{name}: distances must be >= 0 [m], got {d.tolist()}")
+        raise InputError(f"{name}: distances must be >= 0 [m], got {d.tolist()}")
     return d
 
 
@@ -66,11 +66,11 @@ def _weights(weights, n, name="weights") -> np.ndarray:
         return np.ones(n)
     w = np.asarray(weights, dtype=float)
     if w.shape != (n,):
-        raise ValueError(f"{name}: expected shape ({n},) (one per anchor), got shape {w.shape}")
+        raise InputError(f"{name}: expected shape ({n},) (one per anchor), got shape {w.shape}")
     if not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise ValueError(f"{name}: weights must be finite and >= 0, got {w.tolist()}")
+        raise InputError(f"{name}: weights must be finite and >= 0, got {w.tolist()}")
     if np.count_nonzero(w) < 3:
-        raise ValueError(f"{name}: at least three anchors need a positive weight, got {w.tolist()}")
+        raise InputError(f"{name}: at least three anchors need a positive weight, got {w.tolist()}")
     return w
 
 
@@ -91,7 +91,7 @@ def flatness(anchors, weights=None) -> float:
     """
     a = _anchors(anchors)
     if a.ndim != 2 or a.shape[0] < 3:
-        raise ValueError(f"anchors: need at least three anchors as (N, 2), got shape {a.shape}")
+        raise InputError(f"anchors: need at least three anchors as (N, 2), got shape {a.shape}")
     w = _weights(weights, a.shape[0])
     return _flatness(a, w)
 
@@ -179,7 +179,7 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     """
     a = _anchors(anchors)
     if a.shape[-2:] != (3, 2):
-        raise ValueError(f"anchors: expected shape (..., 3, 2), got shape {a.shape}")
+        raise InputError(f"anchors: expected shape (..., 3, 2), got shape {a.shape}")
     d = _distances(distances, a.shape[:-1])
     if _out_of_scale(a, d):  # the solution moves and scales with the anchors: solve where squares are safe
         c, k = _frame_of(a, d)
@@ -216,7 +216,7 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
 def _check_set(anchors, distances, weights, min_flatness):
     a = _anchors(anchors)
     if a.ndim != 2 or a.shape[0] < 3:
-        raise ValueError(f"anchors: need at least three anchors as (N, 2), got shape {a.shape}")
+        raise InputError(f"anchors: need at least three anchors as (N, 2), got shape {a.shape}")
     d = _distances(distances, (a.shape[0],))
     w = _weights(weights, a.shape[0])
     f = _flatness(a, w)
@@ -449,14 +449,14 @@ def multilateration_covariance(anchors, position, range_std, weights=None) -> np
     """
     a = _anchors(anchors)
     if a.ndim != 2 or a.shape[0] < 3:
-        raise ValueError(f"anchors: need at least three anchors as (N, 2), got shape {a.shape}")
+        raise InputError(f"anchors: need at least three anchors as (N, 2), got shape {a.shape}")
     n = a.shape[0]
     p = np.asarray(position, dtype=float)
     if p.shape != (2,) or not np.all(np.isfinite(p)):
-        raise ValueError(f"position: expected 2 finite numbers [m], got {p.tolist()}")
+        raise InputError(f"position: expected 2 finite numbers [m], got {p.tolist()}")
     s = np.broadcast_to(np.asarray(range_std, dtype=float), (n,)) if np.ndim(range_std) == 0 else np.asarray(range_std, dtype=float)
     if s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(s < 0):
-        raise ValueError(f"range_std: expected a number or {n} numbers >= 0 [m], got {np.asarray(range_std).tolist()}")
+        raise InputError(f"range_std: expected a number or {n} numbers >= 0 [m], got {np.asarray(range_std).tolist()}")
     w = _weights(weights, n)
     out = np.empty((2, 2))
     if not _sandwich_kernel(np.ascontiguousarray(a), p, np.ascontiguousarray(s, dtype=float), w, out):
@@ -513,13 +513,13 @@ def dop(anchors, position):
     a = _anchors(anchors, dims=(2, 3))
     p = np.asarray(position, dtype=float)
     if p.ndim < 1 or p.shape[-1] != a.shape[-1]:
-        raise ValueError(
+        raise InputError(
             f"position: expected (..., {a.shape[-1]}) to match anchors of shape {a.shape}, got shape {p.shape}"
         )
     if not np.all(np.isfinite(p)):
-        raise ValueError(f"position: must be finite, got {p.tolist()}")
+        raise InputError(f"position: must be finite, got {p.tolist()}")
     if a.shape[-2] < 3:
-        raise ValueError(f"anchors: need at least three anchors, got shape {a.shape}")
+        raise InputError(f"anchors: need at least three anchors, got shape {a.shape}")
     diff = p[..., None, :] - a
     rho = np.sqrt((diff**2).sum(axis=-1, keepdims=True))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -550,11 +550,11 @@ def trilateration_covariance(anchors, distances, range_std) -> np.ndarray:
     """
     a = _anchors(anchors)
     if a.shape != (3, 2):
-        raise ValueError(f"anchors: expected shape (3, 2), got shape {a.shape}")
+        raise InputError(f"anchors: expected shape (3, 2), got shape {a.shape}")
     d = _distances(distances, (3,))
     s = np.broadcast_to(np.asarray(range_std, dtype=float), (3,))
     if not np.all(np.isfinite(s)) or np.any(s < 0):
-        raise ValueError(f"range_std: expected numbers >= 0 [m], got {np.asarray(range_std).tolist()}")
+        raise InputError(f"range_std: expected numbers >= 0 [m], got {np.asarray(range_std).tolist()}")
     M = 2 * np.array([a[1] - a[0], a[2] - a[1]])
     db = 2 * np.array([[d[0], -d[1], 0.0], [0.0, d[1], -d[2]]])
     try:

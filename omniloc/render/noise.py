@@ -149,18 +149,18 @@ class NoiseProfile:
                 continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"NoiseProfile.{f.name}: expected a finite number, got {value!r}")
+                raise InputError(f"NoiseProfile.{f.name}: expected a finite number, got {value!r}")
             object.__setattr__(self, f.name, float(value))
         for name in ("gain", "colour_sd", "colour_sd_rel", "depth_sd_coeff", "depth_quantum", "black_level"):
             if getattr(self, name) < 0:
-                raise ValueError(f"NoiseProfile.{name}: must be >= 0, got {getattr(self, name)!r}")
+                raise InputError(f"NoiseProfile.{name}: must be >= 0, got {getattr(self, name)!r}")
         if self.gain <= 0:
-            raise ValueError(f"NoiseProfile.gain: must be > 0, got {self.gain!r}")
+            raise InputError(f"NoiseProfile.gain: must be > 0, got {self.gain!r}")
         for name in ("vignetting", "invalid_fraction", "gradient"):
             if not 0 <= getattr(self, name) < 1:
-                raise ValueError(f"NoiseProfile.{name}: must be in [0, 1), got {getattr(self, name)!r}")
+                raise InputError(f"NoiseProfile.{name}: must be in [0, 1), got {getattr(self, name)!r}")
         if not 0 <= self.crosstalk <= 1:
-            raise ValueError(f"NoiseProfile.crosstalk: must be in [0, 1], got {self.crosstalk!r}")
+            raise InputError(f"NoiseProfile.crosstalk: must be in [0, 1], got {self.crosstalk!r}")
 
     def _check_effects(self):
         for name in ("drift_seed", "jpeg_quality"):
@@ -240,7 +240,7 @@ def noise_profile(noise) -> NoiseProfile:
         return noise
     if isinstance(noise, str) and noise in PROFILES:
         return PROFILES[noise]
-    raise ValueError(f"noise: expected one of {', '.join(repr(k) for k in PROFILES)} or a NoiseProfile, got {noise!r}")
+    raise InputError(f"noise: expected one of {', '.join(repr(k) for k in PROFILES)} or a NoiseProfile, got {noise!r}")
 
 
 @lru_cache(maxsize=2)

@@ -235,12 +235,12 @@ def _check_pose(pose, world: World) -> np.ndarray:
     try:
         x, y, th = (float(v) for v in pose)
     except (TypeError, ValueError):
-        raise ValueError(f"pose: expected (x, y, theta) [m, m, rad], got {pose!r}") from None
+        raise InputError(f"pose: expected (x, y, theta) [m, m, rad], got {pose!r}") from None
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
-        raise ValueError(f"pose: every value must be finite, got {[x, y, th]}")
+        raise InputError(f"pose: every value must be finite, got {[x, y, th]}")
     room = world.room
     if not room.contains(x, y):
-        raise ValueError(
+        raise InputError(
             f"pose: ({x:g}, {y:g}) m is outside the {room.length:g} x {room.width:g} m room "
             f"(|x| <= {room.length / 2:g}, |y| <= {room.width / 2:g})"
         )
@@ -254,7 +254,7 @@ def _noise_vector(profile: NoiseProfile, camera: Camera, rng, time_s=None) -> tu
     profile drifts) the white balance and exposure (effects.drift_gains).
     """
     if not isinstance(rng, np.random.Generator):
-        raise ValueError(
+        raise InputError(
             f"rng: noise {profile.name!r} needs a numpy.random.Generator "
             f"(e.g. numpy.random.default_rng(0)), got {rng!r}"
         )
@@ -382,13 +382,13 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     """
     profile = noise_profile(noise)
     if not isinstance(world, World):
-        raise ValueError(f"world: expected an omniloc World, got {type(world).__name__}")
+        raise InputError(f"world: expected an omniloc World, got {type(world).__name__}")
     p = _check_pose(pose, world)
     (centres, radii, rings, colours, outer), lo, hi, default_camera, objects = _scene_of(world)
     if camera is None:
         camera = default_camera
     elif not isinstance(camera, Camera):
-        raise ValueError(f"camera: expected an omniloc Camera or None, got {type(camera).__name__}")
+        raise InputError(f"camera: expected an omniloc Camera or None, got {type(camera).__name__}")
     if camera.T_robot_camera is None:
         raise InputError(
             "camera: rendering needs the camera's mount T_robot_camera, which this camera does not have; "
@@ -399,7 +399,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     room = world.room
     cx, cy, cz = T[0, 3], T[1, 3], T[2, 3]
     if not (abs(cx) < room.length / 2 and abs(cy) < room.width / 2 and 0.0 < cz < room.height):
-        raise ValueError(
+        raise InputError(
             f"camera: its optical centre ({cx:g}, {cy:g}, {cz:g}) m is not strictly inside the room "
             f"(|x| < {room.length / 2:g}, |y| < {room.width / 2:g}, 0 < z < ceiling at {room.height:g})"
         )

@@ -22,6 +22,7 @@ from ..geometry.se2 import wrap_angle
 from ..geometry.camera import Camera
 from ..world.model import World
 from ..render.noise import NOISE_LEVELS
+from ..errors import InputError
 
 __all__ = ["EvalConfig", "EvalTask", "Evaluation", "evaluate", "evaluate_poses", "make_tasks", "aggregate",
            "NOISE_LEVELS"]
@@ -87,34 +88,34 @@ class EvalConfig:
                 raise InputTypeError(f"{name}: expected a string, got {type(getattr(self, name)).__name__} "
                                      f"{getattr(self, name)!r}")
         if not (isinstance(self.step, (int, float)) and math.isfinite(self.step) and self.step > 0):
-            raise ValueError(f"step: must be a finite number of metres > 0, got {self.step!r}")
+            raise InputError(f"step: must be a finite number of metres > 0, got {self.step!r}")
         if int(self.headings) != self.headings or self.headings < 1:
-            raise ValueError(f"headings: must be an integer >= 1, got {self.headings!r}")
+            raise InputError(f"headings: must be an integer >= 1, got {self.headings!r}")
         if int(self.trials) != self.trials or self.trials < 1:
-            raise ValueError(f"trials: must be an integer >= 1, got {self.trials!r}")
+            raise InputError(f"trials: must be an integer >= 1, got {self.trials!r}")
         if not (math.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"margin: must be a finite number of metres >= 0, got {self.margin!r}")
+            raise InputError(f"margin: must be a finite number of metres >= 0, got {self.margin!r}")
         if self.noise not in NOISE_LEVELS:
-            raise ValueError(f"noise: expected one of {', '.join(NOISE_LEVELS)}, got {self.noise!r}")
+            raise InputError(f"noise: expected one of {', '.join(NOISE_LEVELS)}, got {self.noise!r}")
         for name in ("depth_noise_scale", "colour_noise_scale"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name}: must be a finite number >= 0, got {v!r}")
+                raise InputError(f"{name}: must be a finite number >= 0, got {v!r}")
         tilt = tuple(float(t) for t in self.tilt_deg)
         if len(tilt) != 2 or not all(math.isfinite(t) and abs(t) < 45 for t in tilt):
-            raise ValueError(f"tilt_deg: expected (roll, pitch), each within +-45 degrees, got {self.tilt_deg!r}")
+            raise InputError(f"tilt_deg: expected (roll, pitch), each within +-45 degrees, got {self.tilt_deg!r}")
         object.__setattr__(self, "tilt_deg", tilt)
         from ..localize.estimate import METHODS
 
         if self.method not in METHODS:
-            raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
+            raise InputError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
         if int(self.seed) != self.seed or self.seed < 0:
-            raise ValueError(f"seed: must be an integer >= 0, got {self.seed!r}")
+            raise InputError(f"seed: must be an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "headings", int(self.headings))
         object.__setattr__(self, "trials", int(self.trials))
         object.__setattr__(self, "seed", int(self.seed))
         if not (math.isfinite(self.map_error_m) and 0 <= self.map_error_m <= 1):
-            raise ValueError(f"map_error: expected a standard deviation in [0, 1] m, got {self.map_error_m!r}")
+            raise InputError(f"map_error: expected a standard deviation in [0, 1] m, got {self.map_error_m!r}")
 
     @property
     def draws(self) -> int:
@@ -256,7 +257,7 @@ def make_tasks(world: World, config: EvalConfig, workers: int = 1, chunk: int | 
     flat = np.ascontiguousarray(grid.reshape(-1, 3))
     if chunk is not None:
         if int(chunk) < 1:
-            raise ValueError(f"chunk: must be >= 1 poses, got {chunk!r}")
+            raise InputError(f"chunk: must be >= 1 poses, got {chunk!r}")
         ranges = [range(a, min(a + int(chunk), len(flat))) for a in range(0, len(flat), int(chunk))]
     else:
         ranges = split(len(flat), workers, min_chunk=max(1, 16 // config.draws), max_chunk=max(1, 256 // config.draws))
@@ -424,7 +425,7 @@ def aggregate(xs, ys, thetas, results: list[dict], config: EvalConfig, wall_time
 
     frames = sum(r["ok"].size for r in results)
     if frames != math.prod(shape) * trials:
-        raise ValueError(f"results: cover {frames} frames, the grid has {math.prod(shape) * trials}")
+        raise InputError(f"results: cover {frames} frames, the grid has {math.prod(shape) * trials}")
     ok = cat("ok", True)
     pos = cat("position_error_m", True)
     head = cat("heading_error_rad", True)
@@ -481,7 +482,7 @@ def evaluate(world: World, config: EvalConfig | None = None, workers: int | None
     config = config or EvalConfig()
     n_workers = available_cores() if workers is None else int(workers)
     if n_workers < 1:
-        raise ValueError(f"workers: must be >= 1, got {workers!r}")
+        raise InputError(f"workers: must be >= 1, got {workers!r}")
     if map_world is not None or config.map_error_m > 0:  # a bad map fails here, not in a worker
         from ..deploy.map_error import believed_map
 

@@ -15,6 +15,7 @@ import multiprocessing
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from ..errors import InputError
 
 __all__ = ["available_cores", "split", "run_tasks"]
 
@@ -47,9 +48,9 @@ def split(n_items: int, workers: int, per_worker: int = 4, min_chunk: int = 8, m
         Consecutive, non-overlapping, covering ``range(n_items)``.
     """
     if n_items < 0:
-        raise ValueError(f"n_items: must be >= 0, got {n_items}")
+        raise InputError(f"n_items: must be >= 0, got {n_items}")
     if workers < 1:
-        raise ValueError(f"workers: must be >= 1, got {workers}")
+        raise InputError(f"workers: must be >= 1, got {workers}")
     if n_items == 0:
         return []
     size = math.ceil(n_items / (workers * per_worker))
@@ -110,7 +111,7 @@ def run_tasks(
         return _run_dask(tasks, scheduler, on_done)
     workers = available_cores() if workers is None else int(workers)
     if workers < 1:
-        raise ValueError(f"workers: must be >= 1, got {workers}")
+        raise InputError(f"workers: must be >= 1, got {workers}")
     if workers == 1 or len(tasks) <= 1:
         results = []
         for i, task in enumerate(tasks):
@@ -142,7 +143,7 @@ def _run_dask(tasks, scheduler, on_done) -> list:
     try:
         from distributed import Client, as_completed as dask_completed
     except ImportError:
-        raise ValueError(
+        raise InputError(
             "--scheduler: needs dask.distributed, which is not installed (pip install 'omniloc[dask]')"
         ) from None
     own = not isinstance(scheduler, Client)

@@ -39,6 +39,7 @@ import numpy as np
 from ..geometry.se2 import wrap_angle
 from ..render.noise import NOISE_LEVELS
 from ..world.model import World
+from ..errors import InputError
 
 __all__ = ["SimConfig", "Checkpoint", "SimResult", "simulate", "check_start_and_target", "result_to_dict", "write_log_csv",
            "WALL_MARGIN_M", "NOISE_LEVELS"]
@@ -53,9 +54,9 @@ def _pose3(value, name: str) -> tuple[float, float, float]:
     try:
         v = tuple(float(x) for x in value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected (x, y, theta) numbers, got {value!r}") from None
+        raise InputError(f"{name}: expected (x, y, theta) numbers, got {value!r}") from None
     if len(v) != 3 or not all(math.isfinite(x) for x in v):
-        raise ValueError(f"{name}: expected three finite numbers (x [m], y [m], theta [rad]), got {value!r}")
+        raise InputError(f"{name}: expected three finite numbers (x [m], y [m], theta [rad]), got {value!r}")
     return (v[0], v[1], wrap_angle(v[2]))
 
 
@@ -63,10 +64,10 @@ def _positive(name: str, value, upper: float | None = None) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+        raise InputError(f"{name}: expected a number, got {value!r}") from None
     if not (v > 0 and math.isfinite(v)) or (upper is not None and v > upper):
         allowed = f"in (0, {upper:g}]" if upper is not None else "> 0 and finite"
-        raise ValueError(f"{name}: must be {allowed}, got {value!r}")
+        raise InputError(f"{name}: must be {allowed}, got {value!r}")
     return v
 
 
@@ -141,13 +142,13 @@ class SimConfig:
         object.__setattr__(self, "target", _pose3(self.target, "target"))
         object.__setattr__(self, "start", _pose3(self.start, "start"))
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"controller: {self.controller!r} is not known; choose one of {', '.join(CONTROLLERS)}")
+            raise InputError(f"controller: {self.controller!r} is not known; choose one of {', '.join(CONTROLLERS)}")
         if self.estimator not in ESTIMATORS:
-            raise ValueError(f"estimator: {self.estimator!r} is not known; choose one of {', '.join(ESTIMATORS)}")
+            raise InputError(f"estimator: {self.estimator!r} is not known; choose one of {', '.join(ESTIMATORS)}")
         if self.noise not in NOISE_LEVELS:
-            raise ValueError(f"noise: {self.noise!r} is not known; choose one of {', '.join(NOISE_LEVELS)}")
+            raise InputError(f"noise: {self.noise!r} is not known; choose one of {', '.join(NOISE_LEVELS)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"seed: expected an integer >= 0, got {self.seed!r}")
+            raise InputError(f"seed: expected an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "physics_rate", _positive("physics_rate", self.physics_rate, 100_000.0))
         object.__setattr__(self, "camera_rate", _positive("camera_rate", self.camera_rate, self.physics_rate))
         object.__setattr__(self, "max_time_s", _positive("max_time", self.max_time_s, 3600.0))
@@ -156,21 +157,21 @@ class SimConfig:
         try:
             tilt = tuple(float(t) for t in self.tilt_error_deg)
         except (TypeError, ValueError):
-            raise ValueError(f"tilt_error: expected (roll, pitch) in degrees, got {self.tilt_error_deg!r}") from None
+            raise InputError(f"tilt_error: expected (roll, pitch) in degrees, got {self.tilt_error_deg!r}") from None
         if len(tilt) != 2 or not all(math.isfinite(t) and abs(t) < 45 for t in tilt):
-            raise ValueError(f"tilt_error: expected (roll, pitch), each within +-45 degrees, got {self.tilt_error_deg!r}")
+            raise InputError(f"tilt_error: expected (roll, pitch), each within +-45 degrees, got {self.tilt_error_deg!r}")
         object.__setattr__(self, "tilt_error_deg", tilt)
         if isinstance(self.latency_frames, bool) or self.latency_frames not in (0, 1):
-            raise ValueError(f"latency_frames: expected 0 or 1 camera periods, got {self.latency_frames!r}")
+            raise InputError(f"latency_frames: expected 0 or 1 camera periods, got {self.latency_frames!r}")
         object.__setattr__(self, "latency_frames", int(self.latency_frames))
         if self.slip_std is not None:
             s = float(self.slip_std)
             if not (s >= 0 and math.isfinite(s)):
-                raise ValueError(f"slip_std: must be a finite fraction >= 0, got {self.slip_std!r}")
+                raise InputError(f"slip_std: must be a finite fraction >= 0, got {self.slip_std!r}")
             object.__setattr__(self, "slip_std", s)
         m = self.map_error_m
         if isinstance(m, bool) or not isinstance(m, (int, float)) or not (math.isfinite(m) and 0 <= m <= 1):
-            raise ValueError(f"map_error: expected a standard deviation in [0, 1] m, got {m!r}")
+            raise InputError(f"map_error: expected a standard deviation in [0, 1] m, got {m!r}")
         object.__setattr__(self, "map_error_m", float(m))
 
     @property
@@ -355,7 +356,7 @@ def check_start_and_target(world: World, config: SimConfig) -> None:
 def _check_pose_in_room(world: World, pose, name: str) -> None:
     if not world.room.contains(pose[0], pose[1], WALL_MARGIN_M):
         hx, hy = world.room.length / 2 - WALL_MARGIN_M, world.room.width / 2 - WALL_MARGIN_M
-        raise ValueError(
+        raise InputError(
             f"{name}: ({pose[0]:g}, {pose[1]:g}) m is outside the room or closer than {WALL_MARGIN_M} m to a wall "
             f"(allowed |x| <= {hx:g}, |y| <= {hy:g})"
         )

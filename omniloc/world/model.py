@@ -67,7 +67,7 @@ def valid_codes(rings: int = 3) -> list[str]:
     12
     """
     if not isinstance(rings, int) or rings < 1:
-        raise ValueError(f"rings must be a positive integer, got {rings!r}")
+        raise InputError(f"rings must be a positive integer, got {rings!r}")
     return [
         "".join(digits)
         for digits in itertools.product("123", repeat=rings)

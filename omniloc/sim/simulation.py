@@ -695,6 +695,7 @@ def result_to_dict(result: SimResult) -> dict:
         "noise": c.noise,
         "seed": int(c.seed),
         "latency_frames": c.latency_frames,
+        "map_error_m": c.map_error_m,
         "reached": result.reached,
     }
 

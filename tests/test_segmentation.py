@@ -117,7 +117,7 @@ def _scalar_classes(rgb, rule, out):
     """Every pixel through the single-pixel classifier of the detector's tile search."""
     for y in range(rgb.shape[0]):
         for x in range(rgb.shape[1]):
-            out[y, x] = kernels._classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule)
+            out[y, x] = kernels._classify_pixel(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule)
 
 
 def _fixed_point_classes(rgb, min_chroma, sat_q, hue_q):

@@ -68,11 +68,8 @@ def _ring_counts(args) -> tuple[int, ...] | None:
                                f"allowed: {allowed}")
             counts.append(n)
         return tuple(sorted(set(counts)))
-    if args.world is not None:
-        counts = load_world_arg(args.world).ring_counts
-        if not counts:
-            raise CLIError(f"--world: {args.world} has no beacons, so there is nothing to look for")
-        return counts
+    if args.world is not None:  # a world file holds at least one beacon
+        return load_world_arg(args.world).ring_counts
     return None
 
 

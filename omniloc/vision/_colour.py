@@ -48,6 +48,11 @@ BALANCE_MIN_UNSATURATED = 0.1
 BALANCE_MAX_SPREAD = 2.5
 
 
+#: Positions of the fields of a ColourRule: the kernels take it as a plain tuple of floats,
+#: which numba's dispatcher types far faster than a named tuple.
+MIN_CHROMA, SAT_Q, HUE_Q, GAIN_R, GAIN_G, GAIN_B, CLIP = range(7)
+
+
 class ColourRule(NamedTuple):
     """The colour classifier's thresholds (the fixed-point ones of ``SegmentationParams.kernel_args``)
     and per-channel gains applied to each pixel first."""
@@ -93,20 +98,45 @@ def _classify(r, g, b, rule):
     are those of the integer rule (tests/test_segmentation.py checks all 2**24
     colours).
     """
-    clip = np.float32(rule.clip)
-    r = min(np.float32(r) * np.float32(rule.gain_r), clip)
-    g = min(np.float32(g) * np.float32(rule.gain_g), clip)
-    b = min(np.float32(b) * np.float32(rule.gain_b), clip)
+    clip = np.float32(rule[CLIP])
+    r = min(np.float32(r) * np.float32(rule[GAIN_R]), clip)
+    g = min(np.float32(g) * np.float32(rule[GAIN_G]), clip)
+    b = min(np.float32(b) * np.float32(rule[GAIN_B]), clip)
     mx = max(r, max(g, b))
     c = mx - min(r, min(g, b))
     is_r = r == mx
     is_g = g == mx
     off = abs(g - b) if is_r else (abs(r - b) if is_g else abs(r - g))
     k = np.uint8(1) if is_r else (np.uint8(2) if is_g else np.uint8(3))
-    ok = ((c >= np.float32(rule.min_chroma))
-          & (c * np.float32(FIXED_ONE) >= np.float32(rule.sat_q) * mx)
-          & (off * np.float32(60 * FIXED_ONE) <= np.float32(rule.hue_q) * c))
+    ok = ((c >= np.float32(rule[MIN_CHROMA]))
+          & (c * np.float32(FIXED_ONE) >= np.float32(rule[SAT_Q]) * mx)
+          & (off * np.float32(60 * FIXED_ONE) <= np.float32(rule[HUE_Q]) * c))
     return k if ok else np.uint8(0)
+
+
+@njit(inline="always")
+def _classify_pixel(r, g, b, rule):
+    """:func:`_classify` for single pixels: the same float32 tests one after the other, so
+    the common neutral pixel stops after the first (the same class as :func:`_classify`)."""
+    clip = np.float32(rule[CLIP])
+    r = min(np.float32(r) * np.float32(rule[GAIN_R]), clip)
+    g = min(np.float32(g) * np.float32(rule[GAIN_G]), clip)
+    b = min(np.float32(b) * np.float32(rule[GAIN_B]), clip)
+    mx = max(r, max(g, b))
+    c = mx - min(r, min(g, b))
+    if not c >= np.float32(rule[MIN_CHROMA]):
+        return np.uint8(0)
+    if not c * np.float32(FIXED_ONE) >= np.float32(rule[SAT_Q]) * mx:
+        return np.uint8(0)
+    if r == mx:
+        k, off = np.uint8(1), abs(g - b)
+    elif g == mx:
+        k, off = np.uint8(2), abs(r - b)
+    else:
+        k, off = np.uint8(3), abs(r - g)
+    if not off * np.float32(60 * FIXED_ONE) <= np.float32(rule[HUE_Q]) * c:
+        return np.uint8(0)
+    return k
 
 
 @njit(inline="always")

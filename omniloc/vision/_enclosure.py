@@ -19,7 +19,8 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ._kernels import X_MAX, X_MIN, Y_MAX, Y_MIN, _classify
+from ._colour import _classify_pixel
+from ._kernels import X_MAX, X_MIN, Y_MAX, Y_MIN
 
 #: Directions walked outward from a beacon's outer edge.
 N_DIRECTIONS = 16
@@ -53,7 +54,7 @@ def _enclosed(rgb, rule, x0, y0, x1, y1):
         while d <= reach:
             x = int(math.floor(cx + (edge + d) * c + 0.5))
             y = int(math.floor(cy + (edge + d) * s + 0.5))
-            if 0 <= x < w and 0 <= y < h and _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2],
+            if 0 <= x < w and 0 <= y < h and _classify_pixel(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2],
                                                       rule) != 0:
                 hits += 1
                 break

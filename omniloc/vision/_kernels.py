@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from .._jit import njit, prefetch
-from ._colour import FIXED_ONE, _classify, _classify_span, _segment_image  # noqa: F401 (the kernels' classifier)
+from ._colour import FIXED_ONE, _classify, _classify_pixel, _classify_span, _segment_image  # noqa: F401 (the classifier)
 
 #: Columns of a statistics row.
 AREA, SUM_X, SUM_Y, X_MIN, Y_MIN, X_MAX, Y_MAX, CLASS = range(8)
@@ -117,7 +117,7 @@ def _seed_tiles(rgb, rule, step, tile, state, queue):
             found = False
             for y in range(y0, ye, step):
                 for x in range(first_x[tx], xe, step):
-                    if _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule) != 0:
+                    if _classify_pixel(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule) != 0:
                         found = True
                         break
                 if found:
@@ -131,7 +131,7 @@ def _seed_tiles(rgb, rule, step, tile, state, queue):
 
 @njit(inline="always")
 def _coloured(rgb, y, x, rule):
-    return _classify(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule) != 0
+    return _classify_pixel(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule) != 0
 
 
 

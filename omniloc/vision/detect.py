@@ -126,6 +126,9 @@ class DetectOptions:
         g = self._grouping
         # the colour and grouping arguments of the first pass, made once per set of options
         object.__setattr__(self, "_gains", check_white_balance(self.white_balance))
+        object.__setattr__(self, "_thresholds", tuple(float(a) for a in self._segmentation.kernel_args()))
+        if self._gains is not None:
+            object.__setattr__(self, "_fixed_rule", tuple(self._segmentation.rule(self._gains)))
         object.__setattr__(self, "_pass_args", (
             int(self.sample_step), int(self.tile_px), _allowed_rings(g.rings),
             g.min_blob_pixels, g.centre_tolerance, g.centre_tolerance_px, g.ring_ratio[0], g.ring_ratio[1],
@@ -137,10 +140,15 @@ class DetectOptions:
 
     def colour_rule(self, rgb) -> ColourRule:
         """The classifier's rule for the frame ``rgb`` (checked): the thresholds and this frame's gains."""
-        gains = self._gains
-        if gains is None:
-            gains = _ceiling_gains(rgb, BALANCE_STEP)
-        return self._segmentation.rule(gains)
+        return ColourRule(*self._kernel_rule(rgb))
+
+    def _kernel_rule(self, rgb) -> tuple:
+        """:meth:`colour_rule` as the plain tuple of floats the kernels take."""
+        if self._gains is not None:
+            return self._fixed_rule
+        gr, gg, gb = _ceiling_gains(rgb, BALANCE_STEP).tolist()
+        mc, sq, hq = self._thresholds
+        return (mc, sq, hq, gr, gg, gb, 255.0 * min(gr, gg, gb))
 
     @property
     def grouping(self) -> GroupingParams:
@@ -258,7 +266,7 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, k.BLOCK_STATS))
     else:  # empty stand-ins: the kernels skip the depth tasks
         depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
-    rule = opts.colour_rule(rgb)
+    rule = opts._kernel_rule(rgb)
     args = (_passes.depth_tasks(sums.shape[0]), rgb, rule, *opts._pass_args, members, n_members, u_c, v_c, radii,
             n_pixels, classes, count, depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums)
     threads = threads_pay(opts.parallel)

@@ -176,7 +176,7 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
         if rgb.shape[:2] != (int(image_shape[0]), int(image_shape[1])):
             raise ValueError(f"rgb: shape {rgb.shape[:2]} does not match image_shape {tuple(image_shape[:2])}")
         segmentation = SegmentationParams() if segmentation is None else segmentation
-        rule = segmentation.rule()
+        rule = tuple(segmentation.rule())
     found = _group_arrays(np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]),
                           params, rgb, rule)
     n, members, n_members, u, v, radii, n_pixels, classes = found

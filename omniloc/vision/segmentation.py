@@ -134,7 +134,7 @@ def segment(rgb, params: SegmentationParams | None = None, white_balance=None, *
     else:
         gains = check_white_balance(white_balance)
     out = np.empty(rgb.shape[:2], np.uint8)
-    _segment_image(rgb, params.rule(gains), out)
+    _segment_image(rgb, tuple(params.rule(gains)), out)
     return out
 
 

@@ -389,7 +389,10 @@ def inputs_checked() -> None:
     if not _cold_path:
         return
     command, prog, quiet = _cold_path.pop()
+    _compile.watch(None)  # prepare prints its own notice: one line, not one per compiling kernel
     _compile.note_ahead(prepare(command, prog, stream=io.StringIO() if quiet else None))
+    if not quiet:
+        _compile.watch(_compile.Notice(prog, estimate_s(COMMAND_TASKS.get(command, ())) or 5.0))
 
 
 def _main(argv) -> int:

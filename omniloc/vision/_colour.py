@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import njit
+from ..errors import InputError
 
 #: Fixed-point scale of the saturation and hue thresholds.
 FIXED_ONE = 1024
@@ -77,7 +78,7 @@ def check_white_balance(value) -> tuple[float, float, float] | None:
     except (TypeError, ValueError):
         gains = ()
     if isinstance(value, str) or len(gains) != 3 or not all(math.isfinite(g) and g > 0 for g in gains):
-        raise ValueError(f"white_balance: expected 'auto', None or three positive gains (r, g, b), got {value!r}")
+        raise InputError(f"white_balance: expected 'auto', None or three positive gains (r, g, b), got {value!r}")
     return gains
 
 

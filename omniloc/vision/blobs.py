@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels as k
+from ..errors import InputError
 
 __all__ = ["Blobs", "find_blobs", "blobs_from_stats"]
 
@@ -84,13 +85,13 @@ def find_blobs(mask) -> Blobs:
     """
     mask = np.asarray(mask)
     if mask.ndim != 2:
-        raise ValueError(f"mask: expected a 2-D (H, W) array, got shape {mask.shape}")
+        raise InputError(f"mask: expected a 2-D (H, W) array, got shape {mask.shape}")
     if mask.dtype == np.bool_:
         flat = np.ascontiguousarray(mask).reshape(-1).view(np.uint8)
     elif np.issubdtype(mask.dtype, np.integer):
         flat = (mask != 0).reshape(-1).view(np.uint8)
     else:
-        raise ValueError(f"mask: expected a boolean or integer array, got dtype {mask.dtype}")
+        raise InputError(f"mask: expected a boolean or integer array, got dtype {mask.dtype}")
     height, width = mask.shape
     n8 = flat.shape[0] // 8
     words = flat[: 8 * n8].view(np.uint64) if n8 else np.zeros(0, np.uint64)

@@ -36,6 +36,7 @@ from .grouping import GroupingParams, _allowed_rings, _code, _group_arrays
 from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, BLOCK_PX, MIN_SEED_PIXELS, CeilingPlane, _pixel_coordinates,
                       _plane_of, _unseeded_fit, check_K, fit_ceiling_plane, flat_ceiling, rays)
 from .segmentation import SegmentationParams, check_rgb
+from ..errors import InputError
 
 __all__ = ["DetectOptions", "detect", "ceiling_plane"]
 
@@ -119,15 +120,15 @@ class DetectOptions:
         for name in ("sample_step", "tile_px", "depth_row_step", "depth_coarse_step"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+                raise InputError(f"{name}: expected a positive integer, got {value!r}")
         if self.sample_step > self.tile_px:
-            raise ValueError(f"sample_step: must not exceed tile_px ({self.tile_px}), got {self.sample_step}")
+            raise InputError(f"sample_step: must not exceed tile_px ({self.tile_px}), got {self.sample_step}")
         if not isinstance(self.refine_centre, (bool, np.bool_)):
-            raise ValueError(f"refine_centre: expected True or False, got {self.refine_centre!r}")
+            raise InputError(f"refine_centre: expected True or False, got {self.refine_centre!r}")
         if self.ceiling_distance_m is not None:
             flat_ceiling(self.ceiling_distance_m)  # validates
         if self.parallel is not None and not isinstance(self.parallel, (bool, np.bool_)):
-            raise ValueError(f"parallel: expected True, False or None, got {self.parallel!r}")
+            raise InputError(f"parallel: expected True, False or None, got {self.parallel!r}")
         g = self._grouping
         # the colour and grouping arguments of the first pass, made once per set of options
         object.__setattr__(self, "_gains", check_white_balance(self.white_balance))
@@ -195,12 +196,12 @@ def _check_depth(depth, shape) -> np.ndarray | None:
         return None
     depth = np.asarray(depth)
     if depth.ndim != 2:
-        raise ValueError(f"depth: expected an (H, W) array in metres, got shape {depth.shape}")
+        raise InputError(f"depth: expected an (H, W) array in metres, got shape {depth.shape}")
     if depth.shape != tuple(shape):
-        raise ValueError(f"depth: size {depth.shape[1]} x {depth.shape[0]} does not match the "
+        raise InputError(f"depth: size {depth.shape[1]} x {depth.shape[0]} does not match the "
                          f"rgb image's {shape[1]} x {shape[0]}")
     if depth.dtype.kind != "f":
-        raise ValueError(f"depth: expected floating-point metres, got dtype {depth.dtype} "
+        raise InputError(f"depth: expected floating-point metres, got dtype {depth.dtype} "
                          "(convert a 16-bit PNG with its depth scale first)")
     return depth
 
@@ -261,8 +262,6 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     rgb = check_rgb(rgb)
     depth = _check_depth(depth, rgb.shape[:2])
     if depth is not None and (depth < 0).any():  # as the depth readers: 0 (or non-finite) marks "no return"
-        from ..errors import InputError
-
         raise InputError(f"depth: must be >= 0 m (0 = invalid), got a minimum of {float(np.nanmin(depth)):g} m")
     K = check_K(K)
     h, w = rgb.shape[:2]

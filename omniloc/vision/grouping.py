@@ -35,6 +35,7 @@ from .._jit import njit
 from ..world.model import RING_COUNTS
 from ._enclosure import _drop_enclosed
 from ._kernels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
+from ..errors import InputError
 
 __all__ = ["GroupingParams", "BeaconBlobs", "group_beacons"]
 
@@ -81,9 +82,9 @@ class GroupingParams:
         try:
             rings = tuple(rings)
         except TypeError:
-            raise ValueError(f"rings: expected an integer or a tuple of integers >= 2, got {self.rings!r}") from None
+            raise InputError(f"rings: expected an integer or a tuple of integers >= 2, got {self.rings!r}") from None
         if not rings or any(isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 2 for r in rings):
-            raise ValueError(f"rings: expected an integer or a tuple of integers >= 2, got {self.rings!r}")
+            raise InputError(f"rings: expected an integer or a tuple of integers >= 2, got {self.rings!r}")
         object.__setattr__(self, "rings", tuple(int(r) for r in rings))
         _int_at_least("min_blob_pixels", self.min_blob_pixels, 1)
         _int_at_least("border_px", self.border_px, 0)
@@ -91,31 +92,31 @@ class GroupingParams:
         _nonneg("centre_tolerance_px", self.centre_tolerance_px)
         lo, hi = _pair("ring_ratio", self.ring_ratio)
         if not 0 < lo < hi < 1:
-            raise ValueError(f"ring_ratio: expected (min, max) with 0 < min < max < 1, got {self.ring_ratio!r}")
+            raise InputError(f"ring_ratio: expected (min, max) with 0 < min < max < 1, got {self.ring_ratio!r}")
         object.__setattr__(self, "ring_ratio", (lo, hi))
         lo, hi = _pair("fill_range", self.fill_range)
         if not 0 < lo < hi:
-            raise ValueError(f"fill_range: expected (min, max) with 0 < min < max, got {self.fill_range!r}")
+            raise InputError(f"fill_range: expected (min, max) with 0 < min < max, got {self.fill_range!r}")
         object.__setattr__(self, "fill_range", (lo, hi))
 
 
 def _int_at_least(name, value, least):
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-        raise ValueError(f"{name}: expected an integer >= {least}, got {value!r}")
+        raise InputError(f"{name}: expected an integer >= {least}, got {value!r}")
 
 
 def _nonneg(name, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
-        raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+        raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
 
 
 def _pair(name, value):
     try:
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a pair of numbers (min, max), got {value!r}") from None
+        raise InputError(f"{name}: expected a pair of numbers (min, max), got {value!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError(f"{name}: expected finite numbers, got {value!r}")
+        raise InputError(f"{name}: expected finite numbers, got {value!r}")
     return lo, hi
 
 
@@ -174,7 +175,7 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
 
         rgb = check_rgb(rgb)
         if rgb.shape[:2] != (int(image_shape[0]), int(image_shape[1])):
-            raise ValueError(f"rgb: shape {rgb.shape[:2]} does not match image_shape {tuple(image_shape[:2])}")
+            raise InputError(f"rgb: shape {rgb.shape[:2]} does not match image_shape {tuple(image_shape[:2])}")
         segmentation = SegmentationParams() if segmentation is None else segmentation
         rule = tuple(segmentation.rule())
     found = _group_arrays(np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]),

@@ -33,6 +33,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import _kernels as k
+from ..errors import InputError
 
 __all__ = [
     "CeilingPlane",
@@ -100,15 +101,15 @@ def _checked_K(K) -> np.ndarray:
     try:
         K = np.array(K, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"K: expected a 3 x 3 matrix of numbers, got {K!r}") from None
+        raise InputError(f"K: expected a 3 x 3 matrix of numbers, got {K!r}") from None
     if K.shape != (3, 3):
-        raise ValueError(f"K: expected a 3 x 3 matrix, got shape {K.shape}")
+        raise InputError(f"K: expected a 3 x 3 matrix, got shape {K.shape}")
     if not np.all(np.isfinite(K)):
-        raise ValueError(f"K: expected finite values, got {K.tolist()}")
+        raise InputError(f"K: expected finite values, got {K.tolist()}")
     if not (K[0, 0] > 0 and K[1, 1] > 0):
-        raise ValueError(f"K: focal lengths fx = K[0][0] and fy = K[1][1] must be > 0, got {K[0, 0]}, {K[1, 1]}")
+        raise InputError(f"K: focal lengths fx = K[0][0] and fy = K[1][1] must be > 0, got {K[0, 0]}, {K[1, 1]}")
     if K[0, 1] != 0 or K[1, 0] != 0 or K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1:
-        raise ValueError(f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}")
+        raise InputError(f"K: expected [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K.tolist()}")
     return K
 
 
@@ -236,13 +237,13 @@ def fit_ceiling_plane(
     """
     depth = np.asarray(depth)
     if depth.ndim != 2:
-        raise ValueError(f"depth: expected an (H, W) array, got shape {depth.shape}")
+        raise InputError(f"depth: expected an (H, W) array, got shape {depth.shape}")
     K = check_K(K)
     seeds = _check_seeds(seeds)
     for name, value in (("row_step", row_step), ("coarse_step", coarse_step), ("block_px", block_px),
                         ("min_seed_pixels", min_seed_pixels)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+            raise InputError(f"{name}: expected a positive integer, got {value!r}")
     return _fit_checked(depth, K, seeds, row_step, coarse_step, start_quantile, start_scale, block_px,
                         min_inliers, min_seed_pixels)
 
@@ -317,13 +318,13 @@ def _check_seeds(seeds) -> np.ndarray:
     try:
         arr = np.array(seeds, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"seeds: expected rows (u, v, radius) of numbers, got {seeds!r}") from None
+        raise InputError(f"seeds: expected rows (u, v, radius) of numbers, got {seeds!r}") from None
     if arr.size == 0:
         return np.empty((0, 3))
     if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"seeds: expected an (N, 3) array of rows (u, v, radius) [pixels], got shape {arr.shape}")
+        raise InputError(f"seeds: expected an (N, 3) array of rows (u, v, radius) [pixels], got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or not np.all(arr[:, 2] > 0):
-        raise ValueError(f"seeds: expected finite (u, v) and radius > 0 [pixels], got {arr.tolist()}")
+        raise InputError(f"seeds: expected finite (u, v) and radius > 0 [pixels], got {arr.tolist()}")
     return np.ascontiguousarray(arr)
 
 
@@ -332,7 +333,7 @@ def flat_ceiling(distance_m: float) -> CeilingPlane:
     if isinstance(distance_m, bool) or not isinstance(distance_m, (int, float)) or not (
         math.isfinite(distance_m) and distance_m > 0
     ):
-        raise ValueError(f"ceiling_distance_m: expected a positive distance in metres, got {distance_m!r}")
+        raise InputError(f"ceiling_distance_m: expected a positive distance in metres, got {distance_m!r}")
     return CeilingPlane(normal=(0.0, 0.0, 1.0), distance_m=float(distance_m), measured=False)
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._colour import BALANCE_STEP, FIXED_ONE, ColourRule, _ceiling_gains, _segment_image, check_white_balance
+from ..errors import InputError
 
 __all__ = ["SegmentationParams", "segment", "colour_masks", "NONE", "RED", "GREEN", "BLUE"]
 
@@ -53,15 +54,15 @@ class SegmentationParams:
     def __post_init__(self):
         c = self.min_chroma
         if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 1 <= c <= 255:
-            raise ValueError(f"min_chroma: expected an integer in [1, 255], got {c!r}")
+            raise InputError(f"min_chroma: expected an integer in [1, 255], got {c!r}")
         object.__setattr__(self, "min_chroma", int(c))
         s = _number("min_saturation", self.min_saturation)
         if not 0.0 <= s <= 1.0:
-            raise ValueError(f"min_saturation: expected a number in [0, 1], got {s!r}")
+            raise InputError(f"min_saturation: expected a number in [0, 1], got {s!r}")
         object.__setattr__(self, "min_saturation", s)
         h = _number("hue_tolerance_deg", self.hue_tolerance_deg)
         if not 0.0 < h < 60.0:
-            raise ValueError(f"hue_tolerance_deg: expected degrees in (0, 60), got {h!r}")
+            raise InputError(f"hue_tolerance_deg: expected degrees in (0, 60), got {h!r}")
         object.__setattr__(self, "hue_tolerance_deg", h)
 
     def kernel_args(self) -> tuple[int, int, int]:
@@ -80,10 +81,10 @@ class SegmentationParams:
 
 def _number(name, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}: expected a number, got {value!r}")
+        raise InputError(f"{name}: expected a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):
-        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+        raise InputError(f"{name}: expected a finite number, got {value!r}")
     return value
 
 
@@ -91,11 +92,11 @@ def check_rgb(rgb) -> np.ndarray:
     """``rgb`` as a C-contiguous (H, W, 3) uint8 array (a copy only when needed); ValueError otherwise."""
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise ValueError(f"rgb: expected an (H, W, 3) image, got shape {rgb.shape}")
+        raise InputError(f"rgb: expected an (H, W, 3) image, got shape {rgb.shape}")
     if rgb.dtype != np.uint8:
-        raise ValueError(f"rgb: expected dtype uint8, got {rgb.dtype}")
+        raise InputError(f"rgb: expected dtype uint8, got {rgb.dtype}")
     if rgb.shape[0] == 0 or rgb.shape[1] == 0:
-        raise ValueError(f"rgb: image is empty, shape {rgb.shape}")
+        raise InputError(f"rgb: image is empty, shape {rgb.shape}")
     return np.ascontiguousarray(rgb)
 
 
@@ -148,7 +149,7 @@ def _params(params, overrides) -> SegmentationParams:
     if params is None:
         return SegmentationParams(**overrides)
     if not isinstance(params, SegmentationParams):
-        raise ValueError(f"params: expected a SegmentationParams, got {type(params).__name__}")
+        raise InputError(f"params: expected a SegmentationParams, got {type(params).__name__}")
     if overrides:
         from dataclasses import replace
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from omniloc.cli import main
-from omniloc.world.coverage import coverage, pose_grid, spread_m, visible_mask
-from omniloc.world.layout import (LayoutConfig, _margins, _score_kernel, _view, default_radii,
-                            plot_layout, propose_layout)
+from omniloc.errors import InputError
+from omniloc.world.coverage import coverage, footprint_reach, pose_grid, view_counts, visible_mask
+from omniloc.world.layout import LayoutConfig, default_radii, inner_reach, plot_layout, propose_layout
 from omniloc.geometry.camera import Camera
 from omniloc.world.model import (Beacon, CameraParams, Room, World, WorldError, code_reuse_spacing, default_world,
                            load_world, valid_codes, world_from_dict, world_to_dict, world_to_toml)
@@ -22,42 +22,34 @@ FAST = LayoutConfig(step=0.3, headings=8, check_step=0.2, check_headings=8, iter
 # --------------------------------------------------------------------------- kernels vs references
 
 
-def test_margins_agree_with_visible_mask():
+def test_inner_reach_bounds_the_beacons_in_view_at_every_heading():
     world = default_world()
-    rng = np.random.default_rng(0)
-    poses = rng.uniform([-3.8, -1.4, -np.pi], [3.8, 1.4, np.pi], (300, 3))
-    sites = np.array([[b.x, b.y] for b in world.beacons])
     cam = Camera.from_params(world.camera)
-    m = _margins(_view(world.room, cam, world.beacons[0].outer_radius, 1.0), poses, sites)
-    vis = visible_mask(world, poses, cam)
-    clear = np.abs(m) > 0.5  # the mask samples the rim at 24 points: a hair more lenient than the circle
-    assert clear.mean() > 0.95
-    np.testing.assert_array_equal((m >= 0)[clear], vis[clear])
-    assert vis.any() and (~vis).any()
+    r = world.beacons[0].outer_radius
+    reach = inner_reach(cam, world.room.height, r)
+    assert 0 < reach < footprint_reach(cam, world.room.height)
+    # beacons just inside the reach are in view at every heading, and some just outside it are not
+    rng = np.random.default_rng(0)
+    thetas = np.linspace(-np.pi, np.pi, 73)
+    for d, all_in in ((0.99 * reach, True), (1.03 * reach, False)):
+        phi = rng.uniform(-np.pi, np.pi, 40)
+        centres = d * np.column_stack([np.cos(phi), np.sin(phi)])
+        seen = np.array([view_counts([c], [r], [[0.0, 0.0]], thetas, cam, world.room.height)[0][0] for c in centres])
+        assert seen.all() if all_in else not seen.all()
 
 
-def _naive_score(M, xy, min_spread, px_per_m):
-    fails, penalty = 0, 0.0
-    for row in M:
-        vis = row >= 0
-        spread = spread_m(xy[vis]) if vis.sum() >= 3 else 0.0
-        fails += int(vis.sum() < 3 or spread < min_spread)
-        third = np.sort(row)[::-1][2] if len(row) >= 3 else -np.inf
-        penalty += min(-third, 1000.0) if third < 0 else 0.0
-        penalty += px_per_m * (min_spread - spread) if spread < min_spread else 0.0
-    return fails, penalty
-
-
-def test_score_kernel_matches_a_plain_python_reference():
-    rng = np.random.default_rng(1)
-    for n in (3, 5, 9):
-        M = rng.normal(0, 30, (200, n))
-        xy = rng.uniform(-2, 2, (n, 2))
-        xy[:3] = [[0, 0], [1, 0.02], [2, 0.0]]  # a nearly collinear trio
-        fails, penalty = _score_kernel(M, xy, 0.1, 140.0)
-        ref_fails, ref_penalty = _naive_score(M, xy, 0.1, 140.0)
-        assert fails == ref_fails
-        assert penalty == pytest.approx(ref_penalty, rel=1e-9)
+def test_view_counts_agree_with_coverage():
+    world = default_world()
+    cam = Camera.from_params(world.camera)
+    cov = coverage(world, 0.3, 8, 0.25)
+    X, Y = np.meshgrid(cov.xs, cov.ys, indexing="ij")
+    xy = np.array([[b.x, b.y] for b in world.beacons])
+    counts, spread = view_counts(xy, [b.outer_radius for b in world.beacons], np.column_stack([X.ravel(), Y.ravel()]),
+                                 cov.thetas, cam, world.room.height)
+    np.testing.assert_array_equal(counts.reshape(cov.counts.shape), cov.counts)
+    np.testing.assert_array_equal(((counts >= 3) & (spread >= 0.1)).reshape(cov.good.shape), cov.good)
+    with pytest.raises(InputError, match="outer"):
+        view_counts(xy, [0.2], [[0.0, 0.0]], [0.0], cam, 4.0)
 
 
 # --------------------------------------------------------------------------- proposals
@@ -207,13 +199,13 @@ def test_time_limit_returns_the_best_complete_layout_so_far(monkeypatch):
 
     def progress(text):  # the limit passes as soon as the first complete layout is found
         stages.append(text)
-        if "trying one fewer" in text:
+        if "removing beacons" in text:
             clock[0] = 1e9
 
     room = Room(3.0, 2.0, 3.0)
     limited = propose_layout(room, CameraParams(), rings=3, config=FAST, time_limit=10.0, progress=progress)
     assert limited.complete and limited.uniqueness.unique
-    assert sum("trying one fewer" in s for s in stages) == 1
+    assert sum("removing beacons" in s for s in stages) == 1
     assert any("lattice" in s for s in stages)
 
 

@@ -24,7 +24,7 @@ from .grid import PointGrid, build_grid
 from .model import World
 
 __all__ = ["visible_mask", "visible_beacons", "Coverage", "coverage", "pose_grid", "pose_axes", "spread_m",
-           "footprint_reach", "beacon_grid", "MAX_POSES"]
+           "footprint_reach", "beacon_grid", "view_counts", "MAX_POSES"]
 
 _EDGE_SAMPLES = 24
 
@@ -79,12 +79,16 @@ def footprint_reach(camera: Camera, ceiling: float) -> float:
 
 
 def _view(world: World, camera: Camera, border_px: float) -> _View:
+    return _view_at(float(world.room.height), camera, border_px)
+
+
+def _view_at(ceiling: float, camera: Camera, border_px: float) -> _View:
     K, T = camera.K, camera.T_robot_camera
     return _View(
         np.ascontiguousarray(T[:3, :3], dtype=np.float64), np.ascontiguousarray(T[:3, 3], dtype=np.float64),
         float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
         border_px - 0.5, camera.width - 0.5 - border_px, border_px - 0.5, camera.height - 0.5 - border_px,
-        float(world.room.height), footprint_reach(camera, world.room.height),
+        ceiling, footprint_reach(camera, ceiling),
     )
 
 
@@ -189,6 +193,56 @@ def _visibility(world: World, positions: np.ndarray, thetas: np.ndarray, camera:
     _visibility_kernel(np.ascontiguousarray(positions, dtype=np.float64), np.ascontiguousarray(thetas, dtype=np.float64),
                        grid, outer, _view(world, camera, border_px), np.cos(phi), np.sin(phi), mask, counts, spread)
     return mask, counts, spread
+
+
+def view_counts(centres, outer, positions, thetas, camera: Camera, ceiling: float, border_px: float = 1.0):
+    """Beacons in full view and their spread at each position and heading, without a :class:`World`.
+
+    The same test as :func:`coverage` (a spatial grid over the centres, each
+    disk's rim sampled), for beacon sets that are not valid worlds yet (codes
+    not assigned), such as a layout under construction.
+
+    Parameters
+    ----------
+    centres : array_like (B, 2)
+        Beacon centres on the ceiling [m].
+    outer : array_like (B,)
+        Outer disk radii [m].
+    positions : array_like (Q, 2)
+        Robot positions x, y [m].
+    thetas : array_like (K,)
+        Headings tried at every position [rad].
+    camera : Camera
+    ceiling : float
+        Height of the beacons above the floor [m].
+    border_px : float
+        Margin the outer disk must keep from the image edge [pixels].
+
+    Returns
+    -------
+    counts : ndarray (Q, K) of int32
+        Beacons in full view.
+    spread : ndarray (Q, K)
+        RMS distance [m] of their centres from their best-fit line (0 below three).
+    """
+    centres = np.ascontiguousarray(np.asarray(centres, dtype=np.float64).reshape(-1, 2))
+    outer = np.ascontiguousarray(np.asarray(outer, dtype=np.float64).reshape(-1))
+    positions = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 2))
+    thetas = np.asarray(thetas, dtype=np.float64).reshape(-1)
+    if len(outer) != len(centres):
+        raise InputError(f"outer: expected {len(centres)} radii (one per centre), got {len(outer)}")
+    if not (np.isfinite(centres).all() and np.isfinite(positions).all() and np.isfinite(thetas).all()):
+        raise InputError("centres, positions, thetas: must be finite, got a NaN or infinity")
+    counts = np.zeros((len(positions), len(thetas)), dtype=np.int32)
+    spread = np.zeros((len(positions), len(thetas)))
+    if len(centres) == 0 or len(positions) == 0:
+        return counts, spread
+    phi = np.linspace(0, 2 * np.pi, _EDGE_SAMPLES, endpoint=False)
+    grid = build_grid(centres, 1.0)
+    _visibility_kernel(positions, np.ascontiguousarray(np.broadcast_to(thetas, (len(positions), len(thetas)))), grid,
+                       outer, _view_at(float(ceiling), camera, border_px), np.cos(phi), np.sin(phi),
+                       np.zeros((0, 0), dtype=np.bool_), counts, spread)
+    return counts, spread
 
 
 def _as_poses(poses) -> np.ndarray:

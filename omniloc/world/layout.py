@@ -6,37 +6,41 @@ best-fit line, so trilateration is well conditioned (:mod:`omniloc.coverage`).
 :func:`propose_layout` covers every pose ``margin`` metres from the walls at
 every heading:
 
-1. the smallest regular (optionally staggered) lattice that covers a coarse
-   grid of poses;
-2. codes assigned so that two beacons with one code are more than
+1. the sparsest staggered (triangular) lattice, stretched to fill the room,
+   that covers a coarse grid of poses; its pitch starts from the reach within
+   which a beacon is in full view at every heading (:func:`inner_reach`), where
+   three beacons are always in view;
+2. a repair that adds a beacon at each cluster of poses of a finer check grid
+   that are still short (the compiled, grid-indexed
+   :func:`omniloc.world.coverage.view_counts` finds them);
+3. a removal pass that drops beacons one at a time (seeded order) while every
+   check pose within the camera's reach of the removed beacon stays covered;
+4. codes assigned so that two beacons with one code are more than
    :func:`omniloc.world.code_reuse_spacing` plus the outer radius apart
-   (never in view together), and no two beacons closer than 2.5 outer radii
-   (the disks never touch);
-3. a seeded local search that moves beacons and changes codes to repair any
-   pose of a finer check grid that the coarse grid missed (adding those poses
-   to the design set), then removes one beacon at a time for as long as the
-   rest can be moved to cover everything again.
+   (never in view together; :func:`assign_codes`), then changed where views
+   repeat (:func:`omniloc.world.uniqueness.make_views_unique`).
 
-The result is checked once more with :func:`omniloc.coverage.visible_mask`.
+No two beacons are closer than 2.5 outer radii (the disks never touch). The
+result is checked once more with :func:`omniloc.world.coverage.coverage`.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import njit
-from .coverage import Coverage, coverage, pose_grid
+from .coverage import Coverage, coverage, footprint_reach, pose_axes, view_counts
+from .grid import build_grid, close_pairs, query_radius
 from ..geometry.camera import Camera
 from .uniqueness import Uniqueness, make_views_unique
 from ..errors import InputError
 from .model import RING_COUNTS, DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
-__all__ = ["LayoutConfig", "Layout", "propose_layout", "TooFewCodes", "LayoutTimeLimit", "default_radii", "assign_codes", "tiled_world", "draw_layout",
-           "plot_layout"]
+__all__ = ["LayoutConfig", "Layout", "propose_layout", "TooFewCodes", "LayoutTimeLimit", "default_radii", "inner_reach",
+           "assign_codes", "tiled_world", "draw_layout", "plot_layout"]
 
 
 @dataclass(frozen=True)
@@ -56,11 +60,11 @@ class LayoutConfig:
     border_px : float
         Margin a beacon's outer disk must keep from the image edge [pixels].
     iterations : int
-        Local-search moves per attempt.
+        Most beacons tried for removal after the check grid is covered.
     attempts : int
-        Beacons tried for removal (least useful first) before giving up on one fewer.
+        Most rounds of adding beacons where the check grid is short.
     seed : int
-        Seed of the local search.
+        Seed of the removal order and of the code changes for unique views.
     max_beacons : int
         Give up above this many beacons.
     """
@@ -73,7 +77,7 @@ class LayoutConfig:
     min_spread: float = 0.1
     border_px: float = 1.0
     iterations: int = 3000
-    attempts: int = 3
+    attempts: int = 10
     seed: int = 0
     max_beacons: int = 400
 
@@ -109,7 +113,7 @@ class Layout:
     coverage : Coverage
         Beacons in view on the check grid, from :func:`omniloc.coverage.visible_mask`.
     lattice_beacons : int
-        Beacons of the best regular lattice, before the local search removed any.
+        Beacons of the regular lattice, before the repair added or the removal pass dropped any.
     uniqueness : Uniqueness, optional
         Whether every view of the check grid identifies its pose, and the margin
         (:func:`omniloc.world.uniqueness.view_uniqueness`).
@@ -162,203 +166,87 @@ def default_radii(rings: int) -> tuple[float, ...]:
     return tuple(round(outer * (rings - k) / rings, 4) for k in range(rings))
 
 
-# --------------------------------------------------------------------------- visibility
+# --------------------------------------------------------------------------- geometry of the view
 
 
-@dataclass(frozen=True, eq=False)
-class _View:
-    """What the margin kernel needs of the camera and the room."""
+def inner_reach(camera: Camera, ceiling: float, radius: float, border_px: float = 1.0, directions: int = 360) -> float:
+    """Largest distance [m] from the robot centre within which a beacon is completely in view at every heading.
 
-    R: np.ndarray  # R_robot_camera (3, 3)
-    t: np.ndarray  # t_robot_camera (3,)
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    lo: float  # smallest allowed pixel coordinate of a disk edge
-    hi_u: float
-    hi_v: float
-    ceiling: float
-    radius: float
+    A beacon whose centre is at most this far from the robot centre (on the
+    ceiling, horizontally) has its whole outer disk inside the image, with
+    ``border_px`` to spare, whatever the robot's heading. The image footprint on
+    the ceiling is convex, so along each direction the disks in view form one
+    segment from the robot outwards; the reach is the shortest such segment.
 
+    Parameters
+    ----------
+    camera : Camera
+        Intrinsics and mount.
+    ceiling : float
+        Ceiling height above the floor [m].
+    radius : float
+        Outer disk radius [m].
+    border_px : float
+        Margin kept from the image edge [pixels].
+    directions : int
+        Directions sampled around the robot.
 
-def _view(room: Room, camera: Camera, radius: float, border_px: float) -> _View:
-    K = camera.K
-    return _View(
-        R=camera.T_robot_camera[:3, :3].copy(), t=camera.T_robot_camera[:3, 3].copy(),
-        fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
-        lo=border_px - 0.5, hi_u=camera.width - 0.5 - border_px, hi_v=camera.height - 0.5 - border_px,
-        ceiling=room.height, radius=radius,
-    )
-
-
-def _margins(view: _View, poses: np.ndarray, sites: np.ndarray) -> np.ndarray:
-    """(P, S) pixels by which beacon disks at ``sites`` stay inside the image at ``poses`` (< 0: not in view).
-
-    The disk is the circle of radius f * r / z around the projected centre,
-    exact for a camera looking straight up (the ceiling is parallel to the image).
+    Returns
+    -------
+    float
+        The reach [m]; 0 when a beacon straight above the robot is not in full view.
     """
-    out = np.empty((len(poses), len(sites)))
-    _margins_kernel(np.ascontiguousarray(poses, dtype=np.float64), np.ascontiguousarray(sites, dtype=np.float64),
-                    np.ascontiguousarray(view.R), np.ascontiguousarray(view.t),
-                    np.array([view.fx, view.fy, view.cx, view.cy, view.lo, view.hi_u, view.hi_v,
-                              view.ceiling, view.radius]), out)
-    return out
+    phi = np.linspace(0, 2 * np.pi, directions, endpoint=False)
+    unit = np.column_stack([np.cos(phi), np.sin(phi)])
+    if not _disks_in_view(camera, ceiling, radius, border_px, np.zeros((1, 2)))[0]:
+        return 0.0
+    lo = np.zeros(directions)
+    hi = np.full(directions, min(footprint_reach(camera, ceiling), 1e4))
+    for _ in range(40):
+        mid = (lo + hi) / 2
+        ok = _disks_in_view(camera, ceiling, radius, border_px, unit * mid[:, None])
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    return float(lo.min())
 
 
-@njit
-def _margins_kernel(poses, sites, R, t, par, out):
-    fx, fy, cx, cy, lo, hi_u, hi_v, ceiling, radius = par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7], par[8]
-    h = ceiling - t[2]
-    for p in range(poses.shape[0]):
-        c = np.cos(poses[p, 2])
-        s = np.sin(poses[p, 2])
-        for j in range(sites.shape[0]):
-            dx = sites[j, 0] - poses[p, 0]
-            dy = sites[j, 1] - poses[p, 1]
-            # robot frame minus the camera offset, then into the camera frame: R^T (p_r - t)
-            a = c * dx + s * dy - t[0]
-            b = -s * dx + c * dy - t[1]
-            z = a * R[0, 2] + b * R[1, 2] + h * R[2, 2]
-            if z <= 0.0:
-                out[p, j] = -np.inf
-                continue
-            u = fx * (a * R[0, 0] + b * R[1, 0] + h * R[2, 0]) / z + cx
-            v = fy * (a * R[0, 1] + b * R[1, 1] + h * R[2, 1]) / z + cy
-            m = min(min(u - lo, hi_u - u), min(v - lo, hi_v - v))
-            out[p, j] = m - fx * radius / z
+def _disks_in_view(camera: Camera, ceiling: float, radius: float, border_px: float, xy: np.ndarray) -> np.ndarray:
+    """(N,) True where a disk centred at robot-frame ``xy`` [m] on the ceiling is inside the image (rim sampled as in coverage)."""
+    K, T = camera.K, camera.T_robot_camera
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    ring = np.concatenate([[[0.0, 0.0]], radius * np.column_stack([np.cos(ang), np.sin(ang)])])
+    pts = xy[:, None, :] + ring[None]
+    p = np.concatenate([pts, np.full(pts.shape[:2] + (1,), float(ceiling))], axis=2)
+    c = (p - T[:3, 3]) @ T[:3, :3]  # R^T (p - t) for row vectors
+    z = c[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = K[0, 0] * c[..., 0] / z + K[0, 2]
+        v = K[1, 1] * c[..., 1] / z + K[1, 2]
+    lo = border_px - 0.5
+    inside = (z > 0) & (u >= lo) & (u <= camera.width - 0.5 - border_px) & (v >= lo) & (v <= camera.height - 0.5 - border_px)
+    return inside.all(axis=1)
 
 
-def _spread(vis: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(P,) RMS distance [m] of the visible beacons from their best-fit line (0 for fewer than 3)."""
-    w = vis.astype(float)
-    n = w.sum(axis=1)
-    safe = np.maximum(n, 1)
-    mx, my = (w @ xy[:, 0]) / safe, (w @ xy[:, 1]) / safe
-    a = (w @ (xy[:, 0] ** 2)) / safe - mx**2
-    c = (w @ (xy[:, 1] ** 2)) / safe - my**2
-    b = (w @ (xy[:, 0] * xy[:, 1])) / safe - mx * my
-    lam = (a + c) / 2 - np.sqrt(((a - c) / 2) ** 2 + b**2)
-    return np.where(n >= 3, np.sqrt(np.maximum(lam, 0.0)), 0.0)
-
-
-@njit
-def _score_kernel(M, xy, min_spread, px_per_m):
-    """(uncovered poses, penalty [px]) of margins M (P, N) for beacons at xy (N, 2).
-
-    A pose is covered with >= 3 beacons of margin >= 0 spread >= ``min_spread``
-    from a line. The penalty adds, per pose, how far the third-best margin is
-    below 0 (capped at 1000 px) and the missing spread in pixels.
-    """
-    P, N = M.shape
-    fails = 0
-    penalty = 0.0
-    for p in range(P):
-        n = 0
-        sx = 0.0
-        sy = 0.0
-        sxx = 0.0
-        syy = 0.0
-        sxy = 0.0
-        m1 = -np.inf
-        m2 = -np.inf
-        m3 = -np.inf
-        for j in range(N):
-            m = M[p, j]
-            if m >= 0.0:
-                n += 1
-                x = xy[j, 0]
-                y = xy[j, 1]
-                sx += x
-                sy += y
-                sxx += x * x
-                syy += y * y
-                sxy += x * y
-            if m > m1:
-                m3 = m2
-                m2 = m1
-                m1 = m
-            elif m > m2:
-                m3 = m2
-                m2 = m
-            elif m > m3:
-                m3 = m
-        spread = 0.0
-        if n >= 3:
-            mx = sx / n
-            my = sy / n
-            a = sxx / n - mx * mx
-            c = syy / n - my * my
-            b = sxy / n - mx * my
-            lam = 0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b)
-            spread = np.sqrt(lam) if lam > 0.0 else 0.0
-        if n < 3 or spread < min_spread:
-            fails += 1
-        if m3 < 0.0:
-            penalty += min(-m3, 1000.0)
-        if spread < min_spread:
-            penalty += px_per_m * (min_spread - spread)
-    return fails, penalty
-
-
-# --------------------------------------------------------------------------- the search
-
-
-class _State:
-    """Beacon positions and codes with their margins over a set of design poses."""
-
-    def __init__(self, problem: "_Problem", xy: np.ndarray, codes: np.ndarray):
-        self.p = problem
-        self.xy = np.array(xy, dtype=float).reshape(-1, 2)
-        self.codes = np.array(codes, dtype=int)
-        self.M = _margins(problem.view, problem.poses, self.xy)
-        self.score = self._score()
-
-    def copy(self) -> "_State":
-        other = object.__new__(_State)
-        other.p, other.xy, other.codes, other.M, other.score = self.p, self.xy.copy(), self.codes.copy(), self.M.copy(), self.score
-        return other
-
-    def _conflicts(self) -> int:
-        d = np.hypot(*(self.xy[:, None, :] - self.xy[None, :, :]).transpose(2, 0, 1))
-        same = self.codes[:, None] == self.codes[None, :]
-        return int(np.triu((same & (d <= self.p.reuse)) | (d < self.p.min_gap), 1).sum())
-
-    def good(self) -> np.ndarray:
-        vis = self.M >= 0
-        return (vis.sum(axis=1) >= 3) & (_spread(vis, self.xy) >= self.p.min_spread)
-
-    def _score(self):
-        fails, penalty = _score_kernel(self.M, self.xy, self.p.min_spread, self.p.px_per_m)
-        return (int(fails) + self._conflicts(), float(penalty))
-
-    def moved(self, i: int, xy_new, code: int | None = None) -> "_State":
-        other = self.copy()
-        other.xy[i] = xy_new
-        if code is not None:
-            other.codes[i] = code
-        other.M[:, i] = _margins(self.p.view, self.p.poses, other.xy[i : i + 1])[:, 0]
-        other.score = other._score()
-        return other
-
-    def without(self, i: int) -> "_State":
-        return _State(self.p, np.delete(self.xy, i, axis=0), np.delete(self.codes, i))
-
-    def with_poses(self, problem: "_Problem") -> "_State":
-        return _State(problem, self.xy, self.codes)
+# --------------------------------------------------------------------------- lattice, repair, removal
 
 
 @dataclass(frozen=True, eq=False)
 class _Problem:
-    view: _View
-    poses: np.ndarray  # (P, 3) design poses
-    min_spread: float
-    reuse: float  # same-code beacons must be more than this apart [m]
-    n_codes: int
+    """What every stage of the search needs: the camera, the room, the pose grids and the limits."""
+
+    camera: Camera
+    ceiling: float  # [m]
+    radius: float  # outer disk radius [m]
     lim: np.ndarray  # |x|, |y| limits of a beacon centre [m]
-    px_per_m: float
-    min_gap: float  # any two beacons' centres at least this apart (disks must not touch) [m]
-    deadline: float = math.inf  # time.monotonic() at which the search stops [s]
+    min_gap: float  # two beacon centres at least this apart (disks never touch) [m]
+    min_spread: float  # [m]
+    reach: float  # a beacon farther than this from the robot is never in view [m]
+    inner: float  # a beacon at most this far from the robot is in full view at every heading [m]
+    design: np.ndarray  # (Q, 2) positions of the coarse grid [m]
+    design_thetas: np.ndarray  # [rad]
+    check: np.ndarray  # (Q, 2) positions of the check grid [m]
+    check_thetas: np.ndarray  # [rad]
+    max_beacons: int
+    deadline: float  # time.monotonic() at which the search stops [s]
 
 
 def _min_gap(radii) -> float:
@@ -366,121 +254,150 @@ def _min_gap(radii) -> float:
     return 2.5 * radii[0]
 
 
-def _closest(xy: np.ndarray) -> float:
-    """Smallest distance between two of the points (inf for fewer than two) [m]."""
-    if len(xy) < 2:
-        return math.inf
-    d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    return float(d[np.triu_indices(len(xy), 1)].min())
+def _failing(p: _Problem, xy: np.ndarray, positions: np.ndarray, thetas: np.ndarray, fewest=None) -> np.ndarray:
+    """(Q,) True at the positions where some heading sees fewer than three usable beacons.
 
-
-def _clip(p: _Problem, xy):
-    return np.clip(xy, -p.lim, p.lim)
-
-
-def _best_code(state: _State, i: int) -> int:
-    """The code that gives beacon ``i`` the fewest same-code neighbours closer than the reuse spacing."""
-    d = np.hypot(*(state.xy - state.xy[i]).T)
-    near = (d <= state.p.reuse) & (np.arange(len(d)) != i)
-    counts = np.bincount(state.codes[near], minlength=state.p.n_codes)
-    return int(np.argmin(counts))  # lowest index wins ties: deterministic
-
-
-def _assign_codes(p: _Problem, xy: np.ndarray, balanced: bool = True) -> np.ndarray:
-    """Greedy colouring (most-constrained first) of the same-code conflict graph.
-
-    ``balanced``: give each beacon the least used allowed code (codes repeat as
-    little as possible); else the lowest allowed code (uses few codes).
+    ``fewest``: an optional (Q,) int array that receives the fewest beacons in view over the headings.
     """
-    n = len(xy)
-    d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-    adj = (d <= p.reuse) & ~np.eye(n, dtype=bool)
-    codes = np.full(n, -1)
-    for _ in range(n):
-        free = np.flatnonzero(codes < 0)
-        sat = [len(set(codes[adj[i] & (codes >= 0)])) for i in free]
-        deg = adj[free].sum(axis=1)
-        i = free[np.lexsort((deg, sat))[-1]]
-        used = set(codes[adj[i] & (codes >= 0)])
-        options = [c for c in range(p.n_codes) if c not in used]
-        if options:
-            counts = np.bincount(codes[codes >= 0], minlength=p.n_codes) if balanced else np.zeros(p.n_codes)
-            codes[i] = min(options, key=lambda c: (counts[c], c))
-        else:  # a conflict the local search must resolve
-            counts = np.bincount(codes[adj[i] & (codes >= 0)], minlength=p.n_codes)
-            codes[i] = int(np.argmin(counts))
-    return codes
+    out = np.zeros(len(positions), dtype=bool)
+    per_call = max(1, 200_000 // len(thetas))
+    outer = np.full(len(xy), p.radius)
+    for a in range(0, len(positions), per_call):
+        counts, spread = view_counts(xy, outer, positions[a : a + per_call], thetas, p.camera, p.ceiling)
+        out[a : a + per_call] = ((counts < 3) | (spread < p.min_spread)).any(axis=1)
+        if fewest is not None:
+            fewest[a : a + per_call] = counts.min(axis=1)
+    return out
 
 
-def _optimise(state: _State, rng: np.random.Generator, iterations: int, sigma0: float) -> _State:
-    """Simulated annealing towards zero uncovered poses and code conflicts; returns the best state seen.
+def _too_close(xy: np.ndarray, gap: float) -> bool:
+    return len(xy) > 1 and len(close_pairs(xy, gap - 1e-9)) > 0
 
-    The energy is the count of uncovered poses and conflicts plus a small
-    multiple of the pixels by which the third-best beacon misses the image, so
-    moves that bring a beacon closer to an uncovered pose are rewarded.
+
+def _lattice(lim: np.ndarray, pitch: float, min_gap: float) -> np.ndarray:
+    """A staggered (triangular) lattice of about ``pitch`` [m] stretched to fill [-lim, lim] exactly, mm-rounded.
+
+    Rows are at most ``pitch * sqrt(3) / 2`` apart and points within a row at
+    most ``pitch``; the shifted rows also get points at both ends when they
+    stay ``min_gap`` from their neighbours, so the walls are covered alike.
     """
-    p = state.p
-    n_b = len(state.xy)
+    ny = int(math.ceil(2 * lim[1] / (pitch * math.sqrt(3) / 2) - 1e-9)) + 1 if lim[1] > 0 else 1
+    nx = int(math.ceil(2 * lim[0] / pitch - 1e-9)) + 1 if lim[0] > 0 else 1
+    ys = np.linspace(-lim[1], lim[1], ny) if ny > 1 else np.zeros(1)
+    xs = np.linspace(-lim[0], lim[0], nx) if nx > 1 else np.zeros(1)
+    shifted = (xs[:-1] + xs[1:]) / 2
+    if nx > 1 and (xs[1] - xs[0]) / 2 >= min_gap:
+        shifted = np.concatenate([[xs[0]], shifted, [xs[-1]]])
+    pts = [(x, y) for j, y in enumerate(ys) for x in (shifted if j % 2 and ny > 1 and nx > 1 else xs)]
+    return np.round(np.array(pts, dtype=float).reshape(-1, 2), 3)
 
-    def energy(s):
-        return s.score[0] + 0.002 * s.score[1]
 
-    best, e = state, energy(state)
-    for it in range(iterations):
-        if best.score[0] == 0 or (it % 64 == 0 and time.monotonic() > p.deadline):
+def _first_lattice(p: _Problem, pitch0: float, say) -> np.ndarray:
+    """The sparsest lattice (pitch from 1.3 x ``pitch0`` down by 4 % steps) that covers the design grid."""
+    pitch = 1.3 * pitch0
+    while pitch >= p.min_gap:
+        if time.monotonic() > p.deadline:
+            raise LayoutTimeLimit("the time limit passed while searching the regular lattice; no layout yet")
+        xy = _lattice(p.lim, pitch, p.min_gap)
+        if len(xy) > p.max_beacons:
             break
-        frac = it / iterations
-        temperature, sigma = 2.0 * (1 - frac) + 1e-3, sigma0 * (1 - 0.95 * frac)
-        i = int(rng.integers(n_b))
-        if rng.random() < 0.2:  # jump a beacon next to an uncovered pose
-            bad = np.flatnonzero(~state.good())
-            target = p.poses[rng.choice(bad), :2] if len(bad) else state.xy[i]
-            target = target + rng.normal(0, sigma, 2)
-        else:
-            target = state.xy[i] + rng.normal(0, sigma, 2)
-        cand = state.moved(i, _clip(p, target))
-        if n_b > p.n_codes:
-            cand = cand.moved(i, cand.xy[i], _best_code(cand, i))
-        e_cand = energy(cand)
-        if e_cand <= e or rng.random() < np.exp((e - e_cand) / temperature):
-            state, e = cand, e_cand
-            if state.score < best.score:
-                best = state
-    return best
+        if len(xy) >= 3 and not _too_close(xy, p.min_gap):
+            say(f"lattice of pitch {pitch:.2f} m: {len(xy)} beacons")
+            if not _failing(p, xy, p.design, p.design_thetas).any():
+                return xy
+        pitch *= 0.96
+    raise ValueError(
+        f"no lattice of up to {p.max_beacons} beacons gives three usable beacons at every pose of the "
+        f"{2 * (p.lim[0] + p.radius):g} x {2 * (p.lim[1] + p.radius):g} m room; the camera sees too little of "
+        f"the ceiling ({p.ceiling - p.camera.T_robot_camera[2, 3]:g} m away) - widen hfov or raise the ceiling"
+    )
 
 
-def _lattices(room: Room, radius: float, max_beacons: int):
-    """Regular and staggered lattice layouts, fewest beacons first: yields (count, xy)."""
-    lim = np.array([room.length / 2 - radius, room.width / 2 - radius])
-    shapes = []
-    for ny in range(1, max_beacons + 1):
-        for nx in range(1, max_beacons // ny + 1):
-            for stagger in (0, 1):
-                if stagger and (ny < 2 or nx < 2):
-                    continue
-                count = sum(nx - (stagger and j % 2) for j in range(ny))
-                if count <= max_beacons:
-                    shapes.append((count, nx, ny, stagger))
-    shapes.sort()
+def _add_near(p: _Problem, xy: np.ndarray, spot: np.ndarray) -> np.ndarray | None:
+    """``xy`` with one beacon at ``spot`` (clipped), pushed away from a neighbour closer than the gap; None if no room."""
+    new = np.clip(spot, -p.lim, p.lim)
+    for _ in range(4):
+        d = np.hypot(*(xy - new).T)
+        k = int(np.argmin(d))
+        if d[k] >= p.min_gap:
+            return np.vstack([xy, np.round(new, 3)])
+        away = (new - xy[k]) / d[k] if d[k] > 1e-9 else np.array([1.0, 0.0])
+        new = np.clip(xy[k] + away * (p.min_gap + 1e-3), -p.lim, p.lim)
+    return None
 
-    def fractions(k, half, lim_):
-        cell = (half - half / k) / lim_ if lim_ > 0 else 0.0
-        return sorted({1.0, min(cell, 1.0), (1.0 + min(cell, 1.0)) / 2})
 
-    for count, nx, ny, stagger in shapes:
-        for fx in fractions(nx, room.length / 2, lim[0]):
-            for fy in fractions(ny, room.width / 2, lim[1]):
-                ys = np.linspace(-fy * lim[1], fy * lim[1], ny) if ny > 1 else np.zeros(1)
-                pts = []
-                for j, y in enumerate(ys):
-                    k = nx - (stagger and j % 2)
-                    if stagger and j % 2:
-                        xs = np.linspace(-fx * lim[0], fx * lim[0], nx)
-                        xs = (xs[:-1] + xs[1:]) / 2
-                    else:
-                        xs = np.linspace(-fx * lim[0], fx * lim[0], k) if k > 1 else np.zeros(1)
-                    pts += [(x, y) for x in xs]
-                yield count, np.array(pts)
+def _repair(p: _Problem, xy: np.ndarray, rounds: int, say):
+    """Add beacons where the check grid fails until it passes: (centres, fewest beacons in view at each
+    check position), or None after ``rounds`` rounds or the beacon limit."""
+    fewest = np.zeros(len(p.check), dtype=np.int64)
+    for r in range(rounds + 1):
+        bad = p.check[_failing(p, xy, p.check, p.check_thetas, fewest)]
+        if not len(bad):
+            return xy, fewest
+        if r == rounds or time.monotonic() > p.deadline:
+            return None
+        say(f"{len(xy)} beacons: {len(bad)} check positions short, adding beacons there")
+        placed = np.empty((0, 2))
+        for spot in bad:  # one new beacon per cluster of failing positions
+            if len(placed) and np.hypot(*(placed - spot).T).min() < p.min_gap:
+                continue
+            grown = _add_near(p, xy, spot)
+            if grown is not None:
+                xy, placed = grown, np.vstack([placed, spot])
+        if len(xy) > p.max_beacons:
+            return None
+    return None
+
+
+def _remove(p: _Problem, xy: np.ndarray, fewest: np.ndarray, trials: int, seed: int, say) -> np.ndarray:
+    """Remove beacons one at a time (seeded order) while the check grid stays covered.
+
+    Only the check positions within the camera's reach of a removed beacon
+    can change, so each trial re-checks those alone. A beacon is kept without
+    a trial when some position within :func:`inner_reach` of it (where it is in
+    view at every heading) has a heading with three beacons or fewer
+    (``fewest``, counted before any removal: counts only fall as beacons go).
+    """
+    near = build_grid(p.check, 1.0)
+    order = list(np.random.default_rng(seed).permutation(len(xy)))
+    keep = np.ones(len(xy), dtype=bool)
+    for n, i in enumerate(order[:trials]):
+        if time.monotonic() > p.deadline:
+            break
+        if n % 25 == 0:
+            say(f"removing beacons: {n} of {min(trials, len(order))} tried, {int(keep.sum())} left")
+        if (fewest[query_radius(near, xy[i, 0], xy[i, 1], p.inner)] <= 3).any():
+            continue
+        keep[i] = False
+        idx = query_radius(near, xy[i, 0], xy[i, 1], p.reach + p.radius)
+        if keep.sum() < 3 or _failing(p, xy[keep], p.check[idx], p.check_thetas).any():
+            keep[i] = True
+    return xy[keep]
+
+
+def _codes(xy: np.ndarray, rings: int, reuse: float, room: Room) -> np.ndarray:
+    """Code ids (:func:`assign_codes` in map order); :class:`TooFewCodes` with the ring count that would do."""
+    n_codes = len(valid_codes(rings))
+    if len(xy) <= n_codes:
+        return np.arange(len(xy))
+    try:
+        return assign_codes(xy, n_codes, reuse)
+    except InputError:
+        pass
+    needed = next((n for n in range(rings + 1, 16) if _colourable(xy, 3 * 2 ** (n - 1), reuse)), 16)
+    raise TooFewCodes(
+        f"the {room.length:g} x {room.width:g} m room needs about {len(xy)} beacons, and a code may repeat only "
+        f"{reuse:.2f} m apart (camera footprint diagonal on the ceiling plus the disk radius): {n_codes} codes of "
+        f"{rings} rings are too few; use --rings {needed}", needed
+    )
+
+
+def _colourable(xy, n_codes: int, reuse: float) -> bool:
+    try:
+        assign_codes(xy, n_codes, reuse)
+    except InputError:
+        return False
+    return True
 
 
 def propose_layout(room: Room, camera: CameraParams | None = None, rings: int | None = 3,
@@ -521,23 +438,61 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int | 
     deadline = time.monotonic() + time_limit if time_limit is not None else math.inf
     if time_limit is not None and not (isinstance(time_limit, (int, float)) and time_limit > 0):
         raise InputError(f"time_limit: expected a number of seconds > 0, got {time_limit!r}")
+    cache: dict = {}  # beacon positions per outer radius: the ring counts tried share them
     if rings is None and radii is not None:
         rings = len(tuple(radii))
-    if rings is None:
-        r = RING_COUNTS[0]
+    if rings is None:  # the fewest rings whose codes repeat far enough apart and make every view unique
+        r, first = RING_COUNTS[0], None
         while True:
             try:
-                return _propose(room, camera, r, None if radii is None else radii, config, deadline, progress)
+                layout = _propose(room, camera, r, None, config, deadline, progress, cache)
             except TooFewCodes as exc:
+                if first is not None:
+                    return first
                 if exc.rings_needed > RING_COUNTS[-1] or r == RING_COUNTS[-1]:
                     raise
                 r = max(r + 1, exc.rings_needed)
-    return _propose(room, camera, rings, radii, config, deadline, progress)
+                continue
+            first = first or layout
+            if layout.uniqueness.unique or r == RING_COUNTS[-1] or time.monotonic() > deadline:
+                return layout if layout.uniqueness.unique else first
+            r += 1
+    return _propose(room, camera, rings, radii, config, deadline, progress, cache)
 
 
-def _propose(room, camera, rings, radii, config, deadline, progress) -> Layout:
+def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.ndarray, int]:
+    """Beacon centres [m] that cover every pose of the check grid, and the lattice's beacon count."""
+    base = World(room=room, beacons=(), camera=camera)
+    design = pose_axes(base, config.step, config.headings, config.margin)
+    check = pose_axes(base, config.check_step, config.check_headings, config.margin)
+
+    def positions(axes):
+        X, Y = np.meshgrid(axes[0], axes[1], indexing="ij")
+        return np.column_stack([X.ravel(), Y.ravel()])
+
+    pitch0 = inner_reach(cam, room.height, radius, config.border_px)
+    p = _Problem(cam, room.height, radius, np.array([room.length / 2 - radius, room.width / 2 - radius]),
+                 _min_gap((radius,)), config.min_spread, footprint_reach(cam, room.height), pitch0,
+                 positions(design), design[2], positions(check), check[2], config.max_beacons, deadline)
+    if not pitch0 > 0:
+        raise ValueError(
+            f"a beacon straight above the robot is not completely in view: the camera sees too little of the "
+            f"ceiling ({room.height - camera.mount_height:g} m away) - widen hfov or raise the ceiling")
+    lattice = _first_lattice(p, pitch0, say)
+    repaired = _repair(p, lattice, config.attempts, say)
+    if repaired is None:
+        if time.monotonic() > deadline:
+            raise LayoutTimeLimit("the time limit passed before a layout covered every pose of the check grid")
+        raise ValueError(
+            f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with up to "
+            f"{config.max_beacons} beacons in {config.attempts} repair rounds; raise max_beacons or attempts")
+    xy = _remove(p, *repaired, config.iterations, config.seed, say)
+    order = np.lexsort((xy[:, 1], xy[:, 0]))
+    return xy[order], len(lattice)
+
+
+def _propose(room, camera, rings, radii, config, deadline, progress, cache) -> Layout:
     """:func:`propose_layout` for one ring count, until ``deadline`` (``time.monotonic()`` [s])."""
-    say = progress or (lambda text: None)
     camera = camera or CameraParams()
     config = config or LayoutConfig()
     default = default_radii(rings)  # validates rings
@@ -546,121 +501,28 @@ def _propose(room, camera, rings, radii, config, deadline, progress) -> Layout:
         raise ValueError(f"radii: {rings} rings need {rings} radii, got {list(radii)}")
     codes_all = valid_codes(rings)
     Beacon(codes_all[0], 0.0, 0.0, radii)  # validates the radii
-    base = World(room=room, beacons=(), camera=camera)
-    cam = Camera.from_params(camera)
-    view = _view(room, cam, radii[0], config.border_px)
-    design = pose_grid(base, config.step, config.headings, config.margin)[3].reshape(-1, 3)
-    check = pose_grid(base, config.check_step, config.check_headings, config.margin)[3].reshape(-1, 3)
-    lim = np.array([room.length / 2 - radii[0], room.width / 2 - radii[0]])
-    problem = _Problem(view, design, config.min_spread, code_reuse_spacing(room, camera) + radii[0],
-                       len(codes_all), lim, cam.K[0, 0] / (room.height - camera.mount_height), _min_gap(radii),
-                       deadline)
-    say(f"{rings} rings: regular lattice")
-    rng = np.random.default_rng(config.seed)
-    sigma0 = min(room.length, room.width, 2 * (room.height - camera.mount_height)) / 3
 
-    lattice = None
-    fit = int((2 * lim[0] / problem.min_gap + 1) * (2 * lim[1] / problem.min_gap + 1) * 1.2) + 1
-    for count, xy in _lattices(room, radii[0], min(config.max_beacons, fit)):
-        if time.monotonic() > deadline:
-            raise LayoutTimeLimit("the time limit passed while searching the regular lattice; no layout yet")
-        if count < 3 or _closest(xy) < problem.min_gap:
-            continue
-        state = _State(problem, xy, np.zeros(len(xy), dtype=int))
-        if state.good().all():
-            lattice = state
-            break
-    if lattice is None:
-        raise ValueError(
-            f"no lattice of up to {config.max_beacons} beacons gives three usable beacons at every pose of "
-            f"the {room.length} x {room.width} m room; the camera sees too little of the ceiling "
-            f"({room.height - camera.mount_height:g} m away) - widen hfov or raise the ceiling"
-        )
-    say(f"{rings} rings: {len(lattice.xy)}-beacon lattice; assigning codes")
-    state = _State(problem, lattice.xy, _assign_codes(problem, lattice.xy))
-    if state._conflicts():
-        state = _optimise(state, rng, config.iterations, sigma0)
-        if state._conflicts():
-            needed = int(_assign_codes(replace(problem, n_codes=len(lattice.xy)), lattice.xy, balanced=False).max()) + 1
-            rings_needed = next(n for n in range(rings, 64) if 3 * 2 ** (n - 1) >= needed)
-            if time.monotonic() > deadline:
-                raise LayoutTimeLimit("the time limit passed while separating equal codes; no layout yet")
-            raise TooFewCodes(
-                f"the {room.length:g} x {room.width:g} m room needs about {len(lattice.xy)} beacons, and a code may "
-                f"repeat only {problem.reuse:.2f} m apart (camera footprint diagonal on the ceiling plus the disk "
-                f"radius): {len(codes_all)} codes of {rings} rings are too few, about {needed} are needed; "
-                f"use --rings {rings_needed}", rings_needed
-            )
-    say(f"{rings} rings: covering the check grid")
-    state, problem = _robust(state, problem, check, rng, config, sigma0, grow=True)
-    if state is None:
-        if time.monotonic() > deadline:
-            raise LayoutTimeLimit("the time limit passed before a layout covered every pose of the check grid")
-        raise ValueError(
-            f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with codes that repeat "
-            f"only more than {problem.reuse:.2f} m apart ({len(codes_all)} codes); use more rings (--rings) "
-            "or more --iterations"
-        )
-    best = state
-    while len(best.xy) > 3 and time.monotonic() <= deadline:
-        say(f"{rings} rings: {len(best.xy)} beacons cover every pose; trying one fewer")
-        found = None
-        scores = [best.without(i).score for i in range(len(best.xy))]
-        for i in sorted(range(len(scores)), key=scores.__getitem__)[: config.attempts]:
-            trial = _optimise(best.without(i), rng, config.iterations, sigma0)
-            if trial.score[0] == 0:
-                trial, trial_problem = _robust(trial, problem, check, rng, config, sigma0, grow=False)
-                if trial is not None:
-                    found = trial, trial_problem
-                    break
-        if found is None:
-            break
-        best, problem = found
-    say(f"{rings} rings: {len(best.xy)} beacons; checking that every view is unique")
-    return _finish(best, base, radii, codes_all, len(lattice.xy), config)
+    def say(text):
+        if progress is not None:
+            progress(f"{rings} rings: {text}")
 
-
-def _robust(state, problem, check, rng, config, sigma0, grow: bool, rounds: int = 10):
-    """Repair ``state`` until it covers both the design poses and the check grid; None when it cannot."""
-    for _ in range(rounds):
-        state = _optimise(state, rng, config.iterations, sigma0)
-        grown = 0
-        while (state.score[0] != 0 and grow and not state._conflicts() and grown < max(2, len(state.xy) // 5)
-               and len(state.xy) < config.max_beacons):
-            grown += 1
-            bad = np.flatnonzero(~state.good())
-            spot = problem.poses[bad[0], :2] if len(bad) else rng.uniform(-problem.lim, problem.lim)
-            bigger = _State(problem, np.vstack([state.xy, _clip(problem, spot)]), np.append(state.codes, 0))
-            state = _optimise(bigger.moved(len(bigger.xy) - 1, bigger.xy[-1], _best_code(bigger, len(bigger.xy) - 1)),
-                              rng, config.iterations, sigma0)
-        if state.score[0] != 0:
-            return None, problem
-        good = _State(replace(problem, poses=check), state.xy, state.codes).good()
-        if good.all():
-            return state, problem
-        missed = check[~good]
-        problem = replace(problem, poses=np.vstack([problem.poses, missed[:: max(1, len(missed) // 5000)]]))
-        state = state.with_poses(problem)
-    return None, problem
-
-
-def _finish(state: _State, base: World, radii, codes_all, lattice_beacons: int, config: LayoutConfig) -> Layout:
-    order = np.lexsort((np.round(state.xy[:, 1], 6), np.round(state.xy[:, 0], 6)))
-    xy, codes = np.round(state.xy[order], 3), state.codes[order]
-    if len(xy) <= len(codes_all):  # each beacon its own code, in map order
-        codes = np.arange(len(xy))
-    else:  # a balanced colouring when it has no conflicts, else the search's codes
-        problem = state.p
-        balanced = _assign_codes(problem, xy)
-        d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
-        if not np.triu((balanced[:, None] == balanced[None, :]) & (d <= problem.reuse), 1).any():
-            codes = balanced
+    if radii[0] not in cache:
+        cache[radii[0]] = _positions(room, Camera.from_params(camera), camera, radii[0], config, deadline, say)
+    xy, lattice_beacons = cache[radii[0]]
+    say(f"{len(xy)} beacons cover every pose; assigning codes")
+    codes = _codes(xy, rings, code_reuse_spacing(room, camera) + radii[0], room)
     beacons = tuple(Beacon(codes_all[c], float(x) + 0.0, float(y) + 0.0, radii) for c, (x, y) in zip(codes, xy))
-    world = World(room=base.room, beacons=beacons, camera=base.camera, robot=base.robot)
+    world = World(room=room, beacons=beacons, camera=camera)
+    say(f"{len(xy)} beacons; checking that every view is unique")
     # codes only move to codes no neighbour within the reuse distance has: coverage is unchanged
     world, views = make_views_unique(world, step=max(config.check_step, 0.25), headings=8, margin=config.margin,
                                      seed=config.seed)
-    cov = coverage(world, config.check_step, config.check_headings, config.margin, min_spread=config.min_spread)
+    key = ("coverage", radii[0])  # the positions alone decide it: the ring counts tried share it
+    if key not in cache:
+        say(f"{len(xy)} beacons; final coverage check")
+        cache[key] = coverage(world, config.check_step, config.check_headings, config.margin,
+                              min_spread=config.min_spread)
+    cov = cache[key]
     return Layout(world=world, coverage=cov, lattice_beacons=lattice_beacons, uniqueness=views)
 
 
@@ -817,3 +679,4 @@ def plot_layout(layout: Layout, path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+

@@ -165,28 +165,36 @@ def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin
     Returns
     -------
     (World, Uniqueness)
-        The world (the same object when nothing changed) and its last check;
+        The world with the fewest ambiguous views (then k-subsets) of the rounds
+        (the same object when nothing changed) and its check;
         ``Uniqueness.unique`` is False when ``rounds`` were not enough.
     """
     from .grid import close_pairs
     from .model import Beacon, code_reuse_spacing, valid_codes
 
     rng = np.random.default_rng(seed)
-    check = view_uniqueness(world, step, headings, margin, max_k=k, thr=thr)
-    for _ in range(rounds):
-        if check.unique and check.margin is not None and check.margin <= k:
-            break
-        _, views = _views(world, step, headings, margin)
-        bad = [v for v, n in _rivals(world, views, thr).items() if n]
-        if not bad:
-            subsets = {s for v in views for s in itertools.combinations(v, k)}
-            bad = [v for v, n in _rivals(world, subsets, thr).items() if n]
+    _, views = _views(world, step, headings, margin)  # positions never change, so neither do the views
+    subsets = None
+    nbrs: dict[int, set] = {}  # the beacons within the reuse distance of each
+    if world.beacons:
         xy = np.array([[b.x, b.y] for b in world.beacons])
         reuse = code_reuse_spacing(world.room, world.camera) + max(b.outer_radius for b in world.beacons)
-        nbrs: dict[int, set] = {}
         for i, j in close_pairs(xy, reuse):
             nbrs.setdefault(int(i), set()).add(int(j))
             nbrs.setdefault(int(j), set()).add(int(i))
+    best = None  # (ambiguous views, ambiguous k-subsets, world): a later round may undo an earlier one's work
+    for r in range(rounds + 1):
+        bad = [v for v, n in _rivals(world, views, thr).items() if n]
+        score = (len(bad), math.inf)
+        if not bad:
+            if subsets is None:
+                subsets = {s for v in views for s in itertools.combinations(v, k)}
+            bad = [v for v, n in _rivals(world, subsets, thr).items() if n]
+            score = (0, len(bad))
+        if best is None or score < best[:2]:
+            best = (*score, world)
+        if not bad or r == rounds:
+            break
         beacons = list(world.beacons)
         for view in bad:
             i = int(rng.choice(view))
@@ -196,5 +204,5 @@ def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin
             if free:
                 beacons[i] = Beacon(str(rng.choice(free)), b.x, b.y, b.radii)
         world = World(room=world.room, beacons=tuple(beacons), camera=world.camera, robot=world.robot)
-        check = view_uniqueness(world, step, headings, margin, max_k=k, thr=thr)
-    return world, check
+    world = best[2]
+    return world, view_uniqueness(world, step, headings, margin, max_k=k, thr=thr)

@@ -74,6 +74,27 @@ def test_small_room_layout_covers_every_pose_and_reads_back(tmp_path):
     assert load_world(path) == world
 
 
+def test_layout_guarantees_hold_by_independent_checks():
+    """Coverage, codes and unique views of a layout with reused codes, checked by coverage(), visible_mask()
+    and view_uniqueness() on grids the layout never used."""
+    from omniloc.world.uniqueness import view_uniqueness
+
+    layout = propose_layout(Room(6.0, 4.0, 2.6), CameraParams(), rings=None, config=FAST)
+    world = layout.world
+    assert len(set(world.codes)) < len(world.codes)  # codes reused
+    assert 3 * 2 ** (min(world.ring_counts) - 2) < len(world.beacons)  # one ring fewer would not give one code each
+    cov = coverage(world, step=0.13, headings=11, margin=0.25, min_spread=0.1)
+    assert cov.fraction_good > 0.995 and cov.min_visible >= 2
+    poses = pose_grid(world, 0.17, 7, 0.25)[3].reshape(-1, 3)
+    vis = visible_mask(world, poses)
+    codes = np.array(world.codes)
+    for row in vis:  # no code twice in one view
+        seen = codes[row]
+        assert len(set(seen)) == len(seen)
+    views = view_uniqueness(world, step=0.3, headings=8, margin=0.25)
+    assert views.unique and layout.uniqueness.unique
+
+
 def test_codes_are_reused_only_beyond_the_safe_spacing():
     room = Room(6.0, 1.5, 2.5)
     layout = propose_layout(room, CameraParams(), rings=3, config=FAST)

@@ -29,8 +29,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--min-spread", type=float, default=0.1, metavar="M",
                         help="smallest RMS distance of the visible beacons from a line [m] (default 0.1)")
     parser.add_argument("--iterations", type=int, default=3000, metavar="N",
-                        help="local-search moves per beacon count (default 3000)")
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the local search (default 0)")
+                        help="most beacons tried for removal once every pose is covered (default 3000)")
+    parser.add_argument("--seed", type=int, default=0, metavar="N",
+                        help="seed of the removal order and of the code changes for unique views (default 0)")
     parser.add_argument("--out", required=True, metavar="WORLD.toml", help="world file to write")
     parser.add_argument("--plot", metavar="PATH.png", help="save the layout over its coverage map")
     parser.add_argument("--json", metavar="PATH", help="write the summary and beacons as JSON to PATH ('-' for stdout)")

@@ -115,11 +115,7 @@ def exit_status(exc: BaseException) -> int:
         return 2
     if isinstance(exc, OSError) and not isinstance(exc, (BlockingIOError, ChildProcessError)):
         return 2  # missing file, permission denied, disk full: the environment, not a bug
-    if type(exc) is ValueError:
-        # Plain ValueErrors are raised for bad arguments throughout the package (the input-error classes
-        # subclass ValueError for this reason); library bugs surface as other types.
-        return 2
-    return 3
+    return 3  # anything else, a plain ValueError from numpy or the standard library included, is a bug
 
 
 def _message(prefix: str, exc: BaseException, status: int) -> str:

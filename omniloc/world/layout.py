@@ -92,14 +92,14 @@ class LayoutConfig:
             check_int(name, getattr(self, name), 0 if name == "seed" else 1)
         for name in ("step", "check_step"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name}: must be > 0 metres, got {getattr(self, name)!r}")
+                raise InputError(f"{name}: must be > 0 metres, got {getattr(self, name)!r}")
         for name in ("headings", "check_headings", "iterations", "attempts", "max_beacons"):
             if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name}: must be >= 1, got {getattr(self, name)!r}")
+                raise InputError(f"{name}: must be >= 1, got {getattr(self, name)!r}")
         if not self.margin >= 0:
-            raise ValueError(f"margin: must be >= 0 metres, got {self.margin!r}")
+            raise InputError(f"margin: must be >= 0 metres, got {self.margin!r}")
         if not self.min_spread >= 0:
-            raise ValueError(f"min_spread: must be >= 0 metres, got {self.min_spread!r}")
+            raise InputError(f"min_spread: must be >= 0 metres, got {self.min_spread!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,7 +159,7 @@ class LayoutTimeLimit(RuntimeError):
 def default_radii(rings: int) -> tuple[float, ...]:
     """Disk radii [m] for ``rings`` disks: the default three, else evenly spaced below 0.20 m."""
     if int(rings) != rings or rings < 2:
-        raise ValueError(f"rings: must be an integer >= 2 (the detector needs two or more disks), got {rings!r}")
+        raise InputError(f"rings: must be an integer >= 2 (the detector needs two or more disks), got {rings!r}")
     if rings == 3:
         return DEFAULT_RADII
     outer = DEFAULT_RADII[0]
@@ -306,7 +306,7 @@ def _first_lattice(p: _Problem, pitch0: float, say) -> np.ndarray:
             if not _failing(p, xy, p.design, p.design_thetas).any():
                 return xy
         pitch *= 0.96
-    raise ValueError(
+    raise InputError(
         f"no lattice of up to {p.max_beacons} beacons gives three usable beacons at every pose of the "
         f"{2 * (p.lim[0] + p.radius):g} x {2 * (p.lim[1] + p.radius):g} m room; the camera sees too little of "
         f"the ceiling ({p.ceiling - p.camera.T_robot_camera[2, 3]:g} m away) - widen hfov or raise the ceiling"
@@ -475,7 +475,7 @@ def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.nda
                  _min_gap((radius,)), config.min_spread, footprint_reach(cam, room.height), pitch0,
                  positions(design), design[2], positions(check), check[2], config.max_beacons, deadline)
     if not pitch0 > 0:
-        raise ValueError(
+        raise InputError(
             f"a beacon straight above the robot is not completely in view: the camera sees too little of the "
             f"ceiling ({room.height - camera.mount_height:g} m away) - widen hfov or raise the ceiling")
     lattice = _first_lattice(p, pitch0, say)
@@ -483,7 +483,7 @@ def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.nda
     if repaired is None:
         if time.monotonic() > deadline:
             raise LayoutTimeLimit("the time limit passed before a layout covered every pose of the check grid")
-        raise ValueError(
+        raise InputError(
             f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with up to "
             f"{config.max_beacons} beacons in {config.attempts} repair rounds; raise max_beacons or attempts")
     xy = _remove(p, *repaired, config.iterations, config.seed, say)
@@ -498,7 +498,7 @@ def _propose(room, camera, rings, radii, config, deadline, progress, cache) -> L
     default = default_radii(rings)  # validates rings
     radii = tuple(radii) if radii is not None else default
     if len(radii) != rings:
-        raise ValueError(f"radii: {rings} rings need {rings} radii, got {list(radii)}")
+        raise InputError(f"radii: {rings} rings need {rings} radii, got {list(radii)}")
     codes_all = valid_codes(rings)
     Beacon(codes_all[0], 0.0, 0.0, radii)  # validates the radii
 

@@ -115,7 +115,11 @@ def exit_status(exc: BaseException) -> int:
         return 2
     if isinstance(exc, OSError) and not isinstance(exc, (BlockingIOError, ChildProcessError)):
         return 2  # missing file, permission denied, disk full: the environment, not a bug
-    return 3  # anything else, a plain ValueError from numpy or the standard library included, is a bug
+    if type(exc) is ValueError:
+        # Every validation in omniloc raises InputError; a plain ValueError comes from numpy or the
+        # standard library refusing a value that reached it, which is still the input's fault.
+        return 2
+    return 3
 
 
 def _message(prefix: str, exc: BaseException, status: int) -> str:

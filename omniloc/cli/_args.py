@@ -96,16 +96,13 @@ def check_grid_poses(world, step: float, headings: int, margin: float, options: 
 
 
 def parse_int(text, name: str, minimum: int | None = None, maximum: int | None = None) -> int:
-    """A whole number from an option's text, within [minimum, maximum]; CLIError naming ``name`` otherwise."""
+    """A whole number from an option's text, within [minimum, maximum]; an InputError naming ``name`` otherwise."""
     t = str(text).strip()
     if not t.lstrip("+-").isdigit() or len(t) > 30:
         raise CLIError(f"{name}: expected a whole number, got {text!r:.60}")
-    value = int(t)
-    if minimum is not None and value < minimum:
-        raise CLIError(f"{name}: must be >= {minimum}, got {value}")
-    if maximum is not None and value > maximum:
-        raise CLIError(f"{name}: must be <= {maximum}, got {value}")
-    return value
+    from ..validate import check_int
+
+    return check_int(name, int(t), minimum, maximum)
 
 
 def parse_seed(text, name: str = "--seed") -> int:

@@ -734,6 +734,21 @@ def _render_parallel(rgb, depth, room, beacons, disks, noise, nchunks):
         _render_rows(ch, nchunks, rgb, depth, room, beacons, disks, noise)
 
 
+
+@njit
+def _pixel_box(out, vmin, vmax, umin, umax, height, width):
+    """Write into ``out`` (4,) the rows [v0, v1) and columns [u0, u1) within 2 px of the extent
+    [vmin, vmax] x [umin, umax] [px], clipped to the image; ``out`` is left as it is when that is empty."""
+    v0 = max(math.floor(vmin - 2.0), 0.0)
+    v1 = min(math.ceil(vmax + 2.0) + 1.0, float(height))
+    u0 = max(math.floor(umin - 2.0), 0.0)
+    u1 = min(math.ceil(umax + 2.0) + 1.0, float(width))
+    if v1 > v0 and u1 > u0:
+        out[0] = int(v0)
+        out[1] = int(v1)
+        out[2] = int(u0)
+        out[3] = int(u1)
+
 @njit
 def _beacon_setup(M, R, c, K, ceiling_z, centres, outer_radii, size, upright, polygon):
     """Per-beacon image bounding boxes and ceiling parametrisations for one camera pose.
@@ -794,15 +809,7 @@ def _beacon_setup(M, R, c, K, ceiling_z, centres, outer_radii, size, upright, po
             bbox[b, 3] = width
             continue
         # a pixel touches the disk's image only if its centre is within 1/sqrt(2) px of it
-        v0 = max(math.floor(vmin - 2.0), 0.0)
-        v1 = min(math.ceil(vmax + 2.0) + 1.0, float(height))
-        u0 = max(math.floor(umin - 2.0), 0.0)
-        u1 = min(math.ceil(umax + 2.0) + 1.0, float(width))
-        if v1 > v0 and u1 > u0:
-            bbox[b, 0] = int(v0)
-            bbox[b, 1] = int(v1)
-            bbox[b, 2] = int(u0)
-            bbox[b, 3] = int(u1)
+        _pixel_box(bbox[b], vmin, vmax, umin, umax, height, width)
     return bbox, centre_px, G
 
 

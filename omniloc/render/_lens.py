@@ -28,7 +28,8 @@ from numba import prange
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import CEILING, _GOLDEN, NoiseInput, _disk_quad_area, _noise_row, _noise_setup, _splitmix64, _to_u8
+from ._kernels import (CEILING, _GOLDEN, NoiseInput, _disk_quad_area, _noise_row, _noise_setup, _pixel_box,
+                       _splitmix64, _to_u8)
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
@@ -131,15 +132,7 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, extent, size, poly
             bbox[b, 3] = width
             continue
         # the polygon circumscribes the disk; 2 px of margin cover its chords' curvature through the lens
-        v0 = max(math.floor(vmin - 2.0), 0.0)
-        v1 = min(math.ceil(vmax + 2.0) + 1.0, float(height))
-        u0 = max(math.floor(umin - 2.0), 0.0)
-        u1 = min(math.ceil(umax + 2.0) + 1.0, float(width))
-        if v1 > v0 and u1 > u0:
-            bbox[b, 0] = int(v0)
-            bbox[b, 1] = int(v1)
-            bbox[b, 2] = int(u0)
-            bbox[b, 3] = int(u1)
+        _pixel_box(bbox[b], vmin, vmax, umin, umax, height, width)
     return bbox
 
 
@@ -462,15 +455,7 @@ def object_boxes(R, c, ceiling_z, objects, K, k, extent, size):
             box[n, 3] = width
             continue
         # the box's projection holds the object's; 2 px of margin cover its edges' curvature through the lens
-        v0 = max(math.floor(vmin - 2.0), 0.0)
-        v1 = min(math.ceil(vmax + 2.0) + 1.0, float(height))
-        u0 = max(math.floor(umin - 2.0), 0.0)
-        u1 = min(math.ceil(umax + 2.0) + 1.0, float(width))
-        if v1 > v0 and u1 > u0:
-            box[n, 0] = int(v0)
-            box[n, 1] = int(v1)
-            box[n, 2] = int(u0)
-            box[n, 3] = int(u1)
+        _pixel_box(box[n], vmin, vmax, umin, umax, height, width)
     return box
 
 

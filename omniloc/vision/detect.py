@@ -30,6 +30,7 @@ import numpy as np
 from .._jit import threads_pay
 from . import _kernels as k
 from . import _passes
+from . import lens as _lens
 from ._colour import BALANCE_STEP, ColourRule, _ceiling_gains, check_white_balance
 from .detection import Detection
 from .grouping import GroupingParams, _allowed_rings, _code, _group_arrays
@@ -226,7 +227,7 @@ def _or_flat(plane, options: DetectOptions) -> CeilingPlane | None:
     return plane
 
 
-def detect(rgb, depth, K, **options) -> list[Detection]:
+def detect(rgb, depth, K, *, distortion=None, **options) -> list[Detection]:
     """Find, decode and measure the beacons in one RGB-D frame.
 
     Parameters
@@ -238,6 +239,12 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         invalid; None when there is no depth image. Not modified.
     K : array_like (3, 3)
         Camera intrinsics [pixels].
+    distortion : sequence of 5 float or None
+        The lens's Brown-Conrady coefficients ``(k1, k2, p1, p2, k3)`` in
+        OpenCV's order (``Camera.distortion``). None or zeros: a pinhole
+        camera. With distortion, ``u``, ``v`` and ``radii_px`` stay in the
+        distorted image while ``bearing``, ``point_camera``, ``range_m`` and
+        ``normal_camera`` are undistorted (see :mod:`omniloc.vision.lens`).
     **options
         Any field of :class:`DetectOptions`, e.g. ``min_saturation=0.4``,
         ``min_blob_pixels=20``, ``ceiling_distance_m=3.9``.
@@ -259,6 +266,7 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         For an unknown option name.
     """
     opts = _make_options(options)
+    lens = _lens.check_distortion(distortion)  # None: a pinhole camera
     rgb = check_rgb(rgb)
     depth = _check_depth(depth, rgb.shape[:2])
     if depth is not None and (depth < 0).any():  # as the depth readers: 0 (or non-finite) marks "no return"
@@ -323,6 +331,8 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
             normal_camera=normal,
             n_pixels=areas[i],
         ))
+    if lens is not None:  # the same beacons, their geometry through the lens
+        out = _lens.undistort_detections(out, depth if has_depth else None, K, lens, plane, opts.depth_row_step)
     return out
 
 

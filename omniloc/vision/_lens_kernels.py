@@ -1,0 +1,195 @@
+"""Compiled kernels of the lens layer of ``detect`` (private; see :mod:`omniloc.vision.lens`).
+
+They are imported only when a frame comes with lens distortion, so the pinhole
+detector never compiles them.
+"""
+
+import math
+
+import numpy as np
+
+from .._jit import njit
+from ..geometry._distortion_kernels import _undistort_point
+
+#: Least-squares sums per block: n, sx, sy, sxx, sxy, syy, sv, sxv, syv, svv
+#: (x, y the undistorted normalized coordinates, v = 1 / depth).
+LENS_STATS = 10
+
+
+@njit
+def _undistorted_map(width, height, fx, fy, cx, cy, k1, k2, p1, p2, k3):
+    """Undistorted normalized coordinates (x, y) of every pixel centre, (H, W) float64 each;
+    NaN where the lens model cannot be inverted (see :mod:`omniloc.geometry.distortion`)."""
+    xs = np.empty((height, width))
+    ys = np.empty((height, width))
+    for v in range(height):
+        yd = (v - cy) / fy
+        for u in range(width):
+            xs[v, u], ys[v, u] = _undistort_point((u - cx) / fx, yd, k1, k2, p1, p2, k3)
+    return xs, ys
+
+
+@njit
+def _lens_block_sums(depth, xs, ys, row_step, block):
+    """Per ``block`` x ``block`` block, the :data:`LENS_STATS` sums of v = a x + b y + c over the
+    valid pixels (0 < depth < inf, invertible lens) of every ``row_step``-th row, in float64
+    ((n_block_rows, n_block_cols, LENS_STATS))."""
+    h, w = depth.shape
+    nby = (h + block - 1) // block
+    nbx = (w + block - 1) // block
+    sums = np.zeros((nby, nbx, LENS_STATS))
+    for r in range(0, h, row_step):
+        by = r // block
+        for c in range(w):
+            z = depth[r, c]
+            if not (z > 0.0 and z < np.inf):
+                continue
+            x = xs[r, c]
+            y = ys[r, c]
+            if not (math.isfinite(x) and math.isfinite(y)):
+                continue
+            iv = 1.0 / z
+            bx = c // block
+            sums[by, bx, 0] += 1.0
+            sums[by, bx, 1] += x
+            sums[by, bx, 2] += y
+            sums[by, bx, 3] += x * x
+            sums[by, bx, 4] += x * y
+            sums[by, bx, 5] += y * y
+            sums[by, bx, 6] += iv
+            sums[by, bx, 7] += x * iv
+            sums[by, bx, 8] += y * iv
+            sums[by, bx, 9] += iv * iv
+    return sums
+
+
+@njit
+def _lens_disk_sums(depth, xs, ys, disks):
+    """The :data:`LENS_STATS` sums over the valid depth pixels within 0.9 of each disk's radius,
+    ``disks`` rows (u, v, radius) [pixels] in the (distorted) image: the beacons, which lie on
+    the ceiling. A pixel in two disks counts twice (beacons do not overlap)."""
+    h, w = depth.shape
+    t = np.zeros(LENS_STATS)
+    for i in range(disks.shape[0]):
+        u0, v0, r = disks[i, 0], disks[i, 1], 0.9 * disks[i, 2]
+        for row in range(max(0, int(math.floor(v0 - r))), min(h, int(math.ceil(v0 + r)) + 1)):
+            for col in range(max(0, int(math.floor(u0 - r))), min(w, int(math.ceil(u0 + r)) + 1)):
+                if (col - u0) ** 2 + (row - v0) ** 2 > r * r:
+                    continue
+                z = depth[row, col]
+                x = xs[row, col]
+                y = ys[row, col]
+                if not (z > 0.0 and z < np.inf and math.isfinite(x) and math.isfinite(y)):
+                    continue
+                iv = 1.0 / z
+                t[0] += 1.0
+                t[1] += x
+                t[2] += y
+                t[3] += x * x
+                t[4] += x * y
+                t[5] += y * y
+                t[6] += iv
+                t[7] += x * iv
+                t[8] += y * iv
+                t[9] += iv * iv
+    return t
+
+
+@njit
+def _normal_matrix(t):
+    """The normal matrix of the sums ``t``: rows and columns (x, y, 1)."""
+    return np.array([[t[3], t[4], t[1]], [t[4], t[5], t[2]], [t[1], t[2], t[0]]])
+
+
+@njit
+def _solve_sums(t):
+    """Least-squares plane (a, b, c) of the sums ``t`` (LENS_STATS,), its inverse normal matrix,
+    the per-pixel residual spread [1/m], and ok (False when singular)."""
+    m = _normal_matrix(t)
+    scale = max(abs(t[3]), abs(t[5]), abs(t[0]), 1e-300)
+    if t[0] < 3.0 or abs(np.linalg.det(m / scale)) < 1e-14:
+        return np.zeros(3), np.zeros((3, 3)), 0.0, False
+    minv = np.linalg.inv(m)
+    sol = minv @ np.array([t[7], t[8], t[6]])
+    a, b, c = sol[0], sol[1], sol[2]
+    # the residual sum of squares, sum (v - a x - b y - c)^2, from the sums
+    rss = (t[9] - 2.0 * (a * t[7] + b * t[8] + c * t[6]) + a * a * t[3] + b * b * t[5] + c * c * t[0]
+           + 2.0 * (a * b * t[4] + a * c * t[1] + b * c * t[2]))
+    return sol, minv, math.sqrt(max(rss, 0.0) / max(t[0] - 3.0, 1.0)), True
+
+
+@njit
+def _lens_plane_fit(sums, coef, sigma, minv, k_sigma, floor, trust, iterations):
+    """Least squares over the blocks whose mean inverse-depth residual from the plane is
+    within ``k_sigma`` of its standard deviation, grown from a start plane.
+
+    A block's mean residual has the standard deviation ``sigma * sqrt(1 / n + q)``
+    (``sigma`` the per-pixel spread [1/m], ``n`` its pixels, ``q = p^T minv p``
+    the start plane's uncertainty at the block's mean position p = (x, y, 1));
+    ``floor`` [1/m] is added for float32 depth rounding. A wall, or the part of
+    a block that holds one, moves the mean far more than that. Only blocks
+    where ``q n`` is at most ``trust`` (or, if none, the best-known blocks)
+    are judged, so a start from the beacons' disks grows over the ceiling and
+    never judges a far block, or a wall, by a long extrapolation; each refit's
+    own inverse normal matrix and spread then replace ``minv`` and ``sigma``
+    (``sigma`` never below its start). With ``minv`` zeros every block is
+    judged from the first iteration. Stops when the blocks taken do not change.
+    Returns (coef (3,), per-pixel residual spread [1/m], pixels used, ok).
+    """
+    nb = sums.shape[0] * sums.shape[1]
+    flat = sums.reshape(nb, LENS_STATS)
+    coef = coef.copy()
+    live = np.empty(nb, np.int64)
+    n_live = 0
+    for i in range(nb):
+        if flat[i, 0] >= 1.0:
+            live[n_live] = i
+            n_live += 1
+    qs = np.empty(n_live)
+    taken = np.zeros(n_live, np.bool_)
+    spread = sigma
+    used = 0
+    ok = False
+    for it in range(iterations):
+        a, b, c = coef[0], coef[1], coef[2]
+        reach = np.inf
+        for j in range(n_live):
+            s = flat[live[j]]
+            px, py = s[1] / s[0], s[2] / s[0]
+            q = 0.0
+            for r in range(3):
+                pr = px if r == 0 else (py if r == 1 else 1.0)
+                for col in range(3):
+                    pc = px if col == 0 else (py if col == 1 else 1.0)
+                    q += pr * minv[r, col] * pc
+            qs[j] = max(q, 0.0)
+            reach = min(reach, qs[j] * s[0])
+        reach = max(reach, trust)
+        t = np.zeros(LENS_STATS)
+        changed = False
+        for j in range(n_live):
+            s = flat[live[j]]
+            n = s[0]
+            take = False
+            if qs[j] * n <= reach:
+                res = (s[6] - a * s[1] - b * s[2] - c * n) / n
+                take = abs(res) < k_sigma * spread * math.sqrt(1.0 / n + qs[j]) + floor
+            if take:
+                for m in range(LENS_STATS):
+                    t[m] += s[m]
+            if take != taken[j]:
+                changed = True
+                taken[j] = take
+        if t[0] < 3.0:
+            return coef, spread, 0, False
+        if it > 0 and not changed:
+            break
+        sol, fit_minv, fit_spread, ok = _solve_sums(t)
+        if not ok:
+            return coef, spread, 0, False
+        coef[:] = sol
+        if minv[2, 2] != 0.0:
+            minv = fit_minv
+        spread = max(fit_spread, sigma)
+        used = int(t[0])
+    return coef, spread, used, ok

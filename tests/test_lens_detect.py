@@ -202,3 +202,94 @@ def test_bad_distortion_is_refused_with_its_name():
             detect(rgb, None, K, distortion=bad)
     with pytest.raises(InputError, match="distortion"):
         undistort_detections([], None, K, [1, 2], None)
+
+
+# ----------------------------------------------------------------------------- consumers
+
+
+SMALL_LENS = World(room=WORLD.room, beacons=WORLD.beacons,
+                   camera=CameraParams(320, 240, 60.0, WORLD.camera.mount_height, distortion=ISSUE_LENS))
+
+
+def write_world(tmp_path, world, name="lens.toml"):
+    from omniloc.world.model import world_to_toml
+
+    p = tmp_path / name
+    p.write_text(world_to_toml(world))
+    return str(p)
+
+
+def test_a_world_with_a_lens_simulates_to_the_target(tmp_path, capsys):
+    import json
+
+    from omniloc.cli import main
+
+    world = write_world(tmp_path, SMALL_LENS)
+    assert main(["simulate", "--world", world, "--target", "1,0.5,30", "--controller", "holonomic",
+                 "--seed", "3", "--json", "-"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["reached"] and out["final_distance_error_m"] < 3e-3, out["final_distance_error_m"]
+    assert out["localization_rms_m"] < 3e-3
+
+
+def test_locate_and_detect_on_frames_rendered_through_a_lens(tmp_path, capsys):
+    import json
+
+    from omniloc.cli import main
+    from omniloc.io.sequence import open_sequence
+
+    world = write_world(tmp_path, SMALL_LENS)
+    path = tmp_path / "path.csv"
+    poses = [(0.0, 0.0, 0.0, 0.2), (0.1, 0.5, -0.3, 1.0), (0.2, -1.0, 0.4, -2.0)]
+    path.write_text("t_s,x_m,y_m,theta_rad\n" + "".join(f"{t},{x},{y},{th}\n" for t, x, y, th in poses))
+    seq_dir = tmp_path / "seq"
+    assert main(["render", "--world", world, "--path", str(path), "--out", str(seq_dir)]) == 0
+    seq = open_sequence(seq_dir)
+    assert seq.camera.distortion == ISSUE_LENS  # the camera file carries the lens
+    out = tmp_path / "traj.csv"
+    assert main(["locate", "--world", world, "--frames", str(seq_dir), "--out", str(out)]) == 0
+    rows = [line.split(",") for line in out.read_text().splitlines()[1:]]
+    for row, (_, x, y, th) in zip(rows, poses):
+        assert row[7] == "1"
+        assert math.hypot(float(row[1]) - x, float(row[2]) - y) < 2e-3, row
+        assert abs(math.remainder(float(row[3]) - th, 2 * math.pi)) < 2e-3
+    # one frame, and detect's JSON: bearings undistorted, pixels as drawn
+    rgb, depth = (seq_dir / "rgb_000001.png"), (seq_dir / "depth_000001.png")
+    capsys.readouterr()
+    assert main(["locate", "--world", world, "--rgb", str(rgb), "--depth", str(depth), "--camera",
+                 str(seq_dir / "camera.json"), "--json", "-"]) == 0
+    fix = json.loads(capsys.readouterr().out)
+    assert math.hypot(fix["x"] - 0.5, fix["y"] + 0.3) < 2e-3, fix
+    assert main(["detect", "--rgb", str(rgb), "--depth", str(depth), "--camera", str(seq_dir / "camera.json"),
+                 "--json", "-"]) == 0
+    beacons = json.loads(capsys.readouterr().out)["beacons"]
+    camera = seq.camera
+    for b in beacons:
+        xy = np.array(b["bearing"][:2]) / b["bearing"][2]
+        back = distort(xy, ISSUE_LENS) * np.diag(camera.K)[:2] + camera.K[:2, 2]
+        assert np.hypot(*(back - (b["u"], b["v"]))) < 0.3
+
+
+def test_evaluate_a_lens_known_and_ignored():
+    import dataclasses
+
+    from omniloc.sim.evaluate import EvalConfig, evaluate
+
+    config = EvalConfig(step=1.5, headings=2, margin=0.5, noise="none")
+    known = evaluate(SMALL_LENS, config, workers=1)
+    pinhole_world = dataclasses.replace(SMALL_LENS, camera=dataclasses.replace(SMALL_LENS.camera,
+                                                                               distortion=(0.0,) * 5))
+    ignored = evaluate(pinhole_world, dataclasses.replace(config, render_distortion=ISSUE_LENS), workers=1)
+    assert known.position_max_m < 2e-3, known.summary()
+    assert ignored.position_rms_m > 5 * known.position_rms_m, (known.summary(), ignored.summary())
+    with pytest.raises(InputError, match="render_distortion"):
+        EvalConfig(render_distortion=(0.1, 0.2))
+
+
+def test_simulate_and_evaluate_take_a_render_lens_on_the_command_line(tmp_path, capsys):
+    from omniloc.cli import main
+
+    assert main(["simulate", "--target", "1,0,0", "--render-distortion", "0.1,0"]) == 2
+    assert "--render-distortion" in capsys.readouterr().err
+    assert main(["evaluate", "--render-distortion", "a,b,c,d,e"]) == 2
+    assert "--render-distortion" in capsys.readouterr().err

@@ -107,7 +107,7 @@ def run(args) -> int:
     options = _options(args)
     rgb, depth, camera = _read(args)
     inputs_checked()
-    detections = detect(rgb, depth, camera.K, **options)
+    detections = detect(rgb, depth, camera.K, distortion=camera.distortion, **options)
     if args.overlay:
         from ..io import files as imageio
         from ..io.overlay import draw_detections

@@ -8,7 +8,8 @@ import sys
 from . import CLIError
 from ..io.output import atomic_path
 from .._warmup import inputs_checked
-from ._args import add_world_argument, check_grid_poses, check_outputs, load_world_arg, parse_int, parse_seed, write_json
+from ._args import (add_world_argument, check_grid_poses, check_outputs, load_world_arg, parse_int, parse_seed,
+                    parse_vector, write_json)
 
 HELP = "render, detect and localize over a grid of poses; report fix rate and error RMS / p95 / max"
 
@@ -30,6 +31,9 @@ def add_eval_arguments(parser, grid_default: float = 0.25) -> None:
     parser.add_argument("--trials", default="1", metavar="N",
                         help="noise draws per pose (default 1; always 1 with --noise none)")
     parser.add_argument("--seed", default="0", metavar="N", help="seed of the noise (default 0)")
+    parser.add_argument("--render-distortion", metavar="K1,K2,P1,P2,K3",
+                        help="render through this lens instead of the world's [camera] distortion, which the "
+                             "localizer assumes (a miscalibrated lens; 0,0,0,0,0 renders a pinhole)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", metavar="N", help="local worker processes (default: all cores)")
     where.add_argument("--scheduler", metavar="ADDRESS",
@@ -60,6 +64,8 @@ def config_from_args(args, **overrides):
         raise CLIError(f"--margin: must be >= 0 metres, got {args.margin}")
     kwargs = dict(step=args.grid, headings=args.headings, margin=args.margin, trials=args.trials,
                   noise=args.noise, method=args.method, seed=args.seed)
+    if args.render_distortion is not None:
+        kwargs["render_distortion"] = parse_vector(args.render_distortion, 5, "--render-distortion")
     kwargs.update(overrides)
     try:
         return EvalConfig(**kwargs)

@@ -80,7 +80,8 @@ def run(args) -> int:
             f"not below the world's ceiling at {world.room.height:g} m"
         )
     inputs_checked()
-    detections = detect(rgb, depth, camera.K, ceiling_distance_m=ceiling, rings=world.ring_counts)
+    detections = detect(rgb, depth, camera.K, distortion=camera.distortion, ceiling_distance_m=ceiling,
+                        rings=world.ring_counts)
     fix = estimate_pose(detections, world, camera, method=args.method)
     data = fix.to_dict()
     if args.json:

@@ -32,6 +32,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--tilt-error", default="0,0", metavar="ROLL,PITCH",
                         help="mount error of the true camera [degrees]; the estimator assumes none (default 0,0)")
     add_map_arguments(parser)
+    parser.add_argument("--render-distortion", metavar="K1,K2,P1,P2,K3",
+                        help="render through this lens instead of the world's [camera] distortion, which the "
+                             "localizer assumes (a miscalibrated lens; 0,0,0,0,0 renders a pinhole)")
     parser.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-' for stdout)")
     parser.add_argument("--plot", metavar="PATH.png", help="save heading, x and y against time and the map")
     parser.add_argument("--animate", metavar="PATH.gif", help="save an animation of the run")
@@ -89,6 +92,8 @@ def config_from_args(args):
             latency_frames=_latency(args.latency),
             max_time_s=_number(args.max_time, "--max-time"),
             tilt_error_deg=parse_vector(args.tilt_error, 2, "--tilt-error"),
+            render_distortion=None if args.render_distortion is None else parse_vector(
+                args.render_distortion, 5, "--render-distortion"),
             position_tol_m=tol_mm / 1000.0,
             heading_tol_deg=tol_deg,
             map_error_m=map_error_arg(args.map_error),

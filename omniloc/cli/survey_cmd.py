@@ -81,7 +81,7 @@ def _detections(seq, world):
             skipped.append(str(exc))
             frames.append([])
             continue
-        frames.append(detect(rgb, depth, seq.camera.K, **options))
+        frames.append(detect(rgb, depth, seq.camera.K, distortion=seq.camera.distortion, **options))
     if len(skipped) == len(seq):
         raise CLIError(f"--frames: no frame of {seq.path} could be read ({skipped[0]})")
     return frames, skipped

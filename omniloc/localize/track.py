@@ -332,7 +332,7 @@ def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: 
         if isinstance(frame, Exception):
             errors[i] = str(frame)
         else:
-            detections = detect(frame[0], frame[1], camera.K, **options)
+            detections = detect(frame[0], frame[1], camera.K, distortion=camera.distortion, **options)
             fix = estimate_pose(detections, world, camera, method=method)
             if fix.ok:
                 codes[i] = " ".join(fix.codes_used)

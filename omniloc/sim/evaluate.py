@@ -50,6 +50,10 @@ class EvalConfig:
     tilt_deg : tuple of float
         Camera mount error (roll, pitch) [degrees] that the renderer applies and
         the estimator is not told about.
+    render_distortion : tuple of 5 float or None
+        Lens distortion ``(k1, k2, p1, p2, k3)`` the renderer applies; the
+        estimator assumes the world's ``[camera] distortion``. None (default):
+        the world's, a lens known exactly.
     method : str
         Localization method (:func:`omniloc.localization.estimate_pose`).
     seed : int
@@ -68,6 +72,7 @@ class EvalConfig:
     depth_noise_scale: float = 1.0
     colour_noise_scale: float = 1.0
     tilt_deg: tuple[float, float] = (0.0, 0.0)
+    render_distortion: tuple[float, float, float, float, float] | None = None
     method: str = "best"
     seed: int = 0
     map_error_m: float = 0.0
@@ -105,6 +110,11 @@ class EvalConfig:
         if len(tilt) != 2 or not all(math.isfinite(t) and abs(t) < 45 for t in tilt):
             raise InputError(f"tilt_deg: expected (roll, pitch), each within +-45 degrees, got {self.tilt_deg!r}")
         object.__setattr__(self, "tilt_deg", tilt)
+        if self.render_distortion is not None:
+            from ..geometry.distortion import check_coefficients
+
+            object.__setattr__(self, "render_distortion",
+                               check_coefficients(self.render_distortion, "render_distortion"))
         from ..localize.estimate import METHODS
 
         if self.method not in METHODS:
@@ -187,6 +197,8 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig, map_worl
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     nominal = Camera.from_params(world.camera)
     actual = nominal.with_tilt(config.tilt_deg) if any(config.tilt_deg) else nominal
+    if config.render_distortion is not None:
+        actual = actual.with_distortion(config.render_distortion)
     noise = _noise_profile(config)
     options = {"rings": world.ring_counts} if world.beacons else {}  # the world decides what to look for
     P, T = len(poses), config.draws
@@ -200,7 +212,7 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig, map_worl
         for t in range(T):
             rng = _frame_rng(config.seed, start + k, t) if config.noise != "none" else None
             frame = render(world, pose, noise=noise, rng=rng, camera=actual)
-            dets = detect(frame.rgb, frame.depth, nominal.K, **options)
+            dets = detect(frame.rgb, frame.depth, nominal.K, distortion=nominal.distortion, **options)
             fix = estimate_pose(dets, belief, nominal, method=config.method, config=loc_config)
             out["detected"][k, t] = len(dets)
             if fix.ok:

@@ -104,6 +104,11 @@ class SimConfig:
     tilt_error_deg : tuple of float
         Mount error (roll, pitch) [degrees] of the true camera; the estimator
         assumes the nominal camera.
+    render_distortion : tuple of 5 float or None
+        Lens distortion ``(k1, k2, p1, p2, k3)`` of the true camera, which
+        renders the frames; the estimator assumes the world's ``[camera]
+        distortion``. None (default): the world's, a lens known exactly.
+        A lens rendered but assumed zero shows what ignoring it costs.
     slip_std : float or None
         Odometry slip (fraction, 1 sigma); None: 0.01 with realistic noise, 0 without.
     latency_frames : int
@@ -131,6 +136,7 @@ class SimConfig:
     lost_limit_s: float = 1.0
     checkpoint_every_s: float = 10.0
     tilt_error_deg: tuple[float, float] = (0.0, 0.0)
+    render_distortion: tuple[float, float, float, float, float] | None = None
     slip_std: float | None = None
     latency_frames: int = 1
     map_error_m: float = 0.0
@@ -161,6 +167,11 @@ class SimConfig:
         if len(tilt) != 2 or not all(math.isfinite(t) and abs(t) < 45 for t in tilt):
             raise InputError(f"tilt_error: expected (roll, pitch), each within +-45 degrees, got {self.tilt_error_deg!r}")
         object.__setattr__(self, "tilt_error_deg", tilt)
+        if self.render_distortion is not None:
+            from ..geometry.distortion import check_coefficients
+
+            object.__setattr__(self, "render_distortion",
+                               check_coefficients(self.render_distortion, "render_distortion"))
         if isinstance(self.latency_frames, bool) or self.latency_frames not in (0, 1):
             raise InputError(f"latency_frames: expected 0 or 1 camera periods, got {self.latency_frames!r}")
         object.__setattr__(self, "latency_frames", int(self.latency_frames))
@@ -455,6 +466,8 @@ class _Camera:
         self.camera = Camera.from_params(world.camera)
         tilt = config.tilt_error_deg
         self.true_camera = self.camera.with_tilt(tilt) if any(tilt) else self.camera
+        if config.render_distortion is not None:
+            self.true_camera = self.true_camera.with_distortion(config.render_distortion)
         self.pipelined = config.latency_frames == 1
         self.render_options = dict(render_options)
         if self.pipelined:  # the two stages take a core each: no numba threads inside them
@@ -494,7 +507,8 @@ class _Camera:
     def look(self, frame, prior):
         """Detections and fix of one frame, and the seconds detection and estimation took."""
         c0 = time.perf_counter()
-        detections = self._detect(frame.rgb, frame.depth, self.camera.K, **self.detect_options)
+        detections = self._detect(frame.rgb, frame.depth, self.camera.K, distortion=self.camera.distortion,
+                                  **self.detect_options)
         c1 = time.perf_counter()
         fix = self._estimate(detections, self.belief, self.camera, method="best", prior=prior,
                              config=self.localizer_config)

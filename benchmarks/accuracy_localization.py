@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/accuracy_localization.py [--step 0.5] [--headings 8] [--seed 1] [--methods pose,lsq,paper]
+        [--lens K1,K2,P1,P2,K3 | --lens none]
 
 A grid of poses covering the default corridor (``--step`` metres, ``--margin``
 from the walls, ``--headings`` headings each) is rendered with noise ``none``
@@ -11,12 +12,17 @@ random roll and pitch per pose, at most ``--max-tilt`` degrees in total) that
 the localizer is not told about. For every method it prints position and
 heading error RMS, 95th percentile and max, the fraction of poses with a fix,
 and the fraction of poses with at least three beacons fully in view that got
-a fix. Then the median time of one ``estimate_pose`` call per method on the
+a fix. Each condition is run three times (unless ``--lens none``): with a
+pinhole camera, through the lens ``--lens`` known to ``detect`` ("known"), and
+through it ignored ("ignored": detected and localized as a pinhole). Then the
+median time of one ``estimate_pose`` call per method on the
 frames' detections (after JIT warm-up) and the JIT compile time.
 
 Targets (issue 5), default method, noise realistic, with and without tilt:
 position RMS <= 2 mm, max <= 8 mm, heading RMS <= 0.1 deg, a fix wherever
 three beacons are in full view; noise none: position RMS <= 0.5 mm.
+Issue 16: with k1 = 0.1, k2 = -0.2, p1 = p2 = 0.001 known, position RMS within
+10 % of the pinhole figures ("known / pinhole" <= 1.10).
 """
 
 from __future__ import annotations
@@ -101,6 +107,54 @@ def _cold_compile_ms() -> float:
         return math.nan
 
 
+def _condition(world, nominal, poses, methods, noise, tilted, kind, lens, args):
+    """Errors of every method over ``poses`` for one noise, tilt and lens condition.
+
+    ``kind`` "pinhole": no distortion; "known": rendered through ``lens`` and
+    detected with it; "ignored": rendered through ``lens``, detected as a pinhole.
+    The same seed for every lens, so the three see the same tilts.
+    Returns ({method: (position stats [mm], heading stats [deg], fix rate, fix rate
+    with >= 3 in view, std/RMS)}, the frames' detections).
+    """
+    from omniloc.localize.estimate import estimate_pose
+    from omniloc.render.renderer import render
+    from omniloc.vision.detect import detect
+    from omniloc.world.coverage import visible_mask
+
+    rng = np.random.default_rng([args.seed, noise == "realistic", tilted])
+    drawn = nominal if kind == "pinhole" else nominal.with_distortion(lens)
+    assumed = drawn if kind == "known" else nominal
+    errs = {m: ([], [], []) for m in methods}
+    fixed = {m: np.zeros(len(poses), dtype=bool) for m in methods}
+    visible3 = np.zeros(len(poses), dtype=bool)
+    all_dets = []
+    for k, pose in enumerate(poses):
+        camera = drawn
+        if tilted:
+            r = args.max_tilt * math.sqrt(rng.uniform())
+            a = rng.uniform(0, 2 * math.pi)
+            camera = drawn.with_tilt((r * math.cos(a), r * math.sin(a)))
+        visible3[k] = visible_mask(world, pose, camera)[0].sum() >= 3
+        frame = render(world, pose, noise, rng if noise != "none" else None, camera=camera)
+        dets = detect(frame.rgb, frame.depth, assumed.K, distortion=assumed.distortion)
+        all_dets.append(dets)
+        for m in methods:
+            fix = estimate_pose(dets, world, assumed, method=m)
+            if fix.ok:
+                fixed[m][k] = True
+                errs[m][0].append(math.hypot(fix.x - pose[0], fix.y - pose[1]))
+                errs[m][1].append(abs((fix.theta - pose[2] + math.pi) % (2 * math.pi) - math.pi))
+                errs[m][2].append(math.sqrt(fix.covariance[0, 0] + fix.covariance[1, 1]))
+    rows = {}
+    for m in methods:
+        p = _stats(np.array(errs[m][0]) * 1e3)
+        h = _stats(np.degrees(errs[m][1]))
+        std_ratio = math.sqrt(np.mean(np.square(errs[m][2]))) / (p[0] / 1e3) if p[0] > 0 else math.nan
+        f3 = fixed[m][visible3].mean() if visible3.any() else math.nan
+        rows[m] = (p, h, float(fixed[m].mean()), f3, std_ratio)
+    return rows, all_dets
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--step", type=float, default=0.5, help="grid spacing [m]")
@@ -109,9 +163,11 @@ def main(argv=None) -> int:
     ap.add_argument("--max-tilt", type=float, default=2.0, help="largest unknown camera tilt [deg]")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--methods", default="pose,lsq,paper")
+    ap.add_argument("--lens", default="0.1,-0.2,0.001,0.001,0", metavar="K1,K2,P1,P2,K3",
+                    help="lens of the 'known' and 'ignored' rows (default the issue's); 'none' leaves them out")
     args = ap.parse_args(argv)
+    lens = None if args.lens == "none" else tuple(float(v) for v in args.lens.split(","))
 
-    from omniloc.world.coverage import visible_mask
     from omniloc.localize.estimate import estimate_pose
     from omniloc.geometry.camera import Camera
     from omniloc.render.renderer import render
@@ -133,43 +189,33 @@ def main(argv=None) -> int:
         estimate_pose(dets0, world, nominal, method=m)
     jit_s = time.perf_counter() - t1
 
-    header = (f"{'noise':<10} {'tilt':<6} {'method':<6} {'pos RMS':>8} {'pos p95':>8} {'pos max':>8} "
+    header = (f"{'noise':<10} {'tilt':<6} {'lens':<8} {'method':<6} {'pos RMS':>8} {'pos p95':>8} {'pos max':>8} "
               f"{'hdg RMS':>8} {'hdg p95':>8} {'hdg max':>8} {'fix':>7} {'fix|>=3':>8} {'std/RMS':>8}")
     print(header)
     print("-" * len(header))
     all_dets = []
+    lenses = ("pinhole",) if lens is None else ("pinhole", "known", "ignored")
+    rms = {}
     for noise in ("none", "realistic"):
         for tilted in (False, True):
-            rng = np.random.default_rng([args.seed, noise == "realistic", tilted])
-            errs = {m: ([], [], []) for m in methods}
-            fixed = {m: np.zeros(len(poses), dtype=bool) for m in methods}
-            visible3 = np.zeros(len(poses), dtype=bool)
-            for k, pose in enumerate(poses):
-                if tilted:
-                    r = args.max_tilt * math.sqrt(rng.uniform())
-                    a = rng.uniform(0, 2 * math.pi)
-                    camera = nominal.with_tilt((r * math.cos(a), r * math.sin(a)))
-                else:
-                    camera = nominal
-                visible3[k] = visible_mask(world, pose, camera)[0].sum() >= 3
-                frame = render(world, pose, noise, rng if noise != "none" else None, camera=camera)
-                dets = detect(frame.rgb, frame.depth, nominal.K)
-                all_dets.append(dets)
+            for kind in lenses:
+                rows, dets = _condition(world, nominal, poses, methods, noise, tilted, kind, lens, args)
+                all_dets += dets
+                for m, row in rows.items():
+                    rms[noise, tilted, kind, m] = row[0]
+                    p, h, fix, f3, std_ratio = row
+                    print(f"{noise:<10} {'<=' + format(args.max_tilt, 'g') if tilted else '0':<6} {kind:<8} {m:<6} "
+                          f"{p[0]:8.3f} {p[1]:8.3f} {p[2]:8.3f} {h[0]:8.4f} {h[1]:8.4f} {h[2]:8.4f} "
+                          f"{fix:7.1%} {f3:8.1%} {std_ratio:8.2f}")
+    if lens is not None:
+        print(f"lens {list(lens)}: position RMS known / pinhole (acceptance <= 1.10), ignored / pinhole:")
+        for noise in ("none", "realistic"):
+            for tilted in (False, True):
                 for m in methods:
-                    fix = estimate_pose(dets, world, nominal, method=m)
-                    if fix.ok:
-                        fixed[m][k] = True
-                        errs[m][0].append(math.hypot(fix.x - pose[0], fix.y - pose[1]))
-                        errs[m][1].append(abs((fix.theta - pose[2] + math.pi) % (2 * math.pi) - math.pi))
-                        errs[m][2].append(math.sqrt(fix.covariance[0, 0] + fix.covariance[1, 1]))
-            for m in methods:
-                p = _stats(np.array(errs[m][0]) * 1e3)
-                h = _stats(np.degrees(errs[m][1]))
-                std_ratio = math.sqrt(np.mean(np.square(errs[m][2]))) / (p[0] / 1e3) if p[0] > 0 else math.nan
-                f3 = fixed[m][visible3].mean() if visible3.any() else math.nan
-                print(f"{noise:<10} {'<=' + format(args.max_tilt, 'g') if tilted else '0':<6} {m:<6} "
-                      f"{p[0]:8.3f} {p[1]:8.3f} {p[2]:8.3f} {h[0]:8.4f} {h[1]:8.4f} {h[2]:8.4f} "
-                      f"{fixed[m].mean():7.1%} {f3:8.1%} {std_ratio:8.2f}")
+                    base = rms[noise, tilted, "pinhole", m][0]
+                    print(f"  {noise:<10} tilt {'yes' if tilted else 'no ':<4} {m:<6} "
+                          f"known {rms[noise, tilted, 'known', m][0] / base:6.3f}   "
+                          f"ignored {rms[noise, tilted, 'ignored', m][0] / base:8.1f}")
     print(f"(fix: poses with a fix; fix|>=3: of the poses with >= 3 beacons in full view; "
           f"std/RMS: reported position std over actual RMS error)")
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ..geometry._distortion_kernels import _undistort_point
+from ..geometry._distortion_kernels import _distort_jacobian, _distort_point, _undistort_point
 
 #: Least-squares sums per block: n, sx, sy, sxx, sxy, syy, sv, sxv, syv, svv
 #: (x, y the undistorted normalized coordinates, v = 1 / depth).
@@ -33,34 +33,108 @@ def _undistorted_map(width, height, fx, fy, cx, cy, k1, k2, p1, p2, k3):
 def _lens_block_sums(depth, xs, ys, row_step, block):
     """Per ``block`` x ``block`` block, the :data:`LENS_STATS` sums of v = a x + b y + c over the
     valid pixels (0 < depth < inf, invertible lens) of every ``row_step``-th row, in float64
-    ((n_block_rows, n_block_cols, LENS_STATS))."""
+    ((n_block_rows, n_block_cols, LENS_STATS)). ``depth`` float32; ``xs``, ``ys`` (H, W)
+    float32, NaN where the lens cannot be inverted. Each row's run of a block is summed
+    in scalars, then added to the block's sums."""
     h, w = depth.shape
     nby = (h + block - 1) // block
     nbx = (w + block - 1) // block
     sums = np.zeros((nby, nbx, LENS_STATS))
     for r in range(0, h, row_step):
         by = r // block
-        for c in range(w):
-            z = depth[r, c]
-            if not (z > 0.0 and z < np.inf):
-                continue
-            x = xs[r, c]
-            y = ys[r, c]
-            if not (math.isfinite(x) and math.isfinite(y)):
-                continue
-            iv = 1.0 / z
-            bx = c // block
-            sums[by, bx, 0] += 1.0
-            sums[by, bx, 1] += x
-            sums[by, bx, 2] += y
-            sums[by, bx, 3] += x * x
-            sums[by, bx, 4] += x * y
-            sums[by, bx, 5] += y * y
-            sums[by, bx, 6] += iv
-            sums[by, bx, 7] += x * iv
-            sums[by, bx, 8] += y * iv
-            sums[by, bx, 9] += iv * iv
+        drow = depth[r]
+        xrow = xs[r]
+        yrow = ys[r]
+        for bx in range(nbx):
+            n = sx = sy = sxx = sxy = syy = sv = sxv = syv = svv = 0.0
+            for c in range(bx * block, min(w, bx * block + block)):
+                z = drow[c]
+                iv = np.float32(1.0) / z
+                x = xrow[c]
+                y = yrow[c]
+                # a valid depth (0 < z < inf) and an invertible pixel (NaN compares false);
+                # branch-free, so the loop vectorises
+                ok = (iv > np.float32(0.0)) & (iv < np.float32(np.inf)) & (x == x)
+                m = np.float32(1.0) if ok else np.float32(0.0)
+                iv = iv if ok else np.float32(0.0)
+                x = x if ok else np.float32(0.0)
+                y = y if ok else np.float32(0.0)
+                n += m
+                sx += x
+                sy += y
+                sxx += x * x
+                sxy += x * y
+                syy += y * y
+                sv += iv
+                sxv += x * iv
+                syv += y * iv
+                svv += iv * iv
+            if n > 0.0:
+                s = sums[by, bx]
+                s[0] += n
+                s[1] += sx
+                s[2] += sy
+                s[3] += sxx
+                s[4] += sxy
+                s[5] += syy
+                s[6] += sv
+                s[7] += sxv
+                s[8] += syv
+                s[9] += svv
     return sums
+
+
+#: Vertices of the polygon that stands for a beacon's outer edge in :func:`_lens_centres`.
+_EDGE_VERTICES = 48
+
+
+@njit
+def _area_shift(x, y, r, k1, k2, p1, p2, k3):
+    """How far the lens moves the centre of the area of a disk (undistorted normalized centre
+    (x, y), radius r) off the image of its centre: (dx, dy) in distorted normalized units.
+    The disk's edge is a polygon of :data:`_EDGE_VERTICES` vertices taken through the lens;
+    the centre of its area by Green's theorem."""
+    xd0, yd0 = _distort_point(x, y, k1, k2, p1, p2, k3)
+    step = 2.0 * math.pi / _EDGE_VERTICES
+    px, py = _distort_point(x + r, y, k1, k2, p1, p2, k3)
+    area = cx = cy = 0.0
+    for i in range(1, _EDGE_VERTICES + 1):
+        qx, qy = _distort_point(x + r * math.cos(i * step), y + r * math.sin(i * step), k1, k2, p1, p2, k3)
+        # about the image of the centre, so the sums do not lose digits
+        ax, ay, bx, by = px - xd0, py - yd0, qx - xd0, qy - yd0
+        cross = ax * by - bx * ay
+        area += cross
+        cx += (ax + bx) * cross
+        cy += (ay + by) * cross
+        px, py = qx, qy
+    if area == 0.0:
+        return 0.0, 0.0
+    return cx / (3.0 * area), cy / (3.0 * area)
+
+
+@njit
+def _lens_centres(uv, radius_px, fx, fy, cx, cy, k1, k2, p1, p2, k3):
+    """Undistorted normalized centres (N, 2) of detected centres ``uv`` (N, 2) [pixels], the
+    centres of the outer disks' areas in the image (radius ``radius_px`` (N,) [pixels]):
+    the lens's shift of a disk's area centre (:func:`_area_shift`) removed, twice, as it
+    depends on where the centre is; NaN beyond the range where the lens can be inverted."""
+    n = uv.shape[0]
+    out = np.empty((n, 2))
+    for i in range(n):
+        xm = (uv[i, 0] - cx) / fx
+        ym = (uv[i, 1] - cy) / fy
+        x, y = _undistort_point(xm, ym, k1, k2, p1, p2, k3)
+        for _ in range(2):
+            if not (math.isfinite(x) and math.isfinite(y)):
+                break
+            a, b, c, d = _distort_jacobian(x, y, k1, k2, p1, p2, k3)
+            # the disk's radius in undistorted units: its image radius over the lens's local scale
+            r = radius_px[i] / math.sqrt(fx * fy * abs(a * d - b * c))
+            dx, dy = _area_shift(x, y, r, k1, k2, p1, p2, k3)
+            x, y = _undistort_point(xm - dx, ym - dy, k1, k2, p1, p2, k3)
+        out[i, 0] = x
+        out[i, 1] = y
+    return out
 
 
 @njit

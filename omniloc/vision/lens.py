@@ -7,7 +7,11 @@ geometry, and this layer redoes it:
 
 * the bearing: each centre's undistorted normalized coordinates (x, y) =
   undistort(K^-1 (u, v, 1)), by the iterative inverse of
-  :mod:`omniloc.geometry.distortion`;
+  :mod:`omniloc.geometry.distortion`. The detected centre is the centre of
+  the outer disk's area in the image, which a lens moves off the image of the
+  disk's centre (a second-order amount, 0.05-0.4 px near the corners of the
+  lenses in the tests); that shift is predicted by taking the disk's edge
+  through the lens and removed first (``_lens_kernels._lens_centres``);
 * the ceiling plane: the inverse depth of a plane is affine in the
   undistorted coordinates, 1 / z = a x + b y + c, not in the distorted ones the
   pinhole fit assumes (one x per column, one y per row, which a lens breaks).
@@ -28,14 +32,14 @@ The kernels compile on the first frame with distortion; a pinhole camera
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 
 from .detection import Detection
 from .measure import MIN_SEED_PIXELS, CeilingPlane, check_K
-from ..geometry.distortion import check_coefficients, distort, is_zero, undistort
+from ..errors import InputError
+from ..geometry.distortion import check_coefficients, is_zero
 
 __all__ = ["check_distortion", "undistorted_coordinates", "lens_ceiling_plane", "undistort_detections"]
 
@@ -107,6 +111,20 @@ def _coordinates(width, height, fx, fy, cx, cy, coeffs):
     return xs, ys
 
 
+@lru_cache(maxsize=4)
+def _coordinates32_of(width, height, fx, fy, cx, cy, coeffs):
+    xs, ys = (a.astype(np.float32) for a in _coordinates(width, height, fx, fy, cx, cy, coeffs))
+    for a in (xs, ys):
+        a.setflags(write=False)
+    return xs, ys
+
+
+def _coordinates32(width, height, K, coeffs):
+    """:func:`undistorted_coordinates` in float32, for the block sums (K and coeffs checked)."""
+    return _coordinates32_of(width, height, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]),
+                             tuple(coeffs))
+
+
 def lens_ceiling_plane(depth, K, distortion, start: CeilingPlane | None, row_step: int = 1,
                        seeds=None) -> CeilingPlane | None:
     """The ceiling plane fitted to ``depth`` back-projected through the lens.
@@ -138,9 +156,13 @@ def lens_ceiling_plane(depth, K, distortion, start: CeilingPlane | None, row_ste
     """
     from ._lens_kernels import _lens_block_sums, _lens_disk_sums, _lens_plane_fit, _solve_sums
 
+    K = check_K(K)
+    distortion = check_coefficients(distortion, "distortion")
     depth = np.ascontiguousarray(depth, dtype=np.float32)
+    if depth.ndim != 2:
+        raise InputError(f"depth: expected an (H, W) array in metres, got shape {depth.shape}")
     h, w = depth.shape
-    xs, ys = undistorted_coordinates(w, h, K, distortion)
+    xs, ys = _coordinates32(w, h, K, distortion)
     sums = _lens_block_sums(depth, xs, ys, int(row_step), LENS_BLOCK_PX)
     plane = None
     if seeds is not None and len(seeds):
@@ -169,51 +191,6 @@ def _plane(coef, spread, n, ok) -> CeilingPlane | None:
     if normal[2] < 0.5:
         return None
     return CeilingPlane(normal=normal, distance_m=1.0 / norm, n_inliers=int(n), residual_scale=float(spread))
-
-
-#: Vertices of the polygon that stands for a beacon's outer edge in :func:`_centres`.
-_EDGE_VERTICES = 48
-
-
-def _centres(detections, K, coeffs) -> np.ndarray:
-    """Undistorted normalized centres (N, 2) of the detections (NaN beyond the lens model's range).
-
-    A detection's (u, v) is the centre of the outer disk's area in the image.
-    Through a lens the disk's image is not symmetric about the image of its
-    centre: the area's centre sits off it by a second-order amount (a few
-    hundredths of a pixel near the corners of a k1 = 0.1 lens). So the shift is
-    predicted from the lens, a circle of the disk's size around the estimated
-    centre taken through ``distort`` (area centroid by Green's theorem), and
-    removed before the centre is undistorted; twice, as the shift depends on
-    where the centre is.
-    """
-    fxy, cxy = np.diag(K)[:2], K[:2, 2]
-    uv = np.array([(d.u, d.v) for d in detections], dtype=float).reshape(-1, 2)
-    radius_px = np.array([d.radii_px[0] for d in detections], dtype=float)
-    measured = (uv - cxy) / fxy
-    xy = undistort(measured, coeffs, strict=False)
-    angles = np.linspace(0.0, 2.0 * np.pi, _EDGE_VERTICES, endpoint=False)
-    ring = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
-    for _ in range(2):
-        ok = np.isfinite(xy[:, 0])
-        if not ok.any():
-            break
-        c = xy[ok]
-        # the disk's radius in undistorted units: its image radius over the lens's local scale
-        h = 1e-6
-        jx = (distort(c + [h, 0.0], coeffs) - distort(c - [h, 0.0], coeffs)) / (2 * h)
-        jy = (distort(c + [0.0, h], coeffs) - distort(c - [0.0, h], coeffs)) / (2 * h)
-        scale = np.sqrt(np.abs(jx[:, 0] * jy[:, 1] - jx[:, 1] * jy[:, 0]))
-        r = radius_px[ok] / (np.sqrt(fxy[0] * fxy[1]) * scale)
-        edge = distort(c[:, None, :] + r[:, None, None] * ring, coeffs)  # (n, V, 2)
-        x0, y0 = edge[..., 0], edge[..., 1]
-        x1, y1 = np.roll(x0, -1, axis=1), np.roll(y0, -1, axis=1)
-        cross = x0 * y1 - x1 * y0
-        area = cross.sum(axis=1) / 2
-        centroid = np.stack([((x0 + x1) * cross).sum(axis=1), ((y0 + y1) * cross).sum(axis=1)], axis=-1)
-        shift = centroid / (6 * area[:, None]) - distort(c, coeffs)
-        xy[ok] = undistort(measured[ok] - shift, coeffs, strict=False)
-    return xy
 
 
 def undistort_detections(detections: list[Detection], depth, K, distortion, plane: CeilingPlane | None,
@@ -250,7 +227,14 @@ def undistort_detections(detections: list[Detection], depth, K, distortion, plan
     if plane is not None and plane.measured and depth is not None:
         seeds = [(d.u, d.v, d.radii_px[0]) for d in detections]
         plane = lens_ceiling_plane(depth, K, coeffs, plane, row_step, seeds) or plane
-    xy = _centres(detections, K, coeffs)
+    from ._lens_kernels import _lens_centres
+
+    # a detection's (u, v) is the centre of its outer disk's area in the image; through a lens
+    # that area is not symmetric about the image of the disk's centre, so the shift, a few
+    # hundredths of a pixel near the corners of a k1 = 0.1 lens, is taken out before undistorting
+    uv = np.array([(d.u, d.v) for d in detections], dtype=float).reshape(-1, 2)
+    radius = np.array([d.radii_px[0] for d in detections], dtype=float)
+    xy = _lens_centres(uv, radius, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), *coeffs)
     a = b = c = 0.0
     if plane is not None:
         a, b, c = plane.coefficients
@@ -264,7 +248,9 @@ def undistort_detections(detections: list[Detection], depth, K, distortion, plan
         if plane is not None and a * x + b * y + c > 0:
             z = 1.0 / (a * x + b * y + c)
             point = (x * z, y * z, z)
-        out.append(replace(d, bearing=(x / norm, y / norm, 1.0 / norm), point_camera=point,
-                           range_m=None if point is None else math.sqrt(point[0] ** 2 + point[1] ** 2 + point[2] ** 2),
-                           normal_camera=normal))
+        out.append(Detection(
+            code=d.code, u=d.u, v=d.v, radii_px=d.radii_px, bearing=(x / norm, y / norm, 1.0 / norm),
+            point_camera=point,
+            range_m=None if point is None else math.sqrt(point[0] ** 2 + point[1] ** 2 + point[2] ** 2),
+            normal_camera=normal, n_pixels=d.n_pixels))
     return out

@@ -10,7 +10,7 @@ into a temporary folder, or takes ``--frames DIR``; then prints, after the kerne
 - the whole run as ``locate --frames`` does it, reading and decoding the PNG files in two threads
   beside the processing: median frames/s over the passes.
 
-    python benchmarks/bench_locate_frames.py [--n 120] [--rounds 5] [--frames DIR]
+    python benchmarks/bench_locate_frames.py [--n 120] [--rounds 5] [--frames DIR] [--lens K1,K2,P1,P2,K3]
 """
 
 from __future__ import annotations
@@ -43,7 +43,9 @@ class InMemory:
         return self.frames[i]
 
 
-def make_sequence(folder: Path, n: int) -> None:
+def make_sequence(folder: Path, n: int, lens=None) -> None:
+    """Render ``n`` frames along the corridor into ``folder / "seq"`` (through ``lens`` when given:
+    the camera file then carries it, and ``locate`` undistorts with it)."""
     from omniloc.cli import main
 
     path = folder / "path.csv"
@@ -52,7 +54,17 @@ def make_sequence(folder: Path, n: int) -> None:
         t = i / 30
         lines.append(f"{t!r},{-3 + 6 * i / n!r},{0.5 * math.sin(t)!r},{0.3 * t!r}")
     path.write_text("\n".join(lines) + "\n")
-    status = main(["render", "--path", str(path), "--out", str(folder / "seq"), "--noise", "realistic"])
+    argv = ["render", "--path", str(path), "--out", str(folder / "seq"), "--noise", "realistic"]
+    if lens is not None:
+        import dataclasses
+
+        from omniloc.world.model import world_to_toml
+
+        world = default_world()
+        world = dataclasses.replace(world, camera=dataclasses.replace(world.camera, distortion=lens))
+        (folder / "lens.toml").write_text(world_to_toml(world))
+        argv += ["--world", str(folder / "lens.toml")]
+    status = main(argv)
     assert status == 0
 
 
@@ -61,14 +73,18 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=120, help="frames to render when no --frames is given")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--frames", help="an existing sequence folder")
+    ap.add_argument("--lens", metavar="K1,K2,P1,P2,K3",
+                    help="render the sequence through this lens (detection then goes through omniloc.vision.lens)")
     args = ap.parse_args()
+    lens = None if args.lens is None else tuple(float(v) for v in args.lens.split(","))
     world = default_world()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(args.frames) if args.frames else Path(tmp) / "seq"
         if not args.frames:
             t0 = time.perf_counter()
-            make_sequence(Path(tmp), args.n)
-            print(f"rendered {args.n} frames in {time.perf_counter() - t0:.1f} s")
+            make_sequence(Path(tmp), args.n, lens)
+            print(f"rendered {args.n} frames in {time.perf_counter() - t0:.1f} s"
+                  + ("" if lens is None else f" through the lens {list(lens)}"))
         seq = open_sequence(folder)
         t0 = time.perf_counter()
         memory = InMemory(seq)

@@ -33,7 +33,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--depth", metavar="FILE",
                         help="depth image: float32 .npy in metres or 16-bit PNG (camera.json depth_scale); "
                              "optional")
-    parser.add_argument("--camera", metavar="FILE", required=True, help="camera.json (K, size, depth_scale)")
+    parser.add_argument("--camera", metavar="FILE", required=True,
+                        help="camera.json (K, size; optional depth_scale and distortion, which bearings, points "
+                             "and normals are undistorted with)")
     parser.add_argument("--json", metavar="PATH", help="write the detections as JSON to PATH ('-' for stdout only)")
     parser.add_argument("--overlay", metavar="PNG", help="write the image with the detections drawn on it")
     parser.add_argument("--ceiling-distance", metavar="M", type=_positive_float,

@@ -293,3 +293,23 @@ def test_simulate_and_evaluate_take_a_render_lens_on_the_command_line(tmp_path, 
     assert "--render-distortion" in capsys.readouterr().err
     assert main(["evaluate", "--render-distortion", "a,b,c,d,e"]) == 2
     assert "--render-distortion" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("lens, pose", [(ISSUE_LENS, (0.3, 0.2, 0.4)), (BARREL, (3.7, 1.2, 0.3))])
+def test_lens_plane_from_the_pinhole_fit_alone(lens, pose):
+    """Without seeds the fit starts from the pinhole plane (degrees off through a strong lens) and
+    still finds the ceiling, walls in view or not."""
+    from omniloc.vision import fit_ceiling_plane
+    from omniloc.vision.lens import lens_ceiling_plane
+
+    world = lens_world(lens)
+    camera = Camera.from_params(world.camera).with_tilt((2.0, -3.0))
+    normal, _ = truth(world, camera, pose)
+    frame = render(world, pose, camera=camera)
+    start = fit_ceiling_plane(frame.depth, camera.K)
+    plane = lens_ceiling_plane(frame.depth, camera.K, lens, start)
+    assert math.acos(min(1.0, float(np.dot(start.normal, normal)))) > 5e-4  # the pinhole fit is off
+    assert math.acos(min(1.0, float(np.dot(plane.normal, normal)))) < 2e-6
+    # the optical centre's distance from the ceiling
+    assert plane.distance_m == pytest.approx(world.room.height - camera.T_world_camera(pose)[2, 3], abs=2e-5)
+    assert lens_ceiling_plane(np.zeros_like(frame.depth), camera.K, lens, start) is None

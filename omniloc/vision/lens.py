@@ -209,7 +209,9 @@ def undistort_detections(detections: list[Detection], depth, K, distortion, plan
         ``(k1, k2, p1, p2, k3)``.
     plane : CeilingPlane or None
         The pinhole detector's ceiling: a measured plane starts the fit through
-        the lens; an assumed one (``measured`` False) is kept as it is.
+        the lens when the beacons' disks hold too little depth to (and is kept
+        when that fit fails too); an assumed one (``measured`` False) is kept
+        as it is.
     row_step : int
         The lens plane fit uses every ``row_step``-th row of ``depth``.
 

@@ -313,3 +313,26 @@ def test_lens_plane_from_the_pinhole_fit_alone(lens, pose):
     # the optical centre's distance from the ceiling
     assert plane.distance_m == pytest.approx(world.room.height - camera.T_world_camera(pose)[2, 3], abs=2e-5)
     assert lens_ceiling_plane(np.zeros_like(frame.depth), camera.K, lens, start) is None
+
+
+def test_never_raises_through_a_strong_lens_on_any_image():
+    """Noise, uniform colour, painted beacons at the border and holes in depth: a list, never an exception,
+    also for a barrel lens that folds over inside the image's corners (those pixels have no bearing)."""
+    from naive_vision import paint_beacon
+
+    rng = np.random.default_rng(4)
+    K = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
+    folding = (-0.6, 0.0, 0.0, 0.0, 0.0)  # folds at r = 0.75, inside the corners (r = 0.5 ... 0.49)
+    for lens in (ISSUE_LENS, BARREL, folding):
+        for _ in range(6):
+            rgb = rng.integers(0, 256, (120, 160, 3)).astype(np.uint8)
+            if rng.uniform() < 0.5:
+                rgb[:] = 210
+                paint_beacon(rgb, (rng.uniform(0, 160), rng.uniform(0, 120)), (14.0, 9.0, 4.0), "213")
+            depth = rng.uniform(0, 5, (120, 160)).astype(np.float32)
+            depth[rng.uniform(size=depth.shape) < 0.3] = 0.0
+            for d in (depth, None, np.full_like(depth, 3.0)):
+                dets = detect(rgb, d, K, distortion=lens, ceiling_distance_m=3.0)
+                assert isinstance(dets, list)
+                for det in dets:
+                    assert all(math.isfinite(v) for v in det.bearing)

@@ -208,10 +208,10 @@ def undistort_detections(detections: list[Detection], depth, K, distortion, plan
     distortion : sequence of 5 numbers
         ``(k1, k2, p1, p2, k3)``.
     plane : CeilingPlane or None
-        The pinhole detector's ceiling: a measured plane starts the fit through
-        the lens when the beacons' disks hold too little depth to (and is kept
-        when that fit fails too); an assumed one (``measured`` False) is kept
-        as it is.
+        The pinhole detector's ceiling. With ``depth`` the plane is fitted
+        again through the lens, from the beacons' disks, else from ``plane``
+        when it was measured; when that fails too, ``plane`` is kept (an
+        assumed flat ceiling, or the pinhole fit).
     row_step : int
         The lens plane fit uses every ``row_step``-th row of ``depth``.
 
@@ -226,9 +226,10 @@ def undistort_detections(detections: list[Detection], depth, K, distortion, plan
     """
     coeffs = check_coefficients(distortion, "distortion")
     K = check_K(K)
-    if plane is not None and plane.measured and depth is not None:
+    if depth is not None and detections:
+        start = plane if plane is not None and plane.measured else None
         seeds = [(d.u, d.v, d.radii_px[0]) for d in detections]
-        plane = lens_ceiling_plane(depth, K, coeffs, plane, row_step, seeds) or plane
+        plane = lens_ceiling_plane(depth, K, coeffs, start, row_step, seeds) or plane
     from ._lens_kernels import _lens_centres
 
     # a detection's (u, v) is the centre of its outer disk's area in the image; through a lens

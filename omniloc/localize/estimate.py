@@ -72,7 +72,7 @@ from .._jit import njit
 from ..geometry.se2 import wrap_angle
 from .alignment import align_unchecked, refine_kernel
 from .association import MAX_HYPOTHESES, hypotheses, inliers, map_index
-from .tilt import plane_normal
+from .tilt import levelling_kernel, plane_normal, up_kernel
 from .trilateration import (
     MIN_FLATNESS,
     DegenerateGeometryError,
@@ -365,38 +365,58 @@ class _Levelled(NamedTuple):
     h_std: float  # [m]
 
 
+class _Ceiling(NamedTuple):
+    """What the ceiling distance is checked and averaged against (inputs of :func:`_ceiling_kernel`)."""
+
+    h0: float  # the map's camera-to-ceiling distance [m]
+    tolerance: float  # largest |z - median| of a range that is kept [m]
+    w_range: float  # weight of one levelled z [1/m^2]
+    w_map: float  # weight of h0 [1/m^2]
+
+
+class _LevelOut(NamedTuple):
+    """Arrays :func:`_ceiling_kernel` fills, one row per detection."""
+
+    src: np.ndarray  # (n, 2)
+    nL: np.ndarray  # (n, 2)
+    good: np.ndarray  # (n,) bool
+    bad_range: np.ndarray  # (n,) bool
+
+
 def _level(meas: _Measurements, R_rc, t_rc, h0: float, cfg: LocalizerConfig) -> _Levelled:
     """Attitude from the normals (or the plane through the points), levelled bearings, ceiling
-    distance and the range check, in one compiled pass."""
+    distance and the range check: :func:`omniloc.localize.tilt.up_kernel`,
+    :func:`~omniloc.localize.tilt.levelling_kernel`, then :func:`_ceiling_kernel`."""
+    R_rc = np.ascontiguousarray(R_rc)
     ref_up = np.ascontiguousarray(R_rc[2, :])  # nominal up, camera frame
     has_n = np.isfinite(meas.normal[:, 0])
-    fallback_up = ref_up
-    measured_plane = False
-    if not has_n.any() and meas.has_point.sum() >= 3:
-        try:
-            cand = plane_normal(meas.point[meas.has_point])
-            if cand @ ref_up >= math.cos(math.radians(cfg.max_tilt_deg)):
-                fallback_up, measured_plane = cand, True
-        except ValueError:
-            pass
+    cos_max = math.cos(math.radians(cfg.max_tilt_deg))
     n = len(meas.range)
-    src = np.empty((n, 2))
-    nL = np.empty((n, 2))
-    good = np.empty(n, dtype=np.bool_)
-    bad_range = np.empty(n, dtype=np.bool_)
-    n_used, roll, pitch, tilt_std, h, h_std = _level_kernel(
-        meas.bearing, meas.point, meas.has_point, meas.normal, has_n, meas.n_pixels, np.ascontiguousarray(R_rc),
-        np.ascontiguousarray(t_rc), h0, math.cos(math.radians(cfg.max_tilt_deg)),
-        max(cfg.range_tolerance, 3 * cfg.range_std), 1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2,
-        ref_up, fallback_up, src, nL, good, bad_range,
-    )
+    used = np.empty(n, dtype=np.bool_)
+    n_used, up, tilt_std = up_kernel(meas.normal, np.where(has_n, meas.n_pixels, 0.0), ref_up, cos_max, used)
+    measured_plane = False
+    if n_used == 0:
+        up = ref_up
+        if not has_n.any() and meas.has_point.sum() >= 3:
+            try:
+                cand = plane_normal(meas.point[meas.has_point])
+                if cand @ ref_up >= cos_max:
+                    up, measured_plane = np.ascontiguousarray(cand), True
+            except ValueError:
+                pass
+    RL = np.empty((3, 3))
+    roll, pitch = levelling_kernel(up, R_rc, RL)
+    out = _LevelOut(np.empty((n, 2)), np.empty((n, 2)), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_))
+    ceiling = _Ceiling(h0, max(cfg.range_tolerance, 3 * cfg.range_std), 1.0 / cfg.range_std**2,
+                       1.0 / cfg.height_prior_std**2)
+    h, h_std = _ceiling_kernel(meas.bearing, meas.point, meas.has_point, RL, np.ascontiguousarray(t_rc), ceiling, out)
     if n_used == 0 and not measured_plane:
         tilt = (0.0, 0.0)
         tilt_std = math.radians(cfg.max_tilt_deg) / 3  # nothing measured it: as much as allowed
     else:
         tilt = (math.degrees(roll), math.degrees(pitch))
     tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, math.radians(cfg.tilt_std_floor_deg))
-    return _Levelled(src, nL, good, bad_range, tilt, tilt_std, h, h_std)
+    return _Levelled(out.src, out.nL, out.good, out.bad_range, tilt, tilt_std, h, h_std)
 
 
 # --------------------------------------------------------------------------- main
@@ -791,84 +811,19 @@ def _median_small(a, n):
 
 
 @njit
-def _level_kernel(bear, pts, has_pt, nrm, has_n, npx, R_rc, t_rc, h0, cos_max, tol, wz, wh, ref_up, fallback_up,
-                  src, nL, good, bad_range):
-    """Attitude from the normals, levelled bearings, ceiling distance and range check, in one pass.
+def _ceiling_kernel(bear, pts, has_pt, RL, t_rc, ceiling, out):
+    """Levelled bearings, the ceiling distance and the range check, in one pass.
 
-    Same algorithm as :func:`omniloc.tilt.estimate_up` (two gated passes of a
-    weighted mean) and :func:`omniloc.tilt.levelling_rotation`. Fills ``src``
-    (beacons in the levelled robot frame at the ceiling distance), ``nL``
-    (levelled normalised coordinates), ``good`` and ``bad_range``; returns
-    (normals used, roll, pitch, tilt std, ceiling distance h, its std).
+    A detection is usable (``out.good``) when its levelled bearing points up
+    (z > 0.05 of its length); its levelled z is its camera-to-ceiling distance.
+    A range whose z is further than ``ceiling.tolerance`` from the median of
+    the usable z and ``ceiling.h0`` is wrong (``out.bad_range``, not usable).
+    The distance ``h`` is the weighted mean of the kept z and ``h0``;
+    ``out.src`` is each levelled bearing scaled to ``h`` plus the mount offset.
+    Returns (h [m], its std [m]).
     """
     n = bear.shape[0]
-    ref = ref_up.copy()
-    acc = np.zeros(3)
-    used = np.zeros(n, dtype=np.bool_)
-    now = np.zeros(n, dtype=np.bool_)
-    n_used = 0
-    for _ in range(2):
-        rn = math.sqrt(ref[0] ** 2 + ref[1] ** 2 + ref[2] ** 2)
-        acc[:] = 0.0
-        cnt = 0
-        for i in range(n):
-            now[i] = False
-            if has_n[i] and npx[i] > 0:
-                nn = math.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
-                d = (nrm[i, 0] * ref[0] + nrm[i, 1] * ref[1] + nrm[i, 2] * ref[2]) / rn
-                if d >= cos_max * nn:
-                    for k in range(3):
-                        acc[k] += npx[i] * nrm[i, k] / nn
-                    cnt += 1
-                    now[i] = True
-        if cnt == 0:
-            break
-        n_used = cnt
-        used[:] = now
-        ref[:] = acc
-    up = np.empty(3)
-    tilt_std = np.nan
-    if n_used == 0:
-        up[:] = fallback_up
-    else:
-        up[:] = ref
-    un = math.sqrt(up[0] ** 2 + up[1] ** 2 + up[2] ** 2)
-    for k in range(3):
-        up[k] /= un
-    if n_used >= 2:
-        wsum = 0.0
-        w2 = 0.0
-        spread = 0.0
-        for i in range(n):
-            if used[i]:
-                nn = math.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
-                dev = 0.0
-                for k in range(3):
-                    dev += (nrm[i, k] / nn - up[k]) ** 2
-                wsum += npx[i]
-                w2 += npx[i] ** 2
-                spread += npx[i] * dev
-        spread /= wsum
-        n_eff = wsum * wsum / w2
-        tilt_std = math.sqrt(spread / (2.0 * max(n_eff - 1.0, 1e-9)))
-    # roll, pitch and the levelling rotation RL = Rx(roll) Ry(pitch) R_rc
-    ux = R_rc[0, 0] * up[0] + R_rc[0, 1] * up[1] + R_rc[0, 2] * up[2]
-    uy = R_rc[1, 0] * up[0] + R_rc[1, 1] * up[1] + R_rc[1, 2] * up[2]
-    uz = R_rc[2, 0] * up[0] + R_rc[2, 1] * up[1] + R_rc[2, 2] * up[2]
-    roll = math.asin(max(-1.0, min(1.0, uy)))
-    pitch = math.atan2(-ux, uz)
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    # Rx(roll) @ Ry(pitch), then times R_rc (written out: cheap to compile)
-    T00, T01, T02 = cp, 0.0, sp
-    T10, T11, T12 = sr * sp, cr, -sr * cp
-    T20, T21, T22 = -cr * sp, sr, cr * cp
-    RL = np.empty((3, 3))
-    for j in range(3):
-        RL[0, j] = T00 * R_rc[0, j] + T01 * R_rc[1, j] + T02 * R_rc[2, j]
-        RL[1, j] = T10 * R_rc[0, j] + T11 * R_rc[1, j] + T12 * R_rc[2, j]
-        RL[2, j] = T20 * R_rc[0, j] + T21 * R_rc[1, j] + T22 * R_rc[2, j]
-    # levelled bearings and the z of every point
+    good, bad_range, nL, src = out.good, out.bad_range, out.nL, out.src
     zL = np.empty(n)
     m = 0
     zs = np.empty(n + 1)
@@ -888,20 +843,19 @@ def _level_kernel(bear, pts, has_pt, nrm, has_n, npx, R_rc, t_rc, h0, cos_max, t
         if has_pt[i] and good[i]:
             zs[m] = zL[i]
             m += 1
-    zs[m] = h0
+    zs[m] = ceiling.h0
     med = _median_small(zs, m + 1)
-    num = wh * h0
-    den = wh
+    num = ceiling.w_map * ceiling.h0
+    den = ceiling.w_map
     for i in range(n):
-        bad_range[i] = has_pt[i] and abs(zL[i] - med) > tol
+        bad_range[i] = has_pt[i] and abs(zL[i] - med) > ceiling.tolerance
         if bad_range[i]:
             good[i] = False
         elif has_pt[i] and good[i]:
-            num += wz * zL[i]
-            den += wz
+            num += ceiling.w_range * zL[i]
+            den += ceiling.w_range
     h = num / den
-    h_std = 1.0 / math.sqrt(den)
     for i in range(n):
         src[i, 0] = h * nL[i, 0] + t_rc[0]
         src[i, 1] = h * nL[i, 1] + t_rc[1]
-    return n_used, roll, pitch, tilt_std, h, h_std
+    return h, 1.0 / math.sqrt(den)

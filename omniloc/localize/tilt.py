@@ -19,10 +19,10 @@ import math
 
 import numpy as np
 
-from ..geometry.camera import rotation_x, rotation_y
+from .._jit import njit
 from ..errors import InputError
 
-__all__ = ["estimate_up", "plane_normal", "tilt_from_up", "levelling_rotation"]
+__all__ = ["estimate_up", "plane_normal", "tilt_from_up", "levelling_rotation", "up_kernel", "levelling_kernel"]
 
 
 def _unit_rows(v, name) -> np.ndarray:
@@ -41,14 +41,16 @@ def estimate_up(normals_camera, weights=None, reference=None, max_angle_deg: flo
     """Robust mean of ceiling-plane normals: the world's up direction in the camera frame.
 
     Normals further than ``max_angle_deg`` from ``reference`` (or, without one,
-    from the plain mean) are dropped; the rest are averaged with ``weights``.
+    from the plain mean) are dropped; the rest are averaged with ``weights``,
+    and the gate is applied once more around that mean (:func:`up_kernel`, the
+    kernel :func:`omniloc.localize.estimate.estimate_pose` levels with).
 
     Parameters
     ----------
     normals_camera : array_like (N, 3)
         Unit normals of the ceiling plane, camera frame, pointing towards the ceiling.
     weights : array_like (N,), optional
-        Non-negative weights, e.g. pixel counts (default all 1).
+        Non-negative weights, e.g. pixel counts (default all 1); a normal of weight 0 is never used.
     reference : array_like (3,), optional
         Expected up direction (the nominal mount's), camera frame.
     max_angle_deg : float
@@ -68,35 +70,100 @@ def estimate_up(normals_camera, weights=None, reference=None, max_angle_deg: flo
     w = np.ones(len(n)) if weights is None else np.asarray(weights, dtype=float)
     if w.shape != (len(n),) or not np.all(np.isfinite(w)) or np.any(w < 0):
         raise InputError(f"weights: expected {len(n)} finite numbers >= 0, got {np.asarray(weights).tolist()}")
-    if not 0 < max_angle_deg <= 90:
+    if isinstance(max_angle_deg, bool) or not isinstance(max_angle_deg, (int, float)) or not 0 < max_angle_deg <= 90:
         raise InputError(f"max_angle_deg: must be in (0, 90] degrees, got {max_angle_deg!r}")
-    cos_max = math.cos(math.radians(max_angle_deg))
     if reference is None:
         ref = n.sum(axis=0)
     else:
         ref = np.asarray(reference, dtype=float)
         if ref.shape != (3,) or not np.all(np.isfinite(ref)):
             raise InputError(f"reference: expected 3 finite numbers, got {np.asarray(reference).tolist()}")
-    up, used = None, np.zeros(len(n), dtype=bool)
+    used = np.zeros(len(n), dtype=np.bool_)
+    n_used, up, std = up_kernel(np.ascontiguousarray(n), np.ascontiguousarray(w), np.ascontiguousarray(ref),
+                                math.cos(math.radians(max_angle_deg)), used)
+    return (up if n_used else None), float(std), used
+
+
+@njit
+def up_kernel(normals, weights, reference, cos_max, used):
+    """Compiled core of :func:`estimate_up` (no validation): two gated passes of a weighted mean.
+
+    A pass accepts normal ``i`` when ``weights[i] > 0`` and its angle to the
+    current reference is at most ``acos(cos_max)``, and makes the weighted mean
+    of the accepted unit normals the next reference. A pass that accepts none
+    keeps the previous pass's mean.
+
+    Parameters
+    ----------
+    normals : ndarray (N, 3) float64
+        Ceiling normals, camera frame, any non-zero length (rows of weight 0 are not read).
+    weights : ndarray (N,) float64
+        Weights >= 0.
+    reference : ndarray (3,) float64
+        Where the first gate is centred (any length).
+    cos_max : float
+        Cosine of the largest accepted angle.
+    used : ndarray (N,) bool
+        Filled with which normals the mean is made of.
+
+    Returns
+    -------
+    n_used : int
+        Normals averaged (0: none accepted, ``up`` is NaN).
+    up : ndarray (3,)
+        Unit mean normal.
+    std : float
+        Standard error of ``up`` about each horizontal axis [rad] (NaN with fewer than two normals).
+    """
+    n = normals.shape[0]
+    ref = reference.copy()
+    acc = np.zeros(3)
+    now = np.zeros(n, dtype=np.bool_)
+    used[:] = False
+    n_used = 0
     for _ in range(2):
-        norm = math.sqrt(float(ref @ ref))
-        if norm == 0:
+        rn = math.sqrt(ref[0] ** 2 + ref[1] ** 2 + ref[2] ** 2)
+        acc[:] = 0.0
+        cnt = 0
+        for i in range(n):
+            now[i] = False
+            if weights[i] > 0:
+                nn = math.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
+                d = (normals[i, 0] * ref[0] + normals[i, 1] * ref[1] + normals[i, 2] * ref[2]) / rn
+                if d >= cos_max * nn:
+                    for k in range(3):
+                        acc[k] += weights[i] * normals[i, k] / nn
+                    cnt += 1
+                    now[i] = True
+        if cnt == 0:
             break
-        used = (n @ (ref / norm) >= cos_max) & (w > 0)
-        if not used.any():
-            return None, math.nan, used
-        ref = (w[used, None] * n[used]).sum(axis=0)
-        up = ref / math.sqrt(float(ref @ ref))
-    if up is None:
-        return None, math.nan, used
-    k = int(used.sum())
-    if k < 2:
-        return up, math.nan, used
-    wu = w[used] / w[used].sum()
-    spread = float((wu * ((n[used] - up) ** 2).sum(axis=1)).sum())
-    n_eff = 1.0 / float((wu**2).sum())
+        n_used = cnt
+        used[:] = now
+        ref[:] = acc
+    up = np.full(3, np.nan)
+    if n_used == 0:
+        return 0, up, np.nan
+    un = math.sqrt(ref[0] ** 2 + ref[1] ** 2 + ref[2] ** 2)
+    for k in range(3):
+        up[k] = ref[k] / un
+    if n_used < 2:
+        return n_used, up, np.nan
+    wsum = 0.0
+    w2 = 0.0
+    spread = 0.0
+    for i in range(n):
+        if used[i]:
+            nn = math.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
+            dev = 0.0
+            for k in range(3):
+                dev += (normals[i, k] / nn - up[k]) ** 2
+            wsum += weights[i]
+            w2 += weights[i] ** 2
+            spread += weights[i] * dev
+    spread /= wsum
+    n_eff = wsum * wsum / w2
     # per-axis variance of one normal ~ spread * n_eff / (n_eff - 1) / 2; of the mean: that / n_eff
-    return up, math.sqrt(spread / (2.0 * max(n_eff - 1.0, 1e-9))), used
+    return n_used, up, math.sqrt(spread / (2.0 * max(n_eff - 1.0, 1e-9)))
 
 
 def plane_normal(points_camera) -> np.ndarray:
@@ -125,11 +192,25 @@ def plane_normal(points_camera) -> np.ndarray:
     return -nrm if nrm @ c < 0 else nrm
 
 
+def _up_vector(up_camera, R_robot_camera):
+    """Validated float64 copies of a non-zero finite up vector (3,) and a finite rotation (3, 3)."""
+    up = np.asarray(up_camera, dtype=float)
+    R = np.asarray(R_robot_camera, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise InputError(f"R_robot_camera: expected a finite 3 x 3 rotation, got shape {R.shape}")
+    if up.shape != (3,) or not np.all(np.isfinite(up)):
+        raise InputError(f"up_camera: expected a finite non-zero vector of 3 numbers, got {up.tolist()}")
+    u = R @ up
+    if not float(u @ u) > 0:
+        raise InputError(f"up_camera: expected a finite non-zero vector, got {up.tolist()}")
+    return np.ascontiguousarray(up), np.ascontiguousarray(R)
+
+
 def tilt_from_up(up_camera, R_robot_camera) -> tuple[float, float]:
     """Mount error (roll, pitch) [rad] that makes the measured up direction vertical.
 
     Solves ``Rx(roll) @ Ry(pitch) @ R_robot_camera @ up_camera = (0, 0, 1)``:
-    with ``u = R_robot_camera @ up_camera``, ``roll = asin(u_y)`` and
+    with ``u = R_robot_camera @ up_camera`` scaled to unit length, ``roll = asin(u_y)`` and
     ``pitch = atan2(-u_x, u_z)``.
 
     Parameters
@@ -139,14 +220,9 @@ def tilt_from_up(up_camera, R_robot_camera) -> tuple[float, float]:
     R_robot_camera : array_like (3, 3)
         The nominal mount rotation (camera axes in the robot frame).
     """
-    u = np.asarray(R_robot_camera, dtype=float) @ np.asarray(up_camera, dtype=float)
-    norm = math.sqrt(float(u @ u))
-    if not norm > 0 or not math.isfinite(norm):
-        raise InputError(f"up_camera: expected a finite non-zero vector, got {np.asarray(up_camera).tolist()}")
-    u = u / norm
-    roll = math.asin(max(-1.0, min(1.0, float(u[1]))))
-    pitch = math.atan2(-float(u[0]), float(u[2]))
-    return roll, pitch
+    up, R = _up_vector(up_camera, R_robot_camera)
+    roll, pitch = levelling_kernel(up, R, np.empty((3, 3)))
+    return float(roll), float(pitch)
 
 
 def levelling_rotation(up_camera, R_robot_camera) -> np.ndarray:
@@ -156,6 +232,49 @@ def levelling_rotation(up_camera, R_robot_camera) -> np.ndarray:
     :func:`tilt_from_up`: its third row is ``up_camera``, so camera-frame points
     it maps have z along the world vertical, and x, y along the robot's
     forward and left directions (up to a yaw that cannot be seen).
+
+    Parameters
+    ----------
+    up_camera : array_like (3,)
+        World up in the camera frame (need not be unit length).
+    R_robot_camera : array_like (3, 3)
+        The nominal mount rotation (camera axes in the robot frame).
     """
-    roll, pitch = tilt_from_up(up_camera, R_robot_camera)
-    return rotation_x(roll) @ rotation_y(pitch) @ np.asarray(R_robot_camera, dtype=float)
+    up, R = _up_vector(up_camera, R_robot_camera)
+    RL = np.empty((3, 3))
+    levelling_kernel(up, R, RL)
+    return RL
+
+
+@njit
+def levelling_kernel(up, R_rc, RL):
+    """Compiled core of :func:`tilt_from_up` and :func:`levelling_rotation` (no validation).
+
+    Parameters
+    ----------
+    up : ndarray (3,) float64
+        World up in the camera frame, such that ``R_rc @ up`` is not zero.
+    R_rc : ndarray (3, 3) float64
+        Nominal mount rotation.
+    RL : ndarray (3, 3) float64
+        Filled with ``Rx(roll) @ Ry(pitch) @ R_rc``.
+
+    Returns
+    -------
+    (roll, pitch) : tuple of float
+        Mount error [rad].
+    """
+    ux = R_rc[0, 0] * up[0] + R_rc[0, 1] * up[1] + R_rc[0, 2] * up[2]
+    uy = R_rc[1, 0] * up[0] + R_rc[1, 1] * up[1] + R_rc[1, 2] * up[2]
+    uz = R_rc[2, 0] * up[0] + R_rc[2, 1] * up[1] + R_rc[2, 2] * up[2]
+    un = math.sqrt(ux * ux + uy * uy + uz * uz)
+    roll = math.asin(max(-1.0, min(1.0, uy / un)))
+    pitch = math.atan2(-ux, uz)
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    # Rx(roll) @ Ry(pitch), written out, then times R_rc
+    T = ((cp, 0.0, sp), (sr * sp, cr, -sr * cp), (-cr * sp, sr, cr * cp))
+    for i in range(3):
+        for j in range(3):
+            RL[i, j] = T[i][0] * R_rc[0, j] + T[i][1] * R_rc[1, j] + T[i][2] * R_rc[2, j]
+    return roll, pitch

@@ -80,6 +80,10 @@ def test_estimate_up_bad_input():
         estimate_up([[0, 0, 1.0]], weights=[-1])
     with pytest.raises(ValueError, match="max_angle_deg"):
         estimate_up([[0, 0, 1.0]], max_angle_deg=0)
+    with pytest.raises(ValueError, match="up_camera"):
+        tilt_from_up([0, 0, 0.0], np.eye(3))
+    with pytest.raises(ValueError, match="R_robot_camera"):
+        levelling_rotation([0, 0, 1.0], np.eye(2))
 
 
 @given(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)), st.floats(1.0, 10.0), st.integers(0, 1000))
@@ -158,7 +162,48 @@ def test_noisy_normals_are_averaged_like_estimate_up():
         up, _, _ = estimate_up(normals, [d.n_pixels for d in dets], _up_in_camera(cam))
         r, p = tilt_from_up(up, cam.T_robot_camera[:3, :3])
         fix = estimate_pose(dets, world, cam)
-        assert fix.tilt_deg == pytest.approx((math.degrees(r), math.degrees(p)), abs=1e-9)
+        assert fix.tilt_deg == pytest.approx((math.degrees(r), math.degrees(p)), abs=1e-12)
+        R = levelling_rotation(up, cam.T_robot_camera[:3, :3])
+        assert fix.tilt_deg == pytest.approx(tuple(math.degrees(a) for a in _angles_of(R, cam)), abs=1e-9)
+
+
+def _angles_of(R, cam):
+    """(roll, pitch) [rad] of the levelling rotation R = Rx(roll) Ry(pitch) R_nominal."""
+    M = R @ cam.T_robot_camera[:3, :3].T
+    return math.atan2(M[2, 1], M[1, 1]), math.atan2(M[0, 2], M[0, 0])
+
+
+def _reference_up(n, w, ref, max_angle_deg):
+    """Two gated weighted means, plain numpy: the definition estimate_up implements."""
+    n = n / np.linalg.norm(n, axis=1)[:, None]
+    cos_max = math.cos(math.radians(max_angle_deg))
+    used = np.zeros(len(n), dtype=bool)
+    up = None
+    for _ in range(2):
+        now = (n @ (ref / np.linalg.norm(ref)) >= cos_max) & (w > 0)
+        if not now.any():
+            break
+        used = now
+        ref = (w[used, None] * n[used]).sum(axis=0)
+        up = ref / np.linalg.norm(ref)
+    return up, used
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31), st.integers(1, 12), st.floats(2.0, 30.0))
+def test_estimate_up_matches_the_plain_definition(seed, n, max_angle_deg):
+    rng = np.random.default_rng(seed)
+    normals = np.array([0.0, 0.0, 1.0]) + rng.normal(0, 0.2, (n, 3))
+    weights = rng.choice([0.0, 1.0, 7.5, 300.0], n)
+    ref = np.array([0.0, 0.05, 1.0])
+    up, std, used = estimate_up(normals, weights, ref, max_angle_deg)
+    want, want_used = _reference_up(normals, weights, ref, max_angle_deg)
+    assert used.tolist() == want_used.tolist()
+    if want is None:
+        assert up is None and math.isnan(std)
+    else:
+        assert np.allclose(up, want, atol=1e-14)
+        assert math.isnan(std) == (used.sum() < 2)
 
 
 def test_a_rotated_nominal_mount_is_handled():

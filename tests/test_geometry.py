@@ -17,6 +17,19 @@ def same_pose(a, b, tol=1e-9):
     return np.allclose(a[:2], b[:2], atol=tol) and abs(wrap_angle(a[2] - b[2])) < tol
 
 
+def test_wrap_angle_kernel_is_wrap_angle():
+    """Compiled kernels wrap with the formula of wrap_angle: the same bits, never -pi."""
+    from omniloc.geometry.arc import wrap_angle_kernel
+
+    edge = [math.pi, -math.pi, math.pi + 4.5e-16, -1e-20, 3 * math.pi, -3 * math.pi, 1e6, 0.0, -0.0]
+    values = edge + list(np.random.default_rng(3).uniform(-20, 20, 200))
+    for a in values:
+        w = wrap_angle(float(a))
+        assert -math.pi < w <= math.pi
+        assert wrap_angle_kernel(float(a)) == w == float(wrap_angle(np.array([a]))[0])
+    assert math.isnan(wrap_angle_kernel(math.nan)) and math.isnan(wrap_angle_kernel(math.inf))
+
+
 def test_wrap_angle_range():
     a = np.linspace(-20, 20, 4001)
     w = wrap_angle(a)

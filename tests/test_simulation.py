@@ -103,6 +103,50 @@ def test_ekf_gates_outliers_then_restarts():
     np.testing.assert_allclose(ekf.pose, [0.5, 0.0, 0.0])
 
 
+@pytest.mark.parametrize("n", [3, 6])
+def test_pose_update_is_the_textbook_update_for_any_state_size(n):
+    """The one gated update of both filters: H = [I 0], Joseph form, against plain numpy."""
+    from omniloc.localize.kalman import pose_update
+
+    rng = np.random.default_rng(n)
+    H = np.hstack([np.eye(3), np.zeros((3, n - 3))])
+    for _ in range(10):
+        A = rng.normal(0, 1e-2, (n, n))
+        P0 = A @ A.T + 1e-4 * np.eye(n)
+        x0 = rng.normal(0, 1, n)
+        x0[2] = math.pi - 0.01
+        R = np.diag(rng.uniform(1e-5, 1e-4, 3))
+        z = x0[:3] + rng.normal(0, 1e-2, 3)
+        z[2] = -math.pi + 0.01  # 0.02 rad from x0 across the wrap
+        x, P = x0.copy(), P0.copy()
+        assert pose_update(x, P, z, R, 1e9)
+        y = z - x0[:3]
+        y[2] = math.remainder(y[2], 2 * math.pi)
+        K = P0 @ H.T @ np.linalg.inv(H @ P0 @ H.T + R)
+        want = x0 + K @ y
+        want[2] = math.remainder(want[2], 2 * math.pi)
+        np.testing.assert_allclose(x, want, atol=1e-12)
+        np.testing.assert_allclose(P, (np.eye(n) - K @ H) @ P0, rtol=1e-6, atol=1e-12)
+        x, P = x0.copy(), P0.copy()
+        assert not pose_update(x, P, z + np.array([10.0, 0, 0]), R, 16.3)  # gated out: nothing changes
+        assert np.array_equal(x, x0) and np.array_equal(P, P0)
+
+
+def test_both_filters_restart_alike():
+    """The EKF and the constant-velocity filter share the gate, the reject count and the restart."""
+    from omniloc.localize.track import ConstantVelocityFilter, CVParams
+
+    params = EKFParams(max_rejects=2)
+    cov = np.eye(3) * 1e-6
+    ekf, cv = PoseEKF(params), ConstantVelocityFilter(CVParams(ekf=params))
+    for k, (fix, taken) in enumerate([(Fix(0.0, 0.0, 0.0, cov), True), (Fix(0.4, 0.0, 0.0, cov), False),
+                                      (Fix(0.4, 0.0, 0.0, cov), True), (Fix(0.4, 0.0, 0.0, cov), True)]):
+        assert ekf.update(fix) == taken and cv.update(0.01 * k, fix) == taken
+        assert ekf.rejects == cv.rejects == (0 if taken else 1)
+    np.testing.assert_allclose(ekf.pose[:2], [0.4, 0.0], atol=1e-9)
+    np.testing.assert_allclose(cv.pose()[0][:2], [0.4, 0.0], atol=1e-6)
+
+
 def test_ekf_heading_wraps_and_bad_covariance_falls_back():
     ekf = PoseEKF()
     ekf.update(Fix(0.0, 0.0, math.pi - 0.001, np.full((3, 3), np.nan)))

@@ -1,7 +1,10 @@
-"""The SE(2) exponential as a compiled kernel: a pose moved along the arc of a constant twist.
+"""The compiled SE(2) primitives: the exponential (a pose moved along the arc of a constant
+twist) and the angle wrap.
 
-The one implementation of the step, used by :func:`omniloc.geometry.integrate_twist`
-(from Python), the wheel odometry and the 1 kHz motor loop (inside their kernels).
+:func:`arc_step` is the one implementation of the step, used by
+:func:`omniloc.geometry.integrate_twist` (from Python), the wheel odometry and the 1 kHz motor
+loop (inside their kernels). :func:`wrap_angle_kernel` is
+:func:`omniloc.geometry.se2.wrap_angle` for compiled code: the same formula, the same results.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ import math
 
 from .._jit import njit
 
-__all__ = ["arc_step"]
+__all__ = ["arc_step", "wrap_angle_kernel"]
 
 
 @njit
@@ -36,3 +39,17 @@ def arc_step(x, y, th, dx, dy, dth):
     elif th <= -math.pi:
         th += 2.0 * math.pi
     return x + c * mx - s * my, y + s * mx + c * my, th
+
+
+@njit
+def wrap_angle_kernel(a):
+    """Angle ``a`` [rad] wrapped to (-pi, pi], in compiled code.
+
+    The formula of :func:`omniloc.geometry.se2.wrap_angle` (bit for bit the same
+    result): ``pi - (pi - a) mod 2 pi``, and ``+ 2 pi`` when the modulo rounds up
+    to 2 pi. NaN and infinities give NaN.
+    """
+    w = math.pi - (math.pi - a) % (2.0 * math.pi)
+    if w <= -math.pi:
+        w += 2.0 * math.pi
+    return w

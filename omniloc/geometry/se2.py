@@ -26,13 +26,15 @@ __all__ = [
 def wrap_angle(angle):
     """Wrap an angle or array of angles [rad] to (-pi, pi]: a float for a scalar, else an array.
 
-    This is the package's one angle wrap (docs/conventions.md); every module uses it.
+    This is the package's one angle wrap (docs/conventions.md); every module uses it, and
+    compiled kernels use :func:`omniloc.geometry.arc.wrap_angle_kernel`, the same formula.
 
     >>> wrap_angle(3 * math.pi / 2) == -math.pi / 2
     True
     """
     if isinstance(angle, (float, int)) and not isinstance(angle, bool):  # the controllers' hot path
-        return math.pi - (math.pi - angle) % (2.0 * math.pi)
+        w = math.pi - (math.pi - angle) % (2.0 * math.pi)
+        return w + 2.0 * math.pi if w <= -math.pi else w  # the modulo may round up to 2 pi
     a = np.asarray(angle, dtype=float)
     wrapped = np.pi - np.mod(np.pi - a, 2 * np.pi)
     wrapped = np.where(wrapped <= -np.pi, wrapped + 2 * np.pi, wrapped)  # the modulo may round up to 2 pi

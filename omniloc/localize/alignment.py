@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from .._jit import njit
+from ..geometry.arc import wrap_angle_kernel
 from ..geometry.linalg import inv_sym3
 from .trilateration import DegenerateGeometryError
 from ..errors import InputError
@@ -264,20 +265,11 @@ def refine_kernel(s, q, L, p, max_iter, cov, e):
         s2 = -(cov[2, 0] * g[0] + cov[2, 1] * g[1] + cov[2, 2] * g[2])
         p[0] += s0
         p[1] += s1
-        p[2] = _wrap(p[2] + s2)
+        p[2] = wrap_angle_kernel(p[2] + s2)
         if abs(s0) + abs(s1) < 1e-14 * scale and abs(s2) < 1e-14:
             break
     _residuals_into(s, q, p, e)
     return it
-
-
-@njit
-def _wrap(a):
-    """Angle [rad] wrapped to (-pi, pi] (also when the modulo rounds up to 2 pi)."""
-    a = math.pi - ((math.pi - a) % (2.0 * math.pi))
-    if a <= -math.pi:
-        a += 2.0 * math.pi
-    return a
 
 
 @njit

@@ -8,7 +8,9 @@ odometry displacement (dx, dy, dtheta), measured in the robot frame, onto the
 pose; its noise grows with the distance and angle travelled (slip). A fix
 measures the whole pose directly, with the covariance the localizer reports;
 fixes whose Mahalanobis distance exceeds ``gate`` are rejected as outliers,
-and after ``max_rejects`` rejections in a row the filter restarts from the fix.
+and after ``max_rejects`` rejections in a row the filter restarts from the fix
+(the update and this rule are :mod:`omniloc.localize.kalman`'s, shared with the
+constant-velocity filter of :mod:`omniloc.localize.track`).
 """
 
 from __future__ import annotations
@@ -18,19 +20,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.se2 import wrap_angle
-
 from .._jit import njit
-from ..geometry.linalg import inv_sym3
 from ..errors import InputError
+from ..geometry.arc import wrap_angle_kernel
+from ..geometry.se2 import wrap_angle
+from .kalman import GatedPoseFilter, fix_covariance, fix_measurement
 
-__all__ = ["EKFParams", "PoseEKF", "RawEstimator", "make_estimator", "ESTIMATORS"]
+__all__ = ["EKFParams", "PoseEKF", "RawEstimator", "make_estimator", "ESTIMATORS", "fix_covariance"]
 
 ESTIMATORS = ("ekf", "raw")
-
-# Used when a fix comes without a usable covariance [m^2, m^2, rad^2].
-_DEFAULT_FIX_COV = np.diag([1e-3**2, 1e-3**2, math.radians(0.1) ** 2])
-
 
 @dataclass(frozen=True)
 class EKFParams:
@@ -74,21 +72,13 @@ class EKFParams:
 
 
 @njit
-def _matmul3(A, B, out):
-    """out = A @ B for 3 x 3 arrays, with plain loops (no BLAS, so no scipy import)."""
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-
-
-@njit
 def _predict(x, P, dx, dy, dth, st, sr):
     """x <- x (+) (dx, dy, dth); P <- F P F^T + diag(st^2, st^2, sr^2), in place."""
     c, s = math.cos(x[2]), math.sin(x[2])
     x[0] += c * dx - s * dy
     x[1] += s * dx + c * dy
     th = x[2] + dth
-    x[2] = math.pi - (math.pi - th) % (2.0 * math.pi)
+    x[2] = wrap_angle_kernel(th)
     a = -s * dx - c * dy  # F = [[1, 0, a], [0, 1, b], [0, 0, 1]]
     b = c * dx - s * dy
     # F P F^T written out: rows/cols 0 and 1 pick up a, b times row/col 2
@@ -105,67 +95,7 @@ def _predict(x, P, dx, dy, dth, st, sr):
     P[1, 2] = P[2, 1] = p12
 
 
-@njit
-def _update(x, P, z, R, gate):
-    """Fuse the pose measurement z (3,) with covariance R; False (nothing changed) when gated out."""
-    y = z - x
-    y[2] = math.pi - (math.pi - y[2]) % (2.0 * math.pi)
-    S = P + R
-    Sinv = np.empty((3, 3))
-    if inv_sym3(S, Sinv) <= 0.0:  # singular, or not a covariance
-        return False
-    d2 = 0.0
-    for i in range(3):
-        for j in range(3):
-            d2 += y[i] * Sinv[i, j] * y[j]
-    if d2 > gate:
-        return False
-    K = np.empty((3, 3))
-    _matmul3(P, Sinv, K)
-    for i in range(3):
-        x[i] += K[i, 0] * y[0] + K[i, 1] * y[1] + K[i, 2] * y[2]
-    x[2] = math.pi - (math.pi - x[2]) % (2.0 * math.pi)
-    # Joseph form: (I - K) P (I - K)^T + K R K^T
-    IK = -K
-    for i in range(3):
-        IK[i, i] += 1.0
-    T1 = np.empty((3, 3))
-    T2 = np.empty((3, 3))
-    _matmul3(IK, P, T1)
-    _matmul3(T1, IK.T.copy(), T2)
-    _matmul3(K, R, T1)
-    _matmul3(T1, K.T.copy(), P)
-    for i in range(3):
-        for j in range(3):
-            P[i, j] += T2[i, j]
-    return True
-
-
-@njit
-def _usable(R):
-    """True when R (3, 3) is finite, symmetric and positive definite (Sylvester's criterion)."""
-    for i in range(3):
-        for j in range(3):
-            if not math.isfinite(R[i, j]) or abs(R[i, j] - R[j, i]) > 1e-9 * (abs(R[i, j]) + abs(R[j, i])) + 1e-300:
-                return False
-    a, b, c, d, e, f = R[0, 0], R[0, 1], R[0, 2], R[1, 1], R[1, 2], R[2, 2]
-    return a > 0 and a * d - b * b > 0 and a * (d * f - e * e) - b * (b * f - e * c) + c * (b * e - d * c) > 0
-
-
-def fix_covariance(fix, scale: float) -> np.ndarray:
-    """The fix's covariance times ``scale``, or a default when it has none that is usable."""
-    cov = getattr(fix, "covariance", None)
-    if cov is not None:
-        cov = np.asarray(cov, dtype=np.float64)
-        if cov.shape == (3, 3):
-            if not cov.flags.c_contiguous:
-                cov = np.ascontiguousarray(cov)
-            if _usable(cov):
-                return cov * scale if scale != 1.0 else cov
-    return _DEFAULT_FIX_COV * scale
-
-
-class PoseEKF:
+class PoseEKF(GatedPoseFilter):
     """Extended Kalman filter on the robot pose.
 
     Parameters
@@ -209,19 +139,14 @@ class PoseEKF:
 
     def update(self, fix) -> bool:
         """Fuse a pose fix (``fix.x``, ``fix.y``, ``fix.theta``, ``fix.covariance``); True when accepted."""
-        R = fix_covariance(fix, self.params.fix_cov_scale)
-        z = np.array([fix.x, fix.y, fix.theta], dtype=float)
+        z, R = fix_measurement(fix, self.params.fix_cov_scale)
         if not self.initialized:
             self.reset(z, R)
             return True
-        if not _update(self.x, self.P, z, R, self.params.gate):
-            self.rejects += 1
-            if self.rejects >= self.params.max_rejects:
-                self.reset(z, R)
-                return True
-            return False
-        self.rejects = 0
-        return True
+        return self._fuse(z, R, self.params.gate, self.params.max_rejects)
+
+    def _restart(self, z, R) -> None:
+        self.reset(z, R)
 
 
 class RawEstimator:

@@ -18,14 +18,11 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import InputError, InputTypeError
-from ..geometry.linalg import inv_sym3
-from .ekf import EKFParams, fix_covariance
+from ..geometry.arc import wrap_angle_kernel
+from .ekf import EKFParams
+from .kalman import GatedPoseFilter, fix_measurement
 
 __all__ = ["CVParams", "ConstantVelocityFilter", "Trajectory", "locate_sequence"]
-
-
-def _wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -64,7 +61,7 @@ def _cv_predict(x, P, dt, q_lin, q_ang):
     """
     for i in range(3):
         x[i] += dt * x[i + 3]
-    x[2] = math.pi - (math.pi - x[2]) % (2.0 * math.pi)
+    x[2] = wrap_angle_kernel(x[2])
     # P <- F P F^T: rows then columns i += dt * (i + 3), for i < 3
     for i in range(3):
         for j in range(6):
@@ -80,46 +77,7 @@ def _cv_predict(x, P, dt, q_lin, q_ang):
         P[i + 3, i + 3] += q * dt
 
 
-@njit
-def _cv_update(x, P, z, R, gate):
-    """Fuse the pose measurement z (3,) with covariance R (3, 3), H = [I 0]; False (no change) when gated out."""
-    y = np.empty(3)
-    for i in range(3):
-        y[i] = z[i] - x[i]
-    y[2] = math.pi - (math.pi - y[2]) % (2.0 * math.pi)
-    S = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            S[i, j] = P[i, j] + R[i, j]
-    Sinv = np.empty((3, 3))
-    if inv_sym3(S, Sinv) <= 0.0:  # S is a covariance: positive definite or unusable
-        return False
-    d2 = 0.0
-    for i in range(3):
-        for j in range(3):
-            d2 += y[i] * Sinv[i, j] * y[j]
-    if d2 > gate:
-        return False
-    K = np.zeros((6, 3))  # K = P H^T S^-1 = P[:, :3] S^-1
-    for i in range(6):
-        for j in range(3):
-            for m in range(3):
-                K[i, j] += P[i, m] * Sinv[m, j]
-    for i in range(6):
-        x[i] += K[i, 0] * y[0] + K[i, 1] * y[1] + K[i, 2] * y[2]
-    x[2] = math.pi - (math.pi - x[2]) % (2.0 * math.pi)
-    # Joseph form: A P A^T + K R K^T with A = I - K H
-    A = np.eye(6)
-    for i in range(6):
-        for j in range(3):
-            A[i, j] -= K[i, j]
-    AP = A @ P
-    KR = K @ R
-    P[:, :] = AP @ A.T + KR @ K.T
-    return True
-
-
-class ConstantVelocityFilter:
+class ConstantVelocityFilter(GatedPoseFilter):
     """Kalman filter on the pose and its velocity, (x, y, theta, vx, vy, omega) in the world frame.
 
     Between frames the pose moves at the current velocity; the velocity changes by white
@@ -169,20 +127,15 @@ class ConstantVelocityFilter:
     def update(self, t: float, fix) -> bool:
         """Predict to ``t`` [s] and fuse the pose fix (``x``, ``y``, ``theta``, ``covariance``); True if accepted."""
         p = self.params.ekf
-        R = fix_covariance(fix, p.fix_cov_scale)
-        z = np.array([fix.x, fix.y, _wrap(float(fix.theta))])
+        z, R = fix_measurement(fix, p.fix_cov_scale)
         if self.t is None:
             self._reset(float(t), z, R)
             return True
         self.predict(t)
-        if not _cv_update(self.x, self.P, z, np.ascontiguousarray(R, dtype=np.float64), float(p.gate)):
-            self.rejects += 1
-            if self.rejects >= p.max_rejects:
-                self._reset(float(t), z, R)
-                return True
-            return False
-        self.rejects = 0
-        return True
+        return self._fuse(z, R, p.gate, p.max_rejects, float(t))
+
+    def _restart(self, z, R, t) -> None:
+        self._reset(t, z, R)
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,12 +13,11 @@ worth it if a busy machine cannot make it wait. With numba's TBB threading
 layer (the ``tbb`` package, which omniloc depends on where wheels exist) the
 calling thread takes whatever work a descheduled worker has not started, so a
 parallel frame is never much slower than a serial one. numba's OpenMP and
-workqueue layers make the caller wait for every worker: with two other
-processes spinning on this 2-core machine, a 640 x 480 frame took 1.51 ms on
-average on two OpenMP threads against 0.70 ms on one, and 0.81 ms on two TBB
-threads against 0.80 ms on one (``python benchmarks/bench_render.py --load 2``,
-noise none, with ``NUMBA_THREADING_LAYER=omp`` for OpenMP). So the renderer
-uses threads by default only on TBB (:func:`threads_pay`).
+workqueue layers make the caller wait for every worker, so on a machine whose
+cores are busy with other processes a frame on two of their threads can take
+longer than on one (``python benchmarks/bench_render.py --load 2`` measures
+both, with ``NUMBA_THREADING_LAYER=omp`` for OpenMP). So the renderer uses
+threads by default only on TBB (:func:`threads_pay`).
 
 Finding TBB. pip's ``tbb`` wheel puts ``libtbb.so.12`` in ``<prefix>/lib``, where
 the dynamic loader does not look for a virtual environment's Python (conda's
@@ -182,9 +181,10 @@ def prefetch(typingctx, array, row, col):
     of ``a[i, j]`` (a 2-D array) now, without waiting for it. Indices must be in bounds.
 
     A pass that streams an image out of memory and does real work per pixel
-    leaves the hardware prefetcher behind; asking a few rows ahead halved the
-    depth-fit pass on frames out of cache (0.26 -> 0.13 ms) and left the result
-    bit for bit the same. LLVM's ``llvm.prefetch`` (read, keep in all cache levels).
+    leaves the hardware prefetcher behind; asking a few rows ahead lets the
+    loads overlap that work. A prefetch is only a hint: results are bit for bit
+    the same with or without it (``python benchmarks/bench_detect.py`` times the
+    detector, whose depth passes use it). LLVM's ``llvm.prefetch`` (read, keep in all cache levels).
     """
     if not (isinstance(array, types.Array) and array.ndim == 2):
         return None

@@ -10,7 +10,8 @@ import pytest
 from omniloc.cli import main
 from omniloc.errors import InputError
 from omniloc.world.coverage import coverage, footprint_reach, pose_grid, view_counts, visible_mask
-from omniloc.world.layout import LayoutConfig, default_radii, inner_reach, plot_layout, propose_layout
+from omniloc.io.plots import plot_layout
+from omniloc.world.layout import LayoutConfig, default_radii, inner_reach, propose_layout
 from omniloc.geometry.camera import Camera
 from omniloc.world.model import (Beacon, CameraParams, Room, World, WorldError, code_reuse_spacing, default_world,
                            load_world, valid_codes, world_from_dict, world_to_dict, world_to_toml)
@@ -198,7 +199,28 @@ def test_plot_layout_marks_uncovered_poses(tmp_path):
     layout = Layout(world, coverage(world, 0.5, 4, 0.25), lattice_beacons=1)
     assert not layout.complete
     plot_layout(layout, tmp_path / "p.png")
-    assert (tmp_path / "p.png").stat().st_size > 1000
+    assert_real_plot(tmp_path / "p.png")
+
+
+def test_draw_layout_draws_every_ring_and_code():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Rectangle
+
+    from omniloc.io.plots import draw_layout
+
+    world = World(room=Room(3.0, 2.0, 3.0), beacons=(Beacon("121", 0.5, 0.0), Beacon("31", -0.5, 0.2, (0.2, 0.1))))
+    for labels in (True, False):
+        fig, ax = plt.subplots()
+        draw_layout(ax, world, labels=labels)
+        disks = [p for p in ax.patches if isinstance(p, Circle)]
+        assert len(disks) == 5 and sum(isinstance(p, Rectangle) for p in ax.patches) == 1
+        assert sorted(d.radius for d in disks) == sorted(r for b in world.beacons for r in b.radii)
+        assert sorted(t.get_text() for t in ax.texts) == (["121", "31"] if labels else [])
+        assert ax.get_xlim()[0] < -1.5 and ax.get_xlim()[1] > 1.5 and ax.get_aspect() == 1.0
+        plt.close(fig)
 
 
 def test_rings_default_to_the_fewest_that_work():

@@ -40,7 +40,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from ..io.output import atomic_path
-    from ..world.layout import LayoutConfig, LayoutTimeLimit, plot_layout, propose_layout
+    from ..world.layout import LayoutConfig, LayoutTimeLimit, propose_layout
     from ..world.model import RING_COUNTS, CameraParams, Room, load_world, world_to_dict, world_to_toml
 
     length, width, height = parse_vector(args.room, 3, "--room")
@@ -94,6 +94,8 @@ def run(args) -> int:
         tmp.write_text(text)
         load_world(tmp)  # what we write must read back
     if args.plot:
+        from ..io.plots import plot_layout
+
         with atomic_path(args.plot) as tmp:
             plot_layout(layout, tmp)
     summary = layout.summary()

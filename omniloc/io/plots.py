@@ -1,4 +1,5 @@
-"""Figures: a simulated run (``--plot`` PNG, ``--animate`` GIF), a recorded trajectory, an evaluation's heat maps, a sweep.
+"""Figures: a simulated run (``--plot`` PNG, ``--animate`` GIF), a recorded trajectory, an evaluation's heat maps,
+a sweep, a proposed ceiling layout; every one draws the room and its beacons with :func:`draw_layout`.
 
 Imported only when a figure is asked for, so matplotlib never slows down a
 plain ``omniloc simulate``.
@@ -10,8 +11,10 @@ import math
 
 import numpy as np
 
+from ..geometry.se2 import wrap_angle
+
 __all__ = ["plot_run", "animate_run", "camera_footprint", "plot_trajectory", "plot_evaluation", "plot_sweep",
-           "fix_rate_limits"]
+           "fix_rate_limits", "draw_layout", "plot_layout"]
 
 _COLOURS = {"1": "#e41a1c", "2": "#2ca02c", "3": "#1f5fd6"}
 _TRUE, _EST, _TARGET = "#222222", "#ff7f0e", "#7b3294"
@@ -36,7 +39,13 @@ def camera_footprint(world, camera, pose) -> np.ndarray:
     return T[:2, 3] + s[:, None] * rays[:, :2]
 
 
-def _draw_room(ax, world, codes=True):
+def draw_layout(ax, world, labels: bool = True) -> None:
+    """Draw the room outline and its beacons on a matplotlib axis, in world coordinates [m].
+
+    Each beacon is its concentric disks, coloured by ring (red, green, blue); with
+    ``labels`` its code is written above it. The axis gets the room's limits, an
+    equal aspect and x, y labels.
+    """
     from matplotlib.patches import Circle, Rectangle
 
     room = world.room
@@ -45,7 +54,7 @@ def _draw_room(ax, world, codes=True):
     for b in world.beacons:
         for r, c in zip(b.radii, b.code):
             ax.add_patch(Circle((b.x, b.y), r, color=_COLOURS[c], lw=0, zorder=2))
-        if codes:
+        if labels:
             ax.annotate(b.code, (b.x, b.y + b.outer_radius), xytext=(0, 2), textcoords="offset points",
                         ha="center", va="bottom", fontsize=8, color="0.2", zorder=5)
     pad = 0.15
@@ -95,7 +104,7 @@ def plot_run(result, path) -> None:
     ]
     for ax, true, est, goal, ylabel, title in series:
         if ax is ax_th:  # keep the estimate on the same branch as the unwrapped truth
-            est = true + np.degrees(np.remainder(np.radians(est - true) + math.pi, 2 * math.pi) - math.pi)
+            est = true + np.degrees(wrap_angle(np.radians(est - true)))
             goal = goal + 360.0 * round((true[-1] - goal) / 360.0)
         ax.axhline(goal, color=_TARGET, ls=":", lw=1.5, label="target")
         ax.plot(t, true, color=_TRUE, lw=1.6, label="true")
@@ -109,7 +118,7 @@ def plot_run(result, path) -> None:
     ax_th.legend(loc="best", fontsize=8)
 
     ax = fig.add_subplot(gs[1, :])
-    _draw_room(ax, world)
+    draw_layout(ax, world)
     _, true_camera = _cameras(result)
     room = ax.patches[0]  # the walls: footprints are clipped to the room
     moments = [0, len(tr.t) // 3, len(tr.t) - 1]
@@ -171,7 +180,7 @@ def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
     rng = np.random.default_rng(cfg.seed)
 
     fig, (ax_map, ax_img) = plt.subplots(1, 2, figsize=(11, 3.6), width_ratios=[2.1, 1], layout="constrained")
-    _draw_room(ax_map, world, codes=False)
+    draw_layout(ax_map, world, labels=False)
     ax_map.plot(cfg.target[0], cfg.target[1], "x", color=_TARGET, ms=8, mew=2)
     path_line, = ax_map.plot([], [], color=_TRUE, lw=1.4)
     est_line, = ax_map.plot([], [], color=_EST, lw=1.0, ls="--")
@@ -232,7 +241,7 @@ def plot_trajectory(traj, world, path) -> None:
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(9, 9 * world.room.width / world.room.length + 1.2))
-    _draw_room(ax, world)
+    draw_layout(ax, world)
     xy = traj.pose[:, :2]
     known = np.isfinite(xy).all(axis=1)
     ax.plot(xy[:, 0], xy[:, 1], "-", color=_EST, lw=1.2, zorder=4,
@@ -265,8 +274,6 @@ def plot_evaluation(ev, world, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..world.layout import draw_layout
-
     maps = [
         (ev.cell_position_error_m() * 1000, "worst position error [mm]", "magma"),
         (ev.cell_heading_error_deg(), "worst heading error [deg]", "magma"),
@@ -283,7 +290,7 @@ def plot_evaluation(ev, world, path) -> None:
         no_fix = ev.cell_fix_rate() < 1
         if no_fix.any():
             X, Y = np.meshgrid(ev.xs, ev.ys, indexing="ij")
-            ax.plot(X[no_fix], Y[no_fix], "x", color="cyan", markersize=3)
+            ax.plot(X[no_fix], Y[no_fix], "x", color="cyan", markersize=3, zorder=6)
         draw_layout(ax, world, labels=False)
         fig.colorbar(im, ax=ax, label=title, shrink=0.9)
     s = ev.summary()
@@ -346,4 +353,40 @@ def plot_sweep(sweep, path) -> None:
     fig.suptitle(f"sweep of {sweep.param}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------- layout
+
+
+def plot_layout(layout, path) -> None:
+    """Save one figure of a proposed layout over its map of the fewest beacons in view at any heading.
+
+    Parameters
+    ----------
+    layout : omniloc.world.layout.Layout
+        From :func:`omniloc.world.layout.propose_layout` (its world and coverage).
+    path : str or path-like
+        Image file to write (the format follows the suffix, e.g. ``.png``).
+    """
+    plt = _pyplot()
+    cov = layout.coverage
+    worst = cov.counts.min(axis=2)
+    fig, ax = plt.subplots(figsize=(8, 8 * layout.world.room.width / layout.world.room.length + 1.2))
+    dx = cov.xs[1] - cov.xs[0] if len(cov.xs) > 1 else 0.1
+    dy = cov.ys[1] - cov.ys[0] if len(cov.ys) > 1 else 0.1
+    im = ax.imshow(worst.T, origin="lower", cmap="viridis", vmin=0,
+                   extent=(cov.xs[0] - dx / 2, cov.xs[-1] + dx / 2, cov.ys[0] - dy / 2, cov.ys[-1] + dy / 2))
+    bad = ~cov.good.all(axis=2)
+    if bad.any():
+        X, Y = np.meshgrid(cov.xs, cov.ys, indexing="ij")
+        ax.plot(X[bad], Y[bad], "x", color="white", markersize=3, label="< 3 usable beacons", zorder=6)
+        ax.legend(loc="upper right", fontsize=7)
+    draw_layout(ax, layout.world)
+    fig.colorbar(im, ax=ax, label="fewest complete beacons in view (any heading)", shrink=0.8)
+    s = layout.summary()
+    ax.set_title(f"{s['beacons']} beacons ({s['distinct_codes']} codes); "
+                 f"{100 * s['fraction_at_least_3']:.1f}% of poses covered")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
     plt.close(fig)

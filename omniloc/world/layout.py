@@ -40,7 +40,7 @@ from ..errors import InputError
 from .model import RING_COUNTS, DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
 __all__ = ["LayoutConfig", "Layout", "propose_layout", "TooFewCodes", "LayoutTimeLimit", "default_radii", "inner_reach",
-           "assign_codes", "tiled_world", "draw_layout", "plot_layout"]
+           "assign_codes", "tiled_world"]
 
 
 @dataclass(frozen=True)
@@ -628,55 +628,3 @@ def tiled_world(room: Room, pitch: float, rings: int = 3, camera: CameraParams |
     codes = assign_codes(xy, len(codes_all), code_reuse_spacing(room, camera) + radii[0])
     beacons = tuple(Beacon(codes_all[c], float(x), float(y), radii) for c, (x, y) in zip(codes, xy))
     return World(room=room, beacons=beacons, camera=camera)
-
-
-# --------------------------------------------------------------------------- plots
-
-
-def draw_layout(ax, world: World, labels: bool = True) -> None:
-    """Draw the room outline and its beacons (outer disk, coloured by outer ring) on a matplotlib axis [m]."""
-    from matplotlib.patches import Circle, Rectangle
-
-    colours = {"1": "red", "2": "green", "3": "blue"}
-    L, W = world.room.length, world.room.width
-    ax.add_patch(Rectangle((-L / 2, -W / 2), L, W, fill=False, edgecolor="black", linewidth=1.2))
-    for b in world.beacons:
-        for r, c in zip(b.radii, b.code):
-            ax.add_patch(Circle((b.x, b.y), r, facecolor=colours[c], edgecolor="black", linewidth=0.3))
-        if labels:
-            ax.annotate(b.code, (b.x, b.y + b.outer_radius), ha="center", va="bottom", fontsize=6)
-    ax.set_xlim(-L / 2 - 0.1, L / 2 + 0.1)
-    ax.set_ylim(-W / 2 - 0.1, W / 2 + 0.1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-
-
-def plot_layout(layout: Layout, path) -> None:
-    """Save one figure: the layout over its map of the fewest beacons in view at any heading."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cov = layout.coverage
-    worst = cov.counts.min(axis=2)
-    fig, ax = plt.subplots(figsize=(8, 8 * layout.world.room.width / layout.world.room.length + 1.2))
-    dx = cov.xs[1] - cov.xs[0] if len(cov.xs) > 1 else 0.1
-    dy = cov.ys[1] - cov.ys[0] if len(cov.ys) > 1 else 0.1
-    im = ax.imshow(worst.T, origin="lower", cmap="viridis", vmin=0,
-                   extent=(cov.xs[0] - dx / 2, cov.xs[-1] + dx / 2, cov.ys[0] - dy / 2, cov.ys[-1] + dy / 2))
-    bad = ~cov.good.all(axis=2)
-    if bad.any():
-        X, Y = np.meshgrid(cov.xs, cov.ys, indexing="ij")
-        ax.plot(X[bad], Y[bad], "x", color="white", markersize=3, label="< 3 usable beacons")
-        ax.legend(loc="upper right", fontsize=7)
-    draw_layout(ax, layout.world)
-    fig.colorbar(im, ax=ax, label="fewest complete beacons in view (any heading)", shrink=0.8)
-    s = layout.summary()
-    ax.set_title(f"{s['beacons']} beacons ({s['distinct_codes']} codes); "
-                 f"{100 * s['fraction_at_least_3']:.1f}% of poses covered")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-

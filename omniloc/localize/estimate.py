@@ -455,6 +455,53 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         For an unknown method or malformed input (a detection with a
         non-finite bearing, a camera above the ceiling, a bad prior).
     """
+    dets, name, cam = _checked(detections, world, camera, method)
+    cfg = _DEFAULT_CONFIG if config is None else config
+    prior_pose = _prior_pose(prior)
+    index, map_xy, by_code, code_ids = _map_of(world)
+    if not dets:
+        return _fail(name, "no beacons detected")
+
+    # ---- gather the detections whose code is in the map, level them
+    known = [(i, d) for i, d in enumerate(dets) if d.code in index]
+    if not known:
+        seen = sorted({str(d.code) for d in dets})
+        return _fail(name, f"none of the detected beacons ({', '.join(seen)}) is in the map")
+    codes = [d.code for _, d in known]
+    meas = _measurements(known)
+    lev = _level(meas, cam.R_rc, cam.t_rc, cam.h0, cfg)
+    sig_lat = cfg.pixel_std / cam.focal * lev.h
+    idx = np.flatnonzero(lev.good)
+    if len(idx) < 2:
+        return _fail(name, _too_few(name, [codes[i] for i in idx], lev.bad_range), lev.tilt)
+
+    # ---- association and consensus
+    assoc = _associate([codes[i] for i in idx], index, lev.src[idx], (map_xy, by_code, code_ids),
+                       max(cfg.outlier_threshold, 6 * sig_lat), prior_pose, cfg.prior_gate)
+    if isinstance(assoc, str):
+        return _fail(name, assoc, lev.tilt)
+    sel, mapi, pose0 = assoc
+    det_i = idx[sel]
+
+    common = _Common(lev.src, lev.nL, meas.range, meas.has_point, lev.h, lev.h_std, sig_lat, lev.tilt_std,
+                     cfg.range_std, cam.t_rc, codes, lev.tilt)
+    if name == "pose":
+        return _fix_pose(common, det_i, mapi, map_xy, pose0)
+    return _fix_range(common, det_i, mapi, map_xy, pose0, name)
+
+
+class _Mount(NamedTuple):
+    """The camera as the localizer uses it."""
+
+    R_rc: np.ndarray  # (3, 3) nominal mount rotation, camera axes in the robot frame
+    t_rc: np.ndarray  # (3,) optical centre in the robot frame [m]
+    h0: float  # the map's camera-to-ceiling distance [m]
+    focal: float  # mean focal length [px]
+
+
+def _checked(detections, world, camera, method):
+    """(detections as a list, the method's name, the camera's _Mount) after checking the inputs'
+    types and values; InputTypeError or InputError naming the first bad one."""
     from ..errors import InputTypeError
 
     if isinstance(detections, (str, bytes)) or not hasattr(detections, "__iter__"):
@@ -467,57 +514,18 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         raise InputTypeError(f"world: expected an omniloc World, got {type(world).__name__}")
     if not isinstance(method, str) or method not in METHODS:
         raise InputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    cfg = _DEFAULT_CONFIG if config is None else config
-    name = _BEST if method == "best" else method
     T = getattr(camera, "T_robot_camera", None)
     K = getattr(camera, "K", None)
     if T is None or K is None:
         raise InputError(f"camera: expected an omniloc Camera (with K and T_robot_camera), got {type(camera).__name__}")
-    R_rc = T[:3, :3]
     t_rc = T[:3, 3]
     h0 = float(world.room.height - t_rc[2])
     if not h0 > 0:
         raise InputError(
             f"camera: optical centre at {t_rc[2]:g} m is not below the ceiling (room.height = {world.room.height:g} m)"
         )
-    focal = 0.5 * float(K[0, 0] + K[1, 1])
-    prior_pose = _prior_pose(prior)
-
-    index, map_xy, by_code, code_ids = _map_of(world)
-    dets = list(detections)
-    if not dets:
-        return _fail(name, "no beacons detected")
-
-    # ---- gather the detections whose code is in the map
-    known = [(i, d) for i, d in enumerate(dets) if d.code in index]
-    if not known:
-        seen = sorted({str(d.code) for d in dets})
-        return _fail(name, f"none of the detected beacons ({', '.join(seen)}) is in the map")
-    codes = [d.code for _, d in known]
-    meas = _measurements(known)
-    lev = _level(meas, R_rc, t_rc, h0, cfg)
-    good, bad_range, tilt, h = lev.good, lev.bad_range, lev.tilt, lev.h
-    src, nL, tilt_std, h_std = lev.src, lev.nL, lev.tilt_std, lev.h_std
-    rng, has_pt = meas.range, meas.has_point
-    sig_lat = cfg.pixel_std / focal * h
-    thr = max(cfg.outlier_threshold, 6 * sig_lat)
-
-    idx = np.flatnonzero(good)
-    if len(idx) < 2:
-        return _fail(name, _too_few(name, [codes[i] for i in idx], bad_range), tilt)
-
-    # ---- association and consensus
-    assoc = _associate([codes[i] for i in idx], index, src[idx], (map_xy, by_code, code_ids), thr, prior_pose,
-                       cfg.prior_gate)
-    if isinstance(assoc, str):
-        return _fail(name, assoc, tilt)
-    sel, mapi, pose0 = assoc
-    det_i = idx[sel]
-
-    common = _Common(src, nL, rng, has_pt, h, h_std, sig_lat, tilt_std, cfg.range_std, t_rc, codes, tilt)
-    if name == "pose":
-        return _fix_pose(common, det_i, mapi, map_xy, pose0)
-    return _fix_range(common, det_i, mapi, map_xy, pose0, name)
+    name = _BEST if method == "best" else method
+    return detections, name, _Mount(T[:3, :3], t_rc, h0, 0.5 * float(K[0, 0] + K[1, 1]))
 
 
 def _too_few(name, codes_ok, bad_range) -> str:
@@ -714,6 +722,7 @@ def _heading_at(m, q):
 
 
 def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
+    """The ``"lsq"`` or ``"paper"`` fix: the optical centre from ranges, the heading from bearings."""
     with_r = cm.has_pt[det_i]
     ri = det_i[with_r]
     rj = mapi[with_r]
@@ -727,59 +736,25 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
         )
     R = cm.rng[ri]
     Q = map_xy[rj]
-    h = cm.h
-    d = np.sqrt(np.maximum(R**2 - h**2, 0.0))
-    off = cm.t_rc[:2]
-    c0, s0 = math.cos(pose0[2]), math.sin(pose0[2])
-    cam0 = pose0[:2] + np.array([c0 * off[0] - s0 * off[1], s0 * off[0] + c0 * off[1]])
-    if name == "paper":
-        if len(ri) > 3:
-            triples = np.array(list(itertools.combinations(range(len(ri)), 3)))
-            anchors3 = np.concatenate([Q[triples], np.full(triples.shape + (1,), h)], axis=-1)
-            ok = triangle_flatness(Q[triples]) >= MIN_FLATNESS
-            dops = np.where(ok, dop(anchors3, np.append(cam0, 0.0)[None, :]), np.inf)
-            k = int(np.argmin(dops))
-            use = triples[k]
-        else:
-            use = np.arange(3)
-        try:
+    d = np.sqrt(np.maximum(R**2 - cm.h**2, 0.0))  # horizontal ranges [m]
+    try:
+        if name == "paper":
+            use = _best_triple(Q, _centre_of(pose0, cm.t_rc[:2]), cm.h)
             cam = trilaterate(Q[use], R[use])
-        except DegenerateGeometryError:
-            return _fail(name, "the beacons with ranges are collinear", cm.tilt)
-        cov_c = trilateration_covariance(Q[use], R[use], cm.range_std)
-        head_i = ri[use]
-        qh = Q[use]
-        rr = np.hypot(*(Q[use] - cam).T) - d[use]
-        used_i = ri[use]
-    else:
-        dmin = 0.05 * h
-        dd = np.maximum(d, dmin)
-        sig = cm.range_std * R / dd  # std of the horizontal range
-        w = 1.0 / sig**2
-        try:
+            cov_c = trilateration_covariance(Q[use], R[use], cm.range_std)
+            head_i, qh, used_i = ri[use], Q[use], ri[use]
+            rr = np.hypot(*(Q[use] - cam).T) - d[use]
+        else:
+            sig = cm.range_std * R / np.maximum(d, 0.05 * cm.h)  # std of the horizontal range
+            w = 1.0 / sig**2
             cam, cov_c = multilaterate_unchecked(Q, d, w / w.max(), sig)
-        except DegenerateGeometryError:
-            return _fail(name, "the beacons with ranges are collinear", cm.tilt)
-        head_i = det_i
-        qh = map_xy[mapi]
-        rr = np.hypot(*(Q - cam).T) - d
-        used_i = ri
+            head_i, qh, used_i = det_i, map_xy[mapi], ri
+            rr = np.hypot(*(Q - cam).T) - d
+    except DegenerateGeometryError:
+        return _fail(name, "the beacons with ranges are collinear", cm.tilt)
     if not np.all(np.isfinite(cam)):
         return _fail(name, "the range solution is not finite", cm.tilt)
-    m = cm.src[head_i] - off
-    th, grad = _heading_at(m, qh - cam)
-    var_th = cm.sig_lat**2 / float(((qh - cam) ** 2).sum()) + float(grad @ cov_c @ grad)
-    c, s = math.cos(th), math.sin(th)
-    Roff = np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
-    xy = cam - Roff
-    # covariance of (x, y, theta): (cam, theta) -> robot
-    cov3 = np.zeros((3, 3))
-    cov3[:2, :2] = cov_c
-    cov3[:2, 2] = cov3[2, :2] = cov_c @ grad
-    cov3[2, 2] = var_th
-    Jr = np.eye(3)
-    Jr[:2, 2] = [s * off[0] + c * off[1], -(c * off[0] - s * off[1])]
-    cov3 = Jr @ cov3 @ Jr.T
+    xy, th, cov3 = _robot_pose(cm, cam, cov_c, cm.src[head_i], qh)
     return PoseFix(
         ok=True,
         x=float(xy[0]),
@@ -792,6 +767,40 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
         tilt_deg=cm.tilt,
     )
 
+
+def _centre_of(pose, off):
+    """World position (2,) [m] of the point at robot-frame offset ``off`` (2,) for robot pose (x, y, theta)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return pose[:2] + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+
+
+def _best_triple(Q, cam0, h):
+    """Indices (3,) of the three anchors Q (n, 2) [m] with the smallest DOP seen from ``cam0`` (the first three when n == 3)."""
+    if len(Q) == 3:
+        return np.arange(3)
+    triples = np.array(list(itertools.combinations(range(len(Q)), 3)))
+    anchors3 = np.concatenate([Q[triples], np.full(triples.shape + (1,), h)], axis=-1)
+    ok = triangle_flatness(Q[triples]) >= MIN_FLATNESS
+    dops = np.where(ok, dop(anchors3, np.append(cam0, 0.0)[None, :]), np.inf)
+    return triples[int(np.argmin(dops))]
+
+
+def _robot_pose(cm, cam, cov_c, src, q):
+    """Robot (x, y) [m], heading [rad] and covariance (3, 3) from the optical centre ``cam`` (2,)
+    with covariance ``cov_c`` and the beacons' levelled positions ``src`` matched to map points ``q``."""
+    off = cm.t_rc[:2]
+    th, grad = _heading_at(src - off, q - cam)
+    var_th = cm.sig_lat**2 / float(((q - cam) ** 2).sum()) + float(grad @ cov_c @ grad)
+    c, s = math.cos(th), math.sin(th)
+    xy = cam - np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+    # covariance of (x, y, theta): (cam, theta) -> robot
+    cov3 = np.zeros((3, 3))
+    cov3[:2, :2] = cov_c
+    cov3[:2, 2] = cov3[2, :2] = cov_c @ grad
+    cov3[2, 2] = var_th
+    Jr = np.eye(3)
+    Jr[:2, 2] = [s * off[0] + c * off[1], -(c * off[0] - s * off[1])]
+    return xy, th, Jr @ cov3 @ Jr.T
 
 
 @njit

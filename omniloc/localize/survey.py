@@ -51,11 +51,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import InputError
 from ..geometry.camera import Camera, rotation_x, rotation_y
+from ..geometry.se2 import wrap_angle
 from ..world.model import World
 
 __all__ = ["SurveyConfig", "Survey", "SurveyError", "survey", "LOSSES"]
@@ -625,8 +627,39 @@ def survey(frames, nominal: World, camera: Camera | None = None, anchors: dict |
     if all(p is None for p in poses0):
         raise SurveyError(f"frames: none of the {len(frames)} frames localizes against the nominal map "
                           "(too few beacons in view, or a map of another ceiling)")
-    tilt_nominal = tilt0 if cfg.estimate_tilt else (0.0, 0.0)
-    obs, unmatched = _associate(frames, poses0, nominal, camera, tilt_nominal, cfg.gate_m)
+    run = _Run(nominal, cfg, tilt0 if cfg.estimate_tilt else (0.0, 0.0), anchors, len(frames), t0)
+    obs, seen = _select(frames, poses0, camera, run)
+    pb, x0, frames_used = _build(obs, poses0, seen.est_idx, nominal, camera, cfg, run.tilt_nominal)
+    res = least_squares(_residuals, x0, jac=_jacobian, args=(pb,), method="trf", loss=cfg.loss,
+                        f_scale=cfg.loss_scale, x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
+    return _finish(res, pb, frames_used, run, seen)
+
+
+class _Run(NamedTuple):
+    """What one survey is run with."""
+
+    nominal: World
+    cfg: "SurveyConfig"
+    tilt_nominal: tuple  # (roll, pitch) [deg] the frames are levelled with before the fit
+    anchors: dict  # {beacon index: (x, y) [m]}
+    n_frames: int
+    t0: float  # perf_counter at the start [s]
+
+
+class _Seen(NamedTuple):
+    """Which beacons the frames see often enough to survey."""
+
+    views: np.ndarray  # (N,) frames in which each beacon was associated
+    estimated: np.ndarray  # (N,) bool: surveyed
+    est_idx: list  # indices of the surveyed beacons, ascending
+    unmatched: int  # detections that matched no beacon
+
+
+def _select(frames, poses0, camera, run: _Run):
+    """The observations of the beacons seen in at least ``min_views`` frames (of frames that see two
+    of them), and which beacons those are; SurveyError when fewer than two, or an anchor is not one."""
+    nominal, cfg = run.nominal, run.cfg
+    obs, unmatched = _associate(frames, poses0, nominal, camera, run.tilt_nominal, cfg.gate_m)
     N = len(nominal.beacons)
     views = np.bincount([j for _, j, _ in obs], minlength=N)
     estimated = views >= cfg.min_views
@@ -639,43 +672,43 @@ def survey(frames, nominal: World, camera: Camera | None = None, anchors: dict |
     if len(est_idx) < 2:
         raise SurveyError(f"frames: only {len(est_idx)} beacon(s) seen in at least min_views = {cfg.min_views} "
                           "frames; a survey needs two or more")
-    for a in anchors:
+    for a in run.anchors:
         if not estimated[a]:
             raise SurveyError(f"anchor {a} (code {nominal.beacons[a].code}): seen in {views[a]} frames, fewer than "
                               f"min_views = {cfg.min_views}, so it is not surveyed")
-    pb, x0, frames_used = _build(obs, poses0, est_idx, nominal, camera, cfg, tilt_nominal)
-    res = least_squares(_residuals, x0, jac=_jacobian, args=(pb,), method="trf", loss=cfg.loss,
-                        f_scale=cfg.loss_scale, x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
-    return _finish(res, pb, x0, frames_used, len(frames), nominal, camera, cfg, tilt_nominal, anchors, views,
-                   estimated, est_idx, unmatched, t0)
+    return obs, _Seen(views, estimated, est_idx, unmatched)
 
 
-def _finish(res, pb, x0, frames_used, n_frames, nominal, camera, cfg, tilt_nominal, anchors, views, estimated,
-            est_idx, unmatched, t0) -> Survey:
+def _gauge(bxy, est_idx, anchors, nominal_xy):
+    """The rigid transform (x, y, theta) [m, m, rad] that puts the fitted beacons ``bxy`` on the
+    world: onto two or more anchors, else a robust fit onto the nominal map (moved to the one anchor)."""
+    if len(anchors) >= 2:
+        ids = sorted(anchors)
+        pos = {j: k for k, j in enumerate(est_idx)}
+        return _rigid(bxy[[pos[a] for a in ids]], np.array([anchors[a] for a in ids]))
+    g = _robust_alignment(bxy, nominal_xy[np.array(est_idx)])
+    if anchors:
+        (a, axy), = anchors.items()
+        k = est_idx.index(a)
+        g = np.array([*(np.array(axy) - (_apply(g, bxy[k : k + 1])[0] - g[:2])), g[2]])
+    return g
+
+
+def _finish(res, pb, frames_used, run: _Run, seen: _Seen) -> Survey:
+    """The Survey of the fitted parameters: in the world's gauge, with standard deviations and residuals."""
+    nominal, cfg, est_idx = run.nominal, run.cfg, seen.est_idx
     poses, bxy, H, tilt = _unpack(res.x, pb)
     r = _residuals(res.x, pb)
     K = len(pb.frame)
     pix = r[: 2 * K] / pb.w[0]
     rr = r[2 * K : 2 * K + len(pb.rng)] / pb.w[1]
-    n_meas = len(r) - 3
-    dof = max(n_meas - len(res.x) + 3, 1)
-    scale2 = float(2 * res.cost / dof)
-    cov = _covariance(res.jac, pb, scale2)
+    dof = max(len(r) - 3 - len(res.x) + 3, 1)
+    cov = _covariance(res.jac, pb, float(2 * res.cost / dof))
     M = pb.n_beacons
     N = len(nominal.beacons)
     nominal_xy = np.array([[b.x, b.y] for b in nominal.beacons])
-    # the gauge: robust fit onto the nominal map, or onto the anchors
     ei = np.array(est_idx)
-    if len(anchors) >= 2:
-        ids = sorted(anchors)
-        pos = {j: k for k, j in enumerate(est_idx)}
-        g = _rigid(bxy[[pos[a] for a in ids]], np.array([anchors[a] for a in ids]))
-    else:
-        g = _robust_alignment(bxy, nominal_xy[ei])
-        if anchors:
-            (a, axy), = anchors.items()
-            k = est_idx.index(a)
-            g = np.array([*(np.array(axy) - (_apply(g, bxy[k : k + 1])[0] - g[:2])), g[2]])
+    g = _gauge(bxy, est_idx, run.anchors, nominal_xy)
     xy = nominal_xy.copy()
     xy[ei] = _apply(g, bxy)
     std = np.full((N, 2), np.nan)
@@ -686,25 +719,24 @@ def _finish(res, pb, x0, frames_used, n_frames, nominal, camera, cfg, tilt_nomin
         std[j] = np.sqrt(np.clip(np.diag(C), 0, None))
     moved_mask = np.zeros(N, dtype=bool)
     moved_mask[ei] = _moved(xy[ei], nominal_xy[ei], std[ei], cfg)
-    all_poses = np.full((n_frames, 3), np.nan)
-    wp = _apply(g, poses[:, :2])
-    all_poses[frames_used] = np.column_stack([wp, np.angle(np.exp(1j * (poses[:, 2] + g[2])))])
+    all_poses = np.full((run.n_frames, 3), np.nan)
+    all_poses[frames_used] = np.column_stack([_apply(g, poses[:, :2]), wrap_angle(poses[:, 2] + g[2])])
     # the mount tilt relative to the nominal camera's own tilt, composed to first order (small angles)
-    tilt_deg = tuple(float(a) for a in np.add(nominal.camera.tilt_deg, np.add(tilt_nominal, np.degrees(tilt)))) \
+    tilt_deg = tuple(float(a) for a in np.add(nominal.camera.tilt_deg, np.add(run.tilt_nominal, np.degrees(tilt)))) \
         if cfg.estimate_tilt else tuple(nominal.camera.tilt_deg)
     tilt_std = tuple(float(v) for v in np.degrees(np.sqrt(np.clip(np.diag(cov)[2 * M + 1 :], 0, None)))) \
         if cfg.estimate_tilt else (math.nan, math.nan)
     world = _surveyed_world(nominal, xy, float(H), tilt_deg if cfg.estimate_tilt else None)
     return Survey(
-        world=world, nominal=nominal, xy=xy, std=std, views=views, estimated=estimated,
+        world=world, nominal=nominal, xy=xy, std=std, views=seen.views, estimated=seen.estimated,
         moved=tuple(int(i) for i in np.flatnonzero(moved_mask)),
         ceiling_height=float(H), ceiling_height_std=float(math.sqrt(max(cov[2 * M, 2 * M], 0.0))),
         tilt_deg=tilt_deg, tilt_std_deg=tilt_std, poses=all_poses,
         rms_pixel=float(np.sqrt(np.mean(pix**2))) if len(pix) else math.nan,
         rms_range_m=float(np.sqrt(np.mean(rr**2))) if len(rr) else math.nan,
         outliers=int((np.abs(np.concatenate([pix / cfg.pixel_std, rr / cfg.range_std])) > 5).sum()),
-        frames_used=len(frames_used), unmatched=int(unmatched), observations=K, config=cfg,
-        anchors=dict(anchors), wall_time_s=time.perf_counter() - t0,
+        frames_used=len(frames_used), unmatched=int(seen.unmatched), observations=K, config=cfg,
+        anchors=dict(run.anchors), wall_time_s=time.perf_counter() - run.t0,
     )
 
 

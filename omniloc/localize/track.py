@@ -256,9 +256,35 @@ def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: 
     InputError
         When the camera does not sit below the world's ceiling.
     """
-    from ..validate import check_int
     from ..vision.detect import detect
     from .estimate import estimate_pose
+
+    camera, readers, options = _checked(sequence, world, camera, readers)
+    n = len(sequence)
+    rows = _Rows(n)
+    tracker = ConstantVelocityFilter(params) if smooth else None
+    start = time.perf_counter()
+    for i, frame, dt in _frames(sequence, readers):
+        rows.read_s += dt
+        t0 = time.perf_counter()
+        t = float(sequence.times[i])
+        fix = None
+        if isinstance(frame, Exception):
+            rows.errors[i] = str(frame)
+        else:
+            detections = detect(frame[0], frame[1], camera.K, **options)
+            fix = estimate_pose(detections, world, camera, method=method)
+            rows.add_fix(i, fix, detections, raw=tracker is None)
+        if tracker is not None:
+            rows.add_filtered(i, t, tracker, fix)
+        rows.frame_s[i] = time.perf_counter() - t0
+    return Trajectory(np.array(sequence.times), rows.pose, rows.std, rows.ok, tuple(rows.codes), tuple(rows.errors),
+                      rows.frame_s, rows.read_s, time.perf_counter() - start, bool(smooth))
+
+
+def _checked(sequence, world, camera, readers):
+    """(camera, readers, detect options) after checking the arguments of :func:`locate_sequence`."""
+    from ..validate import check_int
 
     if not all(hasattr(sequence, name) for name in ("frame", "times", "camera", "__len__")):
         raise InputTypeError(f"sequence: expected an omniloc Sequence (open_sequence), got {type(sequence).__name__}")
@@ -268,43 +294,39 @@ def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: 
     if not ceiling > 0:
         raise InputError(f"camera: it sits {camera.T_robot_camera[2, 3]:g} m above the floor, not below the "
                          f"world's ceiling at {world.room.height:g} m")
-    n = len(sequence)
-    pose = np.full((n, 3), np.nan)
-    std = np.full((n, 3), np.nan)
-    ok = np.zeros(n, dtype=bool)
-    codes, errors = [""] * n, [""] * n
-    tracker = ConstantVelocityFilter(params) if smooth else None
-    options = {"ceiling_distance_m": ceiling, "rings": world.ring_counts}
-    read_s = 0.0
-    frame_s = np.zeros(n)
-    start = time.perf_counter()
-    for i, frame, dt in _frames(sequence, readers):
-        read_s += dt
-        t0 = time.perf_counter()
-        t = float(sequence.times[i])
-        if isinstance(frame, Exception):
-            errors[i] = str(frame)
+    return camera, readers, {"ceiling_distance_m": ceiling, "rings": world.ring_counts}
+
+
+class _Rows:
+    """The columns of a Trajectory being filled frame by frame."""
+
+    def __init__(self, n: int):
+        self.pose = np.full((n, 3), np.nan)
+        self.std = np.full((n, 3), np.nan)
+        self.ok = np.zeros(n, dtype=bool)
+        self.codes, self.errors = [""] * n, [""] * n
+        self.frame_s = np.zeros(n)
+        self.read_s = 0.0
+
+    def add_fix(self, i: int, fix, detections, raw: bool) -> None:
+        """Frame ``i``'s fix (its pose too when ``raw``), or why there is none."""
+        if fix.ok:
+            self.codes[i] = " ".join(fix.codes_used)
+            self.ok[i] = True
+            if raw:
+                self.pose[i] = fix.x, fix.y, fix.theta
+                self.std[i] = fix.std
         else:
-            detections = detect(frame[0], frame[1], camera.K, **options)
-            fix = estimate_pose(detections, world, camera, method=method)
-            if fix.ok:
-                codes[i] = " ".join(fix.codes_used)
-                ok[i] = True
-                if tracker is None:
-                    pose[i] = fix.x, fix.y, fix.theta
-                    std[i] = fix.std
-            else:
-                codes[i] = " ".join(d.code for d in detections)
-                errors[i] = fix.reason
-        if tracker is not None:
-            if ok[i]:
-                ok[i] = tracker.update(t, fix)
-                if not ok[i]:
-                    errors[i] = "fix rejected by the filter (outlier)"
-            else:
-                tracker.predict(t)
-            if tracker.initialized:
-                pose[i], std[i] = tracker.pose()
-        frame_s[i] = time.perf_counter() - t0
-    return Trajectory(np.array(sequence.times), pose, std, ok, tuple(codes), tuple(errors), frame_s, read_s,
-                      time.perf_counter() - start, bool(smooth))
+            self.codes[i] = " ".join(d.code for d in detections)
+            self.errors[i] = fix.reason
+
+    def add_filtered(self, i: int, t: float, tracker, fix) -> None:
+        """Fuse frame ``i``'s fix at ``t`` [s] (or predict to ``t``) and keep the filter's pose."""
+        if self.ok[i]:
+            self.ok[i] = tracker.update(t, fix)
+            if not self.ok[i]:
+                self.errors[i] = "fix rejected by the filter (outlier)"
+        else:
+            tracker.predict(t)
+        if tracker.initialized:
+            self.pose[i], self.std[i] = tracker.pose()

@@ -592,76 +592,107 @@ def simulate(world: World, config: SimConfig, render_options: dict | None = None
     """
     check_start_and_target(world, config)
     from .. import _compile
+    from ..deploy.map_error import believed_map, localizer_config
 
     compile0 = _compile.seconds()
-    from ..control.controllers import make_controller
-    from ..control.kinematics import wheel_matrix
-    from ..control.motors import Drive
-    from ..control.odometry import Odometry
-    from ..deploy.map_error import believed_map, localizer_config
-    from ..localize.ekf import make_estimator
-
     belief = believed_map(world, config.map_error_m, config.seed, map_world)
     loc_config = localizer_config(config.map_error_m)  # the robot knows how far off its map is
     render_rng, slip_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(2))
-    per_frame = config.physics_rate / config.camera_rate
-    drive = Drive(world.robot, config.start, dt=1.0 / config.physics_rate, max_steps=int(math.ceil(per_frame)) + 1)
-    odometry = Odometry(world.robot, config.effective_slip_std, slip_rng)
-    estimator = make_estimator(config.estimator)
-    controller = make_controller(config.controller, config.target, world.robot)
-    W = wheel_matrix(world.robot)[0]
-    n_frames = int(math.floor(config.max_time_s * config.camera_rate + 1e-9)) + 1
     eyes = _Camera(world, config, render_options or {}, detect_options or {}, belief, loc_config)
-    record, referee = _Recorder(config), _Referee(config, n_frames)
-    fixes, step = 0, 0
+    loop = _Loop(world, config, eyes, render_rng, slip_rng)
     try:
-        drive.run(np.zeros(3), 0)
-        odometry.delta(np.zeros((0, 3)))
-        eyes.warm_up(config.start)
+        loop.warm_up()
         wall0 = time.perf_counter()
         compile_loop0 = _compile.seconds()
-        frame = eyes.take(drive.state[:3].copy(), render_rng) if eyes.pipelined else None
-        for k in range(n_frames):
-            t = step / config.physics_rate
-            pose, wheels = drive.state[:3].copy(), drive.state[3:6].copy()
-            prior = estimator.pose if estimator.initialized else None
-            if not eyes.pipelined:  # the fix of this frame steers from now on
-                detections, fix, dt_detect, dt_estimate = eyes.look(eyes.take(pose, render_rng), prior)
-                if fix.ok:
-                    estimator.update(fix)
-            stage_before = controller.stage
-            twist = controller.command(estimator.x) if estimator.initialized else np.zeros(3)
-            if eyes.pipelined:  # look at this frame while the robot moves on and the next frame is taken
-                job = eyes.look_later(frame, prior)
-            next_step = int(math.floor((k + 1) * per_frame + 1e-9))
-            increments = drive.run(W @ twist, next_step - step)
-            if eyes.pipelined:
-                if k < n_frames - 1:
-                    frame = eyes.take(drive.state[:3].copy(), render_rng)
-                detections, fix, dt_detect, dt_estimate = eyes.collect(job)
-                if fix.ok:  # fused at t_k, the time of its frame: the estimator has not moved on yet
-                    estimator.update(fix)
-            eyes.count(dt_detect, dt_estimate)
-            fixes += bool(fix.ok)
-            est = tuple(float(v) for v in estimator.x) if estimator.initialized else _NAN3
-            record.frame(t, pose, est, fix, wheels, twist, detections, controller.stage)
-            record.checkpoint(k, t, pose, est, stage_before, controller.stage, estimator.initialized)
-            # the robot has already been moved on speculatively: when the run ends here, that is discarded
-            ending = referee.verdict(k, t, pose, fix, len(detections), controller.done)
+        loop.begin()
+        for k in range(loop.n_frames):
+            ending = loop.frame(k)
             if ending is not None:
                 break
-            # the odometry of the step the robot has made carries the estimate to the next frame
-            step = next_step
-            estimator.predict(odometry.delta(increments))
     finally:
         eyes.close()
     compiled_in_loop = _compile.seconds() - compile_loop0  # kernels no warm-up reached: not the loop's time
     wall = time.perf_counter() - wall0 - compiled_in_loop
-    checkpoints, trace = record.finish()
+    checkpoints, trace = loop.record.finish()
     status, reason = ending
     return SimResult(config, status, reason, checkpoints, trace, float(trace.t[-1]), wall,
-                     len(trace.t), fixes, world, eyes.timing(wall), belief,
+                     len(trace.t), loop.fixes, world, eyes.timing(wall), belief,
                      _compile.seconds() - compile0 + _compile.take_ahead())
+
+
+class _Loop:
+    """The closed loop's moving parts (wheels, odometry, estimator, controller, records), one camera frame at a time.
+
+    Frame ``k`` is taken at physics step ``step``; the robot then drives on to the
+    next frame's step under the command computed from the estimate.
+    """
+
+    def __init__(self, world: World, config: SimConfig, eyes: _Camera, render_rng, slip_rng):
+        from ..control.controllers import make_controller
+        from ..control.kinematics import wheel_matrix
+        from ..control.motors import Drive
+        from ..control.odometry import Odometry
+        from ..localize.ekf import make_estimator
+
+        self.config, self.eyes, self._render_rng = config, eyes, render_rng
+        self.per_frame = config.physics_rate / config.camera_rate  # physics steps per frame
+        self.drive = Drive(world.robot, config.start, dt=1.0 / config.physics_rate,
+                           max_steps=int(math.ceil(self.per_frame)) + 1)
+        self.odometry = Odometry(world.robot, config.effective_slip_std, slip_rng)
+        self.estimator = make_estimator(config.estimator)
+        self.controller = make_controller(config.controller, config.target, world.robot)
+        self.W = wheel_matrix(world.robot)[0]
+        self.n_frames = int(math.floor(config.max_time_s * config.camera_rate + 1e-9)) + 1
+        self.record, self.referee = _Recorder(config), _Referee(config, self.n_frames)
+        self.fixes, self.step, self._frame = 0, 0, None
+
+    def warm_up(self) -> None:
+        """Load the wheel, odometry and camera kernels (before the clock starts)."""
+        self.drive.run(np.zeros(3), 0)
+        self.odometry.delta(np.zeros((0, 3)))
+        self.eyes.warm_up(self.config.start)
+
+    def begin(self) -> None:
+        """Take the first frame ahead when detection runs one frame behind."""
+        if self.eyes.pipelined:
+            self._frame = self.eyes.take(self.drive.state[:3].copy(), self._render_rng)
+
+    def _fuse(self, detections_fix) -> tuple:
+        detections, fix, dt_detect, dt_estimate = detections_fix
+        if fix.ok:
+            self.estimator.update(fix)
+        self.eyes.count(dt_detect, dt_estimate)
+        return detections, fix
+
+    def frame(self, k: int):
+        """Run frame ``k``: see, steer, drive to the next frame, record; ``(status, reason)`` when the run ends."""
+        eyes, est_filter, controller = self.eyes, self.estimator, self.controller
+        t = self.step / self.config.physics_rate
+        pose, wheels = self.drive.state[:3].copy(), self.drive.state[3:6].copy()
+        prior = est_filter.pose if est_filter.initialized else None
+        if not eyes.pipelined:  # the fix of this frame steers from now on
+            detections, fix = self._fuse(eyes.look(eyes.take(pose, self._render_rng), prior))
+        stage_before = controller.stage
+        twist = controller.command(est_filter.x) if est_filter.initialized else np.zeros(3)
+        if eyes.pipelined:  # look at this frame while the robot moves on and the next frame is taken
+            job = eyes.look_later(self._frame, prior)
+        next_step = int(math.floor((k + 1) * self.per_frame + 1e-9))
+        increments = self.drive.run(self.W @ twist, next_step - self.step)
+        if eyes.pipelined:
+            if k < self.n_frames - 1:
+                self._frame = eyes.take(self.drive.state[:3].copy(), self._render_rng)
+            # fused at t_k, the time of its frame: the estimator has not moved on yet
+            detections, fix = self._fuse(eyes.collect(job))
+        self.fixes += bool(fix.ok)
+        est = tuple(float(v) for v in est_filter.x) if est_filter.initialized else _NAN3
+        self.record.frame(t, pose, est, fix, wheels, twist, detections, controller.stage)
+        self.record.checkpoint(k, t, pose, est, stage_before, controller.stage, est_filter.initialized)
+        # the robot has already been moved on speculatively: when the run ends here, that is discarded
+        ending = self.referee.verdict(k, t, pose, fix, len(detections), controller.done)
+        if ending is None:  # the odometry of the step the robot has made carries the estimate to the next frame
+            self.step = next_step
+            est_filter.predict(self.odometry.delta(increments))
+        return ending
 
 
 # --------------------------------------------------------------------------- output

@@ -8,7 +8,7 @@ Pipeline of :func:`estimate_pose`:
 2. **Attitude.** The ceiling-plane normals the detector measured (each beacon's
    local depth-plane fit) are averaged into the world's up direction in the
    camera frame; the camera's actual roll and pitch relative to its nominal
-   mount follow (:mod:`omniloc.tilt`), and every bearing and 3-D point is
+   mount follow (:mod:`omniloc.localize.tilt`), and every bearing and 3-D point is
    rotated into the *levelled* robot frame. Without normals, the plane through
    three or more beacon points is used; without either, the nominal mount.
 3. **Ranges and height.** In the levelled frame each measured beacon point's z
@@ -33,13 +33,13 @@ Pipeline of :func:`estimate_pose`:
        map (per-beacon 2 x 2 information from pixel noise and the uncertainty
        of ``h``), starting from the closed-form alignment. Needs 2 beacons.
    ``"lsq"``
-       Range least squares (:func:`omniloc.trilateration.multilaterate`) of the
+       Range least squares (:func:`omniloc.localize.trilateration.multilaterate`) of the
        optical centre over all beacons with a range, horizontal ranges
        ``sqrt(range**2 - h**2)`` weighted by their variance; heading from the
        bearings. Needs 3.
    ``"paper"``
        The triple of beacons with ranges with the smallest DOP, the paper's
-       closed form (:func:`omniloc.trilateration.trilaterate`) on their 3-D
+       closed form (:func:`omniloc.localize.trilateration.trilaterate`) on their 3-D
        ranges (equal to horizontal ranges, docs/paper.md), heading from the
        triple's bearings. Needs 3.
    ``"best"`` (default)

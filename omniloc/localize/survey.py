@@ -57,7 +57,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry.camera import Camera, rotation_x, rotation_y
-from ..geometry.se2 import wrap_angle
+from ..geometry.se2 import apply, wrap_angle
 from ..world.model import World
 
 __all__ = ["SurveyConfig", "Survey", "SurveyError", "survey", "LOSSES"]
@@ -549,11 +549,6 @@ def _rigid(src, dst, w=None):
     return align_2d(src, dst, w)
 
 
-def _apply(pose, xy):
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return xy @ np.array([[c, s], [-s, c]]) + pose[:2]
-
-
 def _robust_alignment(xy, nominal_xy):
     """Rigid pose taking surveyed ``xy`` onto the nominal map, leaving out beacons far off the rest.
 
@@ -564,7 +559,7 @@ def _robust_alignment(xy, nominal_xy):
     keep = np.ones(len(xy), dtype=bool)
     pose = _rigid(xy, nominal_xy)
     for _ in range(10):
-        r = np.hypot(*(_apply(pose, xy) - nominal_xy).T)
+        r = np.hypot(*(apply(pose, xy) - nominal_xy).T)
         sigma = float(np.median(r[keep])) / 1.1774
         now = r <= max(3.5 * sigma, 1e-6)
         if now.sum() < 2 or np.array_equal(now, keep):
@@ -690,7 +685,7 @@ def _gauge(bxy, est_idx, anchors, nominal_xy):
     if anchors:
         (a, axy), = anchors.items()
         k = est_idx.index(a)
-        g = np.array([*(np.array(axy) - (_apply(g, bxy[k : k + 1])[0] - g[:2])), g[2]])
+        g = np.array([*(np.array(axy) - (apply(g, bxy[k : k + 1])[0] - g[:2])), g[2]])
     return g
 
 
@@ -710,7 +705,7 @@ def _finish(res, pb, frames_used, run: _Run, seen: _Seen) -> Survey:
     ei = np.array(est_idx)
     g = _gauge(bxy, est_idx, run.anchors, nominal_xy)
     xy = nominal_xy.copy()
-    xy[ei] = _apply(g, bxy)
+    xy[ei] = apply(g, bxy)
     std = np.full((N, 2), np.nan)
     c, s = math.cos(g[2]), math.sin(g[2])
     Rg = np.array([[c, -s], [s, c]])
@@ -720,7 +715,7 @@ def _finish(res, pb, frames_used, run: _Run, seen: _Seen) -> Survey:
     moved_mask = np.zeros(N, dtype=bool)
     moved_mask[ei] = _moved(xy[ei], nominal_xy[ei], std[ei], cfg)
     all_poses = np.full((run.n_frames, 3), np.nan)
-    all_poses[frames_used] = np.column_stack([_apply(g, poses[:, :2]), wrap_angle(poses[:, 2] + g[2])])
+    all_poses[frames_used] = np.column_stack([apply(g, poses[:, :2]), wrap_angle(poses[:, 2] + g[2])])
     # the mount tilt relative to the nominal camera's own tilt, composed to first order (small angles)
     tilt_deg = tuple(float(a) for a in np.add(nominal.camera.tilt_deg, np.add(run.tilt_nominal, np.degrees(tilt)))) \
         if cfg.estimate_tilt else tuple(nominal.camera.tilt_deg)

@@ -7,7 +7,7 @@ every beacon's apparent position by about 7 cm. The depth image sees the
 ceiling plane, whose unit normal in the camera frame is the world's "up"
 direction: from it the tilt follows on every frame.
 
-The tilt is expressed as the mount error of :meth:`omniloc.render.camera.Camera.with_tilt`:
+The tilt is expressed as the mount error of :meth:`omniloc.geometry.camera.Camera.with_tilt`:
 ``R_true = Rx(roll) @ Ry(pitch) @ R_nominal`` with ``R_nominal`` the rotation of
 ``T_robot_camera``. Any attitude can be written so; a yaw about the vertical
 cannot be seen in a plane normal and ends up in the heading estimate.

@@ -51,7 +51,7 @@ class EvalConfig:
         Camera mount error (roll, pitch) [degrees] that the renderer applies and
         the estimator is not told about.
     method : str
-        Localization method (:func:`omniloc.localization.estimate_pose`).
+        Localization method (:func:`omniloc.localize.estimate.estimate_pose`).
     seed : int
         Seed of every noise draw.
     map_error_m : float

@@ -8,7 +8,7 @@ Pipeline of :func:`estimate_pose`:
 2. **Attitude.** The ceiling-plane normals the detector measured (each beacon's
    local depth-plane fit) are averaged into the world's up direction in the
    camera frame; the camera's actual roll and pitch relative to its nominal
-   mount follow (:mod:`omniloc.tilt`), and every bearing and 3-D point is
+   mount follow (:mod:`omniloc.localize.tilt`), and every bearing and 3-D point is
    rotated into the *levelled* robot frame. Without normals, the plane through
    three or more beacon points is used; without either, the nominal mount.
 3. **Ranges and height.** In the levelled frame each measured beacon point's z
@@ -33,13 +33,13 @@ Pipeline of :func:`estimate_pose`:
        map (per-beacon 2 x 2 information from pixel noise and the uncertainty
        of ``h``), starting from the closed-form alignment. Needs 2 beacons.
    ``"lsq"``
-       Range least squares (:func:`omniloc.trilateration.multilaterate`) of the
+       Range least squares (:func:`omniloc.localize.trilateration.multilaterate`) of the
        optical centre over all beacons with a range, horizontal ranges
        ``sqrt(range**2 - h**2)`` weighted by their variance; heading from the
        bearings. Needs 3.
    ``"paper"``
        The triple of beacons with ranges with the smallest DOP, the paper's
-       closed form (:func:`omniloc.trilateration.trilaterate`) on their 3-D
+       closed form (:func:`omniloc.localize.trilateration.trilaterate`) on their 3-D
        ranges (equal to horizontal ranges, docs/paper.md), heading from the
        triple's bearings. Needs 3.
    ``"best"`` (default)
@@ -72,7 +72,7 @@ from .._jit import njit
 from ..geometry.se2 import wrap_angle
 from .alignment import align_unchecked, refine_kernel
 from .association import MAX_HYPOTHESES, hypotheses, inliers, map_index
-from .tilt import plane_normal
+from .tilt import levelling_kernel, plane_normal, up_kernel
 from .trilateration import (
     MIN_FLATNESS,
     DegenerateGeometryError,
@@ -365,38 +365,58 @@ class _Levelled(NamedTuple):
     h_std: float  # [m]
 
 
+class _Ceiling(NamedTuple):
+    """What the ceiling distance is checked and averaged against (inputs of :func:`_ceiling_kernel`)."""
+
+    h0: float  # the map's camera-to-ceiling distance [m]
+    tolerance: float  # largest |z - median| of a range that is kept [m]
+    w_range: float  # weight of one levelled z [1/m^2]
+    w_map: float  # weight of h0 [1/m^2]
+
+
+class _LevelOut(NamedTuple):
+    """Arrays :func:`_ceiling_kernel` fills, one row per detection."""
+
+    src: np.ndarray  # (n, 2)
+    nL: np.ndarray  # (n, 2)
+    good: np.ndarray  # (n,) bool
+    bad_range: np.ndarray  # (n,) bool
+
+
 def _level(meas: _Measurements, R_rc, t_rc, h0: float, cfg: LocalizerConfig) -> _Levelled:
     """Attitude from the normals (or the plane through the points), levelled bearings, ceiling
-    distance and the range check, in one compiled pass."""
+    distance and the range check: :func:`omniloc.localize.tilt.up_kernel`,
+    :func:`~omniloc.localize.tilt.levelling_kernel`, then :func:`_ceiling_kernel`."""
+    R_rc = np.ascontiguousarray(R_rc)
     ref_up = np.ascontiguousarray(R_rc[2, :])  # nominal up, camera frame
     has_n = np.isfinite(meas.normal[:, 0])
-    fallback_up = ref_up
-    measured_plane = False
-    if not has_n.any() and meas.has_point.sum() >= 3:
-        try:
-            cand = plane_normal(meas.point[meas.has_point])
-            if cand @ ref_up >= math.cos(math.radians(cfg.max_tilt_deg)):
-                fallback_up, measured_plane = cand, True
-        except ValueError:
-            pass
+    cos_max = math.cos(math.radians(cfg.max_tilt_deg))
     n = len(meas.range)
-    src = np.empty((n, 2))
-    nL = np.empty((n, 2))
-    good = np.empty(n, dtype=np.bool_)
-    bad_range = np.empty(n, dtype=np.bool_)
-    n_used, roll, pitch, tilt_std, h, h_std = _level_kernel(
-        meas.bearing, meas.point, meas.has_point, meas.normal, has_n, meas.n_pixels, np.ascontiguousarray(R_rc),
-        np.ascontiguousarray(t_rc), h0, math.cos(math.radians(cfg.max_tilt_deg)),
-        max(cfg.range_tolerance, 3 * cfg.range_std), 1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2,
-        ref_up, fallback_up, src, nL, good, bad_range,
-    )
+    used = np.empty(n, dtype=np.bool_)
+    n_used, up, tilt_std = up_kernel(meas.normal, np.where(has_n, meas.n_pixels, 0.0), ref_up, cos_max, used)
+    measured_plane = False
+    if n_used == 0:
+        up = ref_up
+        if not has_n.any() and meas.has_point.sum() >= 3:
+            try:
+                cand = plane_normal(meas.point[meas.has_point])
+                if cand @ ref_up >= cos_max:
+                    up, measured_plane = np.ascontiguousarray(cand), True
+            except ValueError:
+                pass
+    RL = np.empty((3, 3))
+    roll, pitch = levelling_kernel(up, R_rc, RL)
+    out = _LevelOut(np.empty((n, 2)), np.empty((n, 2)), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_))
+    ceiling = _Ceiling(h0, max(cfg.range_tolerance, 3 * cfg.range_std), 1.0 / cfg.range_std**2,
+                       1.0 / cfg.height_prior_std**2)
+    h, h_std = _ceiling_kernel(meas.bearing, meas.point, meas.has_point, RL, np.ascontiguousarray(t_rc), ceiling, out)
     if n_used == 0 and not measured_plane:
         tilt = (0.0, 0.0)
         tilt_std = math.radians(cfg.max_tilt_deg) / 3  # nothing measured it: as much as allowed
     else:
         tilt = (math.degrees(roll), math.degrees(pitch))
     tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, math.radians(cfg.tilt_std_floor_deg))
-    return _Levelled(src, nL, good, bad_range, tilt, tilt_std, h, h_std)
+    return _Levelled(out.src, out.nL, out.good, out.bad_range, tilt, tilt_std, h, h_std)
 
 
 # --------------------------------------------------------------------------- main
@@ -435,6 +455,53 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         For an unknown method or malformed input (a detection with a
         non-finite bearing, a camera above the ceiling, a bad prior).
     """
+    dets, name, cam = _checked(detections, world, camera, method)
+    cfg = _DEFAULT_CONFIG if config is None else config
+    prior_pose = _prior_pose(prior)
+    index, map_xy, by_code, code_ids = _map_of(world)
+    if not dets:
+        return _fail(name, "no beacons detected")
+
+    # ---- gather the detections whose code is in the map, level them
+    known = [(i, d) for i, d in enumerate(dets) if d.code in index]
+    if not known:
+        seen = sorted({str(d.code) for d in dets})
+        return _fail(name, f"none of the detected beacons ({', '.join(seen)}) is in the map")
+    codes = [d.code for _, d in known]
+    meas = _measurements(known)
+    lev = _level(meas, cam.R_rc, cam.t_rc, cam.h0, cfg)
+    sig_lat = cfg.pixel_std / cam.focal * lev.h
+    idx = np.flatnonzero(lev.good)
+    if len(idx) < 2:
+        return _fail(name, _too_few(name, [codes[i] for i in idx], lev.bad_range), lev.tilt)
+
+    # ---- association and consensus
+    assoc = _associate([codes[i] for i in idx], index, lev.src[idx], (map_xy, by_code, code_ids),
+                       max(cfg.outlier_threshold, 6 * sig_lat), prior_pose, cfg.prior_gate)
+    if isinstance(assoc, str):
+        return _fail(name, assoc, lev.tilt)
+    sel, mapi, pose0 = assoc
+    det_i = idx[sel]
+
+    common = _Common(lev.src, lev.nL, meas.range, meas.has_point, lev.h, lev.h_std, sig_lat, lev.tilt_std,
+                     cfg.range_std, cam.t_rc, codes, lev.tilt)
+    if name == "pose":
+        return _fix_pose(common, det_i, mapi, map_xy, pose0)
+    return _fix_range(common, det_i, mapi, map_xy, pose0, name)
+
+
+class _Mount(NamedTuple):
+    """The camera as the localizer uses it."""
+
+    R_rc: np.ndarray  # (3, 3) nominal mount rotation, camera axes in the robot frame
+    t_rc: np.ndarray  # (3,) optical centre in the robot frame [m]
+    h0: float  # the map's camera-to-ceiling distance [m]
+    focal: float  # mean focal length [px]
+
+
+def _checked(detections, world, camera, method):
+    """(detections as a list, the method's name, the camera's _Mount) after checking the inputs'
+    types and values; InputTypeError or InputError naming the first bad one."""
     from ..errors import InputTypeError
 
     if isinstance(detections, (str, bytes)) or not hasattr(detections, "__iter__"):
@@ -447,57 +514,18 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         raise InputTypeError(f"world: expected an omniloc World, got {type(world).__name__}")
     if not isinstance(method, str) or method not in METHODS:
         raise InputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    cfg = _DEFAULT_CONFIG if config is None else config
-    name = _BEST if method == "best" else method
     T = getattr(camera, "T_robot_camera", None)
     K = getattr(camera, "K", None)
     if T is None or K is None:
         raise InputError(f"camera: expected an omniloc Camera (with K and T_robot_camera), got {type(camera).__name__}")
-    R_rc = T[:3, :3]
     t_rc = T[:3, 3]
     h0 = float(world.room.height - t_rc[2])
     if not h0 > 0:
         raise InputError(
             f"camera: optical centre at {t_rc[2]:g} m is not below the ceiling (room.height = {world.room.height:g} m)"
         )
-    focal = 0.5 * float(K[0, 0] + K[1, 1])
-    prior_pose = _prior_pose(prior)
-
-    index, map_xy, by_code, code_ids = _map_of(world)
-    dets = list(detections)
-    if not dets:
-        return _fail(name, "no beacons detected")
-
-    # ---- gather the detections whose code is in the map
-    known = [(i, d) for i, d in enumerate(dets) if d.code in index]
-    if not known:
-        seen = sorted({str(d.code) for d in dets})
-        return _fail(name, f"none of the detected beacons ({', '.join(seen)}) is in the map")
-    codes = [d.code for _, d in known]
-    meas = _measurements(known)
-    lev = _level(meas, R_rc, t_rc, h0, cfg)
-    good, bad_range, tilt, h = lev.good, lev.bad_range, lev.tilt, lev.h
-    src, nL, tilt_std, h_std = lev.src, lev.nL, lev.tilt_std, lev.h_std
-    rng, has_pt = meas.range, meas.has_point
-    sig_lat = cfg.pixel_std / focal * h
-    thr = max(cfg.outlier_threshold, 6 * sig_lat)
-
-    idx = np.flatnonzero(good)
-    if len(idx) < 2:
-        return _fail(name, _too_few(name, [codes[i] for i in idx], bad_range), tilt)
-
-    # ---- association and consensus
-    assoc = _associate([codes[i] for i in idx], index, src[idx], (map_xy, by_code, code_ids), thr, prior_pose,
-                       cfg.prior_gate)
-    if isinstance(assoc, str):
-        return _fail(name, assoc, tilt)
-    sel, mapi, pose0 = assoc
-    det_i = idx[sel]
-
-    common = _Common(src, nL, rng, has_pt, h, h_std, sig_lat, tilt_std, cfg.range_std, t_rc, codes, tilt)
-    if name == "pose":
-        return _fix_pose(common, det_i, mapi, map_xy, pose0)
-    return _fix_range(common, det_i, mapi, map_xy, pose0, name)
+    name = _BEST if method == "best" else method
+    return detections, name, _Mount(T[:3, :3], t_rc, h0, 0.5 * float(K[0, 0] + K[1, 1]))
 
 
 def _too_few(name, codes_ok, bad_range) -> str:
@@ -694,6 +722,7 @@ def _heading_at(m, q):
 
 
 def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
+    """The ``"lsq"`` or ``"paper"`` fix: the optical centre from ranges, the heading from bearings."""
     with_r = cm.has_pt[det_i]
     ri = det_i[with_r]
     rj = mapi[with_r]
@@ -707,59 +736,25 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
         )
     R = cm.rng[ri]
     Q = map_xy[rj]
-    h = cm.h
-    d = np.sqrt(np.maximum(R**2 - h**2, 0.0))
-    off = cm.t_rc[:2]
-    c0, s0 = math.cos(pose0[2]), math.sin(pose0[2])
-    cam0 = pose0[:2] + np.array([c0 * off[0] - s0 * off[1], s0 * off[0] + c0 * off[1]])
-    if name == "paper":
-        if len(ri) > 3:
-            triples = np.array(list(itertools.combinations(range(len(ri)), 3)))
-            anchors3 = np.concatenate([Q[triples], np.full(triples.shape + (1,), h)], axis=-1)
-            ok = triangle_flatness(Q[triples]) >= MIN_FLATNESS
-            dops = np.where(ok, dop(anchors3, np.append(cam0, 0.0)[None, :]), np.inf)
-            k = int(np.argmin(dops))
-            use = triples[k]
-        else:
-            use = np.arange(3)
-        try:
+    d = np.sqrt(np.maximum(R**2 - cm.h**2, 0.0))  # horizontal ranges [m]
+    try:
+        if name == "paper":
+            use = _best_triple(Q, _centre_of(pose0, cm.t_rc[:2]), cm.h)
             cam = trilaterate(Q[use], R[use])
-        except DegenerateGeometryError:
-            return _fail(name, "the beacons with ranges are collinear", cm.tilt)
-        cov_c = trilateration_covariance(Q[use], R[use], cm.range_std)
-        head_i = ri[use]
-        qh = Q[use]
-        rr = np.hypot(*(Q[use] - cam).T) - d[use]
-        used_i = ri[use]
-    else:
-        dmin = 0.05 * h
-        dd = np.maximum(d, dmin)
-        sig = cm.range_std * R / dd  # std of the horizontal range
-        w = 1.0 / sig**2
-        try:
+            cov_c = trilateration_covariance(Q[use], R[use], cm.range_std)
+            head_i, qh, used_i = ri[use], Q[use], ri[use]
+            rr = np.hypot(*(Q[use] - cam).T) - d[use]
+        else:
+            sig = cm.range_std * R / np.maximum(d, 0.05 * cm.h)  # std of the horizontal range
+            w = 1.0 / sig**2
             cam, cov_c = multilaterate_unchecked(Q, d, w / w.max(), sig)
-        except DegenerateGeometryError:
-            return _fail(name, "the beacons with ranges are collinear", cm.tilt)
-        head_i = det_i
-        qh = map_xy[mapi]
-        rr = np.hypot(*(Q - cam).T) - d
-        used_i = ri
+            head_i, qh, used_i = det_i, map_xy[mapi], ri
+            rr = np.hypot(*(Q - cam).T) - d
+    except DegenerateGeometryError:
+        return _fail(name, "the beacons with ranges are collinear", cm.tilt)
     if not np.all(np.isfinite(cam)):
         return _fail(name, "the range solution is not finite", cm.tilt)
-    m = cm.src[head_i] - off
-    th, grad = _heading_at(m, qh - cam)
-    var_th = cm.sig_lat**2 / float(((qh - cam) ** 2).sum()) + float(grad @ cov_c @ grad)
-    c, s = math.cos(th), math.sin(th)
-    Roff = np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
-    xy = cam - Roff
-    # covariance of (x, y, theta): (cam, theta) -> robot
-    cov3 = np.zeros((3, 3))
-    cov3[:2, :2] = cov_c
-    cov3[:2, 2] = cov3[2, :2] = cov_c @ grad
-    cov3[2, 2] = var_th
-    Jr = np.eye(3)
-    Jr[:2, 2] = [s * off[0] + c * off[1], -(c * off[0] - s * off[1])]
-    cov3 = Jr @ cov3 @ Jr.T
+    xy, th, cov3 = _robot_pose(cm, cam, cov_c, cm.src[head_i], qh)
     return PoseFix(
         ok=True,
         x=float(xy[0]),
@@ -772,6 +767,40 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
         tilt_deg=cm.tilt,
     )
 
+
+def _centre_of(pose, off):
+    """World position (2,) [m] of the point at robot-frame offset ``off`` (2,) for robot pose (x, y, theta)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return pose[:2] + np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+
+
+def _best_triple(Q, cam0, h):
+    """Indices (3,) of the three anchors Q (n, 2) [m] with the smallest DOP seen from ``cam0`` (the first three when n == 3)."""
+    if len(Q) == 3:
+        return np.arange(3)
+    triples = np.array(list(itertools.combinations(range(len(Q)), 3)))
+    anchors3 = np.concatenate([Q[triples], np.full(triples.shape + (1,), h)], axis=-1)
+    ok = triangle_flatness(Q[triples]) >= MIN_FLATNESS
+    dops = np.where(ok, dop(anchors3, np.append(cam0, 0.0)[None, :]), np.inf)
+    return triples[int(np.argmin(dops))]
+
+
+def _robot_pose(cm, cam, cov_c, src, q):
+    """Robot (x, y) [m], heading [rad] and covariance (3, 3) from the optical centre ``cam`` (2,)
+    with covariance ``cov_c`` and the beacons' levelled positions ``src`` matched to map points ``q``."""
+    off = cm.t_rc[:2]
+    th, grad = _heading_at(src - off, q - cam)
+    var_th = cm.sig_lat**2 / float(((q - cam) ** 2).sum()) + float(grad @ cov_c @ grad)
+    c, s = math.cos(th), math.sin(th)
+    xy = cam - np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+    # covariance of (x, y, theta): (cam, theta) -> robot
+    cov3 = np.zeros((3, 3))
+    cov3[:2, :2] = cov_c
+    cov3[:2, 2] = cov3[2, :2] = cov_c @ grad
+    cov3[2, 2] = var_th
+    Jr = np.eye(3)
+    Jr[:2, 2] = [s * off[0] + c * off[1], -(c * off[0] - s * off[1])]
+    return xy, th, Jr @ cov3 @ Jr.T
 
 
 @njit
@@ -791,84 +820,19 @@ def _median_small(a, n):
 
 
 @njit
-def _level_kernel(bear, pts, has_pt, nrm, has_n, npx, R_rc, t_rc, h0, cos_max, tol, wz, wh, ref_up, fallback_up,
-                  src, nL, good, bad_range):
-    """Attitude from the normals, levelled bearings, ceiling distance and range check, in one pass.
+def _ceiling_kernel(bear, pts, has_pt, RL, t_rc, ceiling, out):
+    """Levelled bearings, the ceiling distance and the range check, in one pass.
 
-    Same algorithm as :func:`omniloc.tilt.estimate_up` (two gated passes of a
-    weighted mean) and :func:`omniloc.tilt.levelling_rotation`. Fills ``src``
-    (beacons in the levelled robot frame at the ceiling distance), ``nL``
-    (levelled normalised coordinates), ``good`` and ``bad_range``; returns
-    (normals used, roll, pitch, tilt std, ceiling distance h, its std).
+    A detection is usable (``out.good``) when its levelled bearing points up
+    (z > 0.05 of its length); its levelled z is its camera-to-ceiling distance.
+    A range whose z is further than ``ceiling.tolerance`` from the median of
+    the usable z and ``ceiling.h0`` is wrong (``out.bad_range``, not usable).
+    The distance ``h`` is the weighted mean of the kept z and ``h0``;
+    ``out.src`` is each levelled bearing scaled to ``h`` plus the mount offset.
+    Returns (h [m], its std [m]).
     """
     n = bear.shape[0]
-    ref = ref_up.copy()
-    acc = np.zeros(3)
-    used = np.zeros(n, dtype=np.bool_)
-    now = np.zeros(n, dtype=np.bool_)
-    n_used = 0
-    for _ in range(2):
-        rn = math.sqrt(ref[0] ** 2 + ref[1] ** 2 + ref[2] ** 2)
-        acc[:] = 0.0
-        cnt = 0
-        for i in range(n):
-            now[i] = False
-            if has_n[i] and npx[i] > 0:
-                nn = math.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
-                d = (nrm[i, 0] * ref[0] + nrm[i, 1] * ref[1] + nrm[i, 2] * ref[2]) / rn
-                if d >= cos_max * nn:
-                    for k in range(3):
-                        acc[k] += npx[i] * nrm[i, k] / nn
-                    cnt += 1
-                    now[i] = True
-        if cnt == 0:
-            break
-        n_used = cnt
-        used[:] = now
-        ref[:] = acc
-    up = np.empty(3)
-    tilt_std = np.nan
-    if n_used == 0:
-        up[:] = fallback_up
-    else:
-        up[:] = ref
-    un = math.sqrt(up[0] ** 2 + up[1] ** 2 + up[2] ** 2)
-    for k in range(3):
-        up[k] /= un
-    if n_used >= 2:
-        wsum = 0.0
-        w2 = 0.0
-        spread = 0.0
-        for i in range(n):
-            if used[i]:
-                nn = math.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
-                dev = 0.0
-                for k in range(3):
-                    dev += (nrm[i, k] / nn - up[k]) ** 2
-                wsum += npx[i]
-                w2 += npx[i] ** 2
-                spread += npx[i] * dev
-        spread /= wsum
-        n_eff = wsum * wsum / w2
-        tilt_std = math.sqrt(spread / (2.0 * max(n_eff - 1.0, 1e-9)))
-    # roll, pitch and the levelling rotation RL = Rx(roll) Ry(pitch) R_rc
-    ux = R_rc[0, 0] * up[0] + R_rc[0, 1] * up[1] + R_rc[0, 2] * up[2]
-    uy = R_rc[1, 0] * up[0] + R_rc[1, 1] * up[1] + R_rc[1, 2] * up[2]
-    uz = R_rc[2, 0] * up[0] + R_rc[2, 1] * up[1] + R_rc[2, 2] * up[2]
-    roll = math.asin(max(-1.0, min(1.0, uy)))
-    pitch = math.atan2(-ux, uz)
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    # Rx(roll) @ Ry(pitch), then times R_rc (written out: cheap to compile)
-    T00, T01, T02 = cp, 0.0, sp
-    T10, T11, T12 = sr * sp, cr, -sr * cp
-    T20, T21, T22 = -cr * sp, sr, cr * cp
-    RL = np.empty((3, 3))
-    for j in range(3):
-        RL[0, j] = T00 * R_rc[0, j] + T01 * R_rc[1, j] + T02 * R_rc[2, j]
-        RL[1, j] = T10 * R_rc[0, j] + T11 * R_rc[1, j] + T12 * R_rc[2, j]
-        RL[2, j] = T20 * R_rc[0, j] + T21 * R_rc[1, j] + T22 * R_rc[2, j]
-    # levelled bearings and the z of every point
+    good, bad_range, nL, src = out.good, out.bad_range, out.nL, out.src
     zL = np.empty(n)
     m = 0
     zs = np.empty(n + 1)
@@ -888,20 +852,19 @@ def _level_kernel(bear, pts, has_pt, nrm, has_n, npx, R_rc, t_rc, h0, cos_max, t
         if has_pt[i] and good[i]:
             zs[m] = zL[i]
             m += 1
-    zs[m] = h0
+    zs[m] = ceiling.h0
     med = _median_small(zs, m + 1)
-    num = wh * h0
-    den = wh
+    num = ceiling.w_map * ceiling.h0
+    den = ceiling.w_map
     for i in range(n):
-        bad_range[i] = has_pt[i] and abs(zL[i] - med) > tol
+        bad_range[i] = has_pt[i] and abs(zL[i] - med) > ceiling.tolerance
         if bad_range[i]:
             good[i] = False
         elif has_pt[i] and good[i]:
-            num += wz * zL[i]
-            den += wz
+            num += ceiling.w_range * zL[i]
+            den += ceiling.w_range
     h = num / den
-    h_std = 1.0 / math.sqrt(den)
     for i in range(n):
         src[i, 0] = h * nL[i, 0] + t_rc[0]
         src[i, 1] = h * nL[i, 1] + t_rc[1]
-    return n_used, roll, pitch, tilt_std, h, h_std
+    return h, 1.0 / math.sqrt(den)

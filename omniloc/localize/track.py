@@ -18,14 +18,11 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import InputError, InputTypeError
-from ..geometry.linalg import inv_sym3
-from .ekf import EKFParams, fix_covariance
+from ..geometry.arc import wrap_angle_kernel
+from .ekf import EKFParams
+from .kalman import GatedPoseFilter, fix_measurement
 
 __all__ = ["CVParams", "ConstantVelocityFilter", "Trajectory", "locate_sequence"]
-
-
-def _wrap(a: float) -> float:
-    return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -64,7 +61,7 @@ def _cv_predict(x, P, dt, q_lin, q_ang):
     """
     for i in range(3):
         x[i] += dt * x[i + 3]
-    x[2] = math.pi - (math.pi - x[2]) % (2.0 * math.pi)
+    x[2] = wrap_angle_kernel(x[2])
     # P <- F P F^T: rows then columns i += dt * (i + 3), for i < 3
     for i in range(3):
         for j in range(6):
@@ -80,46 +77,7 @@ def _cv_predict(x, P, dt, q_lin, q_ang):
         P[i + 3, i + 3] += q * dt
 
 
-@njit
-def _cv_update(x, P, z, R, gate):
-    """Fuse the pose measurement z (3,) with covariance R (3, 3), H = [I 0]; False (no change) when gated out."""
-    y = np.empty(3)
-    for i in range(3):
-        y[i] = z[i] - x[i]
-    y[2] = math.pi - (math.pi - y[2]) % (2.0 * math.pi)
-    S = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            S[i, j] = P[i, j] + R[i, j]
-    Sinv = np.empty((3, 3))
-    if inv_sym3(S, Sinv) <= 0.0:  # S is a covariance: positive definite or unusable
-        return False
-    d2 = 0.0
-    for i in range(3):
-        for j in range(3):
-            d2 += y[i] * Sinv[i, j] * y[j]
-    if d2 > gate:
-        return False
-    K = np.zeros((6, 3))  # K = P H^T S^-1 = P[:, :3] S^-1
-    for i in range(6):
-        for j in range(3):
-            for m in range(3):
-                K[i, j] += P[i, m] * Sinv[m, j]
-    for i in range(6):
-        x[i] += K[i, 0] * y[0] + K[i, 1] * y[1] + K[i, 2] * y[2]
-    x[2] = math.pi - (math.pi - x[2]) % (2.0 * math.pi)
-    # Joseph form: A P A^T + K R K^T with A = I - K H
-    A = np.eye(6)
-    for i in range(6):
-        for j in range(3):
-            A[i, j] -= K[i, j]
-    AP = A @ P
-    KR = K @ R
-    P[:, :] = AP @ A.T + KR @ K.T
-    return True
-
-
-class ConstantVelocityFilter:
+class ConstantVelocityFilter(GatedPoseFilter):
     """Kalman filter on the pose and its velocity, (x, y, theta, vx, vy, omega) in the world frame.
 
     Between frames the pose moves at the current velocity; the velocity changes by white
@@ -169,20 +127,15 @@ class ConstantVelocityFilter:
     def update(self, t: float, fix) -> bool:
         """Predict to ``t`` [s] and fuse the pose fix (``x``, ``y``, ``theta``, ``covariance``); True if accepted."""
         p = self.params.ekf
-        R = fix_covariance(fix, p.fix_cov_scale)
-        z = np.array([fix.x, fix.y, _wrap(float(fix.theta))])
+        z, R = fix_measurement(fix, p.fix_cov_scale)
         if self.t is None:
             self._reset(float(t), z, R)
             return True
         self.predict(t)
-        if not _cv_update(self.x, self.P, z, np.ascontiguousarray(R, dtype=np.float64), float(p.gate)):
-            self.rejects += 1
-            if self.rejects >= p.max_rejects:
-                self._reset(float(t), z, R)
-                return True
-            return False
-        self.rejects = 0
-        return True
+        return self._fuse(z, R, p.gate, p.max_rejects, float(t))
+
+    def _restart(self, z, R, t) -> None:
+        self._reset(t, z, R)
 
 
 @dataclass(frozen=True, eq=False)
@@ -303,9 +256,35 @@ def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: 
     InputError
         When the camera does not sit below the world's ceiling.
     """
-    from ..validate import check_int
     from ..vision.detect import detect
     from .estimate import estimate_pose
+
+    camera, readers, options = _checked(sequence, world, camera, readers)
+    n = len(sequence)
+    rows = _Rows(n)
+    tracker = ConstantVelocityFilter(params) if smooth else None
+    start = time.perf_counter()
+    for i, frame, dt in _frames(sequence, readers):
+        rows.read_s += dt
+        t0 = time.perf_counter()
+        t = float(sequence.times[i])
+        fix = None
+        if isinstance(frame, Exception):
+            rows.errors[i] = str(frame)
+        else:
+            detections = detect(frame[0], frame[1], camera.K, distortion=camera.distortion, **options)
+            fix = estimate_pose(detections, world, camera, method=method)
+            rows.add_fix(i, fix, detections, raw=tracker is None)
+        if tracker is not None:
+            rows.add_filtered(i, t, tracker, fix)
+        rows.frame_s[i] = time.perf_counter() - t0
+    return Trajectory(np.array(sequence.times), rows.pose, rows.std, rows.ok, tuple(rows.codes), tuple(rows.errors),
+                      rows.frame_s, rows.read_s, time.perf_counter() - start, bool(smooth))
+
+
+def _checked(sequence, world, camera, readers):
+    """(camera, readers, detect options) after checking the arguments of :func:`locate_sequence`."""
+    from ..validate import check_int
 
     if not all(hasattr(sequence, name) for name in ("frame", "times", "camera", "__len__")):
         raise InputTypeError(f"sequence: expected an omniloc Sequence (open_sequence), got {type(sequence).__name__}")
@@ -315,43 +294,39 @@ def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: 
     if not ceiling > 0:
         raise InputError(f"camera: it sits {camera.T_robot_camera[2, 3]:g} m above the floor, not below the "
                          f"world's ceiling at {world.room.height:g} m")
-    n = len(sequence)
-    pose = np.full((n, 3), np.nan)
-    std = np.full((n, 3), np.nan)
-    ok = np.zeros(n, dtype=bool)
-    codes, errors = [""] * n, [""] * n
-    tracker = ConstantVelocityFilter(params) if smooth else None
-    options = {"ceiling_distance_m": ceiling, "rings": world.ring_counts}
-    read_s = 0.0
-    frame_s = np.zeros(n)
-    start = time.perf_counter()
-    for i, frame, dt in _frames(sequence, readers):
-        read_s += dt
-        t0 = time.perf_counter()
-        t = float(sequence.times[i])
-        if isinstance(frame, Exception):
-            errors[i] = str(frame)
+    return camera, readers, {"ceiling_distance_m": ceiling, "rings": world.ring_counts}
+
+
+class _Rows:
+    """The columns of a Trajectory being filled frame by frame."""
+
+    def __init__(self, n: int):
+        self.pose = np.full((n, 3), np.nan)
+        self.std = np.full((n, 3), np.nan)
+        self.ok = np.zeros(n, dtype=bool)
+        self.codes, self.errors = [""] * n, [""] * n
+        self.frame_s = np.zeros(n)
+        self.read_s = 0.0
+
+    def add_fix(self, i: int, fix, detections, raw: bool) -> None:
+        """Frame ``i``'s fix (its pose too when ``raw``), or why there is none."""
+        if fix.ok:
+            self.codes[i] = " ".join(fix.codes_used)
+            self.ok[i] = True
+            if raw:
+                self.pose[i] = fix.x, fix.y, fix.theta
+                self.std[i] = fix.std
         else:
-            detections = detect(frame[0], frame[1], camera.K, distortion=camera.distortion, **options)
-            fix = estimate_pose(detections, world, camera, method=method)
-            if fix.ok:
-                codes[i] = " ".join(fix.codes_used)
-                ok[i] = True
-                if tracker is None:
-                    pose[i] = fix.x, fix.y, fix.theta
-                    std[i] = fix.std
-            else:
-                codes[i] = " ".join(d.code for d in detections)
-                errors[i] = fix.reason
-        if tracker is not None:
-            if ok[i]:
-                ok[i] = tracker.update(t, fix)
-                if not ok[i]:
-                    errors[i] = "fix rejected by the filter (outlier)"
-            else:
-                tracker.predict(t)
-            if tracker.initialized:
-                pose[i], std[i] = tracker.pose()
-        frame_s[i] = time.perf_counter() - t0
-    return Trajectory(np.array(sequence.times), pose, std, ok, tuple(codes), tuple(errors), frame_s, read_s,
-                      time.perf_counter() - start, bool(smooth))
+            self.codes[i] = " ".join(d.code for d in detections)
+            self.errors[i] = fix.reason
+
+    def add_filtered(self, i: int, t: float, tracker, fix) -> None:
+        """Fuse frame ``i``'s fix at ``t`` [s] (or predict to ``t``) and keep the filter's pose."""
+        if self.ok[i]:
+            self.ok[i] = tracker.update(t, fix)
+            if not self.ok[i]:
+                self.errors[i] = "fix rejected by the filter (outlier)"
+        else:
+            tracker.predict(t)
+        if tracker.initialized:
+            self.pose[i], self.std[i] = tracker.pose()

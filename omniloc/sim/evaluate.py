@@ -55,7 +55,7 @@ class EvalConfig:
         estimator assumes the world's ``[camera] distortion``. None (default):
         the world's, a lens known exactly.
     method : str
-        Localization method (:func:`omniloc.localization.estimate_pose`).
+        Localization method (:func:`omniloc.localize.estimate.estimate_pose`).
     seed : int
         Seed of every noise draw.
     map_error_m : float

@@ -15,8 +15,9 @@ SIMULATE = ["simulate", "--target", "3,1,-11.6", "--seed", "0", "--json", "-"]
 #: Fields that measure time, not the result.
 TIMING_FIELDS = ("wall_time_s", "compile_time_s")
 
-#: The fresh-cache run the session's warm-up made (filled by conftest), else empty.
-FRESH: dict = {}
+#: Environment variable naming the JSON file of the fresh-cache run the session's warm-up made
+#: (set by conftest in the process that ran it, and so inherited by pytest-xdist's workers).
+FRESH_RUN_VARIABLE = "OMNILOC_TEST_FRESH_RUN"
 
 
 def run_simulate(cache_dir) -> dict:
@@ -28,6 +29,24 @@ def run_simulate(cache_dir) -> dict:
                          timeout=1200, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     return {"json": json.loads(out.stdout), "stderr": out.stderr, "cache_dir": str(cache_dir)}
+
+
+def keep_fresh_run(run: dict, folder) -> None:
+    """Keep ``run`` (a :func:`run_simulate` result) in ``folder`` for :func:`fresh_run`, in this
+    process and in the processes it starts."""
+    path = os.path.join(str(folder), "fresh-run.json")
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(run, fh)
+    os.environ[FRESH_RUN_VARIABLE] = path
+
+
+def fresh_run() -> dict:
+    """The fresh-cache run kept by :func:`keep_fresh_run` this session, else an empty dict."""
+    path = os.environ.get(FRESH_RUN_VARIABLE)
+    if not path or not os.path.isfile(path):
+        return {}
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
 
 
 def donate(cache_dir, root: str) -> None:

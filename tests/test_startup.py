@@ -2,6 +2,7 @@
 run's own time, and the same results whether the kernels were compiled fresh or loaded."""
 
 import io
+import json
 import os
 import subprocess
 import sys
@@ -18,7 +19,7 @@ _compile.install()  # omniloc._jit does this when the first kernel module is imp
 
 
 def test_a_fresh_and_a_warm_cache_give_the_same_json(tmp_path):
-    fresh = startup_runs.FRESH or startup_runs.run_simulate(tmp_path / "cache")
+    fresh = startup_runs.fresh_run() or startup_runs.run_simulate(tmp_path / "cache")
     lines = fresh["stderr"].splitlines()
     assert lines and lines[0].startswith("omniloc simulate: compiling omniloc's kernels for this CPU, once: about ")
     warm = startup_runs.run_simulate(fresh["cache_dir"])
@@ -167,3 +168,61 @@ def test_bad_input_on_a_cold_cache_is_reported_at_once_without_compiling(tmp_pat
     assert len(lines) == 1 and "error" in lines[0] and "compiling" not in out.stderr, out.stderr
     cache = tmp_path / "empty cache"
     assert not cache.exists() or not any(cache.rglob("*.nbi"))  # nothing was compiled
+
+
+# Runs the command line in a fresh process and prints the exit status and every module it imported.
+_MODULES_OF = ("import json, sys\n"
+               "from omniloc.cli import main\n"
+               "status = main(sys.argv[1:])\n"
+               "print(json.dumps({'status': status, 'modules': sorted(sys.modules)}))\n")
+
+
+def _modules_of(argv, cwd) -> set:
+    env = dict(os.environ, PYTHONPATH=str(startup_runs.ROOT))
+    out = subprocess.run([sys.executable, "-c", _MODULES_OF, *argv], env=env, capture_output=True, text=True,
+                         cwd=cwd, timeout=600)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout.strip().splitlines()[-1])
+    assert data["status"] == 0, out.stdout
+    return set(data["modules"])
+
+
+def _under(modules, *packages) -> list:
+    return sorted(m for m in modules if any(m == p or m.startswith(p + ".") for p in packages))
+
+
+def test_import_omniloc_and_the_parser_import_no_numba_and_no_kernels():
+    code = ("import json, sys, omniloc, omniloc.cli\n"
+            "bare = sorted(sys.modules)\n"
+            "omniloc.cli.build_parser('')\n"  # omniloc --help
+            "top = sorted(sys.modules)\n"
+            "omniloc.cli.build_parser('locate')\n"
+            "print(json.dumps([bare, top, sorted(sys.modules)]))")
+    out = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONPATH=str(startup_runs.ROOT)),
+                         capture_output=True, text=True, timeout=300, check=True)
+    bare, top, locate = (set(m) for m in json.loads(out.stdout))
+    assert _under(bare, "numpy", "numba", "scipy", "matplotlib") == []
+    assert _under(bare, "omniloc") == ["omniloc", "omniloc.cli", "omniloc.errors"]
+    for modules in (top, locate):  # no compiler, no plotting, no kernel module
+        assert _under(modules, "numba", "llvmlite", "scipy", "matplotlib", "PIL", "tqdm") == []
+        assert [m for m in _under(modules, "omniloc") if m.rsplit(".", 1)[-1].startswith("_kernels")] == []
+
+
+def test_locate_one_frame_imports_neither_the_renderer_nor_plotting(tmp_path):
+    frame = tmp_path / "frame"
+    assert main(["render", "--pose", "1.2,0.4,30", "--out", str(frame)]) == 0
+    modules = _modules_of(["locate", "--rgb", str(frame / "rgb.png"), "--depth", str(frame / "depth.npy"),
+                           "--camera", str(frame / "camera.json")], tmp_path)
+    assert "omniloc.vision.detect" in modules and "omniloc.localize.estimate" in modules
+    assert _under(modules, "omniloc.render", "omniloc.sim", "omniloc.control", "omniloc.deploy", "omniloc.io.plots",
+                  "matplotlib", "tqdm", "scipy.optimize", "scipy.spatial") == []
+    assert "scipy.linalg" not in modules  # numba's BLAS check is given scipy.linalg.cython_blas alone (omniloc._jit)
+
+
+def test_simulate_without_a_plot_imports_no_plotting(tmp_path):
+    modules = _modules_of(["simulate", "--target", "0.3,0,0", "--noise", "none", "--json", str(tmp_path / "r.json")],
+                          tmp_path)
+    assert "omniloc.sim.simulation" in modules and "omniloc.vision.detect" in modules
+    assert _under(modules, "matplotlib", "omniloc.io.plots", "omniloc.world.layout", "tqdm",
+                  "scipy.optimize") == []
+    assert "scipy.linalg" not in modules

@@ -223,8 +223,20 @@ def _numba_classes():
             return self._cache_path
 
         def load_overload(self, sig, target_context):
+            """The cached kernel for ``sig``, or None; the target context is not refreshed.
+
+            numba's own ``load_overload`` refreshes the target context first, which installs
+            every typing and lowering registry numba has (importing most of its modules): what a
+            *compile* needs, and numba's compiler refreshes the context itself before it compiles.
+            A cached kernel is rebuilt from its machine code and needs only numba's runtime (NRT)
+            to be set up, which is done here; a miss goes on to numba's compile as usual.
+            """
             self._setup()
-            return FunctionCache.load_overload(self, sig, target_context)
+            from numba.core.runtime import rtsys
+
+            rtsys.initialize(target_context)  # once per process; cheap after the first call
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
 
         def save_overload(self, sig, data):
             self._setup()

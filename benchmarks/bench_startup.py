@@ -42,6 +42,7 @@ def _env(cache: str | None, tree: str) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = tree + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.pop("OMNILOC_QUIET_COMPILE", None)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # an installed package has its bytecode (compile_bytecode below)
     if cache is not None:
         env["NUMBA_CACHE_DIR"] = cache
     return env
@@ -51,6 +52,13 @@ def _env(cache: str | None, tree: str) -> dict:
 #: seconds from its start to its first line on stderr (None: it printed none).
 LAST_CPU = [0.0]
 LAST_FIRST_LINE = [None]
+
+
+def compile_bytecode(tree: str) -> None:
+    """Write the ``.pyc`` files of ``tree``'s omniloc, as ``pip install`` does, so no timed run
+    compiles Python source (``PYTHONDONTWRITEBYTECODE`` would otherwise make every run do it)."""
+    subprocess.run([sys.executable, "-m", "compileall", "-q", os.path.join(tree, "omniloc")], check=True,
+                   stdout=subprocess.DEVNULL)
 
 
 def whole_process(args, cache: str | None, tree: str = ROOT) -> float:
@@ -251,6 +259,8 @@ def main(argv=None) -> None:
             parser.error(f"--tree: {tree} holds no omniloc/__init__.py")
     if len(set(trees)) != len(trees):
         parser.error("--tree: each tree once")
+    for tree in trees:
+        compile_bytecode(tree)
     if not args.no_startup:
         startup(args, trees)
     if args.profile is not None:

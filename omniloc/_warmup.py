@@ -11,6 +11,7 @@ of the same types. Each *task* here does that for one group of kernels:
 ``vision-files``    the same with a writable depth image (as ``omniloc.io.files`` reads frames)
 ``vision-serial``   the read-only frame on this process's thread (``parallel=False``, as worker processes do)
 ``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
+``track``           the constant-velocity filter of :mod:`omniloc.localize.track` (``locate --frames --ekf``)
 ``control``         the wheel drive and the odometry
 ``world``           the coverage kernels of :mod:`omniloc.world.coverage` (``omniloc world``)
 ==================  =============================================================
@@ -53,6 +54,7 @@ TASKS = {
     "render": 10.0,
     "render-threads": 8.0,
     "localize": 7.0,
+    "track": 5.0,
     "control": 1.0,
     "world": 3.0,
 }
@@ -62,7 +64,7 @@ COMMAND_TASKS = {
     "simulate": ("vision", "render", "localize", "control"),
     "render": ("render-threads", "render"),
     "detect": ("vision-files",),
-    "locate": ("vision-files", "localize"),
+    "locate": ("vision-files", "localize", "track"),
     "survey": ("vision-files", "localize"),
     "evaluate": ("vision-serial", "render", "localize"),  # its worker processes run one thread each
     "sweep": ("vision-serial", "render", "localize"),
@@ -247,6 +249,25 @@ def _task_localize() -> None:
         ekf.update(fix)
 
 
+class _Fix:
+    """A pose fix as the filters read it (``x``, ``y``, ``theta`` [m, m, rad], ``covariance`` (3, 3))."""
+
+    def __init__(self, x, y, theta):
+        import numpy as np
+
+        self.x, self.y, self.theta = x, y, theta
+        self.covariance = np.diag([1e-6, 1e-6, 1e-6])
+
+
+def _task_track() -> None:
+    from .localize.track import ConstantVelocityFilter
+
+    f = ConstantVelocityFilter()
+    for i in range(3):  # the first fix starts the filter; the next ones predict and fuse
+        if not f.update(i / 30, _Fix(0.01 * i, 0.0, 0.0)):
+            raise RuntimeError("the constant-velocity filter refused a consistent fix")
+
+
 def _task_control() -> None:
     import numpy as np
 
@@ -276,7 +297,7 @@ def run_task(name: str) -> None:
     {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
      "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
      "vision-serial": lambda: _task_vision(False, parallel=False),
-     "localize": _task_localize, "control": _task_control, "world": _task_world}[name]()
+     "localize": _task_localize, "track": _task_track, "control": _task_control, "world": _task_world}[name]()
     import json
 
     path = _marker(name)

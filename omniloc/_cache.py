@@ -172,6 +172,7 @@ def _numba_classes():
         """numba cache locator: :func:`module_cache_dir`, stamped with :func:`source_key`."""
 
         def __init__(self, py_func, py_file):
+            self._py_file = py_file  # numba's warning about an uncachable kernel names it
             self._module = py_func.__module__
             self._lineno = py_func.__code__.co_firstlineno
             self._path = module_cache_dir(self._module)

@@ -125,3 +125,28 @@ def test_stale_directories_are_found_and_pruned(tmp_path, monkeypatch):
     assert _cache.stale_dirs() == sorted([str(old), str(gone)])
     assert _cache.prune() == 2
     assert current.exists() and not old.exists() and not gone.exists()
+
+
+def test_a_kernel_that_cannot_be_cached_runs_with_numba_s_warning(tmp_path, monkeypatch):
+    import ctypes
+    import ctypes.util
+    import warnings
+
+    import numba.core.config
+    from numba.core.errors import NumbaWarning
+
+    from omniloc._jit import njit
+
+    monkeypatch.setattr(numba.core.config, "CACHE_DIR", str(tmp_path))
+    libm = ctypes.CDLL(ctypes.util.find_library("m") or None)
+    cos = libm.cos
+    cos.restype, cos.argtypes = ctypes.c_double, [ctypes.c_double]
+    # a kernel of an omniloc module (so it gets the keyed cache) that calls a ctypes function:
+    # its machine code holds the function's address, which numba never caches
+    scope = {"__name__": "omniloc.control.motors", "cos": cos}
+    exec("def twice_cos(x):\n    return 2.0 * cos(x)\n", scope)
+    kernel = njit(scope["twice_cos"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert kernel(0.0) == 2.0
+    assert any(issubclass(w.category, NumbaWarning) and "dynamic globals" in str(w.message) for w in caught)

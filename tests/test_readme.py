@@ -21,7 +21,7 @@ def test_python_example_runs(capsys):
 
 
 def test_ci_runs_the_readme_test_command():
-    command = 'pip install -e ".[test]" && python -m pytest -q'
+    command = 'pip install -e ".[test]" && python -m pytest -q -n auto'
     assert command in README
     assert command in (ROOT / ".ci" / "run").read_text()
     assert "pip install . && omniloc simulate --target 3,1,-11.6" in README

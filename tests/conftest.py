@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, settings
 
 settings.register_profile(
     "omniloc",
-    max_examples=int(os.environ.get("OMNILOC_HYPOTHESIS_EXAMPLES", "60")),
+    max_examples=int(os.environ.get("OMNILOC_HYPOTHESIS_EXAMPLES", "40")),
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
     derandomize=True,

@@ -31,22 +31,58 @@ def run_simulate(cache_dir) -> dict:
     return {"json": json.loads(out.stdout), "stderr": out.stderr, "cache_dir": str(cache_dir)}
 
 
+def _stored_name() -> str:
+    """The file name a fresh run is kept under in the suite's cache: a hash of the source keys of
+    every kernel module simulate's tasks use, numba's version and Python's."""
+    import hashlib
+
+    import numba
+
+    from omniloc import _cache, _warmup
+
+    modules = {}
+    for task in _warmup.COMMAND_TASKS["simulate"]:
+        with open(_warmup._marker(task), encoding="utf-8") as fh:
+            modules.update(json.load(fh)["modules"])
+    keys = {m: _cache.source_key(m) for m in modules}
+    text = json.dumps([keys, numba.__version__, sys.version], sort_keys=True)
+    return os.path.join(_cache.cache_root(), f"fresh-simulate-{hashlib.sha256(text.encode()).hexdigest()[:20]}.json")
+
+
 def keep_fresh_run(run: dict, folder) -> None:
-    """Keep ``run`` (a :func:`run_simulate` result) in ``folder`` for :func:`fresh_run`, in this
-    process and in the processes it starts."""
+    """Keep ``run`` (a :func:`run_simulate` result with a fresh cache) for :func:`fresh_run`: in
+    ``folder`` for this session and the processes it starts, and in the suite's cache under the
+    kernel sources it was compiled from, for later sessions with the same sources."""
     path = os.path.join(str(folder), "fresh-run.json")
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(run, fh)
     os.environ[FRESH_RUN_VARIABLE] = path
+    try:
+        stored = _stored_name()
+        with open(stored + ".tmp", "w", encoding="utf-8") as fh:
+            json.dump({k: v for k, v in run.items() if k != "cache_dir"}, fh)
+        os.replace(stored + ".tmp", stored)
+    except (OSError, ValueError, KeyError):  # no markers or a read-only cache: this session only
+        pass
 
 
 def fresh_run() -> dict:
-    """The fresh-cache run kept by :func:`keep_fresh_run` this session, else an empty dict."""
+    """The fresh-cache run of this session (:func:`keep_fresh_run`), else one kept by an earlier
+    session from the same kernel sources, else an empty dict. ``cache_dir`` is where its
+    kernels are (the suite's own cache for a kept run)."""
     path = os.environ.get(FRESH_RUN_VARIABLE)
-    if not path or not os.path.isfile(path):
+    if path and os.path.isfile(path):
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    try:
+        from omniloc import _cache
+
+        with open(_stored_name(), encoding="utf-8") as fh:
+            run = json.load(fh)
+        run["cache_dir"] = os.path.dirname(_cache.cache_root())
+        return run
+    except (OSError, ValueError, KeyError):
         return {}
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
 
 
 def donate(cache_dir, root: str) -> None:

@@ -19,7 +19,10 @@ _compile.install()  # omniloc._jit does this when the first kernel module is imp
 
 
 def test_a_fresh_and_a_warm_cache_give_the_same_json(tmp_path):
-    fresh = startup_runs.fresh_run() or startup_runs.run_simulate(tmp_path / "cache")
+    fresh = startup_runs.fresh_run()
+    if not fresh:  # neither this session's warm-up nor an earlier session made one from these sources
+        fresh = startup_runs.run_simulate(tmp_path / "cache")
+        startup_runs.keep_fresh_run(fresh, tmp_path)
     lines = fresh["stderr"].splitlines()
     assert lines and lines[0].startswith("omniloc simulate: compiling omniloc's kernels for this CPU, once: about ")
     warm = startup_runs.run_simulate(fresh["cache_dir"])

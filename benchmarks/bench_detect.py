@@ -71,7 +71,7 @@ def interleaved_ms(fns: dict, items, rounds: int) -> dict:
 
 def compile_time_s() -> float:
     """Seconds of the first ``detect`` call in a fresh process with an empty numba cache."""
-    code = ("import time; t = time.perf_counter(); from omniloc import _warmup; _warmup.run_task('vision-files'); "
+    code = ("import time; t = time.perf_counter(); from omniloc import _warmup; _warmup.run_task('vision'); "
             "print(time.perf_counter() - t)")
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)

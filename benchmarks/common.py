@@ -80,11 +80,12 @@ def coloured_mask(frame) -> np.ndarray:
 
 def blob_stats(frame) -> np.ndarray:
     """The blob statistics rows ``group_beacons`` takes, as ``detect`` makes them."""
-    from omniloc.vision import _kernels as k
+    from omniloc.vision import _labels
     from omniloc.vision.detect import DetectOptions
 
     opts = DetectOptions()
-    stats, _ = k._detect_blobs(frame.rgb, *opts.segmentation.kernel_args(), int(opts.sample_step), int(opts.tile_px))
+    stats, _ = _labels._detect_blobs(frame.rgb, tuple(opts.colour_rule(frame.rgb)), int(opts.sample_step),
+                                     int(opts.tile_px))
     return stats
 
 

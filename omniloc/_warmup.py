@@ -7,16 +7,14 @@ of the same types. Each *task* here does that for one group of kernels:
 ==================  =============================================================
 ``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
 ``render-threads``  the same on numba's threads, when they pay (``omniloc._jit.threads_pay``)
-``vision``          :func:`omniloc.vision.detect` on a read-only frame (as rendered frames are)
-``vision-files``    the same with a writable depth image (as ``omniloc.io.files`` reads frames)
-``vision-serial``   the read-only frame on this process's thread (``parallel=False``, as worker processes do)
+``vision``          :func:`omniloc.vision.detect` with and without depth (any frame: one array type, ``vision._arrays``)
 ``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
 ``control``         the wheel drive and the odometry
 ``world``           the coverage kernels of :mod:`omniloc.world.coverage` (``omniloc world``)
 ==================  =============================================================
 
-The vision tasks detect a frame drawn here with numpy (the beacons of the
-default world, as the camera sees them), so they need no renderer, and the
+The vision task detects a frame drawn here with numpy (the beacons of the
+default world, as the camera sees them), so it needs no renderer, and the
 localize task uses detections computed from the geometry: no task needs
 another's kernels, so they split freely between processes. :func:`run_tasks`
 gives the longest tasks to a child process (``python -m omniloc._warmup TASK
@@ -48,8 +46,6 @@ __all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inp
 #: measures them).
 TASKS = {
     "vision": 50.0,
-    "vision-files": 50.0,
-    "vision-serial": 25.0,
     "render": 10.0,
     "render-threads": 8.0,
     "localize": 7.0,
@@ -61,11 +57,11 @@ TASKS = {
 COMMAND_TASKS = {
     "simulate": ("vision", "render", "localize", "control"),
     "render": ("render-threads", "render"),
-    "detect": ("vision-files",),
-    "locate": ("vision-files", "localize"),
-    "survey": ("vision-files", "localize"),
-    "evaluate": ("vision-serial", "render", "localize"),  # its worker processes run one thread each
-    "sweep": ("vision-serial", "render", "localize"),
+    "detect": ("vision",),
+    "locate": ("vision", "localize"),
+    "survey": ("vision", "localize"),
+    "evaluate": ("vision", "render", "localize"),
+    "sweep": ("vision", "render", "localize"),
     "world": ("world",),
     "layout": ("world",),
 }
@@ -159,8 +155,8 @@ def frame(writable_depth: bool):
     """An RGB-D frame of the default world at the origin, drawn with numpy (flat ceiling, no walls).
 
     Returns (rgb (H, W, 3) uint8, depth (H, W) float32 [m], K); the rgb image is read-only
-    (as rendered frames and PNG files give it), the depth image too unless ``writable_depth``.
-    numba compiles a kernel apart for read-only and writable arrays.
+    (as rendered frames and PNG files give it), the depth image too unless ``writable_depth``
+    (``detect`` passes the kernels read-only arrays either way).
     """
     import numpy as np
 
@@ -219,14 +215,14 @@ def _task_render(threads: bool) -> None:
         render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=bool(threads))
 
 
-def _task_vision(writable_depth: bool, parallel=None) -> None:
+def _task_vision() -> None:
     from .vision.detect import detect
 
-    rgb, depth, K = frame(writable_depth)
-    found = detect(rgb, depth, K, parallel=parallel)
+    rgb, depth, K = frame(False)
+    found = detect(rgb, depth, K)
     if not found:
         raise RuntimeError("the drawn frame gave no detection: the vision kernels were not all compiled")
-    detect(rgb, None, K, parallel=parallel)
+    detect(rgb, None, K)
 
 
 def _task_localize() -> None:
@@ -274,8 +270,7 @@ def run_task(name: str) -> None:
         raise InputError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
     t0 = time.perf_counter()
     {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
-     "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
-     "vision-serial": lambda: _task_vision(False, parallel=False),
+     "vision": _task_vision,
      "localize": _task_localize, "control": _task_control, "world": _task_world}[name]()
     import json
 

@@ -13,7 +13,7 @@ from hypothesis.extra.numpy import arrays
 from naive_vision import PRIMARIES, group_beacons_reference, label_bfs, label_image_bfs
 from omniloc.render import render
 from omniloc.vision import GroupingParams, find_blobs, group_beacons, segment
-from omniloc.vision import _kernels as k
+from omniloc.vision import _labels as k
 from omniloc.vision.segmentation import SegmentationParams
 from omniloc.world.model import default_world
 

@@ -79,7 +79,7 @@ def test_a_users_numba_cache_dir_holds_the_cache_and_the_default_is_in_the_packa
 
 def test_the_key_covers_the_import_closure():
     passes = _cache.closure("omniloc.vision._passes")
-    assert {"omniloc.vision._kernels", "omniloc.vision.grouping", "omniloc._jit"} <= set(passes)
+    assert {"omniloc.vision._labels", "omniloc.vision.grouping", "omniloc._jit"} <= set(passes)
     assert "omniloc.render._kernels" not in passes
     assert not set(passes) & _cache.OUTSIDE_KERNELS  # bookkeeping, not kernel code
     assert "omniloc.control.odometry" in _cache.closure("omniloc.control.motors")

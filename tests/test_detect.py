@@ -481,7 +481,7 @@ def test_block_sums_keep_each_blocks_own_plane():
 @settings(max_examples=20)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.sampled_from([0.0, 0.02]))
 def test_seed_plane_kernel_matches_numpy(seed, n_disks, invalid):
-    from omniloc.vision import _kernels as kern
+    from omniloc.vision import _plane as kern
     from omniloc.vision.measure import _pixel_coordinates
 
     rng = np.random.default_rng(seed)
@@ -641,7 +641,7 @@ def test_threads_and_calling_thread_give_the_same_detections():
 
 
 def test_more_beacons_than_the_pass_buffers_hold():
-    # 12 x 12 small beacons: more than _passes.MAX_BEACONS, so the blob pass runs again on its own
+    # 12 x 12 small beacons: more than _passes.MAX_BEACONS, so the blobs are grouped again
     from omniloc.vision import _passes
 
     n_side = 12
@@ -667,8 +667,8 @@ def test_ceiling_plane_is_the_plane_detect_uses():
 
 def _blob_seeds(frame):
     """The beacons' disks as detect seeds the plane fit: blob centroid and outer radius."""
-    from omniloc.vision import DetectOptions, _kernels, grouping
+    from omniloc.vision import DetectOptions, _labels, grouping
 
     opts = DetectOptions()
-    stats, _ = _kernels._detect_blobs(frame.rgb, opts.colour_rule(frame.rgb), opts.sample_step, opts.tile_px)
+    stats, _ = _labels._detect_blobs(frame.rgb, opts.colour_rule(frame.rgb), opts.sample_step, opts.tile_px)
     return [(b.u, b.v, b.radii_px[0]) for b in grouping.group_beacons(stats, frame.rgb.shape, opts.grouping)]

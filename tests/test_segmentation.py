@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from naive_vision import classify_hsv
 from numba import njit
 from omniloc.vision import SegmentationParams, colour_masks, segment
-from omniloc.vision import _kernels as kernels
+from omniloc.vision import _colour as kernels
 
 
 def classes_of(pixels, **kw):
@@ -121,7 +121,7 @@ def _scalar_classes(rgb, rule, out):
 
 
 def _fixed_point_classes(rgb, min_chroma, sat_q, hue_q):
-    """The integer rule of the kernels (``_kernels._classify``), written with numpy."""
+    """The integer rule of the kernels (``_colour._classify``), written with numpy."""
     r, g, b = (rgb[..., i].astype(np.int32) for i in range(3))
     mx = np.maximum(r, np.maximum(g, b))
     c = mx - np.minimum(r, np.minimum(g, b))

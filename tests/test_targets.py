@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from naive_vision import PRIMARIES, paint_beacon
 from omniloc.geometry.camera import intrinsics
-from omniloc.vision import DetectOptions, _kernels, detect, group_beacons
+from omniloc.vision import DetectOptions, _labels, detect, group_beacons
 from omniloc.world.model import RING_COUNTS, valid_codes
 
 K = intrinsics(640, 480, 60.0)
@@ -124,7 +124,7 @@ def test_group_beacons_drops_enclosed_beacons_when_given_the_image():
     img = paint_beacon(blank(), CENTRE, RADII4, "1231")
     touching_disk(img, CENTRE, RADII4[0], 0.3, 12.0, "1")
     opts = DetectOptions(rings=EVERY)
-    stats, _ = _kernels._detect_blobs(img, opts.segmentation.rule(), opts.sample_step, opts.tile_px)
+    stats, _ = _labels._detect_blobs(img, opts.segmentation.rule(), opts.sample_step, opts.tile_px)
     without = group_beacons(stats, img.shape, opts.grouping)
     assert [b.code for b in without] == ["231"]  # the rules on statistics alone cannot tell
     assert group_beacons(stats, img.shape, opts.grouping, rgb=img) == []

@@ -69,6 +69,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import njit
+from ..geometry.numeric import median
 from ..geometry.se2 import wrap_angle
 from .alignment import align_unchecked, refine_kernel
 from .association import MAX_HYPOTHESES, hypotheses, inliers, map_index
@@ -773,23 +774,6 @@ def _fix_range(cm, det_i, mapi, map_xy, pose0, name):
     )
 
 
-
-@njit
-def _median_small(a, n):
-    """Median of a[:n] by insertion sort of a copy (n is a handful of beacons)."""
-    b = a[:n].copy()
-    for i in range(1, n):
-        v = b[i]
-        j = i - 1
-        while j >= 0 and b[j] > v:
-            b[j + 1] = b[j]
-            j -= 1
-        b[j + 1] = v
-    if n % 2 == 1:
-        return b[n // 2]
-    return 0.5 * (b[n // 2 - 1] + b[n // 2])
-
-
 @njit
 def _level_kernel(bear, pts, has_pt, nrm, has_n, npx, R_rc, t_rc, h0, cos_max, tol, wz, wh, ref_up, fallback_up,
                   src, nL, good, bad_range):
@@ -889,7 +873,7 @@ def _level_kernel(bear, pts, has_pt, nrm, has_n, npx, R_rc, t_rc, h0, cos_max, t
             zs[m] = zL[i]
             m += 1
     zs[m] = h0
-    med = _median_small(zs, m + 1)
+    med = median(zs, m + 1)
     num = wh * h0
     den = wh
     for i in range(n):

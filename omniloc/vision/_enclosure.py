@@ -20,7 +20,7 @@ import numpy as np
 
 from .._jit import njit
 from ._colour import _classify_pixel
-from ._kernels import X_MAX, X_MIN, Y_MAX, Y_MIN
+from ._labels import X_MAX, X_MIN, Y_MAX, Y_MIN
 
 #: Directions walked outward from a beacon's outer edge.
 N_DIRECTIONS = 16
@@ -63,22 +63,22 @@ def _enclosed(rgb, rule, x0, y0, x1, y1):
 
 
 @njit
-def _drop_enclosed(rgb, rule, stats, found):
-    """``grouping._group``'s result ``found`` without the beacons whose outer ring (a row of
-    ``stats``) is enclosed by colour (:func:`_enclosed`); the order is kept."""
-    n, members, n_members, u, v, radii, n_pixels, classes = found
+def _drop_enclosed(rgb, rule, stats, n, rows):
+    """Remove from the first ``n`` rows of ``rows`` (``grouping.BeaconRows``, as ``grouping._group``
+    gives them) the beacons whose outer ring (a row of ``stats``) is enclosed by colour
+    (:func:`_enclosed`), keeping the order; returns how many rows remain."""
     k = 0
     for i in range(n):
-        o = stats[members[i, 0]]
+        o = stats[rows.members[i, 0]]
         if _enclosed(rgb, rule, o[X_MIN], o[Y_MIN], o[X_MAX], o[Y_MAX]):
             continue
         if k != i:
-            members[k] = members[i]
-            n_members[k] = n_members[i]
-            u[k] = u[i]
-            v[k] = v[i]
-            radii[k] = radii[i]
-            n_pixels[k] = n_pixels[i]
-            classes[k] = classes[i]
+            rows.members[k] = rows.members[i]
+            rows.n_members[k] = rows.n_members[i]
+            rows.u[k] = rows.u[i]
+            rows.v[k] = rows.v[i]
+            rows.radii[k] = rows.radii[i]
+            rows.n_pixels[k] = rows.n_pixels[i]
+            rows.classes[k] = rows.classes[i]
         k += 1
-    return k, members, n_members, u, v, radii, n_pixels, classes
+    return k

@@ -1,143 +1,152 @@
-"""The detector's compiled passes over a frame, two tasks side by side in each (private; see ``detect``).
+"""The detector's blob pass, and the thread that runs a task beside the caller's (private; see ``detect``).
 
-First pass (:func:`_frame_parallel`): blobs and beacons from the colour image,
-block sums from the depth image. Second pass (:func:`_measure_parallel`), after
-the start plane from the beacons' disks: their sub-pixel centres beside the
-block fit grown from that start.
+Each task of a frame is one compiled entry point, called from Python and
+compiled once, whichever thread runs it: the blob pass (:func:`_beacon_pass`),
+the depth image's block sums (``_blocks._block_sums_rows``), the start plane
+(``_plane._disk_seed_kernel``), the beacons' sub-pixel centres
+(``_centre._refine_centres``) and the block fit (``_plane._fit_plane_blocks``).
+The kernels release the GIL (``nogil``), so two Python threads run two of them
+at once: :func:`beside` runs one task on a second thread while the calling
+thread runs another. The tasks of a pair read different data and write
+different arrays, and each is the same strict code on either thread, so the
+results are the same bits as on the calling thread alone.
 
-The two tasks of a pass read different data and share nothing, so they go to
-numba's threads: in the first pass the blob pass (branchy integer work on the
-RGB bytes) and the depth pass (vectorised float work on the depth image), cut
-into :data:`DEPTH_TASKS` pieces, also use different parts of a core. On the
-calling thread alone the twins :func:`_frame_serial` and :func:`_measure_serial`
-run the same tasks one after the other: the same strict code, so the same bits
-(and no parallel launch, which numba's workqueue layer, where there is neither
-TBB nor OpenMP, cannot take from two threads at once).
+The calling thread never waits for a helper that has not started: when it is
+done with its own task and the helper has not yet taken the other, it runs
+that one itself. So a pair costs at most about what the two tasks cost one
+after the other, however busy the machine.
 
-Everything these kernels call is strict floating point: fastmath code inside a
-parallel kernel (and strict code linked into a fastmath one) gave other bits
-when freshly compiled than when loaded from numba's cache, and a run must not
-depend on that. The fastmath start plane (``_kernels._disk_seed_kernel``) is a
-kernel of its own between the two passes.
-
-A numba thread that has slept (TBB puts idle workers to sleep within a few
-milliseconds) takes 0.1-0.2 ms to wake on this 2-core VM; the calling thread
-meanwhile takes the tasks nobody has started, so a pass never costs much more
-than on one thread.
-
-A numba thread cannot hand back arrays of a size it finds out, so the beacons
-go into buffers of :data:`MAX_BEACONS` rows; the caller finds out from the count
-when a frame held more and then runs the blob pass again on its own thread.
+A kernel cannot hand back arrays of a size it finds out into buffers the
+caller made, so the beacons go into buffers of :data:`MAX_BEACONS` rows; the
+caller finds out from the count when a frame held more and then groups the
+blobs again with arrays of their own size.
 """
 
 from __future__ import annotations
 
-from numba import prange
+import os
+import queue
+import threading
+
+import numba
 
 from .._jit import njit
 from ._enclosure import _drop_enclosed
-from ._kernels import _block_sums_rows, _detect_blobs, _fit_plane_blocks, _refine_centre
-from .grouping import _group
+from ._labels import _detect_blobs
+from .grouping import BeaconRows, _group
 
-#: Rows of the beacon buffers of the parallel pass (a frame with more beacons takes the slow path).
+#: Rows of the beacon buffers of the blob pass (a frame with more beacons takes the slow path).
 MAX_BEACONS = 128
 
 
 @njit
-def _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count):
-    """``grouping._group``'s result ``found`` into the buffers (rows up to their length;
-    ``count[0]``: how many beacons there were)."""
-    n, m_, nm_, u_, v_, r_, np_, c_ = found
+def _beacon_pass(rgb, rule, step, tile, rules, out, count):
+    """The blobs (``_labels._detect_blobs``, grid ``step``, tiles ``tile``) and beacons
+    (``grouping._group`` under ``rules``, less those ``_enclosure._drop_enclosed`` drops)
+    of ``rgb`` under the colour ``rule``, into the buffers ``out`` (``grouping.BeaconRows``, or a
+    plain tuple in its field order) up to their length; ``count[0]``: how many beacons there were."""
+    out = BeaconRows(*out)
+    stats, _ = _detect_blobs(rgb, rule, step, tile)
+    n, rows = _group(stats, rgb.shape[0], rgb.shape[1], rules)
+    n = _drop_enclosed(rgb, rule, stats, n, rows)
     count[0] = n
-    k = min(n, u.shape[0])
-    members[:k] = m_[:k]
-    n_members[:k] = nm_[:k]
-    u[:k] = u_[:k]
-    v[:k] = v_[:k]
-    radii[:k] = r_[:k]
-    n_pixels[:k] = np_[:k]
-    classes[:k] = c_[:k]
+    k = min(n, out.u.shape[0])
+    out.members[:k] = rows.members[:k]
+    out.n_members[:k] = rows.n_members[:k]
+    out.u[:k] = rows.u[:k]
+    out.v[:k] = rows.v[:k]
+    out.radii[:k] = rows.radii[:k]
+    out.n_pixels[:k] = rows.n_pixels[:k]
+    out.classes[:k] = rows.classes[:k]
 
 
-#: Tasks the depth image's block rows are cut into, so a thread that wakes late takes part of them.
-DEPTH_TASKS = 6
+def side_pays(parallel) -> bool:
+    """Whether :func:`beside` should use its second thread: ``parallel`` True or None (default)
+    when this process may use more than one thread (``numba.set_num_threads``), False never."""
+    return parallel is not False and numba.get_num_threads() > 1
 
 
-def depth_tasks(n_block_rows: int) -> int:
-    """How many tasks the first pass cuts ``n_block_rows`` block rows into (0: no depth image)."""
-    return min(DEPTH_TASKS, n_block_rows)
+class _Task:
+    """One call ``fn(*args)``, taken by whichever thread claims it first."""
+
+    __slots__ = ("fn", "args", "taken", "lock", "done", "error")
+
+    def __init__(self, fn, args):
+        self.fn, self.args = fn, args
+        self.taken = False
+        self.lock = threading.Lock()
+        self.done = threading.Event()
+        self.error = None
+
+    def claim(self) -> bool:
+        with self.lock:
+            if self.taken:
+                return False
+            self.taken = True
+            return True
 
 
-@njit
-def _frame_task(task, n_depth, rgb, rule, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
-                ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
-                depth, xs_col32, ys_row, row_step, block, sums):
-    """Task ``task`` of the first pass: 0 the blobs (``_kernels._detect_blobs``) and beacons
-    (``grouping._group``, less those ``_enclosure._drop_enclosed`` drops) of ``rgb`` into the buffers (:func:`_store_beacons`); 1 .. n_depth a
-    share of the block rows of ``_kernels._block_sums_rows`` into ``sums``."""
-    if task == 0:
-        stats, _ = _detect_blobs(rgb, rule, step, tile)
-        found = _group(stats, rgb.shape[0], rgb.shape[1], allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi,
-                       fill_lo, fill_hi, border)
-        found = _drop_enclosed(rgb, rule, stats, found)
-        _store_beacons(found, members, n_members, u, v, radii, n_pixels, classes, count)
-    else:
-        n_rows = sums.shape[0]
-        _block_sums_rows(depth, xs_col32, ys_row, row_step, block, sums, (task - 1) * n_rows // n_depth,
-                         task * n_rows // n_depth)
+class _Helper:
+    """The second thread of :func:`beside`: a daemon that runs the tasks it claims, one at a time."""
+
+    def __init__(self):
+        self.queue = queue.SimpleQueue()
+        self.busy = threading.Lock()  # one pair at a time; other callers run both tasks themselves
+        self.thread = None
+
+    def start(self):
+        if self.thread is None or not self.thread.is_alive():
+            self.thread = threading.Thread(target=self._work, name="omniloc-vision", daemon=True)
+            self.thread.start()
+
+    def _work(self):
+        while True:
+            task = self.queue.get()
+            if task.claim():
+                try:
+                    task.fn(*task.args)
+                except BaseException as exc:  # the caller raises it
+                    task.error = exc
+                task.done.set()
 
 
-@njit(parallel=True)
-def _frame_parallel(n_depth, rgb, rule, step, tile, allowed, min_px, tol_rel, tol_px, ratio_lo,
-                    ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes, count,
-                    depth, xs_col32, ys_row, row_step, block, sums):
-    """The first pass (:func:`_frame_task`) on numba's threads: the beacons as one task, the
-    block rows as ``n_depth`` tasks (:func:`depth_tasks`), which with numba's chunk size 1
-    (``detect`` sets it) go one at a time to whichever thread is free.
-    (``numba.set_parallel_chunksize`` inside the kernel would stop numba caching it.)"""
-    for task in prange(1 + n_depth):
-        _frame_task(task, n_depth, rgb, rule, step, tile, allowed, min_px, tol_rel, tol_px,
-                    ratio_lo, ratio_hi, fill_lo, fill_hi, border, members, n_members, u, v, radii, n_pixels, classes,
-                    count, depth, xs_col32, ys_row, row_step, block, sums)
+_HELPER = _Helper()
 
 
-@njit
-def _frame_serial(n_depth, *args):
-    """:func:`_frame_parallel` on the calling thread (the same strict code, so the same bits)."""
-    for task in range(1 + n_depth):
-        _frame_task(task, n_depth, *args)
+def _reset_after_fork():
+    global _HELPER
+    _HELPER = _Helper()  # the parent's thread does not exist in the child
 
 
-@njit
-def _measure_task(task, rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv, trust,
-                  fit):
-    """Task ``task`` of the second pass: 0 the sub-pixel centres of the ``n`` beacons
-    (``_kernels._refine_centre``) into ``u_out``, ``v_out`` when ``refine`` (else they keep
-    what the caller put there: the blob centroids); 1 (when ``sums`` is not empty) the block fit grown from the start plane
-    ``coef`` (spread ``scale``, inverse normal matrix ``minv``; ``_kernels._fit_plane_blocks``)
-    into ``fit`` (5,) = (a, b, c, pixels used, ok)."""
-    if task == 0:
-        if refine:
-            for i in range(n):
-                u_out[i], v_out[i], _ = _refine_centre(rgb, u_c[i], v_c[i], radii[i, 0], radii[i, 1])
-    elif sums.shape[0] > 0:
-        c, used, ok = _fit_plane_blocks(sums, coef, scale, 3.0, iterations, minv, trust, True)
-        fit[0], fit[1], fit[2] = c[0], c[1], c[2]
-        fit[3] = used
-        fit[4] = 1.0 if ok else 0.0
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_reset_after_fork)
 
 
-@njit(parallel=True)
-def _measure_parallel(rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv, trust,
-                      fit):
-    """The second pass (:func:`_measure_task`), its two tasks on numba's threads."""
-    for task in prange(2):
-        _measure_task(task, rgb, n, u_c, v_c, radii, refine, u_out, v_out, sums, coef, scale, iterations, minv,
-                      trust, fit)
+def beside(threads: bool, own, own_args, other, other_args) -> None:
+    """``own(*own_args)`` on the calling thread and ``other(*other_args)`` beside it on the helper
+    thread when ``threads`` (see :func:`side_pays`), else both here; returns when both are done.
 
-
-@njit
-def _measure_serial(*args):
-    """:func:`_measure_parallel` on the calling thread."""
-    for task in range(2):
-        _measure_task(task, *args)
+    The calling thread runs ``other`` itself when the helper has not started it by the time
+    ``own`` is done, or when another caller has the helper. An exception of either is raised
+    here, after both have ended.
+    """
+    helper = _HELPER
+    if not threads or not helper.busy.acquire(blocking=False):
+        own(*own_args)
+        other(*other_args)
+        return
+    try:
+        task = _Task(other, other_args)
+        helper.start()
+        helper.queue.put(task)
+        try:
+            own(*own_args)
+        finally:
+            if task.claim():
+                other(*other_args)
+            else:
+                task.done.wait()
+        if task.error is not None:
+            raise task.error
+    finally:
+        helper.busy.release()

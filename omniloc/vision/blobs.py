@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels as k
+from . import _labels as k
 from ..errors import InputError
 
 __all__ = ["Blobs", "find_blobs", "blobs_from_stats"]
@@ -35,7 +35,7 @@ class Blobs:
 
 
 def blobs_from_stats(stats: np.ndarray) -> Blobs:
-    """A :class:`Blobs` from kernel statistics rows (see ``_kernels``)."""
+    """A :class:`Blobs` from kernel statistics rows (see ``_labels``)."""
     area = stats[:, k.AREA].copy()
     with np.errstate(invalid="ignore", divide="ignore"):
         centroid = np.stack([stats[:, k.SUM_X] / area, stats[:, k.SUM_Y] / area], axis=1)

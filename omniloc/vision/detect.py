@@ -1,20 +1,20 @@
 """``detect``: find and decode the ceiling beacons in an RGB-D frame and measure where they are.
 
-Two compiled passes (``_passes``), each of two tasks that numba's threads share
-when threads pay (``omniloc._jit.threads_pay``; ``parallel=False`` keeps them on
-the calling thread, with the same results):
+Two pairs of compiled tasks (``_passes``), the two of a pair side by side on
+two threads when that pays (``parallel``; the same results on one thread):
 
 1. the colour image's blobs, which one loop classifies (after the frame's
    white balance, ``_colour``) and run-length encodes only in the tiles that
-   hold colour (``_kernels._sparse_runs``), labelled on the runs and grouped
-   into decoded beacons (``grouping``, less the insides of larger targets,
-   ``_enclosure``); beside them, the
-   depth image's per-block least-squares sums (``_kernels._block_sums_rows``);
-2. after the start plane through the depth pixels of the beacons' disks: the
-   beacons' sub-pixel centres beside the block fit of the ceiling plane grown
-   from that start (``measure``).
+   hold colour (``_runs._sparse_runs``), labelled on the runs (``_labels``) and
+   grouped into decoded beacons (``grouping``, less the insides of larger
+   targets, ``_enclosure``); beside them, the depth image's per-block
+   least-squares sums (``_blocks._block_sums_rows``);
+2. after the start plane through the depth pixels of the beacons' disks
+   (``_plane._disk_seed_kernel``): the beacons' sub-pixel centres (``_centre``)
+   beside the block fit of the ceiling plane grown from that start (``_plane``).
 
 Then each beacon's bearing and its point where the bearing meets the plane.
+Every kernel gets one type of each array (``_arrays``), so each is compiled once.
 """
 
 from __future__ import annotations
@@ -24,15 +24,13 @@ import threading
 from dataclasses import dataclass, fields
 from functools import lru_cache
 
-import numba
 import numpy as np
 
-from .._jit import threads_pay
-from . import _kernels as k
-from . import _passes
+from . import _blocks, _centre, _labels, _passes, _plane
+from ._arrays import depth_input, read_only
 from ._colour import BALANCE_STEP, ColourRule, _ceiling_gains, check_white_balance
 from .detection import Detection
-from .grouping import GroupingParams, _allowed_rings, _code, _group_arrays
+from .grouping import BeaconRows, GroupingParams, _code, _group_arrays, group_rules
 from .measure import (_BLOCK_TRUST, _SEEDED_ITERATIONS, BLOCK_PX, MIN_SEED_PIXELS, CeilingPlane, _pixel_coordinates,
                       _plane_of, _unseeded_fit, check_K, fit_ceiling_plane, flat_ceiling, rays)
 from .segmentation import SegmentationParams, check_rgb
@@ -65,7 +63,7 @@ class DetectOptions:
         Pixel spacing of the robust first ceiling-plane fit.
     refine_centre : bool
         Refine each centre with the coverage-weighted edge of the outer disk
-        (see ``_kernels._refine_centre``); False keeps the centroid of the
+        (see ``_centre._refine_centre``); False keeps the centroid of the
         thresholded pixels.
     ceiling_distance_m : float or None
         Distance from the optical centre to the ceiling [m], perpendicular to
@@ -80,10 +78,13 @@ class DetectOptions:
         numbers: fixed per-channel gains (r, g, b) [dimensionless], e.g. from a
         calibration. None: the raw channels.
     parallel : bool or None
-        Run the blob pass and the depth image's block sums on two numba threads
-        (True), on the calling thread (False), or on threads when they pay
-        (None: more than one numba thread and the TBB threading layer, see
-        ``omniloc._jit.threads_pay``). The detections are the same either way.
+        Run the blob pass beside the depth image's block sums, and the
+        sub-pixel centres beside the ceiling-plane fit, on two threads (the
+        calling thread and one helper; True or None, when the process may use
+        more than one thread, ``numba.set_num_threads``), or all on the calling
+        thread (False). The calling thread runs a task itself when the helper
+        has not started it in time, so two threads never cost much more than
+        one on a busy machine. The detections are the same either way.
     """
 
     # Colour and grouping defaults come from their own parameter classes, so they live in one place.
@@ -135,10 +136,7 @@ class DetectOptions:
         object.__setattr__(self, "_thresholds", tuple(float(a) for a in self._segmentation.kernel_args()))
         if self._gains is not None:
             object.__setattr__(self, "_fixed_rule", tuple(self._segmentation.rule(self._gains)))
-        object.__setattr__(self, "_pass_args", (
-            int(self.sample_step), int(self.tile_px), _allowed_rings(g.rings),
-            g.min_blob_pixels, g.centre_tolerance, g.centre_tolerance_px, g.ring_ratio[0], g.ring_ratio[1],
-            g.fill_range[0], g.fill_range[1], g.border_px))
+        object.__setattr__(self, "_group_rules", group_rules(g))
 
     @property
     def segmentation(self) -> SegmentationParams:
@@ -162,10 +160,10 @@ class DetectOptions:
 
 
 #: Stand-ins for the depth pass's arrays when there is no depth image.
-_NO_DEPTH = np.zeros((0, 0), np.float32)
-_NO_X32 = np.zeros(0, np.float32)
-_NO_Y = np.zeros(0)
-_NO_SUMS = np.zeros((0, 0, k.BLOCK_STATS))
+_NO_DEPTH = read_only(np.zeros((0, 0), np.float32))
+_NO_X32 = read_only(np.zeros(0, np.float32))
+_NO_Y = read_only(np.zeros(0))
+_NO_SUMS = np.zeros((0, 0, _blocks.BLOCK_STATS))
 
 _OPTION_NAMES = frozenset(f.name for f in fields(DetectOptions))
 _DEFAULT_OPTIONS = DetectOptions()
@@ -265,27 +263,29 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         raise InputError(f"depth: must be >= 0 m (0 = invalid), got a minimum of {float(np.nanmin(depth)):g} m")
     K = check_K(K)
     h, w = rgb.shape[:2]
-    members, n_members, u_c, v_c, radii, n_pixels, classes, count = _beacon_buffers(max(opts.grouping.rings))
+    rows, rows_plain, count = _beacon_buffers(max(opts.grouping.rings))
     has_depth = depth is not None
     if has_depth:
-        depth = np.ascontiguousarray(depth, dtype=np.float32)
+        depth = depth_input(depth)
         xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
                                                       float(K[1, 2]))
-        sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, k.BLOCK_STATS))
-    else:  # empty stand-ins: the kernels skip the depth tasks
+        sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, _blocks.BLOCK_STATS))
+    else:  # empty stand-ins: the depth tasks do nothing
         depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
     rule = opts._kernel_rule(rgb)
-    args = (_passes.depth_tasks(sums.shape[0]), rgb, rule, *opts._pass_args, members, n_members, u_c, v_c, radii,
-            n_pixels, classes, count, depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums)
-    threads = threads_pay(opts.parallel)
-    _run(_passes._frame_parallel, _passes._frame_serial, args, threads)
+    threads = has_depth and _passes.side_pays(opts.parallel)
+    # the blob pass beside the depth image's block sums
+    _passes.beside(threads, _passes._beacon_pass,
+                   (rgb, rule, int(opts.sample_step), int(opts.tile_px), opts._group_rules, rows_plain, count),
+                   _blocks._block_sums_rows,
+                   (depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums, 0, sums.shape[0]))
     n = int(count[0])
-    if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: the blob pass again, on this thread
-        stats, _ = k._detect_blobs(rgb, rule, int(opts.sample_step), int(opts.tile_px))
-        n, members, n_members, u_c, v_c, radii, n_pixels, classes = _group_arrays(stats, h, w, opts.grouping,
-                                                                                  rgb, rule)
+    if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: group again with arrays of their size
+        stats, _ = _labels._detect_blobs(rgb, rule, int(opts.sample_step), int(opts.tile_px))
+        n, rows = _group_arrays(stats, h, w, opts.grouping, rgb, rule)
     if n == 0:
         return []
+    u_c, v_c, radii = rows.u, rows.v, rows.radii
     u_r, v_r = u_c[:n].copy(), v_c[:n].copy()
     refine = bool(opts.refine_centre)
     plane = None
@@ -294,21 +294,21 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
         # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
         seeds = np.empty((n, 3))
         seeds[:, 0], seeds[:, 1], seeds[:, 2] = u_c[:n], v_c[:n], radii[:n, 0]
-        coef, scale, minv, seed_ok = k._disk_seed_kernel(depth, xs_col, ys_row, seeds, MIN_SEED_PIXELS)
+        coef, scale, minv, seed_ok = _plane._disk_seed_kernel(depth, xs_col, ys_row, seeds, MIN_SEED_PIXELS)
     if seed_ok:  # the centres beside the block fit grown from the disks' plane
-        fit = np.zeros(5)
-        _run(_passes._measure_parallel, _passes._measure_serial,
-             (rgb, n, u_c, v_c, radii, refine, u_r, v_r, sums, coef, scale, _SEEDED_ITERATIONS, minv, _BLOCK_TRUST,
-              fit), threads)
-        plane = _plane_of(fit[:3], scale, int(fit[3]), fit[4] > 0)
+        fit = []
+        _passes.beside(threads and refine, _fit_blocks, (sums, coef, scale, minv, fit),
+                       _refine, (refine, rgb, n, u_c, v_c, radii, u_r, v_r))
+        coef, used, ok = fit[0]
+        plane = _plane_of(coef, scale, used, ok)
     elif refine:
-        k._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
+        _centre._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
     if has_depth and plane is None:  # the disks gave no ceiling: a robust start over the whole image
         plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, opts.depth_coarse_step)
     plane = _or_flat(plane, opts)
     normal = plane.normal if plane is not None and plane.measured else None
     out = []
-    counts, codes, areas = n_members[:n].tolist(), classes[:n].tolist(), n_pixels[:n].tolist()
+    counts, codes, areas = rows.n_members[:n].tolist(), rows.classes[:n].tolist(), rows.n_pixels[:n].tolist()
     disk_radii, us, vs = radii[:n].tolist(), u_r.tolist(), v_r.tolist()
     for i, (bearing_i, point) in enumerate(rays(us, vs, K, plane)):
         m = counts[i]
@@ -326,30 +326,33 @@ def detect(rgb, depth, K, **options) -> list[Detection]:
     return out
 
 
+def _fit_blocks(sums, coef, scale, minv, fit) -> None:
+    """The block fit grown from the disks' start plane ``coef`` (spread ``scale``, inverse normal
+    matrix ``minv``), appended to ``fit`` as (coef, pixels used, ok)."""
+    fit.append(_plane._fit_plane_blocks(sums, coef, scale, 3.0, _SEEDED_ITERATIONS, minv, _BLOCK_TRUST, True))
+
+
+def _refine(refine, rgb, n, u_c, v_c, radii, u_out, v_out) -> None:
+    """The sub-pixel centres of the ``n`` beacons into ``u_out``, ``v_out`` when ``refine`` (else
+    they keep what the caller put there: the blob centroids)."""
+    if refine:
+        _centre._refine_centres(rgb, n, u_c, v_c, radii, u_out, v_out)
+
+
 _BUFFERS = threading.local()
 
 
 def _beacon_buffers(max_rings: int) -> tuple:
-    """This thread's output buffers of the first pass (members, n_members, u, v, radii, n_pixels,
-    classes, count), made once per thread and ring count: ``detect`` copies what it needs out
-    of them before it returns, and numba's threads write them only inside the pass."""
+    """This thread's output buffers of the blob pass, (BeaconRows, the same as a plain tuple for
+    the kernel, count (1,)), made once per thread and ring count: ``detect`` copies what it
+    needs out of them before it returns."""
     cache = getattr(_BUFFERS, "by_rings", None)
     if cache is None:
         cache = _BUFFERS.by_rings = {}
     bufs = cache.get(max_rings)
     if bufs is None:
         m = _passes.MAX_BEACONS
-        bufs = cache[max_rings] = (np.empty((m, max_rings), np.int64), np.empty(m, np.int64), np.empty(m),
-                                   np.empty(m), np.empty((m, max_rings)), np.empty(m, np.int64),
-                                   np.empty((m, max_rings), np.uint8), np.zeros(1, np.int64))
+        rows = BeaconRows(np.empty((m, max_rings), np.int64), np.empty(m, np.int64), np.empty(m), np.empty(m),
+                          np.empty((m, max_rings)), np.empty(m, np.int64), np.empty((m, max_rings), np.uint8))
+        bufs = cache[max_rings] = (rows, tuple(rows), np.zeros(1, np.int64))
     return bufs
-
-
-def _run(parallel_kernel, serial_kernel, args, threads: bool) -> None:
-    """A pass on numba's threads (tasks handed out one at a time), or its serial twin on the
-    calling thread: the same strict code, so the same result."""
-    if threads:
-        with numba.parallel_chunksize(1):  # tasks one at a time to whichever thread is free
-            parallel_kernel(*args)
-    else:
-        serial_kernel(*args)

@@ -26,6 +26,7 @@ whole beacon:
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -34,10 +35,25 @@ import numpy as np
 from .._jit import njit
 from ..world.model import RING_COUNTS
 from ._enclosure import _drop_enclosed
-from ._kernels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
+from ._labels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
 from ..errors import InputError
 
 __all__ = ["GroupingParams", "BeaconBlobs", "group_beacons"]
+
+# Named inputs and outputs of the kernels. Python hands the rules to them as a plain tuple
+# (``tuple(rules)``), which numba's dispatcher types several times faster than a named one, and
+# the kernels name it again (``GroupRules(*rules)``): the field order lives only here.
+#: The grouping rules of GroupingParams as the kernels take them: allowed (R + 1,) bool, allowed[k]
+#: when a beacon may have k disks; min_px; tol_rel, tol_px; ratio_lo, ratio_hi; fill_lo, fill_hi; border.
+GroupRules = namedtuple("GroupRules", ["allowed", "min_px", "tol_rel", "tol_px", "ratio_lo", "ratio_hi",
+                                       "fill_lo", "fill_hi", "border"])
+#: Decoded beacons, one row each: members (n, R) stats rows, outer first; n_members (n,); u, v (n,)
+#: centroid [pixels]; radii (n, R) disk radii, largest first [pixels]; n_pixels (n,); classes (n, R)
+#: code digits. A kernel returns the count beside them: (n, BeaconRows), rows past n unused.
+BeaconRows = namedtuple("BeaconRows", ["members", "n_members", "u", "v", "radii", "n_pixels", "classes"])
+#: The blobs a candidate is drawn from: keep (N,) their stats rows; cx, cy (N,) centroids and
+#: ext (N,) mean bounding-box side [pixels].
+_Blobs = namedtuple("_Blobs", ["keep", "cx", "cy", "ext"])
 
 
 @dataclass(frozen=True)
@@ -148,7 +164,7 @@ class BeaconBlobs:
 
 def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = GroupingParams(), rgb=None,
                   segmentation=None) -> list[BeaconBlobs]:
-    """Group blob statistics (``_kernels`` rows) into decoded beacons, in raster order of their outer rings.
+    """Group blob statistics (``_labels`` rows) into decoded beacons, in raster order of their outer rings.
 
     Parameters
     ----------
@@ -178,9 +194,8 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
             raise InputError(f"rgb: shape {rgb.shape[:2]} does not match image_shape {tuple(image_shape[:2])}")
         segmentation = SegmentationParams() if segmentation is None else segmentation
         rule = tuple(segmentation.rule())
-    found = _group_arrays(np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]),
-                          params, rgb, rule)
-    n, members, n_members, u, v, radii, n_pixels, classes = found
+    n, (members, n_members, u, v, radii, n_pixels, classes) = _group_arrays(
+        np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]), params, rgb, rule)
     out = []
     for i in range(n):
         m = int(n_members[i])
@@ -204,15 +219,21 @@ def _code(classes) -> str:
     return "".join([_DIGITS[c] for c in classes])
 
 
+def group_rules(params: GroupingParams) -> tuple:
+    """The rules of ``params`` as the plain tuple in :data:`GroupRules` field order the kernels take."""
+    return (_allowed_rings(params.rings), params.min_blob_pixels, params.centre_tolerance,
+            params.centre_tolerance_px, params.ring_ratio[0], params.ring_ratio[1], params.fill_range[0],
+            params.fill_range[1], params.border_px)
+
+
 def _group_arrays(stats, height, width, params: GroupingParams, rgb=None, rule=None):
     """:func:`_group` with the rules of ``params``; with ``rgb`` (checked) and its colour ``rule``
-    (``_colour.ColourRule``) less the beacons that are the inside of a larger target (``_enclosure``)."""
-    found = _group(stats, height, width, _allowed_rings(params.rings), params.min_blob_pixels,
-                   params.centre_tolerance, params.centre_tolerance_px, params.ring_ratio[0], params.ring_ratio[1],
-                   params.fill_range[0], params.fill_range[1], params.border_px)
+    (``_colour.ColourRule``) less the beacons that are the inside of a larger target (``_enclosure``).
+    Returns (n, BeaconRows)."""
+    n, rows = _group(stats, height, width, group_rules(params))
     if rgb is not None:
-        found = _drop_enclosed(rgb, rule, stats, found)
-    return found
+        n = _drop_enclosed(rgb, rule, stats, n, rows)
+    return n, rows
 
 
 @lru_cache(maxsize=16)
@@ -225,22 +246,21 @@ def _allowed_rings(rings: tuple) -> np.ndarray:
 
 
 @njit
-def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, ratio_hi, fill_lo, fill_hi, border):
-    """The grouping and the rules of the module docstring on blob statistics (N, 8).
+def _group(stats, height, width, rules):
+    """The grouping and the rules (:data:`GroupRules`) of the module docstring on blob statistics (N, 8).
 
     Blobs of at least ``min_px`` pixels are taken in order of decreasing extent
     (ties in raster order); each one not yet used gathers the unused smaller
     blobs inside its bounding box whose centroids lie within its tolerance,
-    and that candidate is decoded (:func:`_decode`). Returns (n, members (n, R)
-    stats rows, outer first, n_members (n,), u (n,), v (n,) centroid [pixels],
-    radii (n, R) disk radii, largest first [pixels], n_pixels (n,), classes (n, R)
-    code digits), the beacons in raster order of their outer rings.
+    and that candidate is decoded (:func:`_decode`). Returns (n, :data:`BeaconRows`),
+    the beacons in raster order of their outer rings.
     """
-    max_rings = allowed.shape[0] - 1
+    rules = GroupRules(*rules)
+    max_rings = rules.allowed.shape[0] - 1
     keep = np.empty(stats.shape[0], np.int64)
     nb = 0
     for i in range(stats.shape[0]):
-        if stats[i, AREA] >= min_px:
+        if stats[i, AREA] >= rules.min_px:
             keep[nb] = i
             nb += 1
     members = np.full((nb, max_rings), -1, np.int64)
@@ -258,6 +278,8 @@ def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, rat
         cx[i] = r[SUM_X] / r[AREA]
         cy[i] = r[SUM_Y] / r[AREA]
         ext[i] = 0.5 * ((r[X_MAX] - r[X_MIN] + 1) + (r[Y_MAX] - r[Y_MIN] + 1))
+    blobs = _Blobs(keep, cx, cy, ext)
+    rows = BeaconRows(members, n_members, u, v, radii, n_pixels, classes)
     order = _stable_order(-ext)  # largest extent first; ties keep raster order
     used = np.zeros(nb, np.bool_)
     chosen = np.empty(nb, np.int64)
@@ -267,7 +289,7 @@ def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, rat
             continue
         i = order[ii]
         o = stats[keep[i]]
-        tol = tol_rel * 0.5 * ext[i] + tol_px
+        tol = rules.tol_rel * 0.5 * ext[i] + rules.tol_px
         tol2 = tol * tol
         nc = 1
         chosen[0] = i
@@ -283,8 +305,7 @@ def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, rat
         if nc == 1:
             continue
         used[ii] = True
-        if _decode(stats, keep, cx, cy, ext, chosen[:nc], height, width, allowed, ratio_lo, ratio_hi,
-                   fill_lo, fill_hi, border, n, members, u, v, radii, n_pixels, classes):
+        if _decode(stats, blobs, chosen[:nc], height, width, rules, n, rows):
             n_members[n] = nc
             n += 1
     # raster order of the outer rings
@@ -308,7 +329,7 @@ def _group(stats, height, width, allowed, min_px, tol_rel, tol_px, ratio_lo, rat
         out_u[i] = u[j]
         out_v[i] = v[j]
         out_n_pixels[i] = n_pixels[j]
-    return n, out_members, out_n_members, out_u, out_v, out_radii, out_n_pixels, out_classes
+    return n, BeaconRows(out_members, out_n_members, out_u, out_v, out_radii, out_n_pixels, out_classes)
 
 
 @njit
@@ -374,10 +395,12 @@ def _ring_around(a, b, ext_a, in_x, in_y):
 
 
 @njit
-def _decode(stats, keep, cx, cy, ext, chosen, height, width, allowed, ratio_lo, ratio_hi, fill_lo, fill_hi, border,
-            n, members, u, v, radii, n_pixels, classes):
-    """Decode the candidate ``chosen`` (blob indices, largest extent first) into row ``n``
-    of the output arrays; False when it is not a valid beacon."""
+def _decode(stats, blobs, chosen, height, width, rules, n, out):
+    """Decode the candidate ``chosen`` (indices into ``blobs``, a :data:`_Blobs`, largest extent
+    first) of an image of ``height`` x ``width`` pixels under ``rules`` (:data:`GroupRules`) into
+    row ``n`` of ``out`` (:data:`BeaconRows`; all but ``n_members``); False when it is not a valid beacon."""
+    keep, cx, cy, ext = blobs.keep, blobs.cx, blobs.cy, blobs.ext
+    allowed, border = rules.allowed, rules.border
     nc = chosen.shape[0]
     if nc >= allowed.shape[0] or not allowed[nc]:
         return False
@@ -391,7 +414,7 @@ def _decode(stats, keep, cx, cy, ext, chosen, height, width, allowed, ratio_lo, 
             return False  # adjacent rings of one colour
         if not (a[X_MIN] < b[X_MIN] and a[Y_MIN] < b[Y_MIN] and b[X_MAX] < a[X_MAX] and b[Y_MAX] < a[Y_MAX]):
             return False  # not strictly nested
-        if not ratio_lo <= ext[chosen[m + 1]] / ext[chosen[m]] <= ratio_hi:
+        if not rules.ratio_lo <= ext[chosen[m + 1]] / ext[chosen[m]] <= rules.ratio_hi:
             return False
     # every disk (a ring and all inside it) must fill its bounding box like an ellipse,
     # and every ring must lie evenly around the disk inside it
@@ -407,9 +430,9 @@ def _decode(stats, keep, cx, cy, ext, chosen, height, width, allowed, ratio_lo, 
         in_x += b[SUM_X]
         in_y += b[SUM_Y]
         fill = cumulative / (0.25 * math.pi * (b[X_MAX] - b[X_MIN] + 1) * (b[Y_MAX] - b[Y_MIN] + 1))
-        if not fill_lo <= fill <= fill_hi:
+        if not rules.fill_lo <= fill <= rules.fill_hi:
             return False
-        radii[n, m] = math.sqrt(cumulative / math.pi)
+        out.radii[n, m] = math.sqrt(cumulative / math.pi)
     su = 0.0
     sv = 0.0
     for m in range(nc):
@@ -417,9 +440,9 @@ def _decode(stats, keep, cx, cy, ext, chosen, height, width, allowed, ratio_lo, 
         area = stats[keep[j], AREA]
         su += area * cx[j]
         sv += area * cy[j]
-        members[n, m] = keep[j]
-        classes[n, m] = stats[keep[j], CLASS]
-    u[n] = su / cumulative
-    v[n] = sv / cumulative
-    n_pixels[n] = cumulative
+        out.members[n, m] = keep[j]
+        out.classes[n, m] = stats[keep[j], CLASS]
+    out.u[n] = su / cumulative
+    out.v[n] = sv / cumulative
+    out.n_pixels[n] = cumulative
     return True

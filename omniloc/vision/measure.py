@@ -32,7 +32,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import _kernels as k
+from . import _blocks, _plane
+from ._arrays import depth_input
 from ..errors import InputError
 
 __all__ = [
@@ -252,7 +253,7 @@ def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.1
                  block_px=BLOCK_PX, min_inliers=50, min_seed_pixels=MIN_SEED_PIXELS):
     """:func:`fit_ceiling_plane` for arguments already validated: ``depth`` a 2-D array,
     ``K`` from :func:`check_K`, ``seeds`` a finite (N, 3) float array (N may be 0)."""
-    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    depth = depth_input(depth)
     h, w = depth.shape
     xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
     sums = block_sums(depth, xs_col32, ys_row, row_step, block_px)
@@ -261,9 +262,9 @@ def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.1
         # no robust pass over the sparse grid: the plane of thousands of pixels on
         # the beacons is the better start, and near a wall the grid's few ceiling
         # samples can let a robust fit tilt towards the wall's edge
-        coef, scale, minv, ok = k._disk_seed_kernel(depth, xs_col, ys_row, seeds, int(min_seed_pixels))
+        coef, scale, minv, ok = _plane._disk_seed_kernel(depth, xs_col, ys_row, seeds, int(min_seed_pixels))
         if ok:
-            coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, _SEEDED_ITERATIONS, minv, _BLOCK_TRUST, True)
+            coef, n, ok = _plane._fit_plane_blocks(sums, coef, scale, 3.0, _SEEDED_ITERATIONS, minv, _BLOCK_TRUST, True)
             plane = _plane_of(coef, scale, n, ok, min_inliers)
     if plane is None:
         plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step, start_quantile, start_scale,
@@ -274,22 +275,23 @@ def _fit_checked(depth, K, seeds, row_step=1, coarse_step=24, start_quantile=0.1
 def _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, coarse_step=24, start_quantile=0.15, start_scale=0.1,
                   min_inliers=50):
     """The block fit from a robust plane through a sparse grid of the smallest inverse depths."""
-    xn, yn, iz = k._depth_samples(depth, xs_col, ys_row, int(coarse_step))
+    xn, yn, iz = _plane._depth_samples(depth, xs_col, ys_row, int(coarse_step))
     if iz.shape[0] < 3:
         return None
-    coef, scale, ok = k._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
+    coef, scale, ok = _plane._fit_plane_robust(xn, yn, iz, float(start_quantile), float(start_scale), 4, 30)
     if not ok:
         return None
-    coef, n, ok = k._fit_plane_blocks(sums, coef, scale, 3.0, 3, _ZERO3, _BLOCK_TRUST, False)
+    coef, n, ok = _plane._fit_plane_blocks(sums, coef, scale, 3.0, 3, _ZERO3, _BLOCK_TRUST, False)
     return _plane_of(coef, scale, n, ok, min_inliers)
 
 
 def block_sums(depth, xs_col32, ys_row, row_step=1, block=BLOCK_PX):
     """Per-block least-squares sums of the valid pixels of ``depth`` (float32, C order) for the
-    block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_kernels._block_sums_rows``)."""
+    block fit: (n_block_rows, n_block_cols, BLOCK_STATS) float64 (see ``_blocks._block_sums_rows``)."""
+    depth = depth_input(depth)
     h, w = depth.shape
-    sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, k.BLOCK_STATS))
-    k._block_sums_rows(depth, xs_col32, ys_row, int(row_step), int(block), sums, 0, sums.shape[0])
+    sums = np.empty(((h + block - 1) // block, (w + block - 1) // block, _blocks.BLOCK_STATS))
+    _blocks._block_sums_rows(depth, xs_col32, ys_row, int(row_step), int(block), sums, 0, sums.shape[0])
     return sums
 
 

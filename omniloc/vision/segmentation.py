@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._arrays import read_only
 from ._colour import BALANCE_STEP, FIXED_ONE, ColourRule, _ceiling_gains, _segment_image, check_white_balance
 from ..errors import InputError
 
@@ -89,7 +90,11 @@ def _number(name, value) -> float:
 
 
 def check_rgb(rgb) -> np.ndarray:
-    """``rgb`` as a C-contiguous (H, W, 3) uint8 array (a copy only when needed); ValueError otherwise."""
+    """``rgb`` as a read-only C-contiguous (H, W, 3) uint8 array (a copy only when needed, else
+    a read-only view); ValueError otherwise.
+
+    Read-only, as every image the kernels get (see ``omniloc.vision._arrays``).
+    """
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3:
         raise InputError(f"rgb: expected an (H, W, 3) image, got shape {rgb.shape}")
@@ -97,7 +102,7 @@ def check_rgb(rgb) -> np.ndarray:
         raise InputError(f"rgb: expected dtype uint8, got {rgb.dtype}")
     if rgb.shape[0] == 0 or rgb.shape[1] == 0:
         raise InputError(f"rgb: image is empty, shape {rgb.shape}")
-    return np.ascontiguousarray(rgb)
+    return read_only(np.ascontiguousarray(rgb))
 
 
 def segment(rgb, params: SegmentationParams | None = None, white_balance=None, **thresholds) -> np.ndarray:

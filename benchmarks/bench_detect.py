@@ -99,7 +99,7 @@ def main(argv=None) -> int:
         cv2 = None
     fns = {
         "omniloc detect (with depth)": lambda f: detect(f.rgb, f.depth, K),
-        "omniloc detect (with depth, calling thread only)": lambda f: detect(f.rgb, f.depth, K, parallel=False),
+        "omniloc detect (with depth, helper thread: parallel=True)": lambda f: detect(f.rgb, f.depth, K, parallel=True),
         "omniloc detect (with depth, depth_row_step=4)": lambda f: detect(f.rgb, f.depth, K, depth_row_step=4),
         "omniloc detect (no depth)": lambda f: detect(f.rgb, None, K),
     }

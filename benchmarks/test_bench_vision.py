@@ -57,7 +57,7 @@ def test_fit_ceiling_plane_reference_numpy_lstsq(run, frames):
 
 
 @pytest.mark.benchmark(group="detect")
-@pytest.mark.parametrize("parallel", [None, False], ids=["default-threads", "calling-thread"])
+@pytest.mark.parametrize("parallel", [None, True], ids=["default-calling-thread", "helper-thread"])
 def test_detect(run, frames, parallel):
     from omniloc.vision import detect
 

@@ -109,5 +109,5 @@ def test_a_failing_task_raises_in_the_caller_after_both_ended():
 def test_side_pays_follows_the_option_and_the_thread_budget():
     import numba
 
-    assert _passes.side_pays(False) is False
-    assert _passes.side_pays(None) is _passes.side_pays(True) is (numba.get_num_threads() > 1)
+    assert _passes.side_pays(False) is _passes.side_pays(None) is False
+    assert _passes.side_pays(True) is (numba.get_num_threads() > 1)

@@ -61,9 +61,14 @@ def _beacon_pass(rgb, rule, step, tile, rules, out, count):
 
 
 def side_pays(parallel) -> bool:
-    """Whether :func:`beside` should use its second thread: ``parallel`` True or None (default)
-    when this process may use more than one thread (``numba.set_num_threads``), False never."""
-    return parallel is not False and numba.get_num_threads() > 1
+    """Whether :func:`beside` should use its second thread: when ``parallel`` is True and this
+    process may use more than one thread (``numba.set_num_threads``); never for None or False.
+
+    A frame's tasks take a fraction of a millisecond, so a second thread gains little even on
+    an idle core and loses whenever the machine is busy (each hand-over then waits for the
+    scheduler): by default everything runs on the calling thread.
+    """
+    return parallel is True and numba.get_num_threads() > 1
 
 
 class _Task:

@@ -1,7 +1,7 @@
 """``detect``: find and decode the ceiling beacons in an RGB-D frame and measure where they are.
 
 Two pairs of compiled tasks (``_passes``), the two of a pair side by side on
-two threads when that pays (``parallel``; the same results on one thread):
+two threads with ``parallel=True`` (the same results on the calling thread alone):
 
 1. the colour image's blobs, which one loop classifies (after the frame's
    white balance, ``_colour``) and run-length encodes only in the tiles that
@@ -78,13 +78,14 @@ class DetectOptions:
         numbers: fixed per-channel gains (r, g, b) [dimensionless], e.g. from a
         calibration. None: the raw channels.
     parallel : bool or None
-        Run the blob pass beside the depth image's block sums, and the
+        True: run the blob pass beside the depth image's block sums, and the
         sub-pixel centres beside the ceiling-plane fit, on two threads (the
-        calling thread and one helper; True or None, when the process may use
-        more than one thread, ``numba.set_num_threads``), or all on the calling
-        thread (False). The calling thread runs a task itself when the helper
-        has not started it in time, so two threads never cost much more than
-        one on a busy machine. The detections are the same either way.
+        calling thread and one helper, when the process may use more than one
+        thread, ``numba.set_num_threads``); the calling thread runs a task
+        itself when the helper has not started it in time. None (default) or
+        False: everything on the calling thread, which a sub-millisecond frame
+        loses little by, and nothing when the machine is busy. The detections
+        are the same either way.
     """
 
     # Colour and grouping defaults come from their own parameter classes, so they live in one place.

@@ -19,6 +19,11 @@ The JIT compile time is measured in a fresh subprocess with an empty numba
 cache. The same stages as a pytest-benchmark suite: ``pytest benchmarks/ --benchmark-only``.
 
     python benchmarks/bench_detect.py [--frames 40] [--rounds 15]
+
+``--hash N`` instead prints a hash of every detection on rendered frames (N per set: noise
+none and realistic, a tilted camera, worlds of 2, 4, 5, 6 and mixed ring counts; each frame
+with several options, without depth, and with writable float64 depth), so that two versions
+of the detector can be compared: equal hashes, equal detections.
 """
 
 from __future__ import annotations
@@ -79,12 +84,71 @@ def compile_time_s() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def _ring_world(counts):
+    """A 4 x 3 x 3 m room with five beacons of the ring counts ``counts`` (cycled) under the camera."""
+    from omniloc.world.model import Beacon, CameraParams, Room, World, valid_codes
+
+    spots = ((-0.55, -0.4), (0.55, -0.4), (-0.55, 0.4), (0.55, 0.4), (0.0, 0.0))
+    beacons = []
+    for i, (x, y) in enumerate(spots):
+        n = counts[i % len(counts)]
+        beacons.append(Beacon(valid_codes(n)[(7 * i) % len(valid_codes(n))], x, y,
+                              tuple(0.2 * (n - j) / n for j in range(n))))
+    return World(room=Room(4.0, 3.0, 3.0), beacons=tuple(beacons),
+                 camera=CameraParams(width=640, height=480, hfov_deg=70.0, mount_height=0.3))
+
+
+#: The options each frame of ``--hash`` is detected with (besides no depth and float64 depth).
+HASH_OPTIONS = ({}, {"parallel": True}, {"parallel": False}, {"depth_row_step": 4}, {"refine_centre": False},
+                {"white_balance": None})
+
+
+def detection_hashes(n: int) -> list:
+    """(set name, frames, sha256 hex of the detections' reprs) of each set of ``--hash``."""
+    import hashlib
+
+    from omniloc.geometry.camera import Camera
+    from omniloc.render.renderer import render
+    from omniloc.world.model import default_world
+
+    from common import poses
+
+    world = default_world()
+    tilted = Camera.from_params(world.camera).with_tilt((1.5, -1.0))
+    sets = [(f"default, noise {noise}", world, None, noise, poses(n, 1 + i))
+            for i, noise in enumerate(("none", "realistic"))]
+    sets.append(("tilted camera", world, tilted, "realistic", poses(n, 3)))
+    for counts in ((2,), (4,), (5,), (6,), (2, 3, 4, 5, 6)):
+        rw = _ring_world(counts)
+        rng = np.random.default_rng(4)
+        ps = [(rng.uniform(-0.8, 0.8), rng.uniform(-0.3, 0.3), rng.uniform(-np.pi, np.pi))
+              for _ in range(max(2, n // 4))]
+        sets.append((f"rings {counts}", rw, None, "realistic", ps))
+    out = []
+    for name, w, camera, noise, ps in sets:
+        h = hashlib.sha256()
+        rng = np.random.default_rng(11)
+        for p in ps:
+            f = render(w, p, noise=noise, rng=rng, camera=camera)
+            for options in HASH_OPTIONS:
+                h.update(repr(detect(f.rgb, f.depth, f.camera.K, **options)).encode())
+            h.update(repr(detect(f.rgb, None, f.camera.K, ceiling_distance_m=3.5)).encode())
+            h.update(repr(detect(np.array(f.rgb), np.array(f.depth, dtype=np.float64), f.camera.K)).encode())
+        out.append((name, len(ps), h.hexdigest()))
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--rounds", type=int, default=15)
     parser.add_argument("--no-compile", action="store_true", help="skip the fresh-process compile timing")
+    parser.add_argument("--hash", type=int, metavar="N", help="print the detections' hashes on N frames per set")
     args = parser.parse_args(argv)
+    if args.hash is not None:
+        for name, count, digest in detection_hashes(args.hash):
+            print(f"{name:28s} {count:4d} frames  {digest[:16]}")
+        return 0
 
     fs = frames(args.frames)
     K = fs[0].camera.K

@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import njit
+from ..geometry.numeric import median_inplace
 from ..errors import InputError
 
 #: Fixed-point scale of the saturation and hue thresholds.
@@ -200,8 +201,8 @@ def _ceiling_gains(rgb, step):
         n = _chromaticities(rgb, step, 256, rg, bg)
         if n < BALANCE_MIN_SAMPLES:
             return gains
-    rho_r = np.median(rg[:n])
-    rho_b = np.median(bg[:n])
+    rho_r = median_inplace(rg, n)  # rg and bg are scratch: reordered
+    rho_b = median_inplace(bg, n)
     lo = 1.0 / BALANCE_MAX_SPREAD
     if not (lo <= rho_r <= BALANCE_MAX_SPREAD and lo <= rho_b <= BALANCE_MAX_SPREAD
             and lo <= rho_r / rho_b <= BALANCE_MAX_SPREAD):
@@ -213,7 +214,7 @@ def _ceiling_gains(rgb, step):
         for x in range(off, w, step):
             level[m] = max(rgb[y, x, 0] / rho_r, max(np.float64(rgb[y, x, 1]), rgb[y, x, 2] / rho_b))
             m += 1
-    scale = REFERENCE_LEVEL / max(np.median(level[:m]), BALANCE_MIN_LEVEL)
+    scale = REFERENCE_LEVEL / max(median_inplace(level, m), BALANCE_MIN_LEVEL)
     gains[0] = scale / rho_r
     gains[1] = scale
     gains[2] = scale / rho_b

@@ -21,6 +21,7 @@ import numpy as np
 from .._jit import njit
 from ._colour import _classify_pixel
 from ._labels import X_MAX, X_MIN, Y_MAX, Y_MIN
+from ._rows import _copy_beacon
 
 #: Directions walked outward from a beacon's outer edge.
 N_DIRECTIONS = 16
@@ -73,12 +74,6 @@ def _drop_enclosed(rgb, rule, stats, n, rows):
         if _enclosed(rgb, rule, o[X_MIN], o[Y_MIN], o[X_MAX], o[Y_MAX]):
             continue
         if k != i:
-            rows.members[k] = rows.members[i]
-            rows.n_members[k] = rows.n_members[i]
-            rows.u[k] = rows.u[i]
-            rows.v[k] = rows.v[i]
-            rows.radii[k] = rows.radii[i]
-            rows.n_pixels[k] = rows.n_pixels[i]
-            rows.classes[k] = rows.classes[i]
+            _copy_beacon(rows, i, rows, k)
         k += 1
     return k

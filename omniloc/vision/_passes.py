@@ -33,7 +33,8 @@ import numba
 from .._jit import njit
 from ._enclosure import _drop_enclosed
 from ._labels import _detect_blobs
-from .grouping import BeaconRows, _group
+from ._rows import BeaconRows, _copy_beacon
+from .grouping import _group
 
 #: Rows of the beacon buffers of the blob pass (a frame with more beacons takes the slow path).
 MAX_BEACONS = 128
@@ -50,14 +51,8 @@ def _beacon_pass(rgb, rule, step, tile, rules, out, count):
     n, rows = _group(stats, rgb.shape[0], rgb.shape[1], rules)
     n = _drop_enclosed(rgb, rule, stats, n, rows)
     count[0] = n
-    k = min(n, out.u.shape[0])
-    out.members[:k] = rows.members[:k]
-    out.n_members[:k] = rows.n_members[:k]
-    out.u[:k] = rows.u[:k]
-    out.v[:k] = rows.v[:k]
-    out.radii[:k] = rows.radii[:k]
-    out.n_pixels[:k] = rows.n_pixels[:k]
-    out.classes[:k] = rows.classes[:k]
+    for i in range(min(n, out.u.shape[0])):
+        _copy_beacon(rows, i, out, i)
 
 
 def side_pays(parallel) -> bool:

@@ -20,7 +20,8 @@ from ._colour import _classify_pixel, _classify_span
 def _grow(a, n, need):
     """A copy of ``a[:n]`` in a larger array that holds at least ``need`` items."""
     b = np.empty(max(2 * a.shape[0], need), a.dtype)
-    b[:n] = a[:n]
+    for i in range(n):  # a loop, not b[:n] = a[:n]: no slice-assignment checks to compile
+        b[i] = a[i]
     return b
 
 

@@ -36,6 +36,7 @@ from .._jit import njit
 from ..world.model import RING_COUNTS
 from ._enclosure import _drop_enclosed
 from ._labels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
+from ._rows import BeaconRows, _copy_beacon
 from ..errors import InputError
 
 __all__ = ["GroupingParams", "BeaconBlobs", "group_beacons"]
@@ -47,10 +48,6 @@ __all__ = ["GroupingParams", "BeaconBlobs", "group_beacons"]
 #: when a beacon may have k disks; min_px; tol_rel, tol_px; ratio_lo, ratio_hi; fill_lo, fill_hi; border.
 GroupRules = namedtuple("GroupRules", ["allowed", "min_px", "tol_rel", "tol_px", "ratio_lo", "ratio_hi",
                                        "fill_lo", "fill_hi", "border"])
-#: Decoded beacons, one row each: members (n, R) stats rows, outer first; n_members (n,); u, v (n,)
-#: centroid [pixels]; radii (n, R) disk radii, largest first [pixels]; n_pixels (n,); classes (n, R)
-#: code digits. A kernel returns the count beside them: (n, BeaconRows), rows past n unused.
-BeaconRows = namedtuple("BeaconRows", ["members", "n_members", "u", "v", "radii", "n_pixels", "classes"])
 #: The blobs a candidate is drawn from: keep (N,) their stats rows; cx, cy (N,) centroids and
 #: ext (N,) mean bounding-box side [pixels].
 _Blobs = namedtuple("_Blobs", ["keep", "cx", "cy", "ext"])
@@ -313,23 +310,11 @@ def _group(stats, height, width, rules):
     for i in range(n):
         outer[i] = members[i, 0]
     by_raster = _stable_order(outer)
-    out_members = np.empty((n, max_rings), np.int64)
-    out_radii = np.empty((n, max_rings))
-    out_classes = np.empty((n, max_rings), np.uint8)
-    out_n_members = np.empty(n, np.int64)
-    out_u = np.empty(n)
-    out_v = np.empty(n)
-    out_n_pixels = np.empty(n, np.int64)
+    out = BeaconRows(np.empty((n, max_rings), np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n),
+                     np.empty((n, max_rings)), np.empty(n, np.int64), np.empty((n, max_rings), np.uint8))
     for i in range(n):
-        j = by_raster[i]
-        out_members[i, :] = members[j, :]
-        out_radii[i, :] = radii[j, :]
-        out_classes[i, :] = classes[j, :]
-        out_n_members[i] = n_members[j]
-        out_u[i] = u[j]
-        out_v[i] = v[j]
-        out_n_pixels[i] = n_pixels[j]
-    return n, BeaconRows(out_members, out_n_members, out_u, out_v, out_radii, out_n_pixels, out_classes)
+        _copy_beacon(rows, by_raster[i], out, i)
+    return n, out
 
 
 @njit

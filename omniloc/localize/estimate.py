@@ -69,6 +69,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .._jit import njit
+from ..geometry.numeric import median
 from ..geometry.se2 import wrap_angle
 from .alignment import align_unchecked, refine_kernel
 from .association import MAX_HYPOTHESES, hypotheses, inliers, map_index
@@ -804,22 +805,6 @@ def _robot_pose(cm, cam, cov_c, src, q):
 
 
 @njit
-def _median_small(a, n):
-    """Median of a[:n] by insertion sort of a copy (n is a handful of beacons)."""
-    b = a[:n].copy()
-    for i in range(1, n):
-        v = b[i]
-        j = i - 1
-        while j >= 0 and b[j] > v:
-            b[j + 1] = b[j]
-            j -= 1
-        b[j + 1] = v
-    if n % 2 == 1:
-        return b[n // 2]
-    return 0.5 * (b[n // 2 - 1] + b[n // 2])
-
-
-@njit
 def _ceiling_kernel(bear, pts, has_pt, RL, t_rc, ceiling, out):
     """Levelled bearings, the ceiling distance and the range check, in one pass.
 
@@ -853,7 +838,7 @@ def _ceiling_kernel(bear, pts, has_pt, RL, t_rc, ceiling, out):
             zs[m] = zL[i]
             m += 1
     zs[m] = ceiling.h0
-    med = _median_small(zs, m + 1)
+    med = median(zs, m + 1)
     num = ceiling.w_map * ceiling.h0
     den = ceiling.w_map
     for i in range(n):

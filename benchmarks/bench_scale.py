@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_scale.py [--poses 40] [--sizes 12,42,528,2000] [--seed 0]
+    python benchmarks/bench_scale.py [--poses 40] [--sizes 12,42,528,2000] [--seed 0] [--in-view N]
 
 Maps: the default corridor (12 beacons, 3 rings), and staggered lattices from
 ``omniloc.world.layout.tiled_world`` (codes in a seeded random order) with the
@@ -14,14 +14,21 @@ world's ring counts, and localized with ``estimate_pose`` without a prior and
 with a prior 5 cm / 1 degree off the true pose. Prints the median time per
 frame of each stage after JIT warm-up, the fix rate and the largest position
 error (a frame without a fix is one whose view another place also shows:
-``estimate_pose`` says "ambiguous" rather than guess). Times come from one process on whatever else the machine runs: compare
-sizes within one run.
+``estimate_pose`` says "ambiguous" rather than guess). The two estimates of a
+frame run in alternating order, so each follows the detector (cold caches) on
+half the frames. ``in view`` is the mean number of beacons completely in the
+image per frame: the detector's cost follows it, and it is a property of the
+world (ceiling height, lattice pitch), not of the map's size. ``--in-view N``
+keeps only poses with exactly N beacons in full view, so every map is timed on
+like-for-like frames. Times come from one process on whatever else the
+machine runs (the load average is printed): compare sizes within one run.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 
 import numpy as np
@@ -58,15 +65,23 @@ def world_of_size(size: int):
     return best
 
 
-def _poses(world, n, rng):
+def _poses(world, n, rng, in_view=None):
+    """``n`` random poses with three or more beacons in full view (exactly ``in_view`` when given), and their counts."""
     cam = Camera.from_params(world.camera)
     half = np.array([world.room.length / 2 - 0.3, world.room.width / 2 - 0.3])
-    out = []
-    while len(out) < n:
+    out, seen = [], []
+    for _ in range(200 * n):
         p = np.array([*rng.uniform(-half, half), rng.uniform(-math.pi, math.pi)])
-        if visible_mask(world, p, cam)[0].sum() >= 3:
+        k = int(visible_mask(world, p, cam)[0].sum())
+        if k >= 3 and (in_view is None or k == in_view):
             out.append(p)
-    return out
+            seen.append(k)
+            if len(out) == n:
+                break
+    if not out:
+        raise SystemExit(f"--in-view {in_view}: no pose of the {len(world.beacons)}-beacon map has that many beacons "
+                         f"in full view")
+    return out, seen
 
 
 def _median_ms(times):
@@ -79,21 +94,29 @@ def measure(world, poses, rng):
     t_r, t_d, t_e, t_p = [], [], [], []
     ok_free = ok_prior = 0
     err = 0.0
-    for pose in poses:
+    for n, pose in enumerate(poses):
+        prior = (pose[0] + 0.05, pose[1], pose[2] + math.radians(1))
         c0 = time.perf_counter()
         frame = render(world, pose, noise="realistic", rng=rng)
         c1 = time.perf_counter()
         dets = detect(frame.rgb, frame.depth, cam.K, rings=rings)
         c2 = time.perf_counter()
-        fix = estimate_pose(dets, world, cam)
-        c3 = time.perf_counter()
-        prior = (pose[0] + 0.05, pose[1], pose[2] + math.radians(1))
-        fix_p = estimate_pose(dets, world, cam, prior=prior)
-        c4 = time.perf_counter()
+        if n % 2:  # the estimate right after the detector meets cold caches: each order on half the frames
+            fix_p = estimate_pose(dets, world, cam, prior=prior)
+            c3 = time.perf_counter()
+            fix = estimate_pose(dets, world, cam)
+            c4 = time.perf_counter()
+            t_p.append(c3 - c2)
+            t_e.append(c4 - c3)
+        else:
+            fix = estimate_pose(dets, world, cam)
+            c3 = time.perf_counter()
+            fix_p = estimate_pose(dets, world, cam, prior=prior)
+            c4 = time.perf_counter()
+            t_e.append(c3 - c2)
+            t_p.append(c4 - c3)
         t_r.append(c1 - c0)
         t_d.append(c2 - c1)
-        t_e.append(c3 - c2)
-        t_p.append(c4 - c3)
         ok_free += fix.ok
         ok_prior += fix_p.ok
         for f in (fix, fix_p):
@@ -107,23 +130,27 @@ def main(argv=None):
     ap.add_argument("--poses", type=int, default=40)
     ap.add_argument("--sizes", default="12,42,528,2000")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--in-view", type=int, default=None, metavar="N",
+                    help="only poses with exactly N beacons in full view (like-for-like frames)")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     worlds = {s: world_of_size(s) for s in sizes}
     rng = np.random.default_rng(args.seed)
-    measure(worlds[sizes[0]], _poses(worlds[sizes[0]], 3, rng), rng)  # JIT warm-up
-    print(f"{'beacons':>7} {'room [m]':>14} {'rings':>5} {'codes':>5}  {'render':>7} {'detect':>7} "
+    measure(worlds[sizes[0]], _poses(worlds[sizes[0]], 3, rng)[0], rng)  # JIT warm-up
+    print(f"{'beacons':>7} {'room [m]':>14} {'rings':>5} {'codes':>5} {'in view':>7}  {'render':>7} {'detect':>7} "
           f"{'est.':>7} {'est.+prior':>10}  {'fix':>7} {'fix+prior':>9} {'max err [mm]':>12}")
     for s in sizes:
         w = worlds[s]
-        poses = _poses(w, args.poses, rng)
+        poses, seen = _poses(w, args.poses, rng, args.in_view)
         measure(w, poses[:2], rng)  # this map's caches
         t_r, t_d, t_e, t_p, ok, ok_p, err = measure(w, poses, rng)
         room = f"{w.room.length:g} x {w.room.width:g} x {w.room.height:g}"
-        print(f"{len(w.beacons):>7} {room:>14} {','.join(map(str, w.ring_counts)):>5} {len(set(w.codes)):>5}  "
+        print(f"{len(w.beacons):>7} {room:>14} {','.join(map(str, w.ring_counts)):>5} {len(set(w.codes)):>5} "
+              f"{np.mean(seen):>7.1f}  "
               f"{_median_ms(t_r):>7.3f} {_median_ms(t_d):>7.3f} {_median_ms(t_e):>7.3f} {_median_ms(t_p):>10.3f}  "
-              f"{ok:>3}/{len(poses):<3} {ok_p:>3}/{len(poses):<5} {1e3 * err:>12.2f}")
-    print("median ms per frame after warm-up; est.+prior: prior 5 cm and 1 deg off the true pose")
+              f"{ok:>3}/{len(poses):<3} {ok_p:>3}/{len(poses):<5} {1e3 * err:>12.2f}", flush=True)
+    print("median ms per frame after warm-up; est.+prior: prior 5 cm and 1 deg off the true pose; "
+          f"in view: mean beacons in full view; load average {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,8 @@ import numpy as np
 from .._jit import njit
 from .alignment import align_kernel
 
-__all__ = ["MapIndex", "map_index", "hypotheses", "inliers", "count_rivals", "MAX_HYPOTHESES"]
+__all__ = ["MapIndex", "map_index", "hypotheses", "inliers", "refit", "associate", "Association", "count_rivals",
+           "OK", "TOO_MANY", "NO_TWO", "AMBIGUOUS", "UNDECIDED", "MAX_HYPOTHESES"]
 
 #: Distinct poses one frame may propose; more means the map cannot tell them apart anyway.
 MAX_HYPOTHESES = 512
@@ -182,9 +183,11 @@ def _hypotheses_kernel(src, det_code, m, search, poses, counts, costs):
         if n - a < max(best, 2):  # every pose not found yet has fewer inliers than the best
             break
         reach_a = math.hypot(src[a, 0], src[a, 1])
-        for b in range(n):
-            if b == a:
-                continue
+        for b in range(a + 1, n):  # the pairs (b, a) with b < a were proposed from anchor b
+            if b > a + 1 and n - a - 1 < max(best, 2):
+                # a pose not found yet lacks a or a + 1 (the pair (a, a + 1) would have proposed it), and
+                # every earlier anchor: it has at most n - a - 1 inliers
+                return h
             d_s = math.hypot(src[b, 0] - src[a, 0], src[b, 1] - src[a, 1])
             lo2 = max(d_s - 2.0 * thr, 0.0) ** 2
             hi2 = (d_s + 2.0 * thr) ** 2
@@ -266,6 +269,240 @@ def inliers(src, det_code, index: MapIndex, thr: float, pose):
                      index, float(thr), float(pose[0]), float(pose[1]), float(pose[2]), match, resid)
     sel = np.flatnonzero(match >= 0)
     return sel, match[sel], float(cost)
+
+
+@njit
+def _align_matched(src, m, match, s, q, w) -> tuple:
+    """Alignment of the matched detections (``match[i] >= 0``) onto their map beacons:
+    (count, x, y, theta, ok); ok False when fewer than two or their points coincide."""
+    n = 0
+    for i in range(src.shape[0]):
+        if match[i] >= 0:
+            s[n, 0], s[n, 1] = src[i, 0], src[i, 1]
+            q[n, 0], q[n, 1] = m.xy[match[i], 0], m.xy[match[i], 1]
+            n += 1
+    if n < 2:
+        return n, 0.0, 0.0, 0.0, False
+    x, y, th, spread, scale2 = align_kernel(s[:n], q[:n], w[:n])
+    return n, x, y, th, spread > 1e-24 * scale2
+
+
+@njit
+def _refit_kernel(src, det_code, m, thr, pose, match):
+    """Inliers at ``pose``, the pose refitted to them, once more with the refitted pose when that keeps
+    as many. ``match`` receives the final map beacon per detection; returns (count, x, y, theta, ok)."""
+    n = src.shape[0]
+    resid = np.empty(n)
+    match2 = np.empty(n, dtype=np.int64)
+    s = np.empty((n, 2))
+    q = np.empty((n, 2))
+    w = np.ones(n)
+    _score(src, det_code, m, thr, pose[0], pose[1], pose[2], match, resid)
+    count, x, y, th, ok = _align_matched(src, m, match, s, q, w)
+    if not ok:
+        return count, x, y, th, False
+    count2, _ = _score(src, det_code, m, thr, x, y, th, match2, resid)
+    if count2 >= count and count2 >= 2:
+        count2, x2, y2, th2, ok2 = _align_matched(src, m, match2, s, q, w)
+        if ok2:
+            match[:] = match2
+            return count2, x2, y2, th2, True
+    return count, x, y, th, True
+
+
+def refit(src, det_code, index: MapIndex, thr: float, pose):
+    """Refine a candidate pose: its inliers (as :func:`inliers`), the rigid fit to them, and once more
+    from the refitted pose when that keeps at least as many inliers (two or more).
+
+    Parameters
+    ----------
+    src : ndarray (n, 2)
+        Detected beacon centres in the levelled robot frame [m].
+    det_code : ndarray (n,) int64
+        Code id of each detection.
+    index : MapIndex
+    thr : float
+        Inlier threshold [m].
+    pose : array_like (3,)
+        Candidate pose (x, y, theta) [m, m, rad].
+
+    Returns
+    -------
+    (sel, mapi, pose) or None
+        Inlier detection indices (ascending), their map beacons and the refitted
+        pose (3,); None when fewer than two inliers or their points coincide.
+    """
+    src = np.ascontiguousarray(src, dtype=np.float64)
+    match = np.empty(len(src), dtype=np.int64)
+    count, x, y, th, ok = _refit_kernel(src, np.ascontiguousarray(det_code, dtype=np.int64), index, float(thr),
+                                        np.asarray(pose, dtype=np.float64), match)
+    if not ok or count < 2:
+        return None
+    sel = np.flatnonzero(match >= 0)
+    return sel, match[sel], np.array([x, y, th])
+
+
+# outcomes of :func:`associate`
+OK, TOO_MANY, NO_TWO, AMBIGUOUS, UNDECIDED = 0, 1, 2, 3, 4
+
+
+class Association(NamedTuple):
+    """Result of :func:`associate`.
+
+    Attributes
+    ----------
+    status : int
+        ``OK``; ``TOO_MANY`` (more than ``MAX_HYPOTHESES`` distinct poses fit);
+        ``NO_TWO`` (no two detections agree with the map); ``AMBIGUOUS`` (places
+        that fit equally well and no prior); ``UNDECIDED`` (the prior does not
+        pick one of them).
+    sel : ndarray of int
+        Inlier detections (ascending); empty unless OK.
+    mapi : ndarray of int
+        Their map beacons.
+    pose : ndarray (3,)
+        Pose (x, y, theta) [m, m, rad] refitted to the inliers (NaN unless OK).
+    best : int
+        Inliers of the best hypothesis (0 when none).
+    places : int
+        Different poses that fit ``best`` detections equally well (AMBIGUOUS, UNDECIDED).
+    """
+
+    status: int
+    sel: np.ndarray
+    mapi: np.ndarray
+    pose: np.ndarray
+    best: int
+    places: int
+
+
+@njit
+def _angle_gap(a, b) -> float:
+    """|a - b| wrapped to [0, pi] [rad]."""
+    d = abs(a - b) % (2.0 * math.pi)
+    return min(d, 2.0 * math.pi - d)
+
+
+@njit
+def _differ(poses, a, b, tol) -> bool:
+    """Hypotheses a and b put the robot in clearly different places (farther than ``tol`` [m, rad])."""
+    return math.hypot(poses[a, 0] - poses[b, 0], poses[a, 1] - poses[b, 1]) > tol \
+        or _angle_gap(poses[a, 2], poses[b, 2]) > tol
+
+
+@njit
+def _choose_kernel(poses, counts, costs, h, search, has_prior):
+    """The hypothesis with most inliers (least residual among equals, the earlier on ties); a prior
+    decides between places that fit equally well. Returns (index, status, places)."""
+    best_n = 0
+    for k in range(h):
+        best_n = max(best_n, counts[k])
+    best = -1
+    for k in range(h):
+        if counts[k] == best_n and (best < 0 or costs[k] < costs[best]):
+            best = k
+    tol = 2.0 * search.thr
+    places = 1
+    for k in range(h):
+        if counts[k] == best_n and k != best and _differ(poses, k, best, tol):
+            places += 1
+    if places == 1:
+        return best, OK, 1
+    if not has_prior:
+        return best, AMBIGUOUS, places
+    # the top hypothesis nearest the prior (in the order of least residual), no other top one within the gate
+    near = -1
+    near_d = math.inf
+    order = np.empty(h, dtype=np.int64)
+    m = 0
+    for k in range(h):
+        if counts[k] == best_n:
+            order[m] = k
+            m += 1
+    order = order[:m][np.argsort(costs[order[:m]], kind="mergesort")]
+    for k in order:
+        d = math.hypot(poses[k, 0] - search.prior_x, poses[k, 1] - search.prior_y)
+        if d < near_d:
+            near, near_d = k, d
+    if near_d > search.gate:
+        return near, UNDECIDED, places
+    for k in order:
+        d = math.hypot(poses[k, 0] - search.prior_x, poses[k, 1] - search.prior_y)
+        if d <= search.gate and _differ(poses, k, near, tol):
+            return near, UNDECIDED, places
+    return near, OK, places
+
+
+@njit
+def _associate_kernel(src, det_code, m, search, poses, counts, costs, match, out_pose):
+    """Hypotheses (those within the prior's gate first, the whole map when they do not explain every
+    detection), the choice between them and the refit; returns (status, best inliers, places)."""
+    n = src.shape[0]
+    h = -1
+    if search.use_prior:
+        h = _hypotheses_kernel(src, det_code, m, search, poses, counts, costs)
+        if h <= poses.shape[0] and (h == 0 or counts[:h].max() < n):
+            h = -1
+        elif h > poses.shape[0]:
+            h = -1
+    if h < 0:
+        free = _Search(search.thr, False, 0.0, 0.0, math.inf)
+        h = _hypotheses_kernel(src, det_code, m, free, poses, counts, costs)
+    if h > poses.shape[0]:
+        return TOO_MANY, 0, 0
+    if h == 0 or counts[:h].max() < 2:
+        return NO_TWO, 0 if h == 0 else counts[:h].max(), 0
+    k, status, places = _choose_kernel(poses, counts, costs, h, search, search.use_prior)
+    best_n = counts[k]
+    if status != OK:
+        return status, best_n, places
+    count, x, y, th, ok = _refit_kernel(src, det_code, m, search.thr, poses[k], match)
+    if not ok or count < 2:
+        return NO_TWO, best_n, 0
+    out_pose[0], out_pose[1], out_pose[2] = x, y, th
+    return OK, best_n, places
+
+
+def associate(src, det_code, index: MapIndex, thr: float, prior=None, gate: float = math.inf) -> Association:
+    """Which map beacon each detection is, and the pose that says so, in one compiled pass.
+
+    The hypotheses of :func:`hypotheses` (with a prior: those within ``gate``
+    of it first, the whole map when they do not explain every detection); the
+    one with most inliers, least residual among equals; a prior decides between
+    places that fit equally well; the pose refitted as :func:`refit` does.
+
+    Parameters
+    ----------
+    src : ndarray (n, 2)
+        Detected beacon centres in the levelled robot frame [m].
+    det_code : ndarray (n,) int64
+        Code id of each detection (from :func:`map_index`).
+    index : MapIndex
+    thr : float
+        Inlier threshold [m].
+    prior : array_like (3,), optional
+        Expected pose (x, y, theta) [m, m, rad].
+    gate : float
+        How far from the prior [m] a pose may be.
+
+    Returns
+    -------
+    Association
+    """
+    src = np.ascontiguousarray(src, dtype=np.float64)
+    poses = np.empty((MAX_HYPOTHESES, 3))
+    counts = np.empty(MAX_HYPOTHESES, dtype=np.int64)
+    costs = np.empty(MAX_HYPOTHESES)
+    match = np.full(len(src), -1, dtype=np.int64)
+    pose = np.full(3, np.nan)
+    if prior is None:
+        search = _Search(float(thr), False, 0.0, 0.0, math.inf)
+    else:
+        search = _Search(float(thr), True, float(prior[0]), float(prior[1]), float(gate))
+    status, best, places = _associate_kernel(src, np.ascontiguousarray(det_code, dtype=np.int64), index, search,
+                                             poses, counts, costs, match, pose)
+    sel = np.flatnonzero(match >= 0) if status == OK else np.zeros(0, dtype=np.int64)
+    return Association(int(status), sel, match[sel], pose, int(best), int(places))
 
 
 @njit

@@ -71,7 +71,7 @@ import numpy as np
 from .._jit import njit
 from ..geometry.se2 import wrap_angle
 from .alignment import align_unchecked, refine_kernel
-from .association import MAX_HYPOTHESES, hypotheses, inliers, map_index
+from .association import AMBIGUOUS, MAX_HYPOTHESES, NO_TWO, TOO_MANY, UNDECIDED, associate, map_index
 from .tilt import plane_normal
 from .trilateration import (
     MIN_FLATNESS,
@@ -556,59 +556,18 @@ def _associate(codes, index, src, the_map, thr, prior, gate):
                 f"{r.max() * 2:.3f} m; cannot tell which is wrong"
             )
     det_code = np.array([code_ids[c] for c in codes], dtype=np.int64)
-    found = None
-    if prior is not None:  # the poses within the gate first: enough when they explain every detection
-        found = hypotheses(src, det_code, by_code, thr, prior, gate)
-        if found is not None and not (len(found[1]) and found[1].max() == n):
-            found = None
-    if found is None:
-        found = hypotheses(src, det_code, by_code, thr)
-    if found is None:
-        return f"ambiguous association of beacons ({', '.join(codes)}): more than {MAX_HYPOTHESES} poses fit; give a prior"
-    poses, counts, costs = found
-    if not len(counts) or counts.max() < 2:
-        return f"no two of the {n} beacons ({', '.join(codes)}) agree with the map"
-    best = _choose(poses, counts, costs, codes, thr, prior, gate)
-    if isinstance(best, str):
-        return best
-    sel, mapi, _ = inliers(src, det_code, by_code, thr, best)
-    pose = align_unchecked(src[sel], map_xy[mapi], np.ones(len(sel)))
-    # one more pass with the refitted pose
-    sel2, mapi2, _ = inliers(src, det_code, by_code, thr, pose)
-    if len(sel2) >= len(sel) and len(sel2) >= 2:
-        sel, mapi = sel2, mapi2
-        pose = align_unchecked(src[sel], map_xy[mapi], np.ones(len(sel)))
-    if len(sel) < 2:
-        return f"no two of the {n} beacons ({', '.join(codes)}) agree with the map"
-    return sel, mapi, pose
-
-
-def _choose(poses, counts, costs, codes, thr, prior, gate):
-    """The pose with most inliers (least residual among equals); a prior decides between places that
-    fit equally well. A reason string when nothing decides."""
-    best_n = counts.max()
-    top = np.flatnonzero(counts == best_n)
-    top = top[np.argsort(costs[top], kind="stable")]
-
-    def differ(a, b):  # two hypotheses that put the robot in clearly different places
-        return math.hypot(a[0] - b[0], a[1] - b[1]) > 2 * thr or abs(wrap_angle(a[2] - b[2])) > 2 * thr
-
-    best = poses[top[0]]
-    rivals = [k for k in top[1:] if differ(poses[k], best)]
-    if not rivals:
-        return best
-    if prior is None:
-        return (
-            f"ambiguous association of beacons ({', '.join(codes)}): {len(rivals) + 1} different poses "
-            f"fit {best_n} of them equally well; give a prior"
-        )
-    dist = np.hypot(poses[top, 0] - prior[0], poses[top, 1] - prior[1])
-    k = int(np.argmin(dist))
-    best = poses[top[k]]
-    near_rival = any(differ(poses[t], best) and d <= gate for t, d in zip(top, dist))
-    if dist[k] > gate or near_rival:
-        return f"ambiguous association of beacons ({', '.join(codes)}); the prior does not decide it"
-    return best
+    found = associate(src, det_code, by_code, thr, prior, gate)
+    listed = ", ".join(codes)
+    if found.status == TOO_MANY:
+        return f"ambiguous association of beacons ({listed}): more than {MAX_HYPOTHESES} poses fit; give a prior"
+    if found.status == NO_TWO:
+        return f"no two of the {n} beacons ({listed}) agree with the map"
+    if found.status == AMBIGUOUS:
+        return (f"ambiguous association of beacons ({listed}): {found.places} different poses "
+                f"fit {found.best} of them equally well; give a prior")
+    if found.status == UNDECIDED:
+        return f"ambiguous association of beacons ({listed}); the prior does not decide it"
+    return found.sel, found.mapi, found.pose
 
 
 def _res_norm(src, q, pose):

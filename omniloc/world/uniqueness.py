@@ -16,13 +16,17 @@ a prior.
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import prange
 
-from .coverage import pose_grid, visible_mask
+from .._jit import njit
+from ..errors import InputError
+from ..geometry.camera import Camera
+from ._grid_kernels import radius_into
+from .coverage import _EDGE_SAMPLES, _disk_in_view, _view_at, beacon_grid, pose_axes
 from .model import World
 
 __all__ = ["Uniqueness", "view_uniqueness", "make_views_unique"]
@@ -72,34 +76,233 @@ class Uniqueness:
         }
 
 
-def _views(world: World, step: float, headings: int, margin: float):
-    """Distinct views (sorted index tuples, two or more beacons) and the grid poses of each."""
-    poses = pose_grid(world, step, headings, margin)[3].reshape(-1, 3)
-    views: dict[tuple, list[int]] = {}
-    chunk = max(1, 2_000_000 // max(1, len(world.beacons)))
-    for a in range(0, len(poses), chunk):
-        mask = visible_mask(world, poses[a : a + chunk])
-        for p, row in enumerate(mask):
-            idx = tuple(np.flatnonzero(row).tolist())
-            if len(idx) >= 2:
-                views.setdefault(idx, []).append(a + p)
-    return poses, views
+@njit(parallel=True)
+def _view_rows_kernel(positions, thetas, grid, outer, view, edge_cos, edge_sin, rows, counts):
+    """At position q and heading ``thetas[k]``: the beacons in full view, ascending, in
+    ``rows[q * K + k, :counts]`` (-1 after them; only the first ``rows.shape[1]`` are written) and
+    their number in ``counts[q * K + k]``."""
+    r_max = outer.max() if outer.shape[0] else 0.0
+    n_head = thetas.shape[0]
+    width = rows.shape[1]
+    for q in prange(positions.shape[0]):
+        x, y = positions[q, 0], positions[q, 1]
+        buf = np.empty(grid.points.shape[0], dtype=np.int64)
+        m = radius_into(grid, x, y, view.reach + r_max, buf)
+        buf[:m].sort()
+        for k in range(n_head):
+            c, s = math.cos(thetas[k]), math.sin(thetas[k])
+            r = q * n_head + k
+            n = 0
+            for i in range(m):
+                b = buf[i]
+                if _disk_in_view(view, edge_cos, edge_sin, grid.points[b, 0], grid.points[b, 1], outer[b], x, y, c, s):
+                    if n < width:
+                        rows[r, n] = b
+                    n += 1
+            for i in range(n, width):
+                rows[r, i] = -1
+            counts[r] = n
 
 
-def _rivals(world: World, groups, thr: float) -> dict:
-    """Rival places of each index tuple, computed per tuple length in one compiled call."""
+@njit
+def _subsets_kernel(rows, lens, k, n_beacons, out):
+    """Every k-subset of every row (``rows[v, :lens[v]]``, ascending) encoded as one integer
+    (base ``n_beacons``) in ``out``; returns how many were written."""
+    n = 0
+    idx = np.empty(k, dtype=np.int64)
+    for v in range(rows.shape[0]):
+        L = lens[v]
+        if L < k:
+            continue
+        for i in range(k):
+            idx[i] = i
+        while True:
+            code = 0
+            for i in range(k):
+                code = code * n_beacons + rows[v, idx[i]]
+            out[n] = code
+            n += 1
+            i = k - 1  # the next combination in lexicographic order
+            while i >= 0 and idx[i] == L - k + i:
+                i -= 1
+            if i < 0:
+                break
+            idx[i] += 1
+            for j in range(i + 1, k):
+                idx[j] = idx[j - 1] + 1
+    return n
+
+
+@njit
+def _all_subsets_flagged(rows, lens, k, n_beacons, keys, flagged, out):
+    """``out[v]``: row v has k or more members and every k-subset of it is flagged (``keys`` sorted,
+    ``flagged`` aligned with them)."""
+    idx = np.empty(k, dtype=np.int64)
+    for v in range(rows.shape[0]):
+        L = lens[v]
+        out[v] = L >= k
+        if L < k:
+            continue
+        for i in range(k):
+            idx[i] = i
+        while out[v]:
+            code = 0
+            for i in range(k):
+                code = code * n_beacons + rows[v, idx[i]]
+            at = np.searchsorted(keys, code)
+            if at >= keys.shape[0] or keys[at] != code or not flagged[at]:
+                out[v] = False
+                break
+            i = k - 1
+            while i >= 0 and idx[i] == L - k + i:
+                i -= 1
+            if i < 0:
+                break
+            idx[i] += 1
+            for j in range(i + 1, k):
+                idx[j] = idx[j - 1] + 1
+
+
+@dataclass(frozen=True, eq=False)
+class _ViewSet:
+    """The distinct views of a pose grid: ``rows[v, :lens[v]]`` the beacons (ascending) of view v,
+    seen at ``n_poses[v]`` grid poses, the first of them ``first[v]`` (flat index into the grid)."""
+
+    axes: tuple  # (xs, ys, thetas) of the grid [m, m, rad]
+    rows: np.ndarray  # (V, W) int64, -1 after the members
+    lens: np.ndarray  # (V,) int64
+    n_poses: np.ndarray  # (V,) int64
+    first: np.ndarray  # (V,) int64
+
+    @property
+    def poses(self) -> int:
+        return len(self.axes[0]) * len(self.axes[1]) * len(self.axes[2])
+
+    def pose(self, flat: int) -> tuple:
+        """(x, y, theta) [m, m, rad] of a flat grid index."""
+        xs, ys, th = self.axes
+        ix, rest = divmod(int(flat), len(ys) * len(th))
+        iy, k = divmod(rest, len(th))
+        return float(xs[ix]), float(ys[iy]), float(th[k])
+
+    def members(self, v: int) -> tuple:
+        return tuple(int(b) for b in self.rows[v, : self.lens[v]])
+
+
+def _views(world: World, step: float, headings: int, margin: float) -> _ViewSet:
+    """Distinct views (two or more beacons in full view) of the pose grid, streamed by position chunks."""
+    xs, ys, thetas = pose_axes(world, step, headings, margin)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    positions = np.column_stack([X.ravel(), Y.ravel()])
+    K = len(thetas)
+    width = 16
+    found = []  # (rows, run lengths, first flat pose) of each chunk: consecutive equal views are one run
+    if world.beacons:
+        camera = Camera.from_params(world.camera)
+        grid, outer = beacon_grid(world)
+        view = _view_at(float(world.room.height), camera, 1.0)
+        phi = np.linspace(0, 2 * np.pi, _EDGE_SAMPLES, endpoint=False)
+        edge_cos, edge_sin = np.cos(phi), np.sin(phi)
+        per_call = max(1, 100_000 // K)
+        for a in range(0, len(positions), per_call):
+            chunk = np.ascontiguousarray(positions[a : a + per_call])
+            counts = np.empty(len(chunk) * K, dtype=np.int64)
+            while True:
+                rows = np.empty((len(chunk) * K, width), dtype=np.int64)
+                _view_rows_kernel(chunk, thetas, grid, outer, view, edge_cos, edge_sin, rows, counts)
+                if counts.max() <= width:
+                    break
+                width = int(counts.max())
+                found = [(np.pad(r, ((0, 0), (0, width - r.shape[1])), constant_values=-1), n, f) for r, n, f in found]
+            new = np.ones(len(rows), dtype=bool)
+            new[1:] = (rows[1:] != rows[:-1]).any(axis=1)
+            new[::K] = True  # a run never crosses positions
+            start = np.flatnonzero(new)
+            run = np.diff(np.append(start, len(rows)))
+            keep = counts[start] >= 2
+            found.append((rows[start[keep]], run[keep], a * K + start[keep]))
+    if not found or not sum(len(f[0]) for f in found):
+        empty = np.zeros(0, dtype=np.int64)
+        return _ViewSet((xs, ys, thetas), np.zeros((0, width), dtype=np.int64), empty, empty, empty)
+    rows = np.concatenate([f[0] for f in found])
+    run = np.concatenate([f[1] for f in found])
+    first = np.concatenate([f[2] for f in found])
+    uniq, index, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    n_poses = np.bincount(inverse, weights=run, minlength=len(uniq)).astype(np.int64)
+    return _ViewSet((xs, ys, thetas), uniq, (uniq >= 0).sum(axis=1), n_poses, first[index])
+
+
+def _rival_flags(world: World, members: np.ndarray, thr: float) -> np.ndarray:
+    """(S,) True where the k beacons of a row of ``members`` (S, k) are also shown by another place."""
     from ..localize.association import count_rivals
 
-    codes = world.codes
+    if not len(members):
+        return np.zeros(0, dtype=bool)
     xy = np.array([[b.x, b.y] for b in world.beacons])
-    out = {}
-    by_len: dict[int, list[tuple]] = {}
-    for g in groups:
-        by_len.setdefault(len(g), []).append(g)
-    for _, gs in sorted(by_len.items()):
-        for g, n in zip(gs, count_rivals(np.array(gs), codes, xy, thr)):
-            out[g] = int(n)
+    return count_rivals(members, world.codes, xy, thr) > 0
+
+
+def _subsets(vs: _ViewSet, k: int, n_beacons: int) -> np.ndarray:
+    """Sorted distinct k-subsets of the views, each encoded as one integer (base ``n_beacons``)."""
+    total = sum(math.comb(int(L), k) * int(c) for L, c in zip(*np.unique(vs.lens, return_counts=True)))
+    out = np.empty(total, dtype=np.int64)
+    n = _subsets_kernel(vs.rows, vs.lens, k, n_beacons, out)
+    return np.unique(out[:n])
+
+
+def _decode(keys: np.ndarray, k: int, n_beacons: int) -> np.ndarray:
+    """(S, k) beacon indices of encoded subsets."""
+    out = np.empty((len(keys), k), dtype=np.int64)
+    rest = keys.copy()
+    for i in range(k - 1, -1, -1):
+        out[:, i] = rest % n_beacons
+        rest //= n_beacons
     return out
+
+
+def _subset_flags(world: World, vs: _ViewSet, k: int, thr: float):
+    """The distinct k-subsets of the views (encoded, sorted) and which of them another place also shows."""
+    B = len(world.beacons)
+    keys = _subsets(vs, k, B)
+    return keys, _rival_flags(world, _decode(keys, k, B), thr)
+
+
+def _bad_views(world: World, vs: _ViewSet, k: int, keys: np.ndarray, bad_keys: np.ndarray, thr: float) -> np.ndarray:
+    """Indices of the ambiguous views. A place that shows a whole view shows each of its k-subsets
+    too, so only the views shorter than k and those whose k-subsets are all ambiguous are checked whole."""
+    maybe = np.empty(len(vs.lens), dtype=np.bool_)
+    if len(vs.lens):
+        _all_subsets_flagged(vs.rows, vs.lens, k, len(world.beacons), keys, bad_keys, maybe)
+    maybe |= vs.lens < k
+    cand = np.flatnonzero(maybe)
+    bad = [np.zeros(0, dtype=np.int64)]
+    for L in np.unique(vs.lens[cand]):
+        rows = cand[vs.lens[cand] == L]
+        bad.append(rows[_rival_flags(world, np.ascontiguousarray(vs.rows[rows, :L]), thr)])
+    return np.sort(np.concatenate(bad))
+
+
+def _check_max_k(world: World, max_k) -> None:
+    if isinstance(max_k, bool) or not isinstance(max_k, (int, np.integer)) or max_k < 2:
+        raise InputError(f"max_k: expected an integer >= 2, got {max_k!r}")
+    if max(len(world.beacons), 2) ** int(max_k) >= 2 ** 62:
+        raise InputError(f"max_k: {max_k} beacons per subset is too many to index for {len(world.beacons)} beacons; "
+                         f"use at most {int(62 * math.log(2) / math.log(max(len(world.beacons), 2)))}")
+
+
+def _uniqueness(world: World, vs: _ViewSet, max_k: int, thr: float) -> Uniqueness:
+    """:func:`view_uniqueness` on a view set."""
+    found = None
+    for k in range(2, max_k + 1):
+        keys, bad_keys = _subset_flags(world, vs, k, thr)
+        if len(keys) and not bad_keys.any():
+            found = k
+            break
+    bad = _bad_views(world, vs, k, keys, bad_keys, thr)
+    firsts = np.sort(vs.first[bad])
+    examples = tuple(vs.pose(p) for p in firsts[:: max(1, len(firsts) // 5)][:5])
+    return Uniqueness(vs.poses, len(vs.lens), len(bad), int(vs.n_poses[bad].sum()), found, examples)
 
 
 def view_uniqueness(world: World, step: float = 0.5, headings: int = 8, margin: float = 0.25, max_k: int = 3,
@@ -120,22 +323,8 @@ def view_uniqueness(world: World, step: float = 0.5, headings: int = 8, margin: 
     -------
     Uniqueness
     """
-    if isinstance(max_k, bool) or not isinstance(max_k, int) or max_k < 2:
-        from ..errors import InputError
-
-        raise InputError(f"max_k: expected an integer >= 2, got {max_k!r}")
-    poses, views = _views(world, step, headings, margin)
-    rivals = _rivals(world, views, thr)
-    bad = [v for v, n in rivals.items() if n]
-    bad_poses = sorted(p for v in bad for p in views[v])
-    examples = tuple(tuple(float(c) for c in poses[p]) for p in bad_poses[:: max(1, len(bad_poses) // 5)][:5])
-    found = None
-    for k in range(2, max_k + 1):
-        subsets = {s for v in views for s in itertools.combinations(v, k)}
-        if subsets and not any(_rivals(world, subsets, thr).values()):
-            found = k
-            break
-    return Uniqueness(len(poses), len(views), len(bad), len(bad_poses), found, examples)
+    _check_max_k(world, max_k)
+    return _uniqueness(world, _views(world, step, headings, margin), int(max_k), thr)
 
 
 def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin: float = 0.25, seed: int = 0,
@@ -172,9 +361,9 @@ def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin
     from .grid import close_pairs
     from .model import Beacon, code_reuse_spacing, valid_codes
 
+    _check_max_k(world, k)
     rng = np.random.default_rng(seed)
-    _, views = _views(world, step, headings, margin)  # positions never change, so neither do the views
-    subsets = None
+    vs = _views(world, step, headings, margin)  # positions never change, so neither do the views
     nbrs: dict[int, set] = {}  # the beacons within the reuse distance of each
     if world.beacons:
         xy = np.array([[b.x, b.y] for b in world.beacons])
@@ -184,19 +373,19 @@ def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin
             nbrs.setdefault(int(j), set()).add(int(i))
     best = None  # (ambiguous views, ambiguous k-subsets, world): a later round may undo an earlier one's work
     for r in range(rounds + 1):
-        bad = [v for v, n in _rivals(world, views, thr).items() if n]
-        score = (len(bad), math.inf)
-        if not bad:
-            if subsets is None:
-                subsets = {s for v in views for s in itertools.combinations(v, k)}
-            bad = [v for v, n in _rivals(world, subsets, thr).items() if n]
-            score = (0, len(bad))
+        keys, bad_keys = _subset_flags(world, vs, k, thr)
+        bad_views = _bad_views(world, vs, k, keys, bad_keys, thr)
+        score = (len(bad_views), int(bad_keys.sum()))
         if best is None or score < best[:2]:
             best = (*score, world)
-        if not bad or r == rounds:
+        if score == (0, 0) or r == rounds:
             break
+        if len(bad_views):  # whole views first, then the k-subsets
+            groups = [vs.members(v) for v in bad_views]
+        else:
+            groups = [tuple(int(b) for b in row) for row in _decode(keys[bad_keys], k, len(world.beacons))]
         beacons = list(world.beacons)
-        for view in bad:
+        for view in groups:
             i = int(rng.choice(view))
             b = beacons[i]
             taken = {beacons[j].code for j in nbrs.get(i, ())}
@@ -205,4 +394,4 @@ def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin
                 beacons[i] = Beacon(str(rng.choice(free)), b.x, b.y, b.radii)
         world = World(room=world.room, beacons=tuple(beacons), camera=world.camera, robot=world.robot)
     world = best[2]
-    return world, view_uniqueness(world, step, headings, margin, max_k=k, thr=thr)
+    return world, _uniqueness(world, vs, k, thr)

@@ -236,3 +236,28 @@ def test_cli_time_limit_without_a_layout_exits_1_and_writes_nothing(tmp_path, ca
     err = capsys.readouterr().err
     assert rc == 1 and "time limit" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_time_limit_leaves_room_for_the_view_rounds_and_the_final_pass(monkeypatch):
+    import omniloc.world.layout as layout_module
+
+    clock = [0.0]
+
+    def tick():  # every reading of the clock advances it 1 ms
+        clock[0] += 1e-3
+        return clock[0]
+
+    monkeypatch.setattr(layout_module.time, "monotonic", tick)
+    seen = {}
+    real = layout_module.make_views_unique
+
+    def spy(world, **kw):
+        seen["deadline"] = kw["deadline"]
+        seen["grid"] = (kw["step"], kw["headings"])
+        return real(world, **kw)
+
+    monkeypatch.setattr(layout_module, "make_views_unique", spy)
+    limited = propose_layout(Room(3.0, 2.0, 3.0), CameraParams(), rings=3, config=FAST, time_limit=10.0)
+    assert limited.complete
+    assert seen["grid"] == (FAST.check_step, FAST.check_headings)  # unique views on the layout's check grid
+    assert 0 < seen["deadline"] < 10.0005  # the limit (from 1 ms) less at least one pass over the check grid

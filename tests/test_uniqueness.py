@@ -53,3 +53,25 @@ def test_bad_max_k_is_an_input_error():
 
     with pytest.raises(InputError, match="max_k"):
         view_uniqueness(default_world(), max_k=1)
+
+
+def test_no_repair_round_starts_after_the_deadline():
+    import time
+
+    world = tiled_world(Room(16.0, 8.0, 3.0), 1.25, 5)  # periodic codes: ambiguous views
+    same, check = make_views_unique(world, seed=0, deadline=time.monotonic() - 1.0)
+    assert same is world and not check.unique  # checked once, never changed
+    fixed, _ = make_views_unique(world, seed=0, rounds=1)
+    assert fixed is not world
+
+
+def test_views_on_a_fine_grid_are_the_coarse_ones_and_more():
+    """Every view of the coarse grid is on a grid with half its step and twice its headings
+    (the coarse poses are among the fine ones); the fine grid finds views between them."""
+    from omniloc.world.uniqueness import _views
+
+    world = tiled_world(Room(12.0, 6.0, 3.0), 1.25, 5, seed=1)
+    coarse, fine = _views(world, 0.5, 8, 0.25), _views(world, 0.25, 16, 0.25)
+    as_set = lambda vs: {vs.members(v) for v in range(len(vs.lens))}  # noqa: E731
+    assert as_set(coarse) < as_set(fine)
+    assert fine.n_poses.sum() <= fine.poses and coarse.n_poses.sum() <= coarse.poses

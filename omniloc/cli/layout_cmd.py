@@ -22,7 +22,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rings", type=int, default=None, metavar="N",
                         help="disks per beacon: 3 * 2^(N-1) codes (default: the fewest that work, from 2)")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
-                        help="stop searching after S seconds and write the best layout that meets the guarantees "
+                        help="finish within about S seconds: every stage (lattice, repair, removal, unique-view "
+                             "rounds) stops early enough for the final coverage pass, timed from the first pass "
+                             "over the check grid; writes the best layout that meets the coverage guarantees "
                              "(exit 1 when none does yet)")
     parser.add_argument("--radii", metavar="R1,R2,...", help="disk radii [m], outer first (default 0.20,0.13,0.06 for 3 rings)")
     parser.add_argument("--margin", type=float, default=0.25, metavar="M",

@@ -26,6 +26,7 @@ result is checked once more with :func:`omniloc.world.coverage.coverage`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -328,12 +329,14 @@ def _add_near(p: _Problem, xy: np.ndarray, spot: np.ndarray) -> np.ndarray | Non
 
 def _repair(p: _Problem, xy: np.ndarray, rounds: int, say):
     """Add beacons where the check grid fails until it passes: (centres, fewest beacons in view at each
-    check position), or None after ``rounds`` rounds or the beacon limit."""
+    check position, seconds of the last pass over the check grid), or None after ``rounds`` rounds or
+    the beacon limit."""
     fewest = np.zeros(len(p.check), dtype=np.int64)
     for r in range(rounds + 1):
+        t0 = time.monotonic()
         bad = p.check[_failing(p, xy, p.check, p.check_thetas, fewest)]
         if not len(bad):
-            return xy, fewest
+            return xy, fewest, time.monotonic() - t0
         if r == rounds or time.monotonic() > p.deadline:
             return None
         say(f"{len(xy)} beacons: {len(bad)} check positions short, adding beacons there")
@@ -460,8 +463,13 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int | 
     return _propose(room, camera, rings, radii, config, deadline, progress, cache)
 
 
-def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.ndarray, int]:
-    """Beacon centres [m] that cover every pose of the check grid, and the lattice's beacon count."""
+#: Passes over the check grid that the stages after the removal take, about (views, rounds, coverage).
+_FINAL_PASSES = 4
+
+
+def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.ndarray, int, float]:
+    """Beacon centres [m] that cover every pose of the check grid, the lattice's beacon count and the
+    seconds of one pass over the check grid."""
     base = World(room=room, beacons=(), camera=camera)
     design = pose_axes(base, config.step, config.headings, config.margin)
     check = pose_axes(base, config.check_step, config.check_headings, config.margin)
@@ -486,9 +494,13 @@ def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.nda
         raise InputError(
             f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with up to "
             f"{config.max_beacons} beacons in {config.attempts} repair rounds; raise max_beacons or attempts")
-    xy = _remove(p, *repaired, config.iterations, config.seed, say)
+    xy, fewest, pass_s = repaired
+    # the removal stops early enough for the stages after it: the views of the check grid, their
+    # repair rounds and the final coverage, each about one pass over the check grid
+    p = dataclasses.replace(p, deadline=deadline - _FINAL_PASSES * pass_s)
+    xy = _remove(p, xy, fewest, config.iterations, config.seed, say)
     order = np.lexsort((xy[:, 1], xy[:, 0]))
-    return xy[order], len(lattice)
+    return xy[order], len(lattice), pass_s
 
 
 def _propose(room, camera, rings, radii, config, deadline, progress, cache) -> Layout:
@@ -508,15 +520,16 @@ def _propose(room, camera, rings, radii, config, deadline, progress, cache) -> L
 
     if radii[0] not in cache:
         cache[radii[0]] = _positions(room, Camera.from_params(camera), camera, radii[0], config, deadline, say)
-    xy, lattice_beacons = cache[radii[0]]
+    xy, lattice_beacons, pass_s = cache[radii[0]]
     say(f"{len(xy)} beacons cover every pose; assigning codes")
     codes = _codes(xy, rings, code_reuse_spacing(room, camera) + radii[0], room)
     beacons = tuple(Beacon(codes_all[c], float(x) + 0.0, float(y) + 0.0, radii) for c, (x, y) in zip(codes, xy))
     world = World(room=room, beacons=beacons, camera=camera)
     say(f"{len(xy)} beacons; checking that every view is unique")
     # codes only move to codes no neighbour within the reuse distance has: coverage is unchanged
-    world, views = make_views_unique(world, step=max(config.check_step, 0.25), headings=8, margin=config.margin,
-                                     seed=config.seed)
+    # on the check grid itself; no new round once only the final coverage pass fits in the time left
+    world, views = make_views_unique(world, step=config.check_step, headings=config.check_headings,
+                                     margin=config.margin, seed=config.seed, deadline=deadline - pass_s)
     key = ("coverage", radii[0])  # the positions alone decide it: the ring counts tried share it
     if key not in cache:
         say(f"{len(xy)} beacons; final coverage check")

@@ -17,6 +17,7 @@ a prior.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -227,10 +228,24 @@ def _views(world: World, step: float, headings: int, margin: float) -> _ViewSet:
     rows = np.concatenate([f[0] for f in found])
     run = np.concatenate([f[1] for f in found])
     first = np.concatenate([f[2] for f in found])
-    uniq, index, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    uniq, index, inverse = _unique_rows(rows)
     n_poses = np.bincount(inverse, weights=run, minlength=len(uniq)).astype(np.int64)
     return _ViewSet((xs, ys, thetas), uniq, (uniq >= 0).sum(axis=1), n_poses, first[index])
+
+
+def _unique_rows(rows: np.ndarray):
+    """Distinct rows, the first index of each and the distinct row of every row (as
+    ``np.unique(rows, axis=0, return_index=True, return_inverse=True)``, in the order of a 64-bit hash
+    of the rows: an integer sort instead of a sort of rows), checked exactly; a hash collision falls back."""
+    mult = np.random.default_rng(0).integers(1, 2 ** 63, rows.shape[1], dtype=np.uint64) | np.uint64(1)
+    with np.errstate(over="ignore"):
+        h = (rows.astype(np.uint64) * mult).sum(axis=1, dtype=np.uint64)
+    _, index, inverse = np.unique(h, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    if not (rows[index][inverse] == rows).all():  # two different rows with one hash
+        uniq, index, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+        return uniq, index, inverse.reshape(-1)
+    return rows[index], index, inverse
 
 
 def _rival_flags(world: World, members: np.ndarray, thr: float) -> np.ndarray:
@@ -328,7 +343,8 @@ def view_uniqueness(world: World, step: float = 0.5, headings: int = 8, margin: 
 
 
 def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin: float = 0.25, seed: int = 0,
-                      rounds: int = 20, thr: float = 0.01, k: int = 3) -> tuple[World, Uniqueness]:
+                      rounds: int = 20, thr: float = 0.01, k: int = 3,
+                      deadline: float | None = None) -> tuple[World, Uniqueness]:
     """Change codes of beacons in ambiguous views until every view on the grid is unique, and
     every ``k`` beacons seen together too (margin ``k``) when the rounds allow.
 
@@ -350,6 +366,9 @@ def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin
         Localizer threshold [m] of the check.
     k : int
         Margin aimed at (>= 2): k-subsets of views are repaired too.
+    deadline : float, optional
+        ``time.monotonic()`` [s] after which no further round starts (the views
+        are still checked once).
 
     Returns
     -------
@@ -378,7 +397,7 @@ def make_views_unique(world: World, step: float = 0.5, headings: int = 8, margin
         score = (len(bad_views), int(bad_keys.sum()))
         if best is None or score < best[:2]:
             best = (*score, world)
-        if score == (0, 0) or r == rounds:
+        if score == (0, 0) or r == rounds or (deadline is not None and time.monotonic() > deadline):
             break
         if len(bad_views):  # whole views first, then the k-subsets
             groups = [vs.members(v) for v in bad_views]

@@ -20,8 +20,9 @@ half the frames. ``in view`` is the mean number of beacons completely in the
 image per frame: the detector's cost follows it, and it is a property of the
 world (ceiling height, lattice pitch), not of the map's size. ``--in-view N``
 keeps only poses with exactly N beacons in full view, so every map is timed on
-like-for-like frames. Times come from one process on whatever else the
-machine runs (the load average is printed): compare sizes within one run.
+like-for-like frames. The maps take turns frame by frame, so the load of whatever else the
+machine runs (the load average is printed) falls on every size alike: compare
+sizes within one run.
 """
 
 from __future__ import annotations
@@ -88,7 +89,9 @@ def _median_ms(times):
     return 1e3 * float(np.median(times))
 
 
-def measure(world, poses, rng):
+def measure(world, poses, rng, first=0):
+    """Times [s] of each stage per frame, fixes without and with a prior, the largest error [m]; frame ``first + n``
+    runs the estimate without a prior first when even."""
     cam = Camera.from_params(world.camera)
     rings = world.ring_counts
     t_r, t_d, t_e, t_p = [], [], [], []
@@ -101,7 +104,7 @@ def measure(world, poses, rng):
         c1 = time.perf_counter()
         dets = detect(frame.rgb, frame.depth, cam.K, rings=rings)
         c2 = time.perf_counter()
-        if n % 2:  # the estimate right after the detector meets cold caches: each order on half the frames
+        if (first + n) % 2:  # the estimate right after the detector meets cold caches: each order on half the frames
             fix_p = estimate_pose(dets, world, cam, prior=prior)
             c3 = time.perf_counter()
             fix = estimate_pose(dets, world, cam)
@@ -139,11 +142,20 @@ def main(argv=None):
     measure(worlds[sizes[0]], _poses(worlds[sizes[0]], 3, rng)[0], rng)  # JIT warm-up
     print(f"{'beacons':>7} {'room [m]':>14} {'rings':>5} {'codes':>5} {'in view':>7}  {'render':>7} {'detect':>7} "
           f"{'est.':>7} {'est.+prior':>10}  {'fix':>7} {'fix+prior':>9} {'max err [mm]':>12}")
+    picked = {s: _poses(worlds[s], args.poses, rng, args.in_view) for s in sizes}
+    for s in sizes:
+        measure(worlds[s], picked[s][0][:2], rng)  # this map's caches
+    runs = {s: ([], [], [], [], 0, 0, 0.0) for s in sizes}
+    for k in range(args.poses):  # one frame of every map in turn: the machine's load falls on all alike
+        for s in sizes:
+            if k < len(picked[s][0]):
+                got = measure(worlds[s], picked[s][0][k : k + 1], rng, first=k)
+                old = runs[s]
+                runs[s] = (*(a + b for a, b in zip(old[:6], got[:6])), max(old[6], got[6]))
     for s in sizes:
         w = worlds[s]
-        poses, seen = _poses(w, args.poses, rng, args.in_view)
-        measure(w, poses[:2], rng)  # this map's caches
-        t_r, t_d, t_e, t_p, ok, ok_p, err = measure(w, poses, rng)
+        poses, seen = picked[s]
+        t_r, t_d, t_e, t_p, ok, ok_p, err = runs[s]
         room = f"{w.room.length:g} x {w.room.width:g} x {w.room.height:g}"
         print(f"{len(w.beacons):>7} {room:>14} {','.join(map(str, w.ring_counts)):>5} {len(set(w.codes)):>5} "
               f"{np.mean(seen):>7.1f}  "

@@ -184,6 +184,7 @@ def test_cli_writes_a_world_file_and_plot(tmp_path, capsys):
     (["--room", "3,2,3", "--rings", "7"], "--rings"),
     (["--room", "3,2,3", "--time-limit", "0"], "--time-limit"),
     (["--room", "3,2,3", "--radii", "0.2,x"], "--radii"),
+    (["--room", "3,2,3", "--lattices", "0"], "--lattices"),
 ])
 def test_cli_bad_input_exits_2(tmp_path, argv, text, capsys):
     rc = main(["layout", *argv, "--out", str(tmp_path / "x.toml")])
@@ -261,3 +262,15 @@ def test_time_limit_leaves_room_for_the_view_rounds_and_the_final_pass(monkeypat
     assert limited.complete
     assert seen["grid"] == (FAST.check_step, FAST.check_headings)  # unique views on the layout's check grid
     assert 0 < seen["deadline"] < 10.0005  # the limit (from 1 ms) less at least one pass over the check grid
+
+
+def test_denser_lattices_thinned_never_give_more_beacons():
+    room = Room(6.0, 2.0, 3.0)
+    one = propose_layout(room, CameraParams(), rings=4, config=FAST)
+    config = LayoutConfig(step=0.3, headings=8, check_step=0.2, check_headings=8, iterations=200, lattices=3)
+    three = propose_layout(room, CameraParams(), rings=4, config=config)
+    assert three.complete and len(three.world.beacons) <= len(one.world.beacons)
+    again = propose_layout(room, CameraParams(), rings=4, config=config)  # deterministic
+    assert [(b.code, b.x, b.y) for b in again.world.beacons] == [(b.code, b.x, b.y) for b in three.world.beacons]
+    with pytest.raises(ValueError, match="lattices"):
+        LayoutConfig(lattices=0)

@@ -33,6 +33,9 @@ def add_arguments(parser) -> None:
                         help="smallest RMS distance of the visible beacons from a line [m] (default 0.1)")
     parser.add_argument("--iterations", type=int, default=3000, metavar="N",
                         help="most beacons tried for removal once every pose is covered (default 3000)")
+    parser.add_argument("--lattices", type=int, default=1, metavar="N",
+                        help="in rooms whose first lattice has at most 60 beacons, also thin the next N-1 denser "
+                             "lattices and keep the fewest beacons (default 1)")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help="seed of the removal order and of the code changes for unique views (default 0)")
     parser.add_argument("--out", required=True, metavar="WORLD.toml", help="world file to write")
@@ -70,11 +73,13 @@ def run(args) -> int:
     check_outputs((args.out, "--out", (".toml",)), (args.plot, "--plot", (".png",)), (args.json, "--json", None))
     if args.iterations < 1:
         raise CLIError(f"--iterations: must be >= 1, got {args.iterations}")
+    if args.lattices < 1:
+        raise CLIError(f"--lattices: must be >= 1, got {args.lattices}")
     if args.seed < 0:
         raise CLIError(f"--seed: must be >= 0, got {args.seed}")
     try:
         config = LayoutConfig(margin=args.margin, min_spread=args.min_spread, iterations=args.iterations,
-                              seed=args.seed)
+                              lattices=args.lattices, seed=args.seed)
     except ValueError as exc:  # name the option as typed: "min_spread: ..." -> "--min-spread: ..."
         name, _, rest = str(exc).partition(":")
         raise CLIError(f"--{name.replace('_', '-')}:{rest}") from None

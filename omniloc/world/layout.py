@@ -62,6 +62,11 @@ class LayoutConfig:
         Margin a beacon's outer disk must keep from the image edge [pixels].
     iterations : int
         Most beacons tried for removal after the check grid is covered.
+    lattices : int
+        Lattices tried in rooms whose first lattice has at most 60 beacons: the sparsest
+        that covers the design grid and the next denser ones; the fewest beacons after
+        repair and removal wins (fewer beacons, with less slack between the poses of
+        the check grid).
     attempts : int
         Most rounds of adding beacons where the check grid is short.
     seed : int
@@ -78,6 +83,7 @@ class LayoutConfig:
     min_spread: float = 0.1
     border_px: float = 1.0
     iterations: int = 3000
+    lattices: int = 1
     attempts: int = 10
     seed: int = 0
     max_beacons: int = 400
@@ -89,12 +95,12 @@ class LayoutConfig:
             object.__setattr__(self, name, check_number(name, getattr(self, name)))
         for name in ("headings", "check_headings"):
             check_int(name, getattr(self, name), 1, MAX_HEADINGS)
-        for name in ("iterations", "attempts", "seed", "max_beacons"):
+        for name in ("iterations", "lattices", "attempts", "seed", "max_beacons"):
             check_int(name, getattr(self, name), 0 if name == "seed" else 1)
         for name in ("step", "check_step"):
             if not getattr(self, name) > 0:
                 raise InputError(f"{name}: must be > 0 metres, got {getattr(self, name)!r}")
-        for name in ("headings", "check_headings", "iterations", "attempts", "max_beacons"):
+        for name in ("headings", "check_headings", "iterations", "lattices", "attempts", "max_beacons"):
             if int(getattr(self, name)) < 1:
                 raise InputError(f"{name}: must be >= 1, got {getattr(self, name)!r}")
         if not self.margin >= 0:
@@ -293,8 +299,8 @@ def _lattice(lim: np.ndarray, pitch: float, min_gap: float) -> np.ndarray:
     return np.round(np.array(pts, dtype=float).reshape(-1, 2), 3)
 
 
-def _first_lattice(p: _Problem, pitch0: float, say) -> np.ndarray:
-    """The sparsest lattice (pitch from 1.3 x ``pitch0`` down by 4 % steps) that covers the design grid."""
+def _first_lattice(p: _Problem, pitch0: float, say) -> tuple[np.ndarray, float]:
+    """The sparsest lattice (pitch from 1.3 x ``pitch0`` down by 4 % steps) that covers the design grid, and its pitch [m]."""
     pitch = 1.3 * pitch0
     while pitch >= p.min_gap:
         if time.monotonic() > p.deadline:
@@ -305,13 +311,29 @@ def _first_lattice(p: _Problem, pitch0: float, say) -> np.ndarray:
         if len(xy) >= 3 and not _too_close(xy, p.min_gap):
             say(f"lattice of pitch {pitch:.2f} m: {len(xy)} beacons")
             if not _failing(p, xy, p.design, p.design_thetas).any():
-                return xy
+                return xy, pitch
         pitch *= 0.96
     raise InputError(
         f"no lattice of up to {p.max_beacons} beacons gives three usable beacons at every pose of the "
         f"{2 * (p.lim[0] + p.radius):g} x {2 * (p.lim[1] + p.radius):g} m room; the camera sees too little of "
         f"the ceiling ({p.ceiling - p.camera.T_robot_camera[2, 3]:g} m away) - widen hfov or raise the ceiling"
     )
+
+
+def _denser_lattices(p: _Problem, pitch: float, count: int) -> list[np.ndarray]:
+    """The next ``count`` lattices denser than the one of ``pitch`` [m] (4 % pitch steps), one per beacon count."""
+    out, last = [], len(_lattice(p.lim, pitch, p.min_gap))
+    while len(out) < count:
+        pitch *= 0.96
+        if pitch < p.min_gap:
+            break
+        xy = _lattice(p.lim, pitch, p.min_gap)
+        if len(xy) > p.max_beacons:
+            break
+        if len(xy) > last and not _too_close(xy, p.min_gap):
+            out.append(xy)
+            last = len(xy)
+    return out
 
 
 def _add_near(p: _Problem, xy: np.ndarray, spot: np.ndarray) -> np.ndarray | None:
@@ -465,6 +487,8 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int | 
 
 #: Passes over the check grid that the stages after the removal take, about (views, rounds, coverage).
 _FINAL_PASSES = 4
+#: Rooms whose first lattice has at most this many beacons also try ``LayoutConfig.lattices - 1`` denser ones.
+_SMALL_LATTICE = 60
 
 
 def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.ndarray, int, float]:
@@ -486,21 +510,34 @@ def _positions(room, cam, camera, radius, config, deadline, say) -> tuple[np.nda
         raise InputError(
             f"a beacon straight above the robot is not completely in view: the camera sees too little of the "
             f"ceiling ({room.height - camera.mount_height:g} m away) - widen hfov or raise the ceiling")
-    lattice = _first_lattice(p, pitch0, say)
-    repaired = _repair(p, lattice, config.attempts, say)
-    if repaired is None:
-        if time.monotonic() > deadline:
-            raise LayoutTimeLimit("the time limit passed before a layout covered every pose of the check grid")
-        raise InputError(
-            f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with up to "
-            f"{config.max_beacons} beacons in {config.attempts} repair rounds; raise max_beacons or attempts")
-    xy, fewest, pass_s = repaired
-    # the removal stops early enough for the stages after it: the views of the check grid, their
-    # repair rounds and the final coverage, each about one pass over the check grid
-    p = dataclasses.replace(p, deadline=deadline - _FINAL_PASSES * pass_s)
-    xy = _remove(p, xy, fewest, config.iterations, config.seed, say)
+    lattice, pitch = _first_lattice(p, pitch0, say)
+    # greedy removal cannot move beacons: in small rooms a denser lattice, thinned, may end with fewer
+    tries = [lattice] + (_denser_lattices(p, pitch, config.lattices - 1) if len(lattice) <= _SMALL_LATTICE else [])
+    best = None
+    for k, xy in enumerate(tries):
+        if k and time.monotonic() > p.deadline:
+            break
+        repaired = _repair(p, xy, config.attempts, say)
+        if repaired is None:
+            if k:
+                continue
+            if time.monotonic() > deadline:
+                raise LayoutTimeLimit("the time limit passed before a layout covered every pose of the check grid")
+            raise InputError(
+                f"could not cover the check grid of the {room.length:g} x {room.width:g} m room with up to "
+                f"{config.max_beacons} beacons in {config.attempts} repair rounds; raise max_beacons or attempts")
+        xy, fewest, pass_s = repaired
+        # the removal stops early enough for the stages after it: the views of the check grid, their
+        # repair rounds and the final coverage, each about one pass over the check grid
+        q = dataclasses.replace(p, deadline=deadline - _FINAL_PASSES * pass_s)
+        xy = _remove(q, xy, fewest, config.iterations, config.seed, say)
+        if len(tries) > 1:
+            say(f"lattice {k + 1} of {len(tries)} ({len(tries[k])} beacons) thinned to {len(xy)}")
+        if best is None or len(xy) < len(best[0]):
+            best = (xy, len(tries[k]), pass_s)
+    xy, n_lattice, pass_s = best
     order = np.lexsort((xy[:, 1], xy[:, 0]))
-    return xy[order], len(lattice), pass_s
+    return xy[order], n_lattice, pass_s
 
 
 def _propose(room, camera, rings, radii, config, deadline, progress, cache) -> Layout:

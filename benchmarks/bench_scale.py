@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_scale.py [--poses 40] [--sizes 12,42,528,2000] [--seed 0] [--in-view N]
+    python benchmarks/bench_scale.py [--poses 40] [--sizes 12,42,528,2000] [--seed 0] [--in-view N] [--cpu]
 
 Maps: the default corridor (12 beacons, 3 rings), and staggered lattices from
 ``omniloc.world.layout.tiled_world`` (codes in a seeded random order) with the
@@ -20,7 +20,8 @@ half the frames. ``in view`` is the mean number of beacons completely in the
 image per frame: the detector's cost follows it, and it is a property of the
 world (ceiling height, lattice pitch), not of the map's size. ``--in-view N``
 keeps only poses with exactly N beacons in full view, so every map is timed on
-like-for-like frames. The maps take turns frame by frame, so the load of whatever else the
+like-for-like frames; ``--cpu`` times CPU instead of wall time (with
+``NUMBA_NUM_THREADS=1`` the steadiest figures on a loaded machine). The maps take turns frame by frame, so the load of whatever else the
 machine runs (the load average is printed) falls on every size alike: compare
 sizes within one run.
 """
@@ -85,6 +86,9 @@ def _poses(world, n, rng, in_view=None):
     return out, seen
 
 
+_clock = time.perf_counter  # --cpu: time.process_time
+
+
 def _median_ms(times):
     return 1e3 * float(np.median(times))
 
@@ -99,23 +103,23 @@ def measure(world, poses, rng, first=0):
     err = 0.0
     for n, pose in enumerate(poses):
         prior = (pose[0] + 0.05, pose[1], pose[2] + math.radians(1))
-        c0 = time.perf_counter()
+        c0 = _clock()
         frame = render(world, pose, noise="realistic", rng=rng)
-        c1 = time.perf_counter()
+        c1 = _clock()
         dets = detect(frame.rgb, frame.depth, cam.K, rings=rings)
-        c2 = time.perf_counter()
+        c2 = _clock()
         if (first + n) % 2:  # the estimate right after the detector meets cold caches: each order on half the frames
             fix_p = estimate_pose(dets, world, cam, prior=prior)
-            c3 = time.perf_counter()
+            c3 = _clock()
             fix = estimate_pose(dets, world, cam)
-            c4 = time.perf_counter()
+            c4 = _clock()
             t_p.append(c3 - c2)
             t_e.append(c4 - c3)
         else:
             fix = estimate_pose(dets, world, cam)
-            c3 = time.perf_counter()
+            c3 = _clock()
             fix_p = estimate_pose(dets, world, cam, prior=prior)
-            c4 = time.perf_counter()
+            c4 = _clock()
             t_e.append(c3 - c2)
             t_p.append(c4 - c3)
         t_r.append(c1 - c0)
@@ -135,7 +139,11 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--in-view", type=int, default=None, metavar="N",
                     help="only poses with exactly N beacons in full view (like-for-like frames)")
+    ap.add_argument("--cpu", action="store_true",
+                    help="CPU time of the process (every thread) instead of wall time: steadier on a loaded machine")
     args = ap.parse_args(argv)
+    global _clock
+    _clock = time.process_time if args.cpu else time.perf_counter
     sizes = [int(s) for s in args.sizes.split(",")]
     worlds = {s: world_of_size(s) for s in sizes}
     rng = np.random.default_rng(args.seed)
@@ -161,7 +169,7 @@ def main(argv=None):
               f"{np.mean(seen):>7.1f}  "
               f"{_median_ms(t_r):>7.3f} {_median_ms(t_d):>7.3f} {_median_ms(t_e):>7.3f} {_median_ms(t_p):>10.3f}  "
               f"{ok:>3}/{len(poses):<3} {ok_p:>3}/{len(poses):<5} {1e3 * err:>12.2f}", flush=True)
-    print("median ms per frame after warm-up; est.+prior: prior 5 cm and 1 deg off the true pose; "
+    print(f"median {'CPU' if args.cpu else 'wall'} ms per frame after warm-up; est.+prior: prior 5 cm and 1 deg off the true pose; "
           f"in view: mean beacons in full view; load average {os.getloadavg()[0]:.1f}")
 
 

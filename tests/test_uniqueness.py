@@ -75,3 +75,14 @@ def test_views_on_a_fine_grid_are_the_coarse_ones_and_more():
     as_set = lambda vs: {vs.members(v) for v in range(len(vs.lens))}  # noqa: E731
     assert as_set(coarse) < as_set(fine)
     assert fine.n_poses.sum() <= fine.poses and coarse.n_poses.sum() <= coarse.poses
+
+
+def test_subsets_listed_by_chunks_are_the_same(monkeypatch):
+    import omniloc.world.uniqueness as uniqueness
+
+    world = tiled_world(Room(12.0, 6.0, 3.0), 1.25, 5, seed=1)
+    vs = uniqueness._views(world, 0.5, 8, 0.25)
+    whole = uniqueness._subsets(vs, 3, len(world.beacons))
+    monkeypatch.setattr(uniqueness, "_SUBSETS_PER_CHUNK", 7)  # a few views per chunk
+    assert np.array_equal(uniqueness._subsets(vs, 3, len(world.beacons)), whole)
+    assert len(whole) == len(set(whole.tolist())) and np.all(np.diff(whole) > 0)

@@ -10,12 +10,15 @@ it puts within the threshold of a map beacon with their code.
 
 Cost. Map beacons are looked up per code (:class:`MapIndex`, CSR arrays), so a
 frame costs O(n * k^2) for n detections and k beacons per code, independent
-of the size of the map for a fixed number of codes in view. Pairs are taken
-from one anchor detection at a time; the search stops as soon as the
-detections not yet used as anchors cannot form a pose with as many inliers as
-the best found, so the usual frame (every detection consistent) uses one
-anchor. With a prior, map beacons farther from it than a detection's reach
-plus the gate are skipped: the same poses within the gate are found.
+of the size of the map for a fixed number of codes in view. Each pair of
+detections is tried once, anchor ``a`` with the later detections ``b > a``;
+the search stops as soon as no pose not yet found could tie the best: after
+the pair (a, a + 1), such a pose lacks a, a + 1 or an earlier anchor, so it
+explains at most n - a - 1 detections. The usual frame (every detection
+consistent) costs one pair. With a prior, map beacons farther from it than a
+detection's reach plus the gate are skipped: the same poses within the gate
+are found. :func:`associate` runs the search, the choice between the
+hypotheses and the refit in one compiled call.
 
 Poses that agree within twice the threshold are one hypothesis (scored once,
 from the first pair that proposes it), so ambiguity is counted in places, not

@@ -258,12 +258,23 @@ def _rival_flags(world: World, members: np.ndarray, thr: float) -> np.ndarray:
     return count_rivals(members, world.codes, xy, thr) > 0
 
 
+#: Most k-subsets listed at once before deduplication (8 bytes each): bounds the memory of the check.
+_SUBSETS_PER_CHUNK = 4_000_000
+
+
 def _subsets(vs: _ViewSet, k: int, n_beacons: int) -> np.ndarray:
-    """Sorted distinct k-subsets of the views, each encoded as one integer (base ``n_beacons``)."""
-    total = sum(math.comb(int(L), k) * int(c) for L, c in zip(*np.unique(vs.lens, return_counts=True)))
-    out = np.empty(total, dtype=np.int64)
-    n = _subsets_kernel(vs.rows, vs.lens, k, n_beacons, out)
-    return np.unique(out[:n])
+    """Sorted distinct k-subsets of the views, each encoded as one integer (base ``n_beacons``),
+    listed by chunks of views and deduplicated as they come."""
+    per_view = np.array([math.comb(int(L), k) for L in vs.lens], dtype=np.int64)
+    ends = np.cumsum(per_view)
+    found, a, done = [np.zeros(0, dtype=np.int64)], 0, 0
+    while a < len(per_view):
+        b = max(a + 1, int(np.searchsorted(ends, done + _SUBSETS_PER_CHUNK, side="right")))
+        out = np.empty(int(ends[b - 1] - done), dtype=np.int64)
+        n = _subsets_kernel(vs.rows[a:b], vs.lens[a:b], k, n_beacons, out)
+        found = [np.unique(np.concatenate([found[0], out[:n]]))]
+        a, done = b, int(ends[b - 1])
+    return found[0]
 
 
 def _decode(keys: np.ndarray, k: int, n_beacons: int) -> np.ndarray:

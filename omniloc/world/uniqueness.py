@@ -267,14 +267,18 @@ def _subsets(vs: _ViewSet, k: int, n_beacons: int) -> np.ndarray:
     listed by chunks of views and deduplicated as they come."""
     per_view = np.array([math.comb(int(L), k) for L in vs.lens], dtype=np.int64)
     ends = np.cumsum(per_view)
-    found, a, done = [np.zeros(0, dtype=np.int64)], 0, 0
+    found, held, a, done = [np.zeros(0, dtype=np.int64)], 0, 0, 0
     while a < len(per_view):
         b = max(a + 1, int(np.searchsorted(ends, done + _SUBSETS_PER_CHUNK, side="right")))
         out = np.empty(int(ends[b - 1] - done), dtype=np.int64)
         n = _subsets_kernel(vs.rows[a:b], vs.lens[a:b], k, n_beacons, out)
-        found = [np.unique(np.concatenate([found[0], out[:n]]))]
+        found.append(np.unique(out[:n]))
+        held += len(found[-1])
+        if held > 4 * _SUBSETS_PER_CHUNK:  # chunks share subsets: merge once they hold several chunks' worth
+            found = [np.unique(np.concatenate(found))]
+            held = len(found[0])
         a, done = b, int(ends[b - 1])
-    return found[0]
+    return np.unique(np.concatenate(found))
 
 
 def _decode(keys: np.ndarray, k: int, n_beacons: int) -> np.ndarray:

@@ -431,9 +431,11 @@ def propose_layout(room: Room, camera: CameraParams | None = None, rings: int | 
     """Propose beacon positions and codes for ``room``.
 
     ``rings=None`` picks the fewest disks per beacon (from ``RING_COUNTS``) whose
-    codes can repeat far enough apart. ``time_limit`` [s]: stop searching then and
-    return the best layout found so far that meets the guarantees (raise
-    :class:`LayoutTimeLimit` when none does yet). ``progress``: a callable that
+    codes can repeat far enough apart. ``time_limit`` [s]: finish within about that
+    long: every stage stops early enough for the final coverage pass (the removal
+    leaves about four passes over the check grid for the view check, its repair
+    rounds and that pass), returning the best layout found so far that meets the
+    coverage guarantees (raise :class:`LayoutTimeLimit` when none does yet). ``progress``: a callable that
     receives a short line of text at every stage of the search.
 
     Parameters

@@ -86,3 +86,18 @@ def test_subsets_listed_by_chunks_are_the_same(monkeypatch):
     monkeypatch.setattr(uniqueness, "_SUBSETS_PER_CHUNK", 7)  # a few views per chunk
     assert np.array_equal(uniqueness._subsets(vs, 3, len(world.beacons)), whole)
     assert len(whole) == len(set(whole.tolist())) and np.all(np.diff(whole) > 0)
+
+
+def test_views_listed_by_chunks_of_positions_are_the_same(monkeypatch):
+    import omniloc.world.uniqueness as uniqueness
+
+    world = tiled_world(Room(12.0, 6.0, 3.0), 1.25, 5, seed=1)
+    whole = uniqueness._views(world, 0.25, 8, 0.25)
+    monkeypatch.setattr(uniqueness, "_POSES_PER_CHUNK", 8 * 37)  # 37 positions per chunk
+    parts = uniqueness._views(world, 0.25, 8, 0.25)
+
+    def table(vs):
+        return {vs.members(v): (int(vs.n_poses[v]), int(vs.first[v])) for v in range(len(vs.lens))}
+
+    assert table(parts) == table(whole)
+    assert 0 < whole.n_poses.sum() <= whole.poses  # each pose in one view at most (views of two or more)

@@ -190,6 +190,10 @@ class _ViewSet:
         return tuple(int(b) for b in self.rows[v, : self.lens[v]])
 
 
+#: Poses listed per call of the view kernel (8 bytes per pose and beacon in view at once).
+_POSES_PER_CHUNK = 100_000
+
+
 def _views(world: World, step: float, headings: int, margin: float) -> _ViewSet:
     """Distinct views (two or more beacons in full view) of the pose grid, streamed by position chunks."""
     xs, ys, thetas = pose_axes(world, step, headings, margin)
@@ -204,7 +208,7 @@ def _views(world: World, step: float, headings: int, margin: float) -> _ViewSet:
         view = _view_at(float(world.room.height), camera, 1.0)
         phi = np.linspace(0, 2 * np.pi, _EDGE_SAMPLES, endpoint=False)
         edge_cos, edge_sin = np.cos(phi), np.sin(phi)
-        per_call = max(1, 100_000 // K)
+        per_call = max(1, _POSES_PER_CHUNK // K)
         for a in range(0, len(positions), per_call):
             chunk = np.ascontiguousarray(positions[a : a + per_call])
             counts = np.empty(len(chunk) * K, dtype=np.int64)
@@ -220,15 +224,18 @@ def _views(world: World, step: float, headings: int, margin: float) -> _ViewSet:
             new[::K] = True  # a run never crosses positions
             start = np.flatnonzero(new)
             run = np.diff(np.append(start, len(rows)))
-            keep = counts[start] >= 2
-            found.append((rows[start[keep]], run[keep], a * K + start[keep]))
+            keep = start[counts[start] >= 2]
+            if len(keep):  # the chunk's distinct views: memory follows the views, not the poses
+                uniq, index, inverse = _unique_rows(rows[keep])
+                poses_of = np.bincount(inverse, weights=run[counts[start] >= 2], minlength=len(uniq))
+                found.append((uniq, poses_of.astype(np.int64), a * K + keep[index]))
     if not found or not sum(len(f[0]) for f in found):
         empty = np.zeros(0, dtype=np.int64)
         return _ViewSet((xs, ys, thetas), np.zeros((0, width), dtype=np.int64), empty, empty, empty)
     rows = np.concatenate([f[0] for f in found])
     run = np.concatenate([f[1] for f in found])
     first = np.concatenate([f[2] for f in found])
-    uniq, index, inverse = _unique_rows(rows)
+    uniq, index, inverse = _unique_rows(rows)  # the first of equal rows comes from the earliest chunk
     n_poses = np.bincount(inverse, weights=run, minlength=len(uniq)).astype(np.int64)
     return _ViewSet((xs, ys, thetas), uniq, (uniq >= 0).sum(axis=1), n_poses, first[index])
 

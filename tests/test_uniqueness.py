@@ -53,3 +53,51 @@ def test_bad_max_k_is_an_input_error():
 
     with pytest.raises(InputError, match="max_k"):
         view_uniqueness(default_world(), max_k=1)
+
+
+def test_no_repair_round_starts_after_the_deadline():
+    import time
+
+    world = tiled_world(Room(16.0, 8.0, 3.0), 1.25, 5)  # periodic codes: ambiguous views
+    same, check = make_views_unique(world, seed=0, deadline=time.monotonic() - 1.0)
+    assert same is world and not check.unique  # checked once, never changed
+    fixed, _ = make_views_unique(world, seed=0, rounds=1)
+    assert fixed is not world
+
+
+def test_views_on_a_fine_grid_are_the_coarse_ones_and_more():
+    """Every view of the coarse grid is on a grid with half its step and twice its headings
+    (the coarse poses are among the fine ones); the fine grid finds views between them."""
+    from omniloc.world.uniqueness import _views
+
+    world = tiled_world(Room(12.0, 6.0, 3.0), 1.25, 5, seed=1)
+    coarse, fine = _views(world, 0.5, 8, 0.25), _views(world, 0.25, 16, 0.25)
+    as_set = lambda vs: {vs.members(v) for v in range(len(vs.lens))}  # noqa: E731
+    assert as_set(coarse) < as_set(fine)
+    assert fine.n_poses.sum() <= fine.poses and coarse.n_poses.sum() <= coarse.poses
+
+
+def test_subsets_listed_by_chunks_are_the_same(monkeypatch):
+    import omniloc.world.uniqueness as uniqueness
+
+    world = tiled_world(Room(12.0, 6.0, 3.0), 1.25, 5, seed=1)
+    vs = uniqueness._views(world, 0.5, 8, 0.25)
+    whole = uniqueness._subsets(vs, 3, len(world.beacons))
+    monkeypatch.setattr(uniqueness, "_SUBSETS_PER_CHUNK", 7)  # a few views per chunk
+    assert np.array_equal(uniqueness._subsets(vs, 3, len(world.beacons)), whole)
+    assert len(whole) == len(set(whole.tolist())) and np.all(np.diff(whole) > 0)
+
+
+def test_views_listed_by_chunks_of_positions_are_the_same(monkeypatch):
+    import omniloc.world.uniqueness as uniqueness
+
+    world = tiled_world(Room(12.0, 6.0, 3.0), 1.25, 5, seed=1)
+    whole = uniqueness._views(world, 0.25, 8, 0.25)
+    monkeypatch.setattr(uniqueness, "_POSES_PER_CHUNK", 8 * 37)  # 37 positions per chunk
+    parts = uniqueness._views(world, 0.25, 8, 0.25)
+
+    def table(vs):
+        return {vs.members(v): (int(vs.n_poses[v]), int(vs.first[v])) for v in range(len(vs.lens))}
+
+    assert table(parts) == table(whole)
+    assert 0 < whole.n_poses.sum() <= whole.poses  # each pose in one view at most (views of two or more)

@@ -12,7 +12,7 @@ is a :class:`PointGrid` named tuple of plain arrays in compressed sparse row
   ``origin + (ix + 1, iy + 1) * cell`` [m].
 
 numba kernels take a ``PointGrid`` as one argument and call
-:func:`radius_into` / :func:`rect_into` (compiled functions that do not
+``_grid_kernels.radius_into`` / ``rect_into`` (compiled functions that do not
 validate); Python code calls :func:`build_grid`, :func:`query_radius`,
 :func:`query_rect` and :func:`close_pairs`, which check their inputs.
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import InputError, InputTypeError
 
-__all__ = ["PointGrid", "build_grid", "query_radius", "query_rect", "close_pairs", "radius_into", "rect_into",
+__all__ = ["PointGrid", "build_grid", "query_radius", "query_rect", "close_pairs",
            "MAX_CELLS_PER_POINT"]
 
 #: The grid never has more than this many cells per point (plus 64): a cell size

@@ -5,8 +5,7 @@ is compiled ahead by calling the public function that uses it on a small input
 of the same types. Each *task* here does that for one group of kernels:
 
 ==================  =============================================================
-``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
-``render-threads``  the same on numba's threads, when they pay (``omniloc._jit.threads_pay``)
+``render``          :func:`omniloc.render.render` (noise none and realistic; its one row kernel serves any thread count)
 ``vision``          :func:`omniloc.vision.detect` on a read-only frame (as rendered frames are)
 ``vision-files``    the same with a writable depth image (as ``omniloc.io.files`` reads frames)
 ``vision-serial``   the read-only frame on this process's thread (``parallel=False``, as worker processes do)
@@ -50,8 +49,7 @@ TASKS = {
     "vision": 50.0,
     "vision-files": 50.0,
     "vision-serial": 25.0,
-    "render": 10.0,
-    "render-threads": 8.0,
+    "render": 6.0,
     "localize": 7.0,
     "control": 1.0,
     "world": 3.0,
@@ -60,7 +58,7 @@ TASKS = {
 #: The tasks of each command that compiles kernels (the others never do).
 COMMAND_TASKS = {
     "simulate": ("vision", "render", "localize", "control"),
-    "render": ("render-threads", "render"),
+    "render": ("render",),
     "detect": ("vision-files",),
     "locate": ("vision-files", "localize"),
     "survey": ("vision-files", "localize"),
@@ -206,17 +204,14 @@ def detections():
 # --------------------------------------------------------------------------- tasks
 
 
-def _task_render(threads: bool) -> None:
+def _task_render() -> None:
     import numpy as np
 
-    from ._jit import threads_pay
     from .render.renderer import render
 
     world, camera, pose = _scene()
-    if threads and not threads_pay(None):
-        return
     for noise in ("none", "realistic"):
-        render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=bool(threads))
+        render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=False)
 
 
 def _task_vision(writable_depth: bool, parallel=None) -> None:
@@ -273,7 +268,7 @@ def run_task(name: str) -> None:
     if name not in TASKS:
         raise InputError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
     t0 = time.perf_counter()
-    {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
+    {"render": _task_render,
      "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
      "vision-serial": lambda: _task_vision(False, parallel=False),
      "localize": _task_localize, "control": _task_control, "world": _task_world}[name]()

@@ -37,8 +37,6 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import prange
-
 from .._jit import njit
 
 # Faces: 2 * axis + (1 if the upper bound else 0) -> x-, x+, y-, y+, floor, ceiling.
@@ -420,6 +418,12 @@ def _pixel_colour(disks, b, u, v, q, foot, known):
     return _to_u8(acc0), _to_u8(acc1), _to_u8(acc2)
 
 
+#: The flags of _pixel_colour's calls as typed values: literal True, False and -1 would give
+#: each call site its own compiled specialization of _pixel_colour.
+_TRUE = np.bool_(True)
+_FALSE = np.bool_(False)
+_NONE = np.int64(-1)
+
 #: Margin [px] by which the edge bands of _beacons_row are widened, far above the rounding of their bounds.
 _BAND_EPS = 1e-6
 
@@ -489,7 +493,7 @@ def _edge_band(flat, v, cols, b, k, band, disks, ychords):
             cg = _to_u8((1.0 - cov) * out_g + cov * in_g)
             cb = _to_u8((1.0 - cov) * out_b + cov * in_b)
         else:
-            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (True, (0.0,) * 9, x0, x1, y0, y1), (k, cov))
+            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (_TRUE, (0.0,) * 9, x0, x1, y0, y1), (k, cov))
         flat[v, 3 * u] = cr
         flat[v, 3 * u + 1] = cg
         flat[v, 3 * u + 2] = cb
@@ -600,7 +604,7 @@ def _beacons_row(flat, v, cols, beacons, disks):
             R0 = radii[b, 0]
             if qx * qx + qy * qy >= (R0 + h) * (R0 + h):
                 continue
-            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (False, g, 0.0, 0.0, 0.0, 0.0), (-1, 0.0))
+            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (_FALSE, g, 0.0, 0.0, 0.0, 0.0), (_NONE, 0.0))
             flat[v, 3 * u] = cr
             flat[v, 3 * u + 1] = cg
             flat[v, 3 * u + 2] = cb
@@ -655,8 +659,9 @@ def _noise_setup(noise, W):
     """
     noisy = noise.shape[0] == N_PARAMS
     par = np.zeros(N_PARAMS)
-    if noisy:
-        par[:] = noise
+    if noisy:  # element by element: a slice assignment would compile numba's shape-mismatch message
+        for i in range(N_PARAMS):
+            par[i] = noise[i]
     q = par[N_QUANTUM] if par[N_QUANTUM] > 0.0 else 2.0**-20  # no quantum: round to ~1 um
     # gain, gx, gy, vignetting, black, sd0, sd1, depth coefficient, 1 / quantum, quantum, dropout threshold
     p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
@@ -678,9 +683,8 @@ def _render_rows(first, step, rgb, depth, room, beacons, disks, noise):
     """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32.
 
     ``room`` RoomView, ``beacons`` BeaconView, ``disks`` Disks, ``noise`` NoiseInput,
-    each as a named or a plain tuple in field order (all arrays contiguous). Called
-    directly this is the serial renderer (first = 0, step = 1); :func:`_render_parallel`
-    deals interleaved row sets out to threads.
+    each as a named or a plain tuple in field order (all arrays contiguous). All rows
+    are first = 0, step = 1; threads render interleaved row sets (:mod:`omniloc.render._threads`).
     """
     room = RoomView(*room)
     beacons = BeaconView(*beacons)
@@ -724,17 +728,6 @@ def _noise_image(rgb, depth, noise, key, table):
         _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
 
 
-@njit(parallel=True)
-def _render_parallel(rgb, depth, room, beacons, disks, noise, nchunks):
-    """:func:`_render_rows` on all rows, in ``nchunks`` interleaved row sets (rows k, k + nchunks, ...)
-
-    so the threads share the beacon-heavy rows evenly.
-    """
-    for ch in prange(nchunks):
-        _render_rows(ch, nchunks, rgb, depth, room, beacons, disks, noise)
-
-
-
 @njit
 def _pixel_box(out, vmin, vmax, umin, umax, height, width):
     """Write into ``out`` (4,) the rows [v0, v1) and columns [u0, u1) within 2 px of the extent
@@ -750,16 +743,19 @@ def _pixel_box(out, vmin, vmax, umin, umax, height, width):
         out[3] = int(u1)
 
 @njit
-def _beacon_setup(M, R, c, K, ceiling_z, centres, outer_radii, size, upright, polygon):
+def _beacon_setup(M, R, c, cam, ceiling_z, centres, outer_radii, polygon):
     """Per-beacon image bounding boxes and ceiling parametrisations for one camera pose.
 
     Returns ``bbox`` (B, 4) int64 rows [v0, v1) and columns [u0, u1) that hold every
     pixel touching the beacon (empty when it is out of view), ``centre_px`` (B, 2)
     its projected centre (upright camera) and ``G`` (B, 3, 3) the homography from
     pixel (u, v, 1) to ceiling coordinates relative to the beacon centre [m].
-    ``polygon`` (N, 2) is a unit polygon circumscribing the unit circle; ``size`` = (width, height).
+    ``M`` (3, 3) = R_world_camera @ inv(K), ``R`` (3, 3) and ``c`` (3,) [m] the camera's rotation and
+    optical centre, ``cam`` = (K (3, 3), (width, height) [px]); the beacons' ``centres`` (B, 2) [m] and
+    ``outer_radii`` (B,) [m] on the ceiling at ``ceiling_z`` [m]; ``polygon`` (N, 2) is a unit polygon
+    circumscribing the unit circle.
     """
-    width, height = size
+    K, (width, height) = cam
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
     centre_px = np.zeros((B, 2))
@@ -818,7 +814,15 @@ def _camera_pose(pose, T_robot_camera, Kinv):
     """T_world_camera (4, 4) for a robot pose (x, y, theta) and M = R_world_camera @ inv(K)."""
     ct = math.cos(pose[2])
     st = math.sin(pose[2])
-    T_wr = np.array([[ct, -st, 0.0, pose[0]], [st, ct, 0.0, pose[1]], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    T_wr = np.zeros((4, 4))  # (written entry by entry: np.array of nested lists compiles far longer)
+    T_wr[0, 0] = ct
+    T_wr[0, 1] = -st
+    T_wr[0, 3] = pose[0]
+    T_wr[1, 0] = st
+    T_wr[1, 1] = ct
+    T_wr[1, 3] = pose[1]
+    T_wr[2, 2] = 1.0
+    T_wr[3, 3] = 1.0
     T = np.zeros((4, 4))
     for i in range(4):
         for j in range(4):

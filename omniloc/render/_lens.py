@@ -24,8 +24,6 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import prange
-
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
 from ._kernels import (CEILING, _GOLDEN, NoiseInput, _disk_quad_area, _noise_row, _noise_setup, _pixel_box,
@@ -71,68 +69,111 @@ def lens_rays(fx, fy, cx, cy, width, height, k):
     return LensRays(centres, corners)
 
 
+#: What the image boxes need of the camera: K (3, 3) intrinsics, k (k1, k2, p1, p2, k3) distortion,
+#: extent (r_max, x0, x1, y0, y1): the largest undistorted radius in the image (beyond it the lens
+#: model may fold back) and the image's undistorted bounding box, size (width, height) [px].
+LensCamera = namedtuple("LensCamera", ["K", "k", "extent", "size"])
+#: The accumulator of :func:`_project_point`: pixel extent, then undistorted normalized extent.
+(A_UMIN, A_UMAX, A_VMIN, A_VMAX, A_X0, A_X1, A_Y0, A_Y1) = range(8)
+#: What :func:`_project_point` found: in view, beyond r_max, behind the camera.
+SEEN, BEYOND, BEHIND = 0, 1, 2
+
+
 @njit
-def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, extent, size, polygon):
+def _extent_start():
+    """An empty accumulator for :func:`_project_point` (A_* layout)."""
+    acc = np.empty(8)
+    for i in range(0, 8, 2):
+        acc[i] = np.inf
+        acc[i + 1] = -np.inf
+    return acc
+
+
+@njit
+def _project_point(R, cam, d, acc):
+    """Project a world point through the lens: ``d`` = (dx, dy, dz) [m] from the optical centre, ``R`` (3, 3)
+    the world-from-camera rotation.
+
+    Widens ``acc`` (A_* layout) by the point's undistorted normalized coordinates and
+    its pixel. Returns SEEN, BEYOND (outside r_max, where the lens model may fold back:
+    only the normalized extent is widened) or BEHIND (behind the image plane: ``acc``
+    is left as it is). ``cam``: LensCamera.
+    """
+    dx, dy, dz = d
+    px = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+    py = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+    pz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+    if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
+        return BEHIND
+    xn = px / pz
+    yn = py / pz
+    acc[A_X0] = min(acc[A_X0], xn)
+    acc[A_X1] = max(acc[A_X1], xn)
+    acc[A_Y0] = min(acc[A_Y0], yn)
+    acc[A_Y1] = max(acc[A_Y1], yn)
+    r_max = cam.extent[0]
+    if xn * xn + yn * yn > r_max * r_max:
+        return BEYOND
+    k1, k2, p1, p2, k3 = cam.k
+    xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
+    K = cam.K
+    u = K[0, 0] * xd + K[0, 2]
+    v = K[1, 1] * yd + K[1, 2]
+    acc[A_UMIN] = min(acc[A_UMIN], u)
+    acc[A_UMAX] = max(acc[A_UMAX], u)
+    acc[A_VMIN] = min(acc[A_VMIN], v)
+    acc[A_VMAX] = max(acc[A_VMAX], v)
+    return SEEN
+
+
+@njit
+def _lens_box(out, acc, whole, behind, cam):
+    """Write into ``out`` (4,) the image box of a point set projected by :func:`_project_point` into ``acc``.
+
+    ``whole``: some point was BEYOND, ``behind``: some point was BEHIND (the projection
+    stopped there). Out of view (its undistorted box misses the image's) leaves ``out``
+    empty; ``whole`` or ``behind`` give the whole image (its pixels are then tested one
+    by one); else its pixel extent with 2 px of margin, which covers the curvature of
+    the set's edges through the lens.
+    """
+    _, ex0, ex1, ey0, ey1 = cam.extent
+    width, height = cam.size
+    if not behind and (acc[A_X1] < ex0 or acc[A_X0] > ex1 or acc[A_Y1] < ey0 or acc[A_Y0] > ey1):
+        return
+    if whole or behind:
+        out[1] = height
+        out[3] = width
+        return
+    _pixel_box(out, acc[A_VMIN], acc[A_VMAX], acc[A_UMIN], acc[A_UMAX], height, width)
+
+
+@njit
+def beacon_boxes(R, c, ceiling_z, centres, outer_radii, cam, polygon):
     """Image boxes (B, 4) int64: rows [v0, v1) and columns [u0, u1) holding every pixel that touches a beacon.
 
     The outline ``polygon`` (N, 2) (unit, circumscribing) of each beacon's outer
-    disk is projected through the lens. ``extent`` = (r_max, x0, x1, y0, y1):
-    the largest undistorted radius in the image (beyond it the lens model may
-    fold back) and the image's undistorted bounding box. A beacon whose outline
-    misses that box is out of view (empty box); one with an outline point behind
-    the camera or beyond r_max gets the whole image (its pixels are then tested
-    one by one). ``size`` = (width, height).
+    disk, at ``outer_radii`` (B,) [m] around ``centres`` (B, 2) [m] on the ceiling
+    at height ``ceiling_z`` [m], is projected through the lens (:func:`_lens_box`)
+    from the camera at ``c`` (3,) [m] with rotation ``R`` (3, 3); ``cam``: LensCamera
+    (a named or a plain tuple in field order).
     """
-    k1, k2, p1, p2, k3 = k
-    r_max, ex0, ex1, ey0, ey1 = extent
-    width, height = size
+    cam = LensCamera(*cam)
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
     a = ceiling_z - c[2]
     for b in range(B):
-        umin = np.inf
-        umax = -np.inf
-        vmin = np.inf
-        vmax = -np.inf
+        acc = _extent_start()
         whole = False
         behind = False
-        nx0 = np.inf
-        nx1 = -np.inf
-        ny0 = np.inf
-        ny1 = -np.inf
         for j in range(polygon.shape[0]):
             dx = centres[b, 0] + outer_radii[b] * polygon[j, 0] - c[0]
             dy = centres[b, 1] + outer_radii[b] * polygon[j, 1] - c[1]
-            px = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * a
-            py = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * a
-            pz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * a
-            if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
+            seen = _project_point(R, cam, (dx, dy, a), acc)
+            if seen == BEHIND:
                 behind = True
                 break
-            xn = px / pz
-            yn = py / pz
-            nx0 = min(nx0, xn)
-            nx1 = max(nx1, xn)
-            ny0 = min(ny0, yn)
-            ny1 = max(ny1, yn)
-            if xn * xn + yn * yn > r_max * r_max:
-                whole = True
-                continue
-            xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
-            u = K[0, 0] * xd + K[0, 2]
-            v = K[1, 1] * yd + K[1, 2]
-            umin = min(umin, u)
-            umax = max(umax, u)
-            vmin = min(vmin, v)
-            vmax = max(vmax, v)
-        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
-            continue  # the outline's undistorted box misses the image's: out of view
-        if whole or behind:
-            bbox[b, 1] = height
-            bbox[b, 3] = width
-            continue
-        # the polygon circumscribes the disk; 2 px of margin cover its chords' curvature through the lens
-        _pixel_box(bbox[b], vmin, vmax, umin, umax, height, width)
+            whole = whole or seen == BEYOND
+        _lens_box(bbox[b], acc, whole, behind, cam)
     return bbox
 
 
@@ -398,64 +439,30 @@ def _objects(flat, depth, v, view, scene, lens, faces, emit):
 
 
 @njit
-def object_boxes(R, c, ceiling_z, objects, K, k, extent, size):
-    """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the corners of their bounding boxes."""
-    k1, k2, p1, p2, k3 = k
-    r_max, ex0, ex1, ey0, ey1 = extent
-    width, height = size
+def object_boxes(R, c, objects, cam):
+    """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the 8 corners of their bounding boxes."""
+    cam = LensCamera(*cam)
     N = objects.shape[0]
     box = np.zeros((N, 4), dtype=np.int64)
     for n in range(N):
         ob = objects[n]
         hl = ob[O_HL]
         hw = ob[O_HW]
-        umin = np.inf
-        umax = -np.inf
-        vmin = np.inf
-        vmax = -np.inf
+        acc = _extent_start()
         whole = False
         behind = False
-        nx0 = np.inf
-        nx1 = -np.inf
-        ny0 = np.inf
-        ny1 = -np.inf
         for j in range(8):
             lx = hl if j & 1 else -hl
             ly = hw if j & 2 else -hw
             wz = ob[O_Z1] if j & 4 else ob[O_Z0]
             wx = ob[O_X] + ob[O_COS] * lx - ob[O_SIN] * ly - c[0]
             wy = ob[O_Y] + ob[O_SIN] * lx + ob[O_COS] * ly - c[1]
-            wz = wz - c[2]
-            px = R[0, 0] * wx + R[1, 0] * wy + R[2, 0] * wz
-            py = R[0, 1] * wx + R[1, 1] * wy + R[2, 1] * wz
-            pz = R[0, 2] * wx + R[1, 2] * wy + R[2, 2] * wz
-            if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
+            seen = _project_point(R, cam, (wx, wy, wz - c[2]), acc)
+            if seen == BEHIND:
                 behind = True
                 break
-            xn = px / pz
-            yn = py / pz
-            nx0 = min(nx0, xn)
-            nx1 = max(nx1, xn)
-            ny0 = min(ny0, yn)
-            ny1 = max(ny1, yn)
-            if xn * xn + yn * yn > r_max * r_max:
-                whole = True
-                continue
-            xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
-            u = K[0, 0] * xd + K[0, 2]
-            v = K[1, 1] * yd + K[1, 2]
-            umin = min(umin, u)
-            umax = max(umax, u)
-            vmin = min(vmin, v)
-            vmax = max(vmax, v)
-        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
-            continue
-        if whole or behind:
-            box[n, 1] = height
-            box[n, 3] = width
-            continue
-        # the box's projection holds the object's; 2 px of margin cover its edges' curvature through the lens
-        _pixel_box(box[n], vmin, vmax, umin, umax, height, width)
+            whole = whole or seen == BEYOND
+        _lens_box(box[n], acc, whole, behind, cam)
     return box
 
 
@@ -491,10 +498,3 @@ def render_rows(first, step, rgb, depth, view, scene, lens, noise):
                 flat[v, 3 * u] = 255
                 flat[v, 3 * u + 1] = 255
                 flat[v, 3 * u + 2] = 255
-
-
-@njit(parallel=True)
-def render_parallel(rgb, depth, view, scene, lens, noise, nchunks):
-    """:func:`render_rows` on all rows in ``nchunks`` interleaved row sets, on numba's threads."""
-    for ch in prange(nchunks):
-        render_rows(ch, nchunks, rgb, depth, view, scene, lens, noise)

@@ -18,13 +18,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 from statistics import NormalDist
 
-import numba
 import numpy as np
 
-from .._jit import threads_pay
 from ..errors import InputError
 from ..world.model import CameraParams, World
-from . import _kernels, effects
+from . import _kernels, _threads, effects
 from ..geometry.camera import Camera
 from .noise import NoiseProfile, apply_crosstalk, noise_profile, normal_table
 
@@ -39,12 +37,11 @@ SIDE_WALL_RGB = (170, 170, 170)  # the walls y = +-width / 2
 DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
 
 _POLYGON_SIDES = 32
+#: Interleaved row sets of a threaded frame (see omniloc.render._threads).
 _ROW_CHUNKS = 8
-#: Frames of at least this many pixels use numba's threads by default with any threading
-#: layer; smaller ones only with TBB, where a busy machine cannot make the frame wait for a
-#: descheduled thread (see omniloc._jit), and not below THREADS_MIN_PIXELS, where waking
-#: the threads costs more than they save.
-PARALLEL_MIN_PIXELS = 2_000_000
+#: Frames of at least this many pixels are rendered on several threads by default (when numba
+#: has more than one, ``numba.set_num_threads``); below it, waking the threads costs more than
+#: they save.
 THREADS_MIN_PIXELS = 65_536
 #: Worlds with more beacons than this hand the kernels only those that can be in view: the ones
 #: within the camera footprint's reach of the robot, found in the world's uniform grid
@@ -317,13 +314,22 @@ def _palette(width: int, crosstalk: float) -> tuple:
     return _templates_of(width, faces), ceiling
 
 
-def _use_threads(pixels: int, parallel) -> bool:
-    """Whether to render on numba's threads (see PARALLEL_MIN_PIXELS)."""
+def _threads_for(pixels: int, parallel) -> int:
+    """How many threads render a frame of ``pixels`` pixels (1: the calling thread alone).
+
+    ``parallel``: True or False forces the choice, None (default) means threads for
+    frames of at least THREADS_MIN_PIXELS pixels; threads means numba's thread count.
+    """
     if parallel is None:
-        if pixels >= PARALLEL_MIN_PIXELS:
-            return numba.get_num_threads() > 1
-        return pixels >= THREADS_MIN_PIXELS and threads_pay(None)
-    return threads_pay(parallel)
+        parallel = pixels >= THREADS_MIN_PIXELS
+    elif not isinstance(parallel, bool):
+        raise InputError(f"parallel: expected True, False or None, got {parallel!r}")
+    return _threads.thread_count() if parallel else 1
+
+
+def _use_threads(pixels: int, parallel) -> bool:
+    """Whether a frame of ``pixels`` pixels is rendered on more than one thread."""
+    return _threads_for(pixels, parallel) > 1
 
 
 def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None,
@@ -348,11 +354,11 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         The camera that takes the picture; default ``Camera.from_params(world.camera)``.
         Pass e.g. ``camera.with_tilt((0.5, -0.3))`` to simulate a mounting error.
     parallel : bool, optional
-        Render the rows on numba's threads (``numba.set_num_threads``). Default:
-        threads when numba's threading layer is TBB (frames of at least
-        ``THREADS_MIN_PIXELS`` pixels), otherwise only for frames of at least
-        ``PARALLEL_MIN_PIXELS``: OpenMP threads make a small frame wait on a
-        busy machine. The frame is the same either way.
+        Render the rows on as many threads as numba has (``numba.set_num_threads``,
+        default one per core). Default: threads for frames of at least
+        ``THREADS_MIN_PIXELS`` pixels. The calling thread takes over the rows a
+        thread the machine has not scheduled yet would render, so a busy machine
+        never makes a frame wait for one. The frame is the same either way.
     time_s : float, optional
         Time of the frame [s]: white balance and exposure follow the profile's
         drift path at this time (same seed and time, same gains). Without it
@@ -381,6 +387,32 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     ((480, 640, 3), dtype('float32'))
     """
     profile = noise_profile(noise)
+    p, camera, arrays = _check_inputs(world, pose, camera)
+    T, M = _camera_in_room(world, camera, p)
+    (templates, ceiling, colours), (noise_vec, key, table) = _sensor(profile, camera, rng, time_s, arrays[3])
+    threads = _threads_for(camera.width * camera.height, parallel)
+    offsets = _blur_offsets(profile, velocity, camera, world, T[2, 3])
+    centres, radii, rings, _, outer = arrays[:5]
+    if len(centres) > CULL_MIN_BEACONS:
+        motion = (0.0, 0.0, 0.0) if len(offsets) == 1 else (*_check_velocity(velocity), float(np.ptp(offsets)))
+        centres, radii, rings, colours, outer = _in_reach(world, camera, p, (centres, radii, rings, colours, outer),
+                                                          motion)
+    lo, hi, objects = arrays[5:]
+    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
+    if len(offsets) > 1:
+        rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
+        _kernels._noise_image(rgb, depth, noise_vec, key, table)
+    else:
+        rgb, depth = _draw(camera, world, T, M, scene, (noise_vec, key, table), threads)
+    if profile.has_effects:
+        rgb, depth = _after_effects(profile, rgb, depth, rng)
+    for a in (rgb, depth, p, T):
+        a.setflags(write=False)
+    return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
+
+
+def _check_inputs(world, pose, camera) -> tuple:
+    """(pose (3,), camera, (centres, radii, rings, colours, outer, lo, hi, objects)) of render's checked input."""
     if not isinstance(world, World):
         raise InputError(f"world: expected an omniloc World, got {type(world).__name__}")
     p = _check_pose(pose, world)
@@ -394,6 +426,11 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             "camera: rendering needs the camera's mount T_robot_camera, which this camera does not have; "
             "give it with camera.with_mount(T), e.g. Camera.from_params(world.camera).T_robot_camera"
         )
+    return p, camera, (centres, radii, rings, colours, outer, lo, hi, objects)
+
+
+def _camera_in_room(world, camera, p) -> tuple[np.ndarray, np.ndarray]:
+    """(T_world_camera (4, 4), M = R_world_camera @ inv(K)) at robot pose ``p``; the optical centre must be in the room."""
     _, Kinv, _ = _camera_of(camera)
     T, M = _kernels._camera_pose(p, camera.T_robot_camera, Kinv)
     room = world.room
@@ -403,26 +440,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             f"camera: its optical centre ({cx:g}, {cy:g}, {cz:g}) m is not strictly inside the room "
             f"(|x| < {room.length / 2:g}, |y| < {room.width / 2:g}, 0 < z < ceiling at {room.height:g})"
         )
-    (templates, ceiling, colours), (noise_vec, key, table) = _sensor(profile, camera, rng, time_s, colours)
-    threads = _use_threads(camera.width * camera.height, parallel)
-    offsets = _blur_offsets(profile, velocity, camera, world, cz)
-    if len(centres) > CULL_MIN_BEACONS:
-        motion = (0.0, 0.0, 0.0) if len(offsets) == 1 else (*_check_velocity(velocity), float(np.ptp(offsets)))
-        centres, radii, rings, colours, outer = _in_reach(world, camera, p, (centres, radii, rings, colours, outer),
-                                                          motion)
-    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
-    if len(offsets) > 1:
-        rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
-        _kernels._noise_image(rgb, depth, noise_vec, key, table)
-    else:
-        rgb, depth = _draw(camera, world, T, M, scene, (noise_vec, key, table), threads)
-    if profile.has_effects:
-        rgb, depth = _after_effects(profile, rgb, depth, rng)
-    rgb.setflags(write=False)
-    depth.setflags(write=False)
-    p.setflags(write=False)
-    T.setflags(write=False)
-    return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
+    return T, M
 
 
 def _reach_of_camera(camera: Camera, ceiling: float) -> float:
@@ -568,18 +586,14 @@ def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> N
     scale = np.array([a / K[0, 0], a / K[1, 1]])
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
-    bbox, centre_px, G = _kernels._beacon_setup(
-        M, R, c, K, world.room.height, centres, outer, (camera.width, camera.height), upright, _polygon(),
-    )
+    bbox, centre_px, G = _kernels._beacon_setup(M, R, c, (K, (camera.width, camera.height)), world.room.height,
+                                                centres, outer, _polygon())
     # plain tuples in the named tuples' field order: numba types them faster (see _kernels)
     room = tuple(_kernels.RoomView(M, c, lo, hi, templates))
     beacons = tuple(_kernels.BeaconView(bbox, centre_px, scale, G, upright))
     disks = tuple(_kernels.Disks(radii, rings, colours, ceiling))
     noise_in = tuple(_kernels.NoiseInput(*noise))
-    if threads:
-        _kernels._render_parallel(rgb, depth, room, beacons, disks, noise_in, _ROW_CHUNKS)
-    else:
-        _kernels._render_rows(0, 1, rgb, depth, room, beacons, disks, noise_in)
+    _threads.run_rows(_kernels._render_rows, (rgb, depth, room, beacons, disks, noise_in), _ROW_CHUNKS, threads)
 
 
 def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
@@ -590,14 +604,10 @@ def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
     rays, extent = _lens_of(camera)
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
-    size = (camera.width, camera.height)
-    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, extent, size,
-                              _polygon())
-    obox = _lens.object_boxes(R, c, world.room.height, objects, camera.K, camera.distortion, extent, size)
+    cam = tuple(_lens.LensCamera(camera.K, camera.distortion, extent, (camera.width, camera.height)))
+    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, cam, _polygon())
+    obox = _lens.object_boxes(R, c, objects, cam)
     view = tuple(_lens.LensView(R, c, bbox, obox))
     lens_scene = tuple(_lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects))
     noise_in = tuple(_kernels.NoiseInput(*noise))
-    if threads:
-        _lens.render_parallel(rgb, depth, view, lens_scene, tuple(rays), noise_in, _ROW_CHUNKS)
-    else:
-        _lens.render_rows(0, 1, rgb, depth, view, lens_scene, tuple(rays), noise_in)
+    _threads.run_rows(_lens.render_rows, (rgb, depth, view, lens_scene, tuple(rays), noise_in), _ROW_CHUNKS, threads)

@@ -273,17 +273,21 @@ def _homog(g, u, v):
 
 
 @njit
-def _quad_coverage(g, u, v, R):
-    """Fraction of pixel (u, v)'s ceiling footprint (homography g) inside the disk of radius R."""
+def _quad_area(quad):
+    """Area [m^2] of the simple quadrilateral ``quad`` = (x0, y0, ..., x3, y3) (shoelace formula)."""
+    x0, y0, x1, y1, x2, y2, x3, y3 = quad
+    return 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
+
+
+@njit
+def _homog_footprint(g, u, v):
+    """Pixel (u, v)'s ceiling footprint under homography g: its corners (8-tuple [m]) and its area [m^2]."""
     x0, y0 = _homog(g, u - 0.5, v - 0.5)
     x1, y1 = _homog(g, u + 0.5, v - 0.5)
     x2, y2 = _homog(g, u + 0.5, v + 0.5)
     x3, y3 = _homog(g, u - 0.5, v + 0.5)
-    area = 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
-    if area <= 0.0:
-        return 0.0
-    cov = _disk_quad_area(R, x0, y0, x1, y1, x2, y2, x3, y3) / area
-    return min(max(cov, 0.0), 1.0)
+    quad = (x0, y0, x1, y1, x2, y2, x3, y3)
+    return quad, _quad_area(quad)
 
 
 @njit
@@ -362,18 +366,20 @@ def _background_row(flat, depth, v, W, ray, box, templates, scratch):
 
 
 @njit
-def _pixel_colour(disks, b, u, v, q, foot, known):
-    """Coverage-weighted colour of pixel (u, v) near beacon b.
+def _pixel_colour(disks, b, q, foot, known):
+    """Coverage-weighted colour of a pixel near beacon b (pinhole and lens renderer).
 
     ``q`` = (qx, qy, h): the footprint centre relative to the beacon centre and the
-    footprint radius [m]; ``foot`` = (upright, g, x0, x1, y0, y1): an upright camera's
-    footprint [x0, x1] x [y0, y1] [m], else the homography g (9-tuple).
+    footprint radius [m]; ``foot`` = (upright, quad, area, x0, x1, y0, y1): an upright
+    camera's footprint [x0, x1] x [y0, y1] [m], else the quadrilateral ``quad`` (8-tuple
+    of corners relative to the beacon centre [m]) of area ``area`` [m^2] (0: a degenerate
+    footprint, where the centre point decides).
     colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour;
     only disks whose edge passes within h of the centre need the exact area, and
     the caller may pass that of disk kk as ``known`` = (kk, cov_kk) (kk = -1: none).
     """
     qx, qy, h = q
-    upright, g, x0, x1, y0, y1 = foot
+    upright, quad, area, x0, x1, y0, y1 = foot
     kk, cov_kk = known
     radii = disks.radii
     ring_rgb = disks.ring_rgb
@@ -400,8 +406,11 @@ def _pixel_colour(disks, b, u, v, q, foot, known):
             elif upright:
                 cov = _disk_rect_area(Rk, x0, x1, y0, y1) / ((x1 - x0) * (y1 - y0))
                 cov = min(max(cov, 0.0), 1.0)
+            elif area > 0.0:
+                cov = _disk_quad_area(Rk, quad[0], quad[1], quad[2], quad[3], quad[4], quad[5], quad[6], quad[7])
+                cov = min(max(cov / area, 0.0), 1.0)
             else:
-                cov = _quad_coverage(g, u, v, Rk)
+                cov = 1.0 if r2 <= Rk * Rk else 0.0
         wk = cov_prev - cov
         if wk != 0.0:
             if k == 0:
@@ -493,7 +502,7 @@ def _edge_band(flat, v, cols, b, k, band, disks, ychords):
             cg = _to_u8((1.0 - cov) * out_g + cov * in_g)
             cb = _to_u8((1.0 - cov) * out_b + cov * in_b)
         else:
-            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (_TRUE, (0.0,) * 9, x0, x1, y0, y1), (k, cov))
+            cr, cg, cb = _pixel_colour(disks, b, (qx, qy, h), (_TRUE, (0.0,) * 8, 0.0, x0, x1, y0, y1), (k, cov))
         flat[v, 3 * u] = cr
         flat[v, 3 * u + 1] = cg
         flat[v, 3 * u + 2] = cb
@@ -604,7 +613,8 @@ def _beacons_row(flat, v, cols, beacons, disks):
             R0 = radii[b, 0]
             if qx * qx + qy * qy >= (R0 + h) * (R0 + h):
                 continue
-            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (_FALSE, g, 0.0, 0.0, 0.0, 0.0), (_NONE, 0.0))
+            quad, area = _homog_footprint(g, u, v)
+            cr, cg, cb = _pixel_colour(disks, b, (qx, qy, h), (_FALSE, quad, area, 0.0, 0.0, 0.0, 0.0), (_NONE, 0.0))
             flat[v, 3 * u] = cr
             flat[v, 3 * u + 1] = cg
             flat[v, 3 * u + 2] = cb

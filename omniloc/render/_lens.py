@@ -13,7 +13,7 @@ the undistorted renderer.
 Per pixel: the centre ray decides the surface and the depth. On the ceiling
 near a beacon, the pixel's footprint is the quadrilateral of its four corner
 rays' ceiling points and the colour is the disks' exact coverage of it
-(:func:`omniloc.render._kernels._disk_quad_area`). The lens maps a pixel's
+(:func:`omniloc.render._kernels._pixel_colour`). The lens maps a pixel's
 straight edges to curves; over one pixel they depart from the chords by the
 lens's second derivative times a pixel squared, about 1e-4 pixel for k1 = 0.1.
 """
@@ -26,8 +26,8 @@ from collections import namedtuple
 import numpy as np
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import (CEILING, _GOLDEN, NoiseInput, _disk_quad_area, _noise_row, _noise_setup, _pixel_box,
-                       _splitmix64, _to_u8)
+from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _noise_row, _noise_setup, _pixel_box,
+                       _pixel_colour, _quad_area, _splitmix64)
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
@@ -148,32 +148,41 @@ def _lens_box(out, acc, whole, behind, cam):
 
 
 @njit
+def _points_box(out, R, cam, d):
+    """Write into ``out`` (4,) the image box of the points ``d`` (N, 3) [m, from the optical centre]
+    (:func:`_project_point`, then :func:`_lens_box`)."""
+    acc = _extent_start()
+    whole = False
+    behind = False
+    for j in range(d.shape[0]):
+        seen = _project_point(R, cam, (d[j, 0], d[j, 1], d[j, 2]), acc)
+        if seen == BEHIND:
+            behind = True
+            break
+        whole = whole or seen == BEYOND
+    _lens_box(out, acc, whole, behind, cam)
+
+
+@njit
 def beacon_boxes(R, c, ceiling_z, centres, outer_radii, cam, polygon):
     """Image boxes (B, 4) int64: rows [v0, v1) and columns [u0, u1) holding every pixel that touches a beacon.
 
     The outline ``polygon`` (N, 2) (unit, circumscribing) of each beacon's outer
     disk, at ``outer_radii`` (B,) [m] around ``centres`` (B, 2) [m] on the ceiling
-    at height ``ceiling_z`` [m], is projected through the lens (:func:`_lens_box`)
+    at height ``ceiling_z`` [m], is projected through the lens (:func:`_points_box`)
     from the camera at ``c`` (3,) [m] with rotation ``R`` (3, 3); ``cam``: LensCamera
     (a named or a plain tuple in field order).
     """
     cam = LensCamera(*cam)
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
-    a = ceiling_z - c[2]
+    d = np.empty((polygon.shape[0], 3))
     for b in range(B):
-        acc = _extent_start()
-        whole = False
-        behind = False
         for j in range(polygon.shape[0]):
-            dx = centres[b, 0] + outer_radii[b] * polygon[j, 0] - c[0]
-            dy = centres[b, 1] + outer_radii[b] * polygon[j, 1] - c[1]
-            seen = _project_point(R, cam, (dx, dy, a), acc)
-            if seen == BEHIND:
-                behind = True
-                break
-            whole = whole or seen == BEYOND
-        _lens_box(bbox[b], acc, whole, behind, cam)
+            d[j, 0] = centres[b, 0] + outer_radii[b] * polygon[j, 0] - c[0]
+            d[j, 1] = centres[b, 1] + outer_radii[b] * polygon[j, 1] - c[1]
+            d[j, 2] = ceiling_z - c[2]
+        _points_box(bbox[b], R, cam, d)
     return bbox
 
 
@@ -198,55 +207,8 @@ def _footprint(view, lens, a, u, v, bx, by):
     x2, y2, h2 = _ceiling_point(view.R, view.c, a, corners[v + 1, u + 1, 0], corners[v + 1, u + 1, 1])
     x3, y3, h3 = _ceiling_point(view.R, view.c, a, corners[v + 1, u, 0], corners[v + 1, u, 1])
     ok = h0 and h1 and h2 and h3
-    x0, y0, x1, y1, x2, y2, x3, y3 = x0 - bx, y0 - by, x1 - bx, y1 - by, x2 - bx, y2 - by, x3 - bx, y3 - by
-    area = 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
-    return (x0, y0, x1, y1, x2, y2, x3, y3), area, ok
-
-
-@njit
-def _beacon_pixel(scene, b, qx, qy, h, quad, area):
-    """Colour of a ceiling pixel near beacon b: (qx, qy) its centre ray's point, ``quad`` its footprint (relative [m]).
-
-    colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour,
-    where a disk whose edge is farther than the footprint's radius ``h`` [m] from
-    (qx, qy) covers 0 or 1 and any other its exact area over the footprint
-    (``area`` [m^2]; 0: a degenerate footprint, where the centre point decides).
-    """
-    r2 = qx * qx + qy * qy
-    radii = scene.radii
-    acc0 = 0.0
-    acc1 = 0.0
-    acc2 = 0.0
-    cov_prev = 1.0
-    nr = scene.nrings[b]
-    for k in range(nr + 1):
-        if k == nr:
-            cov = 0.0
-        else:
-            Rk = radii[b, k]
-            if r2 >= (Rk + h) * (Rk + h):
-                cov = 0.0
-            elif Rk > h and r2 <= (Rk - h) * (Rk - h):
-                cov = 1.0
-            elif area > 0.0:
-                cov = _disk_quad_area(Rk, quad[0], quad[1], quad[2], quad[3], quad[4], quad[5], quad[6], quad[7])
-                cov = min(max(cov / area, 0.0), 1.0)
-            else:
-                cov = 1.0 if r2 <= Rk * Rk else 0.0
-        wk = cov_prev - cov
-        if wk != 0.0:
-            if k == 0:
-                acc0 += wk * scene.ceiling_rgb[0]
-                acc1 += wk * scene.ceiling_rgb[1]
-                acc2 += wk * scene.ceiling_rgb[2]
-            else:
-                acc0 += wk * scene.ring_rgb[b, k - 1, 0]
-                acc1 += wk * scene.ring_rgb[b, k - 1, 1]
-                acc2 += wk * scene.ring_rgb[b, k - 1, 2]
-        cov_prev = cov
-        if cov == 0.0:
-            break
-    return _to_u8(acc0), _to_u8(acc1), _to_u8(acc2)
+    quad = (x0 - bx, y0 - by, x1 - bx, y1 - by, x2 - bx, y2 - by, x3 - bx, y3 - by)
+    return quad, _quad_area(quad), ok
 
 
 @njit
@@ -299,7 +261,12 @@ def _background(flat, depth, v, view, scene, lens, faces):
 
 @njit
 def _beacons(flat, v, view, scene, lens, faces):
-    """Paint the beacons onto the ceiling pixels of row v (``faces``: each pixel's exit face)."""
+    """Paint the beacons onto the ceiling pixels of row v (``faces``: each pixel's exit face).
+
+    A pixel's colour is the disks' exact coverage of its footprint, the quadrilateral of
+    its four corner rays' ceiling points (:func:`omniloc.render._kernels._pixel_colour`).
+    """
+    disks = Disks(scene.radii, scene.nrings, scene.ring_rgb, scene.ceiling_rgb)
     bbox = view.bbox
     a = scene.hi[2] - view.c[2]
     for b in range(bbox.shape[0]):
@@ -335,7 +302,7 @@ def _beacons(flat, v, view, scene, lens, faces):
             h = math.sqrt(h2) * (1.0 + 1e-9) + 1e-12
             if qx * qx + qy * qy >= (R0 + h) * (R0 + h):
                 continue
-            cr, cg, cb = _beacon_pixel(scene, b, qx, qy, h, quad, area)
+            cr, cg, cb = _pixel_colour(disks, b, (qx, qy, h), (_FALSE, quad, area, 0.0, 0.0, 0.0, 0.0), (_NONE, 0.0))
             flat[v, 3 * u] = cr
             flat[v, 3 * u + 1] = cg
             flat[v, 3 * u + 2] = cb
@@ -444,25 +411,16 @@ def object_boxes(R, c, objects, cam):
     cam = LensCamera(*cam)
     N = objects.shape[0]
     box = np.zeros((N, 4), dtype=np.int64)
+    d = np.empty((8, 3))
     for n in range(N):
         ob = objects[n]
-        hl = ob[O_HL]
-        hw = ob[O_HW]
-        acc = _extent_start()
-        whole = False
-        behind = False
         for j in range(8):
-            lx = hl if j & 1 else -hl
-            ly = hw if j & 2 else -hw
-            wz = ob[O_Z1] if j & 4 else ob[O_Z0]
-            wx = ob[O_X] + ob[O_COS] * lx - ob[O_SIN] * ly - c[0]
-            wy = ob[O_Y] + ob[O_SIN] * lx + ob[O_COS] * ly - c[1]
-            seen = _project_point(R, cam, (wx, wy, wz - c[2]), acc)
-            if seen == BEHIND:
-                behind = True
-                break
-            whole = whole or seen == BEYOND
-        _lens_box(box[n], acc, whole, behind, cam)
+            lx = ob[O_HL] if j & 1 else -ob[O_HL]
+            ly = ob[O_HW] if j & 2 else -ob[O_HW]
+            d[j, 0] = ob[O_X] + ob[O_COS] * lx - ob[O_SIN] * ly - c[0]
+            d[j, 1] = ob[O_Y] + ob[O_SIN] * lx + ob[O_COS] * ly - c[1]
+            d[j, 2] = (ob[O_Z1] if j & 4 else ob[O_Z0]) - c[2]
+        _points_box(box[n], R, cam, d)
     return box
 
 

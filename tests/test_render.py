@@ -517,3 +517,16 @@ def test_cli_render_errors(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err
     assert code == 2
     assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_lens_renderer_is_loaded_only_when_used():
+    """A default world (no distortion, no objects) renders without importing or compiling the lens kernels."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from omniloc.render import render; from omniloc.world import default_world; "
+            "render(default_world(), (0.5, 0.2, 0.1), 'realistic', np.random.default_rng(0)); "
+            "render(default_world(), (0.5, 0.2, 0.1), parallel=True); "
+            "print('omniloc.render._lens' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False"]

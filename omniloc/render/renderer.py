@@ -16,7 +16,6 @@ import math
 import weakref
 from dataclasses import dataclass
 from functools import lru_cache
-from statistics import NormalDist
 
 import numpy as np
 
@@ -291,6 +290,8 @@ def _noise_base(profile: NoiseProfile, cx: float, cy: float, width: int, height:
 @lru_cache(maxsize=16)
 def _dropout_threshold(fraction: float) -> float:
     """Table value below which a depth pixel is dropped, so that ``fraction`` of them are."""
+    from statistics import NormalDist  # (only noisy profiles need it: kept out of the import)
+
     return -32768.0 if fraction == 0 else round(NormalDist().inv_cdf(fraction) * _kernels.TABLE_SCALE)
 
 

@@ -17,10 +17,8 @@ workqueue layers make the caller wait for every worker: with two other
 processes spinning on this 2-core machine, a 640 x 480 frame took 1.51 ms on
 average on two OpenMP threads against 0.70 ms on one, and 0.81 ms on two TBB
 threads against 0.80 ms on one (``python benchmarks/bench_render.py --load 2``,
-noise none, with ``NUMBA_THREADING_LAYER=omp`` for OpenMP). So parallel kernels
-use threads by default only on TBB (:func:`threads_pay`). The renderer shares its
-rows out on Python threads instead, where the caller takes over unstarted rows
-whatever the layer (:mod:`omniloc.render._threads`).
+noise none, with ``NUMBA_THREADING_LAYER=omp`` for OpenMP). So the renderer
+uses threads by default only on TBB (:func:`threads_pay`).
 
 Finding TBB. pip's ``tbb`` wheel puts ``libtbb.so.12`` in ``<prefix>/lib``, where
 the dynamic loader does not look for a virtual environment's Python (conda's

@@ -5,7 +5,8 @@ is compiled ahead by calling the public function that uses it on a small input
 of the same types. Each *task* here does that for one group of kernels:
 
 ==================  =============================================================
-``render``          :func:`omniloc.render.render` (noise none and realistic; its one row kernel serves any thread count)
+``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
+``render-threads``  the same, and on numba's threads when they pay (``omniloc._jit.threads_pay``)
 ``vision``          :func:`omniloc.vision.detect` on a read-only frame (as rendered frames are)
 ``vision-files``    the same with a writable depth image (as ``omniloc.io.files`` reads frames)
 ``vision-serial``   the read-only frame on this process's thread (``parallel=False``, as worker processes do)
@@ -49,7 +50,8 @@ TASKS = {
     "vision": 50.0,
     "vision-files": 50.0,
     "vision-serial": 25.0,
-    "render": 6.0,
+    "render": 6.5,
+    "render-threads": 8.0,
     "localize": 7.0,
     "control": 1.0,
     "world": 3.0,
@@ -58,7 +60,7 @@ TASKS = {
 #: The tasks of each command that compiles kernels (the others never do).
 COMMAND_TASKS = {
     "simulate": ("vision", "render", "localize", "control"),
-    "render": ("render",),
+    "render": ("render-threads",),  # its threads run the serial row kernel: one task compiles both
     "detect": ("vision-files",),
     "locate": ("vision-files", "localize"),
     "survey": ("vision-files", "localize"),
@@ -204,14 +206,16 @@ def detections():
 # --------------------------------------------------------------------------- tasks
 
 
-def _task_render() -> None:
+def _task_render(threads: bool) -> None:
     import numpy as np
 
+    from ._jit import threads_pay
     from .render.renderer import render
 
     world, camera, pose = _scene()
-    for noise in ("none", "realistic"):
-        render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=False)
+    for parallel in (False, True) if threads and threads_pay(None) else (False,):
+        for noise in ("none", "realistic"):
+            render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=parallel)
 
 
 def _task_vision(writable_depth: bool, parallel=None) -> None:
@@ -268,7 +272,7 @@ def run_task(name: str) -> None:
     if name not in TASKS:
         raise InputError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
     t0 = time.perf_counter()
-    {"render": _task_render,
+    {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
      "vision": lambda: _task_vision(False), "vision-files": lambda: _task_vision(True),
      "vision-serial": lambda: _task_vision(False, parallel=False),
      "localize": _task_localize, "control": _task_control, "world": _task_world}[name]()

@@ -327,54 +327,16 @@ def test_threaded_and_serial_kernels_agree():
 
 
 def test_default_thread_policy(monkeypatch):
-    from omniloc.render import _threads, renderer
+    from omniloc import _jit
+    from omniloc.render import renderer
 
-    for count in (1, 2, 4):
-        monkeypatch.setattr(_threads, "thread_count", lambda: count)
-        many = count > 1
-        assert renderer._threads_for(64 * 48, None) == 1  # waking threads costs more than the frame
-        assert renderer._threads_for(640 * 480, None) == count
-        assert renderer._threads_for(64 * 48, True) == count and renderer._threads_for(640 * 480, False) == 1
-        assert renderer._use_threads(640 * 480, None) is many
-    with pytest.raises(ValueError, match="parallel: expected True, False or None, got 'yes'"):
-        renderer._threads_for(640 * 480, "yes")
-
-
-def test_thread_count_follows_numba_without_starting_its_pool():
-    from numba.np.ufunc import parallel
-
-    from omniloc.render import _threads
-
-    if parallel._is_initialized:
-        assert _threads.thread_count() == numba.get_num_threads()
-    else:
-        assert _threads.thread_count() == numba.config.NUMBA_NUM_THREADS
-        assert not parallel._is_initialized
-
-
-def test_row_sets_cover_every_row_once_on_any_thread_count():
-    from omniloc.render import _threads
-
-    hits = np.zeros(37, np.int64)
-
-    def kernel(first, step, out):
-        out[first::step] += 1
-
-    for threads in (1, 2, 3, 8, 20):
-        hits[:] = 0
-        _threads.run_rows(kernel, (hits,), 8, threads)
-        assert hits.tolist() == [1] * 37
-
-
-def test_an_error_in_a_row_set_is_raised_by_the_caller():
-    from omniloc.render import _threads
-
-    def kernel(first, step):
-        if first == 5:
-            raise RuntimeError("row set 5")
-
-    with pytest.raises(RuntimeError, match="row set 5"):
-        _threads.run_rows(kernel, (), 8, 2)
+    many = numba.get_num_threads() > 1
+    for stealing in (True, False):
+        monkeypatch.setattr(_jit, "work_stealing_threads", lambda: stealing)
+        assert renderer._use_threads(64 * 48, None) is False  # waking threads costs more than the frame
+        assert renderer._use_threads(640 * 480, None) is (many and stealing)
+        assert renderer._use_threads(renderer.PARALLEL_MIN_PIXELS, None) is many
+        assert renderer._use_threads(64 * 48, True) is many and renderer._use_threads(640 * 480, False) is False
 
 
 def test_realistic_noise_statistics():

@@ -37,6 +37,11 @@ import math
 from collections import namedtuple
 
 import numpy as np
+from llvmlite import ir
+from numba import prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
 from .._jit import njit
 
 # Faces: 2 * axis + (1 if the upper bound else 0) -> x-, x+, y-, y+, floor, ceiling.
@@ -202,6 +207,53 @@ def _splitmix64(x):
     z = (z ^ (z >> _S30)) * _MIX1
     z = (z ^ (z >> _S27)) * _MIX2
     return z ^ (z >> _S31)
+
+
+# --------------------------------------------------------------------------- row sets
+#
+# A frame's rows are cut into interleaved sets (rows k, k + n, ...) that threads claim one
+# at a time from a shared counter (:func:`_render_parallel`), so every set holds its share
+# of the beacon-heavy rows and a thread that starts late finds the rest done; ``work``
+# (2,) int64 holds the next set to claim and the number of sets done.
+
+
+def _work_pointer(context, builder, signature, args):
+    aryty, idxty = signature.args
+    ary = context.make_array(aryty)(context, builder, args[0])
+    i = context.cast(builder, args[1], idxty, types.intp)
+    return cgutils.get_item_pointer(context, builder, aryty, ary, [i])
+
+
+@intrinsic
+def _fetch_add(typingctx, array, index):
+    """``_fetch_add(a, i)``: add 1 to the int64 ``a[i]`` atomically and return its value before."""
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = _work_pointer(context, builder, signature, args)
+        return builder.atomic_rmw("add", ptr, ir.Constant(ir.IntType(64), 1), "seq_cst")
+
+    return types.int64(array, index), codegen
+
+
+@intrinsic
+def _load(typingctx, array, index):
+    """``_load(a, i)``: the int64 ``a[i]``, read atomically (another thread may be changing it)."""
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.load_atomic(_work_pointer(context, builder, signature, args), "seq_cst", 8)
+
+    return types.int64(array, index), codegen
+
+
+@njit
+def _wait_sets(work, n):
+    """Return once all ``n`` row sets are done (the calling thread's last step, when none is left to claim)."""
+    while _load(work, 1) < n:
+        pass
 
 
 # --------------------------------------------------------------------------- geometry
@@ -689,12 +741,15 @@ def _noise_setup(noise, W):
 
 
 @njit
-def _render_rows(first, step, rgb, depth, room, beacons, disks, noise):
-    """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32.
+def _render_rows(sets, rgb, depth, room, beacons, disks, noise):
+    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32, one claimed row set after another.
 
+    ``sets`` = (work, n, wait): the shared counters (see "row sets"), the number of
+    interleaved row sets (1: all rows in one) and whether to wait, before returning,
+    for the sets other threads have claimed (the calling thread does).
     ``room`` RoomView, ``beacons`` BeaconView, ``disks`` Disks, ``noise`` NoiseInput,
-    each as a named or a plain tuple in field order (all arrays contiguous). All rows
-    are first = 0, step = 1; threads render interleaved row sets (:mod:`omniloc.render._threads`).
+    each as a named or a plain tuple in field order (all arrays contiguous).
+    Everything that allocates runs before the first claim, so a claimed set is always done.
     """
     room = RoomView(*room)
     beacons = BeaconView(*beacons)
@@ -713,15 +768,34 @@ def _render_rows(first, step, rgb, depth, room, beacons, disks, noise):
     table = noise.table
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
-    for v in range(first, H, step):
-        e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
-        cols = _background_row(flat, depth, v, W, (e, f), box, room.templates, scratch)
-        if B > 0:
-            _beacons_row(flat, v, cols, beacons, disks)
-        if noisy:
-            # this row's window into the table of normal deviates
-            off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
-            _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
+    work, n, wait = sets
+    k = _fetch_add(work, 0)
+    while k < n:
+        for v in range(k, H, n):
+            e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
+            cols = _background_row(flat, depth, v, W, (e, f), box, room.templates, scratch)
+            if B > 0:
+                _beacons_row(flat, v, cols, beacons, disks)
+            if noisy:
+                # this row's window into the table of normal deviates
+                off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
+                _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
+        _fetch_add(work, 1)
+        k = _fetch_add(work, 0)
+    if wait:
+        _wait_sets(work, n)
+
+
+@njit(parallel=True)
+def _render_parallel(sets, rgb, depth, room, beacons, disks, noise):
+    """:func:`_render_rows` on numba's threads: each claims row sets until none is left.
+
+    ``sets`` = (work, n, False), typed as the serial call's (work, 1, True), so the
+    threads run the one compiled :func:`_render_rows`; this wrapper adds only the
+    thread launch to compile.
+    """
+    for _ in prange(sets[1]):
+        _render_rows(sets, rgb, depth, room, beacons, disks, noise)
 
 
 @njit

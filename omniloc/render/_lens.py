@@ -24,10 +24,12 @@ import math
 from collections import namedtuple
 
 import numpy as np
+from numba import prange
+
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _noise_row, _noise_setup, _pixel_box,
-                       _pixel_colour, _quad_area, _splitmix64)
+from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _fetch_add, _noise_row, _noise_setup,
+                       _pixel_box, _pixel_colour, _quad_area, _splitmix64, _wait_sets)
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
@@ -425,8 +427,10 @@ def object_boxes(R, c, objects, cam):
 
 
 @njit
-def render_rows(first, step, rgb, depth, view, scene, lens, noise):
-    """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens.
+def render_rows(sets, rgb, depth, view, scene, lens, noise):
+    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens, one claimed row set after another.
+
+    ``sets`` = (work, n, wait) as in :func:`omniloc.render._kernels._render_rows`.
 
     ``view`` LensView, ``scene`` LensScene, ``lens`` LensRays, ``noise`` _kernels.NoiseInput,
     each a named or a plain tuple in field order (see _kernels); the same camera model
@@ -442,17 +446,31 @@ def render_rows(first, step, rgb, depth, view, scene, lens, noise):
     emit = np.zeros(W, np.int64)
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
     span = np.uint64(max(noise.table.shape[0] - 5 * W, 1))
-    for v in range(first, H, step):
-        _background(flat, depth, v, view, scene, lens, faces)
-        if scene.objects.shape[0] > 0:
-            _objects(flat, depth, v, view, scene, lens, faces, emit)
-        if view.bbox.shape[0] > 0:
-            _beacons(flat, v, view, scene, lens, faces)
-        if noisy:
-            off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
-            _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
-        for u in range(W):  # lamps saturate the sensor whatever the exposure
-            if emit[u]:
-                flat[v, 3 * u] = 255
-                flat[v, 3 * u + 1] = 255
-                flat[v, 3 * u + 2] = 255
+    work, n, wait = sets
+    k = _fetch_add(work, 0)
+    while k < n:
+        for v in range(k, H, n):
+            _background(flat, depth, v, view, scene, lens, faces)
+            if scene.objects.shape[0] > 0:
+                _objects(flat, depth, v, view, scene, lens, faces, emit)
+            if view.bbox.shape[0] > 0:
+                _beacons(flat, v, view, scene, lens, faces)
+            if noisy:
+                off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
+                _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
+            for u in range(W):  # lamps saturate the sensor whatever the exposure
+                if emit[u]:
+                    flat[v, 3 * u] = 255
+                    flat[v, 3 * u + 1] = 255
+                    flat[v, 3 * u + 2] = 255
+        _fetch_add(work, 1)
+        k = _fetch_add(work, 0)
+    if wait:
+        _wait_sets(work, n)
+
+
+@njit(parallel=True)
+def render_parallel(sets, rgb, depth, view, scene, lens, noise):
+    """:func:`render_rows` on numba's threads, claiming row sets (see ``_kernels._render_parallel``)."""
+    for _ in prange(sets[1]):
+        render_rows(sets, rgb, depth, view, scene, lens, noise)

@@ -17,11 +17,13 @@ import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba
 import numpy as np
 
+from .._jit import threads_pay
 from ..errors import InputError
 from ..world.model import CameraParams, World
-from . import _kernels, _threads, effects
+from . import _kernels, effects
 from ..geometry.camera import Camera
 from .noise import NoiseProfile, apply_crosstalk, noise_profile, normal_table
 
@@ -36,11 +38,13 @@ SIDE_WALL_RGB = (170, 170, 170)  # the walls y = +-width / 2
 DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
 
 _POLYGON_SIDES = 32
-#: Interleaved row sets of a threaded frame (see omniloc.render._threads).
+#: Row sets of a threaded frame (see _kernels._render_parallel).
 _ROW_CHUNKS = 8
-#: Frames of at least this many pixels are rendered on several threads by default (when numba
-#: has more than one, ``numba.set_num_threads``); below it, waking the threads costs more than
-#: they save.
+#: Frames of at least this many pixels use numba's threads by default with any threading
+#: layer; smaller ones only with TBB, where a busy machine cannot make the frame wait for a
+#: descheduled thread (see omniloc._jit), and not below THREADS_MIN_PIXELS, where waking
+#: the threads costs more than they save.
+PARALLEL_MIN_PIXELS = 2_000_000
 THREADS_MIN_PIXELS = 65_536
 #: Worlds with more beacons than this hand the kernels only those that can be in view: the ones
 #: within the camera footprint's reach of the robot, found in the world's uniform grid
@@ -315,22 +319,13 @@ def _palette(width: int, crosstalk: float) -> tuple:
     return _templates_of(width, faces), ceiling
 
 
-def _threads_for(pixels: int, parallel) -> int:
-    """How many threads render a frame of ``pixels`` pixels (1: the calling thread alone).
-
-    ``parallel``: True or False forces the choice, None (default) means threads for
-    frames of at least THREADS_MIN_PIXELS pixels; threads means numba's thread count.
-    """
-    if parallel is None:
-        parallel = pixels >= THREADS_MIN_PIXELS
-    elif not isinstance(parallel, bool):
-        raise InputError(f"parallel: expected True, False or None, got {parallel!r}")
-    return _threads.thread_count() if parallel else 1
-
-
 def _use_threads(pixels: int, parallel) -> bool:
-    """Whether a frame of ``pixels`` pixels is rendered on more than one thread."""
-    return _threads_for(pixels, parallel) > 1
+    """Whether to render on numba's threads (see PARALLEL_MIN_PIXELS)."""
+    if parallel is None:
+        if pixels >= PARALLEL_MIN_PIXELS:
+            return numba.get_num_threads() > 1
+        return pixels >= THREADS_MIN_PIXELS and threads_pay(None)
+    return threads_pay(parallel)
 
 
 def render(world: World, pose, noise="none", rng=None, camera: Camera | None = None, parallel=None,
@@ -355,11 +350,11 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
         The camera that takes the picture; default ``Camera.from_params(world.camera)``.
         Pass e.g. ``camera.with_tilt((0.5, -0.3))`` to simulate a mounting error.
     parallel : bool, optional
-        Render the rows on as many threads as numba has (``numba.set_num_threads``,
-        default one per core). Default: threads for frames of at least
-        ``THREADS_MIN_PIXELS`` pixels. The calling thread takes over the rows a
-        thread the machine has not scheduled yet would render, so a busy machine
-        never makes a frame wait for one. The frame is the same either way.
+        Render the rows on numba's threads (``numba.set_num_threads``). Default:
+        threads when numba's threading layer is TBB (frames of at least
+        ``THREADS_MIN_PIXELS`` pixels), otherwise only for frames of at least
+        ``PARALLEL_MIN_PIXELS``: OpenMP threads make a small frame wait on a
+        busy machine. The frame is the same either way.
     time_s : float, optional
         Time of the frame [s]: white balance and exposure follow the profile's
         drift path at this time (same seed and time, same gains). Without it
@@ -391,7 +386,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     p, camera, arrays = _check_inputs(world, pose, camera)
     T, M = _camera_in_room(world, camera, p)
     (templates, ceiling, colours), (noise_vec, key, table) = _sensor(profile, camera, rng, time_s, arrays[3])
-    threads = _threads_for(camera.width * camera.height, parallel)
+    threads = _use_threads(camera.width * camera.height, parallel)
     offsets = _blur_offsets(profile, velocity, camera, world, T[2, 3])
     centres, radii, rings, _, outer = arrays[:5]
     if len(centres) > CULL_MIN_BEACONS:
@@ -577,6 +572,12 @@ def _after_effects(profile, rgb, depth, rng) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(rgb), np.ascontiguousarray(depth, dtype=np.float32)
 
 
+def _row_sets(n: int) -> tuple:
+    """The ``sets`` argument of the row kernels: fresh counters, ``n`` row sets, and whether the
+    caller waits for the others' sets (the serial call, n = 1, does; numba's threads end together)."""
+    return np.zeros(2, np.int64), n, n == 1
+
+
 def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> None:
     """Fill rgb and depth for a camera without distortion (row runs, see _kernels)."""
     templates, ceiling, centres, radii, rings, colours, outer, lo, hi, _ = scene
@@ -594,7 +595,10 @@ def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> N
     beacons = tuple(_kernels.BeaconView(bbox, centre_px, scale, G, upright))
     disks = tuple(_kernels.Disks(radii, rings, colours, ceiling))
     noise_in = tuple(_kernels.NoiseInput(*noise))
-    _threads.run_rows(_kernels._render_rows, (rgb, depth, room, beacons, disks, noise_in), _ROW_CHUNKS, threads)
+    if threads:
+        _kernels._render_parallel(_row_sets(_ROW_CHUNKS), rgb, depth, room, beacons, disks, noise_in)
+    else:
+        _kernels._render_rows(_row_sets(1), rgb, depth, room, beacons, disks, noise_in)
 
 
 def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
@@ -611,4 +615,7 @@ def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
     view = tuple(_lens.LensView(R, c, bbox, obox))
     lens_scene = tuple(_lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects))
     noise_in = tuple(_kernels.NoiseInput(*noise))
-    _threads.run_rows(_lens.render_rows, (rgb, depth, view, lens_scene, tuple(rays), noise_in), _ROW_CHUNKS, threads)
+    if threads:
+        _lens.render_parallel(_row_sets(_ROW_CHUNKS), rgb, depth, view, lens_scene, tuple(rays), noise_in)
+    else:
+        _lens.render_rows(_row_sets(1), rgb, depth, view, lens_scene, tuple(rays), noise_in)

@@ -6,7 +6,7 @@ of the same types. Each *task* here does that for one group of kernels:
 
 ==================  =============================================================
 ``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
-``render-threads``  the same on numba's threads, when they pay (``omniloc._jit.threads_pay``)
+``render-threads``  the same, and on numba's threads when they pay (``omniloc._jit.threads_pay``)
 ``vision``          :func:`omniloc.vision.detect` with and without depth (any frame: one array type, ``vision._arrays``)
 ``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
 ``track``           the constant-velocity filter of :mod:`omniloc.localize.track` (``locate --frames --ekf``)
@@ -47,7 +47,7 @@ __all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inp
 #: measures them).
 TASKS = {
     "vision": 27.0,
-    "render": 10.0,
+    "render": 6.5,
     "render-threads": 8.0,
     "localize": 7.0,
     "track": 5.0,
@@ -58,7 +58,7 @@ TASKS = {
 #: The tasks of each command that compiles kernels (the others never do).
 COMMAND_TASKS = {
     "simulate": ("vision", "render", "localize", "control"),
-    "render": ("render-threads", "render"),
+    "render": ("render-threads",),  # its threads run the serial row kernel: one task compiles both
     "detect": ("vision",),
     "locate": ("vision", "localize", "track"),
     "survey": ("vision", "localize"),
@@ -211,10 +211,9 @@ def _task_render(threads: bool) -> None:
     from .render.renderer import render
 
     world, camera, pose = _scene()
-    if threads and not threads_pay(None):
-        return
-    for noise in ("none", "realistic"):
-        render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=bool(threads))
+    for parallel in (False, True) if threads and threads_pay(None) else (False,):
+        for noise in ("none", "realistic"):
+            render(world, pose, noise=noise, rng=np.random.default_rng(0), parallel=parallel)
 
 
 def _task_vision() -> None:

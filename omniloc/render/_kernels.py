@@ -37,7 +37,10 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import prange
+from llvmlite import ir
+from numba import prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from .._jit import njit
 
@@ -206,6 +209,53 @@ def _splitmix64(x):
     return z ^ (z >> _S31)
 
 
+# --------------------------------------------------------------------------- row sets
+#
+# A frame's rows are cut into interleaved sets (rows k, k + n, ...) that threads claim one
+# at a time from a shared counter (:func:`_render_parallel`), so every set holds its share
+# of the beacon-heavy rows and a thread that starts late finds the rest done; ``work``
+# (2,) int64 holds the next set to claim and the number of sets done.
+
+
+def _work_pointer(context, builder, signature, args):
+    aryty, idxty = signature.args
+    ary = context.make_array(aryty)(context, builder, args[0])
+    i = context.cast(builder, args[1], idxty, types.intp)
+    return cgutils.get_item_pointer(context, builder, aryty, ary, [i])
+
+
+@intrinsic
+def _fetch_add(typingctx, array, index):
+    """``_fetch_add(a, i)``: add 1 to the int64 ``a[i]`` atomically and return its value before."""
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = _work_pointer(context, builder, signature, args)
+        return builder.atomic_rmw("add", ptr, ir.Constant(ir.IntType(64), 1), "seq_cst")
+
+    return types.int64(array, index), codegen
+
+
+@intrinsic
+def _load(typingctx, array, index):
+    """``_load(a, i)``: the int64 ``a[i]``, read atomically (another thread may be changing it)."""
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.dtype == types.int64):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.load_atomic(_work_pointer(context, builder, signature, args), "seq_cst", 8)
+
+    return types.int64(array, index), codegen
+
+
+@njit
+def _wait_sets(work, n):
+    """Return once all ``n`` row sets are done (the calling thread's last step, when none is left to claim)."""
+    while _load(work, 1) < n:
+        pass
+
+
 # --------------------------------------------------------------------------- geometry
 #
 # Helpers called per pixel take scalars and tuples only.
@@ -275,17 +325,21 @@ def _homog(g, u, v):
 
 
 @njit
-def _quad_coverage(g, u, v, R):
-    """Fraction of pixel (u, v)'s ceiling footprint (homography g) inside the disk of radius R."""
+def _quad_area(quad):
+    """Area [m^2] of the simple quadrilateral ``quad`` = (x0, y0, ..., x3, y3) (shoelace formula)."""
+    x0, y0, x1, y1, x2, y2, x3, y3 = quad
+    return 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
+
+
+@njit
+def _homog_footprint(g, u, v):
+    """Pixel (u, v)'s ceiling footprint under homography g: its corners (8-tuple [m]) and its area [m^2]."""
     x0, y0 = _homog(g, u - 0.5, v - 0.5)
     x1, y1 = _homog(g, u + 0.5, v - 0.5)
     x2, y2 = _homog(g, u + 0.5, v + 0.5)
     x3, y3 = _homog(g, u - 0.5, v + 0.5)
-    area = 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
-    if area <= 0.0:
-        return 0.0
-    cov = _disk_quad_area(R, x0, y0, x1, y1, x2, y2, x3, y3) / area
-    return min(max(cov, 0.0), 1.0)
+    quad = (x0, y0, x1, y1, x2, y2, x3, y3)
+    return quad, _quad_area(quad)
 
 
 @njit
@@ -364,18 +418,20 @@ def _background_row(flat, depth, v, W, ray, box, templates, scratch):
 
 
 @njit
-def _pixel_colour(disks, b, u, v, q, foot, known):
-    """Coverage-weighted colour of pixel (u, v) near beacon b.
+def _pixel_colour(disks, b, q, foot, known):
+    """Coverage-weighted colour of a pixel near beacon b (pinhole and lens renderer).
 
     ``q`` = (qx, qy, h): the footprint centre relative to the beacon centre and the
-    footprint radius [m]; ``foot`` = (upright, g, x0, x1, y0, y1): an upright camera's
-    footprint [x0, x1] x [y0, y1] [m], else the homography g (9-tuple).
+    footprint radius [m]; ``foot`` = (upright, quad, area, x0, x1, y0, y1): an upright
+    camera's footprint [x0, x1] x [y0, y1] [m], else the quadrilateral ``quad`` (8-tuple
+    of corners relative to the beacon centre [m]) of area ``area`` [m^2] (0: a degenerate
+    footprint, where the centre point decides).
     colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour;
     only disks whose edge passes within h of the centre need the exact area, and
     the caller may pass that of disk kk as ``known`` = (kk, cov_kk) (kk = -1: none).
     """
     qx, qy, h = q
-    upright, g, x0, x1, y0, y1 = foot
+    upright, quad, area, x0, x1, y0, y1 = foot
     kk, cov_kk = known
     radii = disks.radii
     ring_rgb = disks.ring_rgb
@@ -402,8 +458,11 @@ def _pixel_colour(disks, b, u, v, q, foot, known):
             elif upright:
                 cov = _disk_rect_area(Rk, x0, x1, y0, y1) / ((x1 - x0) * (y1 - y0))
                 cov = min(max(cov, 0.0), 1.0)
+            elif area > 0.0:
+                cov = _disk_quad_area(Rk, quad[0], quad[1], quad[2], quad[3], quad[4], quad[5], quad[6], quad[7])
+                cov = min(max(cov / area, 0.0), 1.0)
             else:
-                cov = _quad_coverage(g, u, v, Rk)
+                cov = 1.0 if r2 <= Rk * Rk else 0.0
         wk = cov_prev - cov
         if wk != 0.0:
             if k == 0:
@@ -419,6 +478,12 @@ def _pixel_colour(disks, b, u, v, q, foot, known):
             break
     return _to_u8(acc0), _to_u8(acc1), _to_u8(acc2)
 
+
+#: The flags of _pixel_colour's calls as typed values: literal True, False and -1 would give
+#: each call site its own compiled specialization of _pixel_colour.
+_TRUE = np.bool_(True)
+_FALSE = np.bool_(False)
+_NONE = np.int64(-1)
 
 #: Margin [px] by which the edge bands of _beacons_row are widened, far above the rounding of their bounds.
 _BAND_EPS = 1e-6
@@ -489,7 +554,7 @@ def _edge_band(flat, v, cols, b, k, band, disks, ychords):
             cg = _to_u8((1.0 - cov) * out_g + cov * in_g)
             cb = _to_u8((1.0 - cov) * out_b + cov * in_b)
         else:
-            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (True, (0.0,) * 9, x0, x1, y0, y1), (k, cov))
+            cr, cg, cb = _pixel_colour(disks, b, (qx, qy, h), (_TRUE, (0.0,) * 8, 0.0, x0, x1, y0, y1), (k, cov))
         flat[v, 3 * u] = cr
         flat[v, 3 * u + 1] = cg
         flat[v, 3 * u + 2] = cb
@@ -600,7 +665,8 @@ def _beacons_row(flat, v, cols, beacons, disks):
             R0 = radii[b, 0]
             if qx * qx + qy * qy >= (R0 + h) * (R0 + h):
                 continue
-            cr, cg, cb = _pixel_colour(disks, b, u, v, (qx, qy, h), (False, g, 0.0, 0.0, 0.0, 0.0), (-1, 0.0))
+            quad, area = _homog_footprint(g, u, v)
+            cr, cg, cb = _pixel_colour(disks, b, (qx, qy, h), (_FALSE, quad, area, 0.0, 0.0, 0.0, 0.0), (_NONE, 0.0))
             flat[v, 3 * u] = cr
             flat[v, 3 * u + 1] = cg
             flat[v, 3 * u + 2] = cb
@@ -655,8 +721,9 @@ def _noise_setup(noise, W):
     """
     noisy = noise.shape[0] == N_PARAMS
     par = np.zeros(N_PARAMS)
-    if noisy:
-        par[:] = noise
+    if noisy:  # element by element: a slice assignment would compile numba's shape-mismatch message
+        for i in range(N_PARAMS):
+            par[i] = noise[i]
     q = par[N_QUANTUM] if par[N_QUANTUM] > 0.0 else 2.0**-20  # no quantum: round to ~1 um
     # gain, gx, gy, vignetting, black, sd0, sd1, depth coefficient, 1 / quantum, quantum, dropout threshold
     p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
@@ -674,13 +741,15 @@ def _noise_setup(noise, W):
 
 
 @njit
-def _render_rows(first, step, rgb, depth, room, beacons, disks, noise):
-    """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32.
+def _render_rows(sets, rgb, depth, room, beacons, disks, noise):
+    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32, one claimed row set after another.
 
+    ``sets`` = (work, n, wait): the shared counters (see "row sets"), the number of
+    interleaved row sets (1: all rows in one) and whether to wait, before returning,
+    for the sets other threads have claimed (the calling thread does).
     ``room`` RoomView, ``beacons`` BeaconView, ``disks`` Disks, ``noise`` NoiseInput,
-    each as a named or a plain tuple in field order (all arrays contiguous). Called
-    directly this is the serial renderer (first = 0, step = 1); :func:`_render_parallel`
-    deals interleaved row sets out to threads.
+    each as a named or a plain tuple in field order (all arrays contiguous).
+    Everything that allocates runs before the first claim, so a claimed set is always done.
     """
     room = RoomView(*room)
     beacons = BeaconView(*beacons)
@@ -699,15 +768,34 @@ def _render_rows(first, step, rgb, depth, room, beacons, disks, noise):
     table = noise.table
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
     span = np.uint64(max(table.shape[0] - 5 * W, 1))
-    for v in range(first, H, step):
-        e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
-        cols = _background_row(flat, depth, v, W, (e, f), box, room.templates, scratch)
-        if B > 0:
-            _beacons_row(flat, v, cols, beacons, disks)
-        if noisy:
-            # this row's window into the table of normal deviates
-            off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
-            _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
+    work, n, wait = sets
+    k = _fetch_add(work, 0)
+    while k < n:
+        for v in range(k, H, n):
+            e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
+            cols = _background_row(flat, depth, v, W, (e, f), box, room.templates, scratch)
+            if B > 0:
+                _beacons_row(flat, v, cols, beacons, disks)
+            if noisy:
+                # this row's window into the table of normal deviates
+                off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
+                _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
+        _fetch_add(work, 1)
+        k = _fetch_add(work, 0)
+    if wait:
+        _wait_sets(work, n)
+
+
+@njit(parallel=True)
+def _render_parallel(sets, rgb, depth, room, beacons, disks, noise):
+    """:func:`_render_rows` on numba's threads: each claims row sets until none is left.
+
+    ``sets`` = (work, n, False), typed as the serial call's (work, 1, True), so the
+    threads run the one compiled :func:`_render_rows`; this wrapper adds only the
+    thread launch to compile.
+    """
+    for _ in prange(sets[1]):
+        _render_rows(sets, rgb, depth, room, beacons, disks, noise)
 
 
 @njit
@@ -722,17 +810,6 @@ def _noise_image(rgb, depth, noise, key, table):
     for v in range(H):
         off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
         _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
-
-
-@njit(parallel=True)
-def _render_parallel(rgb, depth, room, beacons, disks, noise, nchunks):
-    """:func:`_render_rows` on all rows, in ``nchunks`` interleaved row sets (rows k, k + nchunks, ...)
-
-    so the threads share the beacon-heavy rows evenly.
-    """
-    for ch in prange(nchunks):
-        _render_rows(ch, nchunks, rgb, depth, room, beacons, disks, noise)
-
 
 
 @njit
@@ -750,16 +827,19 @@ def _pixel_box(out, vmin, vmax, umin, umax, height, width):
         out[3] = int(u1)
 
 @njit
-def _beacon_setup(M, R, c, K, ceiling_z, centres, outer_radii, size, upright, polygon):
+def _beacon_setup(M, R, c, cam, ceiling_z, centres, outer_radii, polygon):
     """Per-beacon image bounding boxes and ceiling parametrisations for one camera pose.
 
     Returns ``bbox`` (B, 4) int64 rows [v0, v1) and columns [u0, u1) that hold every
     pixel touching the beacon (empty when it is out of view), ``centre_px`` (B, 2)
     its projected centre (upright camera) and ``G`` (B, 3, 3) the homography from
     pixel (u, v, 1) to ceiling coordinates relative to the beacon centre [m].
-    ``polygon`` (N, 2) is a unit polygon circumscribing the unit circle; ``size`` = (width, height).
+    ``M`` (3, 3) = R_world_camera @ inv(K), ``R`` (3, 3) and ``c`` (3,) [m] the camera's rotation and
+    optical centre, ``cam`` = (K (3, 3), (width, height) [px]); the beacons' ``centres`` (B, 2) [m] and
+    ``outer_radii`` (B,) [m] on the ceiling at ``ceiling_z`` [m]; ``polygon`` (N, 2) is a unit polygon
+    circumscribing the unit circle.
     """
-    width, height = size
+    K, (width, height) = cam
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
     centre_px = np.zeros((B, 2))
@@ -818,7 +898,15 @@ def _camera_pose(pose, T_robot_camera, Kinv):
     """T_world_camera (4, 4) for a robot pose (x, y, theta) and M = R_world_camera @ inv(K)."""
     ct = math.cos(pose[2])
     st = math.sin(pose[2])
-    T_wr = np.array([[ct, -st, 0.0, pose[0]], [st, ct, 0.0, pose[1]], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    T_wr = np.zeros((4, 4))  # (written entry by entry: np.array of nested lists compiles far longer)
+    T_wr[0, 0] = ct
+    T_wr[0, 1] = -st
+    T_wr[0, 3] = pose[0]
+    T_wr[1, 0] = st
+    T_wr[1, 1] = ct
+    T_wr[1, 3] = pose[1]
+    T_wr[2, 2] = 1.0
+    T_wr[3, 3] = 1.0
     T = np.zeros((4, 4))
     for i in range(4):
         for j in range(4):

@@ -13,7 +13,7 @@ the undistorted renderer.
 Per pixel: the centre ray decides the surface and the depth. On the ceiling
 near a beacon, the pixel's footprint is the quadrilateral of its four corner
 rays' ceiling points and the colour is the disks' exact coverage of it
-(:func:`omniloc.render._kernels._disk_quad_area`). The lens maps a pixel's
+(:func:`omniloc.render._kernels._pixel_colour`). The lens maps a pixel's
 straight edges to curves; over one pixel they depart from the chords by the
 lens's second derivative times a pixel squared, about 1e-4 pixel for k1 = 0.1.
 """
@@ -28,8 +28,8 @@ from numba import prange
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import (CEILING, _GOLDEN, NoiseInput, _disk_quad_area, _noise_row, _noise_setup, _pixel_box,
-                       _splitmix64, _to_u8)
+from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _fetch_add, _noise_row, _noise_setup,
+                       _pixel_box, _pixel_colour, _quad_area, _splitmix64, _wait_sets)
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
@@ -71,68 +71,120 @@ def lens_rays(fx, fy, cx, cy, width, height, k):
     return LensRays(centres, corners)
 
 
+#: What the image boxes need of the camera: K (3, 3) intrinsics, k (k1, k2, p1, p2, k3) distortion,
+#: extent (r_max, x0, x1, y0, y1): the largest undistorted radius in the image (beyond it the lens
+#: model may fold back) and the image's undistorted bounding box, size (width, height) [px].
+LensCamera = namedtuple("LensCamera", ["K", "k", "extent", "size"])
+#: The accumulator of :func:`_project_point`: pixel extent, then undistorted normalized extent.
+(A_UMIN, A_UMAX, A_VMIN, A_VMAX, A_X0, A_X1, A_Y0, A_Y1) = range(8)
+#: What :func:`_project_point` found: in view, beyond r_max, behind the camera.
+SEEN, BEYOND, BEHIND = 0, 1, 2
+
+
 @njit
-def beacon_boxes(R, c, ceiling_z, centres, outer_radii, K, k, extent, size, polygon):
+def _extent_start():
+    """An empty accumulator for :func:`_project_point` (A_* layout)."""
+    acc = np.empty(8)
+    for i in range(0, 8, 2):
+        acc[i] = np.inf
+        acc[i + 1] = -np.inf
+    return acc
+
+
+@njit
+def _project_point(R, cam, d, acc):
+    """Project a world point through the lens: ``d`` = (dx, dy, dz) [m] from the optical centre, ``R`` (3, 3)
+    the world-from-camera rotation.
+
+    Widens ``acc`` (A_* layout) by the point's undistorted normalized coordinates and
+    its pixel. Returns SEEN, BEYOND (outside r_max, where the lens model may fold back:
+    only the normalized extent is widened) or BEHIND (behind the image plane: ``acc``
+    is left as it is). ``cam``: LensCamera.
+    """
+    dx, dy, dz = d
+    px = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * dz
+    py = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * dz
+    pz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * dz
+    if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
+        return BEHIND
+    xn = px / pz
+    yn = py / pz
+    acc[A_X0] = min(acc[A_X0], xn)
+    acc[A_X1] = max(acc[A_X1], xn)
+    acc[A_Y0] = min(acc[A_Y0], yn)
+    acc[A_Y1] = max(acc[A_Y1], yn)
+    r_max = cam.extent[0]
+    if xn * xn + yn * yn > r_max * r_max:
+        return BEYOND
+    k1, k2, p1, p2, k3 = cam.k
+    xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
+    K = cam.K
+    u = K[0, 0] * xd + K[0, 2]
+    v = K[1, 1] * yd + K[1, 2]
+    acc[A_UMIN] = min(acc[A_UMIN], u)
+    acc[A_UMAX] = max(acc[A_UMAX], u)
+    acc[A_VMIN] = min(acc[A_VMIN], v)
+    acc[A_VMAX] = max(acc[A_VMAX], v)
+    return SEEN
+
+
+@njit
+def _lens_box(out, acc, whole, behind, cam):
+    """Write into ``out`` (4,) the image box of a point set projected by :func:`_project_point` into ``acc``.
+
+    ``whole``: some point was BEYOND, ``behind``: some point was BEHIND (the projection
+    stopped there). Out of view (its undistorted box misses the image's) leaves ``out``
+    empty; ``whole`` or ``behind`` give the whole image (its pixels are then tested one
+    by one); else its pixel extent with 2 px of margin, which covers the curvature of
+    the set's edges through the lens.
+    """
+    _, ex0, ex1, ey0, ey1 = cam.extent
+    width, height = cam.size
+    if not behind and (acc[A_X1] < ex0 or acc[A_X0] > ex1 or acc[A_Y1] < ey0 or acc[A_Y0] > ey1):
+        return
+    if whole or behind:
+        out[1] = height
+        out[3] = width
+        return
+    _pixel_box(out, acc[A_VMIN], acc[A_VMAX], acc[A_UMIN], acc[A_UMAX], height, width)
+
+
+@njit
+def _points_box(out, R, cam, d):
+    """Write into ``out`` (4,) the image box of the points ``d`` (N, 3) [m, from the optical centre]
+    (:func:`_project_point`, then :func:`_lens_box`)."""
+    acc = _extent_start()
+    whole = False
+    behind = False
+    for j in range(d.shape[0]):
+        seen = _project_point(R, cam, (d[j, 0], d[j, 1], d[j, 2]), acc)
+        if seen == BEHIND:
+            behind = True
+            break
+        whole = whole or seen == BEYOND
+    _lens_box(out, acc, whole, behind, cam)
+
+
+@njit
+def beacon_boxes(R, c, ceiling_z, centres, outer_radii, cam, polygon):
     """Image boxes (B, 4) int64: rows [v0, v1) and columns [u0, u1) holding every pixel that touches a beacon.
 
     The outline ``polygon`` (N, 2) (unit, circumscribing) of each beacon's outer
-    disk is projected through the lens. ``extent`` = (r_max, x0, x1, y0, y1):
-    the largest undistorted radius in the image (beyond it the lens model may
-    fold back) and the image's undistorted bounding box. A beacon whose outline
-    misses that box is out of view (empty box); one with an outline point behind
-    the camera or beyond r_max gets the whole image (its pixels are then tested
-    one by one). ``size`` = (width, height).
+    disk, at ``outer_radii`` (B,) [m] around ``centres`` (B, 2) [m] on the ceiling
+    at height ``ceiling_z`` [m], is projected through the lens (:func:`_points_box`)
+    from the camera at ``c`` (3,) [m] with rotation ``R`` (3, 3); ``cam``: LensCamera
+    (a named or a plain tuple in field order).
     """
-    k1, k2, p1, p2, k3 = k
-    r_max, ex0, ex1, ey0, ey1 = extent
-    width, height = size
+    cam = LensCamera(*cam)
     B = centres.shape[0]
     bbox = np.zeros((B, 4), dtype=np.int64)
-    a = ceiling_z - c[2]
+    d = np.empty((polygon.shape[0], 3))
     for b in range(B):
-        umin = np.inf
-        umax = -np.inf
-        vmin = np.inf
-        vmax = -np.inf
-        whole = False
-        behind = False
-        nx0 = np.inf
-        nx1 = -np.inf
-        ny0 = np.inf
-        ny1 = -np.inf
         for j in range(polygon.shape[0]):
-            dx = centres[b, 0] + outer_radii[b] * polygon[j, 0] - c[0]
-            dy = centres[b, 1] + outer_radii[b] * polygon[j, 1] - c[1]
-            px = R[0, 0] * dx + R[1, 0] * dy + R[2, 0] * a
-            py = R[0, 1] * dx + R[1, 1] * dy + R[2, 1] * a
-            pz = R[0, 2] * dx + R[1, 2] * dy + R[2, 2] * a
-            if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
-                behind = True
-                break
-            xn = px / pz
-            yn = py / pz
-            nx0 = min(nx0, xn)
-            nx1 = max(nx1, xn)
-            ny0 = min(ny0, yn)
-            ny1 = max(ny1, yn)
-            if xn * xn + yn * yn > r_max * r_max:
-                whole = True
-                continue
-            xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
-            u = K[0, 0] * xd + K[0, 2]
-            v = K[1, 1] * yd + K[1, 2]
-            umin = min(umin, u)
-            umax = max(umax, u)
-            vmin = min(vmin, v)
-            vmax = max(vmax, v)
-        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
-            continue  # the outline's undistorted box misses the image's: out of view
-        if whole or behind:
-            bbox[b, 1] = height
-            bbox[b, 3] = width
-            continue
-        # the polygon circumscribes the disk; 2 px of margin cover its chords' curvature through the lens
-        _pixel_box(bbox[b], vmin, vmax, umin, umax, height, width)
+            d[j, 0] = centres[b, 0] + outer_radii[b] * polygon[j, 0] - c[0]
+            d[j, 1] = centres[b, 1] + outer_radii[b] * polygon[j, 1] - c[1]
+            d[j, 2] = ceiling_z - c[2]
+        _points_box(bbox[b], R, cam, d)
     return bbox
 
 
@@ -157,55 +209,8 @@ def _footprint(view, lens, a, u, v, bx, by):
     x2, y2, h2 = _ceiling_point(view.R, view.c, a, corners[v + 1, u + 1, 0], corners[v + 1, u + 1, 1])
     x3, y3, h3 = _ceiling_point(view.R, view.c, a, corners[v + 1, u, 0], corners[v + 1, u, 1])
     ok = h0 and h1 and h2 and h3
-    x0, y0, x1, y1, x2, y2, x3, y3 = x0 - bx, y0 - by, x1 - bx, y1 - by, x2 - bx, y2 - by, x3 - bx, y3 - by
-    area = 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
-    return (x0, y0, x1, y1, x2, y2, x3, y3), area, ok
-
-
-@njit
-def _beacon_pixel(scene, b, qx, qy, h, quad, area):
-    """Colour of a ceiling pixel near beacon b: (qx, qy) its centre ray's point, ``quad`` its footprint (relative [m]).
-
-    colour = sum over annuli of (coverage of disk k - coverage of disk k + 1) * colour,
-    where a disk whose edge is farther than the footprint's radius ``h`` [m] from
-    (qx, qy) covers 0 or 1 and any other its exact area over the footprint
-    (``area`` [m^2]; 0: a degenerate footprint, where the centre point decides).
-    """
-    r2 = qx * qx + qy * qy
-    radii = scene.radii
-    acc0 = 0.0
-    acc1 = 0.0
-    acc2 = 0.0
-    cov_prev = 1.0
-    nr = scene.nrings[b]
-    for k in range(nr + 1):
-        if k == nr:
-            cov = 0.0
-        else:
-            Rk = radii[b, k]
-            if r2 >= (Rk + h) * (Rk + h):
-                cov = 0.0
-            elif Rk > h and r2 <= (Rk - h) * (Rk - h):
-                cov = 1.0
-            elif area > 0.0:
-                cov = _disk_quad_area(Rk, quad[0], quad[1], quad[2], quad[3], quad[4], quad[5], quad[6], quad[7])
-                cov = min(max(cov / area, 0.0), 1.0)
-            else:
-                cov = 1.0 if r2 <= Rk * Rk else 0.0
-        wk = cov_prev - cov
-        if wk != 0.0:
-            if k == 0:
-                acc0 += wk * scene.ceiling_rgb[0]
-                acc1 += wk * scene.ceiling_rgb[1]
-                acc2 += wk * scene.ceiling_rgb[2]
-            else:
-                acc0 += wk * scene.ring_rgb[b, k - 1, 0]
-                acc1 += wk * scene.ring_rgb[b, k - 1, 1]
-                acc2 += wk * scene.ring_rgb[b, k - 1, 2]
-        cov_prev = cov
-        if cov == 0.0:
-            break
-    return _to_u8(acc0), _to_u8(acc1), _to_u8(acc2)
+    quad = (x0 - bx, y0 - by, x1 - bx, y1 - by, x2 - bx, y2 - by, x3 - bx, y3 - by)
+    return quad, _quad_area(quad), ok
 
 
 @njit
@@ -258,7 +263,12 @@ def _background(flat, depth, v, view, scene, lens, faces):
 
 @njit
 def _beacons(flat, v, view, scene, lens, faces):
-    """Paint the beacons onto the ceiling pixels of row v (``faces``: each pixel's exit face)."""
+    """Paint the beacons onto the ceiling pixels of row v (``faces``: each pixel's exit face).
+
+    A pixel's colour is the disks' exact coverage of its footprint, the quadrilateral of
+    its four corner rays' ceiling points (:func:`omniloc.render._kernels._pixel_colour`).
+    """
+    disks = Disks(scene.radii, scene.nrings, scene.ring_rgb, scene.ceiling_rgb)
     bbox = view.bbox
     a = scene.hi[2] - view.c[2]
     for b in range(bbox.shape[0]):
@@ -294,7 +304,7 @@ def _beacons(flat, v, view, scene, lens, faces):
             h = math.sqrt(h2) * (1.0 + 1e-9) + 1e-12
             if qx * qx + qy * qy >= (R0 + h) * (R0 + h):
                 continue
-            cr, cg, cb = _beacon_pixel(scene, b, qx, qy, h, quad, area)
+            cr, cg, cb = _pixel_colour(disks, b, (qx, qy, h), (_FALSE, quad, area, 0.0, 0.0, 0.0, 0.0), (_NONE, 0.0))
             flat[v, 3 * u] = cr
             flat[v, 3 * u + 1] = cg
             flat[v, 3 * u + 2] = cb
@@ -398,70 +408,29 @@ def _objects(flat, depth, v, view, scene, lens, faces, emit):
 
 
 @njit
-def object_boxes(R, c, ceiling_z, objects, K, k, extent, size):
-    """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the corners of their bounding boxes."""
-    k1, k2, p1, p2, k3 = k
-    r_max, ex0, ex1, ey0, ey1 = extent
-    width, height = size
+def object_boxes(R, c, objects, cam):
+    """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the 8 corners of their bounding boxes."""
+    cam = LensCamera(*cam)
     N = objects.shape[0]
     box = np.zeros((N, 4), dtype=np.int64)
+    d = np.empty((8, 3))
     for n in range(N):
         ob = objects[n]
-        hl = ob[O_HL]
-        hw = ob[O_HW]
-        umin = np.inf
-        umax = -np.inf
-        vmin = np.inf
-        vmax = -np.inf
-        whole = False
-        behind = False
-        nx0 = np.inf
-        nx1 = -np.inf
-        ny0 = np.inf
-        ny1 = -np.inf
         for j in range(8):
-            lx = hl if j & 1 else -hl
-            ly = hw if j & 2 else -hw
-            wz = ob[O_Z1] if j & 4 else ob[O_Z0]
-            wx = ob[O_X] + ob[O_COS] * lx - ob[O_SIN] * ly - c[0]
-            wy = ob[O_Y] + ob[O_SIN] * lx + ob[O_COS] * ly - c[1]
-            wz = wz - c[2]
-            px = R[0, 0] * wx + R[1, 0] * wy + R[2, 0] * wz
-            py = R[0, 1] * wx + R[1, 1] * wy + R[2, 1] * wz
-            pz = R[0, 2] * wx + R[1, 2] * wy + R[2, 2] * wz
-            if pz <= 1e-9 * (abs(px) + abs(py) + abs(pz)):
-                behind = True
-                break
-            xn = px / pz
-            yn = py / pz
-            nx0 = min(nx0, xn)
-            nx1 = max(nx1, xn)
-            ny0 = min(ny0, yn)
-            ny1 = max(ny1, yn)
-            if xn * xn + yn * yn > r_max * r_max:
-                whole = True
-                continue
-            xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
-            u = K[0, 0] * xd + K[0, 2]
-            v = K[1, 1] * yd + K[1, 2]
-            umin = min(umin, u)
-            umax = max(umax, u)
-            vmin = min(vmin, v)
-            vmax = max(vmax, v)
-        if not behind and (nx1 < ex0 or nx0 > ex1 or ny1 < ey0 or ny0 > ey1):
-            continue
-        if whole or behind:
-            box[n, 1] = height
-            box[n, 3] = width
-            continue
-        # the box's projection holds the object's; 2 px of margin cover its edges' curvature through the lens
-        _pixel_box(box[n], vmin, vmax, umin, umax, height, width)
+            lx = ob[O_HL] if j & 1 else -ob[O_HL]
+            ly = ob[O_HW] if j & 2 else -ob[O_HW]
+            d[j, 0] = ob[O_X] + ob[O_COS] * lx - ob[O_SIN] * ly - c[0]
+            d[j, 1] = ob[O_Y] + ob[O_SIN] * lx + ob[O_COS] * ly - c[1]
+            d[j, 2] = (ob[O_Z1] if j & 4 else ob[O_Z0]) - c[2]
+        _points_box(box[n], R, cam, d)
     return box
 
 
 @njit
-def render_rows(first, step, rgb, depth, view, scene, lens, noise):
-    """Fill rows first, first + step, ... of rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens.
+def render_rows(sets, rgb, depth, view, scene, lens, noise):
+    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens, one claimed row set after another.
+
+    ``sets`` = (work, n, wait) as in :func:`omniloc.render._kernels._render_rows`.
 
     ``view`` LensView, ``scene`` LensScene, ``lens`` LensRays, ``noise`` _kernels.NoiseInput,
     each a named or a plain tuple in field order (see _kernels); the same camera model
@@ -477,24 +446,31 @@ def render_rows(first, step, rgb, depth, view, scene, lens, noise):
     emit = np.zeros(W, np.int64)
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
     span = np.uint64(max(noise.table.shape[0] - 5 * W, 1))
-    for v in range(first, H, step):
-        _background(flat, depth, v, view, scene, lens, faces)
-        if scene.objects.shape[0] > 0:
-            _objects(flat, depth, v, view, scene, lens, faces, emit)
-        if view.bbox.shape[0] > 0:
-            _beacons(flat, v, view, scene, lens, faces)
-        if noisy:
-            off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
-            _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
-        for u in range(W):  # lamps saturate the sensor whatever the exposure
-            if emit[u]:
-                flat[v, 3 * u] = 255
-                flat[v, 3 * u + 1] = 255
-                flat[v, 3 * u + 2] = 255
+    work, n, wait = sets
+    k = _fetch_add(work, 0)
+    while k < n:
+        for v in range(k, H, n):
+            _background(flat, depth, v, view, scene, lens, faces)
+            if scene.objects.shape[0] > 0:
+                _objects(flat, depth, v, view, scene, lens, faces, emit)
+            if view.bbox.shape[0] > 0:
+                _beacons(flat, v, view, scene, lens, faces)
+            if noisy:
+                off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
+                _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
+            for u in range(W):  # lamps saturate the sensor whatever the exposure
+                if emit[u]:
+                    flat[v, 3 * u] = 255
+                    flat[v, 3 * u + 1] = 255
+                    flat[v, 3 * u + 2] = 255
+        _fetch_add(work, 1)
+        k = _fetch_add(work, 0)
+    if wait:
+        _wait_sets(work, n)
 
 
 @njit(parallel=True)
-def render_parallel(rgb, depth, view, scene, lens, noise, nchunks):
-    """:func:`render_rows` on all rows in ``nchunks`` interleaved row sets, on numba's threads."""
-    for ch in prange(nchunks):
-        render_rows(ch, nchunks, rgb, depth, view, scene, lens, noise)
+def render_parallel(sets, rgb, depth, view, scene, lens, noise):
+    """:func:`render_rows` on numba's threads, claiming row sets (see ``_kernels._render_parallel``)."""
+    for _ in prange(sets[1]):
+        render_rows(sets, rgb, depth, view, scene, lens, noise)

@@ -16,7 +16,6 @@ import math
 import weakref
 from dataclasses import dataclass
 from functools import lru_cache
-from statistics import NormalDist
 
 import numba
 import numpy as np
@@ -39,6 +38,7 @@ SIDE_WALL_RGB = (170, 170, 170)  # the walls y = +-width / 2
 DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
 
 _POLYGON_SIDES = 32
+#: Row sets of a threaded frame (see _kernels._render_parallel).
 _ROW_CHUNKS = 8
 #: Frames of at least this many pixels use numba's threads by default with any threading
 #: layer; smaller ones only with TBB, where a busy machine cannot make the frame wait for a
@@ -294,6 +294,8 @@ def _noise_base(profile: NoiseProfile, cx: float, cy: float, width: int, height:
 @lru_cache(maxsize=16)
 def _dropout_threshold(fraction: float) -> float:
     """Table value below which a depth pixel is dropped, so that ``fraction`` of them are."""
+    from statistics import NormalDist  # (only noisy profiles need it: kept out of the import)
+
     return -32768.0 if fraction == 0 else round(NormalDist().inv_cdf(fraction) * _kernels.TABLE_SCALE)
 
 
@@ -381,6 +383,32 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
     ((480, 640, 3), dtype('float32'))
     """
     profile = noise_profile(noise)
+    p, camera, arrays = _check_inputs(world, pose, camera)
+    T, M = _camera_in_room(world, camera, p)
+    (templates, ceiling, colours), (noise_vec, key, table) = _sensor(profile, camera, rng, time_s, arrays[3])
+    threads = _use_threads(camera.width * camera.height, parallel)
+    offsets = _blur_offsets(profile, velocity, camera, world, T[2, 3])
+    centres, radii, rings, _, outer = arrays[:5]
+    if len(centres) > CULL_MIN_BEACONS:
+        motion = (0.0, 0.0, 0.0) if len(offsets) == 1 else (*_check_velocity(velocity), float(np.ptp(offsets)))
+        centres, radii, rings, colours, outer = _in_reach(world, camera, p, (centres, radii, rings, colours, outer),
+                                                          motion)
+    lo, hi, objects = arrays[5:]
+    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
+    if len(offsets) > 1:
+        rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
+        _kernels._noise_image(rgb, depth, noise_vec, key, table)
+    else:
+        rgb, depth = _draw(camera, world, T, M, scene, (noise_vec, key, table), threads)
+    if profile.has_effects:
+        rgb, depth = _after_effects(profile, rgb, depth, rng)
+    for a in (rgb, depth, p, T):
+        a.setflags(write=False)
+    return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
+
+
+def _check_inputs(world, pose, camera) -> tuple:
+    """(pose (3,), camera, (centres, radii, rings, colours, outer, lo, hi, objects)) of render's checked input."""
     if not isinstance(world, World):
         raise InputError(f"world: expected an omniloc World, got {type(world).__name__}")
     p = _check_pose(pose, world)
@@ -394,6 +422,11 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             "camera: rendering needs the camera's mount T_robot_camera, which this camera does not have; "
             "give it with camera.with_mount(T), e.g. Camera.from_params(world.camera).T_robot_camera"
         )
+    return p, camera, (centres, radii, rings, colours, outer, lo, hi, objects)
+
+
+def _camera_in_room(world, camera, p) -> tuple[np.ndarray, np.ndarray]:
+    """(T_world_camera (4, 4), M = R_world_camera @ inv(K)) at robot pose ``p``; the optical centre must be in the room."""
     _, Kinv, _ = _camera_of(camera)
     T, M = _kernels._camera_pose(p, camera.T_robot_camera, Kinv)
     room = world.room
@@ -403,26 +436,7 @@ def render(world: World, pose, noise="none", rng=None, camera: Camera | None = N
             f"camera: its optical centre ({cx:g}, {cy:g}, {cz:g}) m is not strictly inside the room "
             f"(|x| < {room.length / 2:g}, |y| < {room.width / 2:g}, 0 < z < ceiling at {room.height:g})"
         )
-    (templates, ceiling, colours), (noise_vec, key, table) = _sensor(profile, camera, rng, time_s, colours)
-    threads = _use_threads(camera.width * camera.height, parallel)
-    offsets = _blur_offsets(profile, velocity, camera, world, cz)
-    if len(centres) > CULL_MIN_BEACONS:
-        motion = (0.0, 0.0, 0.0) if len(offsets) == 1 else (*_check_velocity(velocity), float(np.ptp(offsets)))
-        centres, radii, rings, colours, outer = _in_reach(world, camera, p, (centres, radii, rings, colours, outer),
-                                                          motion)
-    scene = (templates, ceiling, centres, radii, rings, colours, outer, lo, hi, objects)
-    if len(offsets) > 1:
-        rgb, depth = _motion_blurred(camera, world, p, velocity, offsets, scene, threads)
-        _kernels._noise_image(rgb, depth, noise_vec, key, table)
-    else:
-        rgb, depth = _draw(camera, world, T, M, scene, (noise_vec, key, table), threads)
-    if profile.has_effects:
-        rgb, depth = _after_effects(profile, rgb, depth, rng)
-    rgb.setflags(write=False)
-    depth.setflags(write=False)
-    p.setflags(write=False)
-    T.setflags(write=False)
-    return Frame(rgb=rgb, depth=depth, camera=camera, pose=p, T_world_camera=T)
+    return T, M
 
 
 def _reach_of_camera(camera: Camera, ceiling: float) -> float:
@@ -558,6 +572,12 @@ def _after_effects(profile, rgb, depth, rng) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(rgb), np.ascontiguousarray(depth, dtype=np.float32)
 
 
+def _row_sets(n: int) -> tuple:
+    """The ``sets`` argument of the row kernels: fresh counters, ``n`` row sets, and whether the
+    caller waits for the others' sets (the serial call, n = 1, does; numba's threads end together)."""
+    return np.zeros(2, np.int64), n, n == 1
+
+
 def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> None:
     """Fill rgb and depth for a camera without distortion (row runs, see _kernels)."""
     templates, ceiling, centres, radii, rings, colours, outer, lo, hi, _ = scene
@@ -568,18 +588,17 @@ def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> N
     scale = np.array([a / K[0, 0], a / K[1, 1]])
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
-    bbox, centre_px, G = _kernels._beacon_setup(
-        M, R, c, K, world.room.height, centres, outer, (camera.width, camera.height), upright, _polygon(),
-    )
+    bbox, centre_px, G = _kernels._beacon_setup(M, R, c, (K, (camera.width, camera.height)), world.room.height,
+                                                centres, outer, _polygon())
     # plain tuples in the named tuples' field order: numba types them faster (see _kernels)
     room = tuple(_kernels.RoomView(M, c, lo, hi, templates))
     beacons = tuple(_kernels.BeaconView(bbox, centre_px, scale, G, upright))
     disks = tuple(_kernels.Disks(radii, rings, colours, ceiling))
     noise_in = tuple(_kernels.NoiseInput(*noise))
     if threads:
-        _kernels._render_parallel(rgb, depth, room, beacons, disks, noise_in, _ROW_CHUNKS)
+        _kernels._render_parallel(_row_sets(_ROW_CHUNKS), rgb, depth, room, beacons, disks, noise_in)
     else:
-        _kernels._render_rows(0, 1, rgb, depth, room, beacons, disks, noise_in)
+        _kernels._render_rows(_row_sets(1), rgb, depth, room, beacons, disks, noise_in)
 
 
 def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
@@ -590,14 +609,13 @@ def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
     rays, extent = _lens_of(camera)
     R = np.ascontiguousarray(T[:3, :3])
     c = np.ascontiguousarray(T[:3, 3])
-    size = (camera.width, camera.height)
-    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, camera.K, camera.distortion, extent, size,
-                              _polygon())
-    obox = _lens.object_boxes(R, c, world.room.height, objects, camera.K, camera.distortion, extent, size)
+    cam = tuple(_lens.LensCamera(camera.K, camera.distortion, extent, (camera.width, camera.height)))
+    bbox = _lens.beacon_boxes(R, c, world.room.height, centres, outer, cam, _polygon())
+    obox = _lens.object_boxes(R, c, objects, cam)
     view = tuple(_lens.LensView(R, c, bbox, obox))
     lens_scene = tuple(_lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects))
     noise_in = tuple(_kernels.NoiseInput(*noise))
     if threads:
-        _lens.render_parallel(rgb, depth, view, lens_scene, tuple(rays), noise_in, _ROW_CHUNKS)
+        _lens.render_parallel(_row_sets(_ROW_CHUNKS), rgb, depth, view, lens_scene, tuple(rays), noise_in)
     else:
-        _lens.render_rows(0, 1, rgb, depth, view, lens_scene, tuple(rays), noise_in)
+        _lens.render_rows(_row_sets(1), rgb, depth, view, lens_scene, tuple(rays), noise_in)

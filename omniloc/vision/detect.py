@@ -23,6 +23,7 @@ import math
 import threading
 from dataclasses import dataclass, fields
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -271,54 +272,95 @@ def detect(rgb, depth, K, *, distortion=None, **options) -> list[Detection]:
     if depth is not None and (depth < 0).any():  # as the depth readers: 0 (or non-finite) marks "no return"
         raise InputError(f"depth: must be >= 0 m (0 = invalid), got a minimum of {float(np.nanmin(depth)):g} m")
     K = check_K(K)
+    frame = _frame_arrays(rgb, depth, K)
+    threads = frame.has_depth and _passes.side_pays(opts.parallel)
+    n, rows = _find_beacons(frame, opts, threads)
+    if n == 0:
+        return []
+    us, vs, plane = _centres_and_plane(frame, rows, n, opts, threads)
+    out = _detections(rows, n, us, vs, K, plane)
+    if lens is not None:  # the same beacons, their geometry through the lens
+        depth = frame.depth if frame.has_depth else None
+        out = _lens.undistort_detections(out, depth, K, lens, plane, opts.depth_row_step)
+    return out
+
+
+class _Frame(NamedTuple):
+    """One frame as the kernels take it: the images and, with depth, the pixels' normalised
+    coordinates and the buffer of the depth image's block sums (empty stand-ins without depth)."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    has_depth: bool
+    xs_col: np.ndarray
+    xs_col32: np.ndarray
+    ys_row: np.ndarray
+    sums: np.ndarray
+
+
+def _frame_arrays(rgb, depth, K) -> _Frame:
+    """The checked images of a frame with the arrays the depth kernels need."""
     h, w = rgb.shape[:2]
+    if depth is None:  # empty stand-ins: the depth tasks do nothing
+        return _Frame(rgb, _NO_DEPTH, False, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS)
+    xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
+                                                  float(K[1, 2]))
+    sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, _blocks.BLOCK_STATS))
+    return _Frame(rgb, depth_input(depth), True, xs_col, xs_col32, ys_row, sums)
+
+
+def _find_beacons(frame: _Frame, opts: DetectOptions, threads: bool) -> tuple:
+    """The blob pass beside the depth image's block sums (into ``frame.sums``): (number of
+    decoded beacons, their BeaconRows)."""
+    rgb, sums = frame.rgb, frame.sums
     rows, rows_plain, count = _beacon_buffers(max(opts.grouping.rings))
-    has_depth = depth is not None
-    if has_depth:
-        depth = depth_input(depth)
-        xs_col, xs_col32, ys_row = _pixel_coordinates(w, h, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]),
-                                                      float(K[1, 2]))
-        sums = np.empty(((h + BLOCK_PX - 1) // BLOCK_PX, (w + BLOCK_PX - 1) // BLOCK_PX, _blocks.BLOCK_STATS))
-    else:  # empty stand-ins: the depth tasks do nothing
-        depth, xs_col, xs_col32, ys_row, sums = _NO_DEPTH, _NO_Y, _NO_X32, _NO_Y, _NO_SUMS
     rule = opts._kernel_rule(rgb)
-    threads = has_depth and _passes.side_pays(opts.parallel)
-    # the blob pass beside the depth image's block sums
     _passes.beside(threads, _passes._beacon_pass,
                    (rgb, rule, int(opts.sample_step), int(opts.tile_px), opts._group_rules, rows_plain, count),
                    _blocks._block_sums_rows,
-                   (depth, xs_col32, ys_row, int(opts.depth_row_step), BLOCK_PX, sums, 0, sums.shape[0]))
+                   (frame.depth, frame.xs_col32, frame.ys_row, int(opts.depth_row_step), BLOCK_PX, sums, 0,
+                    sums.shape[0]))
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: group again with arrays of their size
+        h, w = rgb.shape[:2]
         stats, _ = _labels._detect_blobs(rgb, rule, int(opts.sample_step), int(opts.tile_px))
         n, rows = _group_arrays(stats, h, w, opts.grouping, rgb, rule)
-    if n == 0:
-        return []
+    return n, rows
+
+
+def _centres_and_plane(frame: _Frame, rows, n: int, opts: DetectOptions, threads: bool) -> tuple:
+    """The beacons' sub-pixel centres (lists u, v [pixels]) and the ceiling plane (or None)."""
+    rgb, depth = frame.rgb, frame.depth
     u_c, v_c, radii = rows.u, rows.v, rows.radii
     u_r, v_r = u_c[:n].copy(), v_c[:n].copy()
     refine = bool(opts.refine_centre)
     plane = None
     seed_ok = False
-    if has_depth:
+    if frame.has_depth:
         # the beacons lie on the ceiling: their disks start the plane fit, so walls cannot pull it off
         seeds = np.empty((n, 3))
         seeds[:, 0], seeds[:, 1], seeds[:, 2] = u_c[:n], v_c[:n], radii[:n, 0]
-        coef, scale, minv, seed_ok = _plane._disk_seed_kernel(depth, xs_col, ys_row, seeds, MIN_SEED_PIXELS)
+        coef, scale, minv, seed_ok = _plane._disk_seed_kernel(depth, frame.xs_col, frame.ys_row, seeds,
+                                                              MIN_SEED_PIXELS)
     if seed_ok:  # the centres beside the block fit grown from the disks' plane
         fit = []
-        _passes.beside(threads and refine, _fit_blocks, (sums, coef, scale, minv, fit),
+        _passes.beside(threads and refine, _fit_blocks, (frame.sums, coef, scale, minv, fit),
                        _refine, (refine, rgb, n, u_c, v_c, radii, u_r, v_r))
         coef, used, ok = fit[0]
         plane = _plane_of(coef, scale, used, ok)
     elif refine:
         _centre._refine_centres(rgb, n, u_c, v_c, radii, u_r, v_r)
-    if has_depth and plane is None:  # the disks gave no ceiling: a robust start over the whole image
-        plane = _unseeded_fit(depth, xs_col, xs_col32, ys_row, sums, opts.depth_coarse_step)
-    plane = _or_flat(plane, opts)
+    if frame.has_depth and plane is None:  # the disks gave no ceiling: a robust start over the whole image
+        plane = _unseeded_fit(depth, frame.xs_col, frame.xs_col32, frame.ys_row, frame.sums, opts.depth_coarse_step)
+    return u_r.tolist(), v_r.tolist(), _or_flat(plane, opts)
+
+
+def _detections(rows, n: int, us: list, vs: list, K, plane) -> list[Detection]:
+    """A Detection for each of the ``n`` beacons in ``rows``, centred at (us, vs), measured on ``plane``."""
     normal = plane.normal if plane is not None and plane.measured else None
     out = []
     counts, codes, areas = rows.n_members[:n].tolist(), rows.classes[:n].tolist(), rows.n_pixels[:n].tolist()
-    disk_radii, us, vs = radii[:n].tolist(), u_r.tolist(), v_r.tolist()
+    disk_radii = rows.radii[:n].tolist()
     for i, (bearing_i, point) in enumerate(rays(us, vs, K, plane)):
         m = counts[i]
         out.append(Detection(
@@ -332,8 +374,6 @@ def detect(rgb, depth, K, *, distortion=None, **options) -> list[Detection]:
             normal_camera=normal,
             n_pixels=areas[i],
         ))
-    if lens is not None:  # the same beacons, their geometry through the lens
-        out = _lens.undistort_detections(out, depth if has_depth else None, K, lens, plane, opts.depth_row_step)
     return out
 
 

@@ -106,6 +106,21 @@ def _view_rows_kernel(positions, thetas, grid, outer, view, edge_cos, edge_sin, 
 
 
 @njit
+def _next_subset(idx, L, k):
+    """Step ``idx`` (k ascending indices below L) to the next k-subset in lexicographic order;
+    False when ``idx`` was the last one."""
+    i = k - 1
+    while i >= 0 and idx[i] == L - k + i:
+        i -= 1
+    if i < 0:
+        return False
+    idx[i] += 1
+    for j in range(i + 1, k):
+        idx[j] = idx[j - 1] + 1
+    return True
+
+
+@njit
 def _subsets_kernel(rows, lens, k, n_beacons, out):
     """Every k-subset of every row (``rows[v, :lens[v]]``, ascending) encoded as one integer
     (base ``n_beacons``) in ``out``; returns how many were written."""
@@ -123,14 +138,8 @@ def _subsets_kernel(rows, lens, k, n_beacons, out):
                 code = code * n_beacons + rows[v, idx[i]]
             out[n] = code
             n += 1
-            i = k - 1  # the next combination in lexicographic order
-            while i >= 0 and idx[i] == L - k + i:
-                i -= 1
-            if i < 0:
+            if not _next_subset(idx, L, k):
                 break
-            idx[i] += 1
-            for j in range(i + 1, k):
-                idx[j] = idx[j - 1] + 1
     return n
 
 
@@ -154,14 +163,8 @@ def _all_subsets_flagged(rows, lens, k, n_beacons, keys, flagged, out):
             if at >= keys.shape[0] or keys[at] != code or not flagged[at]:
                 out[v] = False
                 break
-            i = k - 1
-            while i >= 0 and idx[i] == L - k + i:
-                i -= 1
-            if i < 0:
+            if not _next_subset(idx, L, k):
                 break
-            idx[i] += 1
-            for j in range(i + 1, k):
-                idx[j] = idx[j - 1] + 1
 
 
 @dataclass(frozen=True, eq=False)

@@ -46,7 +46,7 @@ __all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inp
 #: notice's estimate and the split between processes (``benchmarks/bench_startup.py --tasks``
 #: measures them).
 TASKS = {
-    "vision": 27.0,
+    "vision": 30.0,
     "render": 6.5,
     "render-threads": 8.0,
     "localize": 7.0,

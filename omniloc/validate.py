@@ -37,6 +37,7 @@ __all__ = [
     "check_image_size",
     "check_grid_poses",
     "check_intrinsics",
+    "parse_finite",
     "FOCAL_RANGE_PX",
 ]
 
@@ -49,6 +50,19 @@ MAX_GRID_POSES = 2_000_000
 def _show(value) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:40] + f"... ({len(text)} characters)"
+
+
+def parse_finite(text: str) -> float:
+    """The number a text field (of a CSV file, say) holds, or NaN when it is not a finite number.
+
+    Texts longer than 64 characters are NaN without being parsed (no number needs more, and
+    Python's float parsing of a huge digit string is slow). The caller reports the field.
+    """
+    try:
+        value = float(text) if len(text) <= 64 else math.nan
+    except ValueError:
+        return math.nan
+    return value if math.isfinite(value) else math.nan
 
 
 def check_int(name: str, value, minimum: int | None = None, maximum: int | None = None) -> int:

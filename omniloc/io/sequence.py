@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import InputError, InputTypeError
 from ..geometry.camera import Camera
+from ..validate import parse_finite
 from .files import ImageFileError, read_camera_json, read_depth, read_rgb, write_depth, write_rgb
 
 __all__ = [
@@ -196,10 +197,7 @@ def _read_times(path: Path, n: int) -> np.ndarray:
         frame_text, t_text = (c.strip() for c in row)
         if frame_text != str(i):
             raise SequenceError(f"{path}, line {line}: frame must be {i} (rows in frame order), got {frame_text!r}")
-        try:
-            t = float(t_text) if len(t_text) <= 64 else math.nan
-        except ValueError:
-            t = math.nan
+        t = parse_finite(t_text)
         if not math.isfinite(t):
             raise SequenceError(f"{path}, line {line}: t_s must be a finite number of seconds, got {t_text[:40]!r}")
         if i > 0 and not t > times[i - 1]:

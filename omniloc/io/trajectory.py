@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..validate import parse_finite
 from .output import write_text
 
 __all__ = ["TRAJECTORY_HEADER", "PATH_HEADER", "PathFileError", "trajectory_csv", "write_trajectory", "read_path"]
@@ -82,10 +83,7 @@ def read_path(path) -> tuple[np.ndarray, np.ndarray]:
         if len(row) < 4:
             raise PathFileError(f"{path}, line {line}: expected at least 4 values, got {','.join(row)[:60]!r}")
         for j, text in enumerate(row[:4]):
-            try:
-                v = float(text) if len(text) <= 64 else math.nan
-            except ValueError:
-                v = math.nan
+            v = parse_finite(text)
             if not math.isfinite(v):
                 raise PathFileError(f"{path}, line {line}: {PATH_HEADER[j]} must be a finite number, got {text[:40]!r}")
             values[line - 2, j] = v

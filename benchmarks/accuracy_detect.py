@@ -33,7 +33,7 @@ from omniloc.vision import detect, fit_ceiling_plane
 from omniloc.world.model import Beacon, CameraParams, Room, World, default_world, valid_codes
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from synthetic import camera_cast  # noqa: E402 (the tests' camera model of casts and exposure)
+from synthetic import camera_cast, score_detections  # noqa: E402 (the tests' camera model and scoring)
 
 
 def other_world() -> World:
@@ -152,16 +152,9 @@ def cast_sweep(worlds: dict, n_frames: int, seed: int) -> None:
                     f_cast = e_cast = 0
                     for frame, uv, _, visible in frames:
                         rgb = camera_cast(frame.rgb, gains, exposure, 2.0, rng)
-                        matched = np.zeros(len(codes), bool)
-                        for d in detect(rgb, frame.depth, frame.camera.K, white_balance=balance):
-                            dist = np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)
-                            i = int(np.argmin(dist))
-                            if dist[i] > 2.0 or codes[i] != d.code:
-                                wrong += 1
-                            else:
-                                matched[i] = True
-                        f_cast += int((matched & visible).sum())
-                        e_cast += int(visible.sum())
+                        f, e, w = score_detections(detect(rgb, frame.depth, frame.camera.K, white_balance=balance),
+                                                   uv, codes, visible)
+                        f_cast, e_cast, wrong = f_cast + f, e_cast + e, wrong + w
                     found, expected = found + f_cast, expected + e_cast
                     worst = min(worst, f_cast / max(e_cast, 1))
                 print(f"{name:36s} {exposure:8.1f} {str(balance):>8s} {100 * worst:9.2f}% "

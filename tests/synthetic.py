@@ -112,3 +112,23 @@ def camera_cast(rgb, gains=(1.0, 1.0, 1.0), exposure: float = 1.0, noise_sd: flo
             raise ValueError("rng: a Generator is needed for noise")
         out = out + rng.normal(0.0, noise_sd, out.shape)
     return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def score_detections(detections, uv, codes, visible, tol_px: float = 2.0) -> tuple[int, int, int]:
+    """(found, expected, wrong) of one frame's ``detections`` against its beacons.
+
+    ``uv`` (n, 2): each beacon's true image centre [pixels]; ``codes``: its code;
+    ``visible`` (n,) bool: whether it is wholly in view. A detection is the
+    nearest beacon when within ``tol_px`` of its centre with its code, else wrong;
+    found and expected count the visible beacons only.
+    """
+    matched = np.zeros(len(codes), bool)
+    wrong = 0
+    for d in detections:
+        dist = np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)
+        i = int(np.argmin(dist))
+        if dist[i] > tol_px or codes[i] != d.code:
+            wrong += 1
+        else:
+            matched[i] = True
+    return int((matched & visible).sum()), int(visible.sum()), wrong

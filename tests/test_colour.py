@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from synthetic import camera_cast
+from synthetic import camera_cast, score_detections
 from omniloc.render import render
 from omniloc.vision import detect, segment
 from omniloc.vision._colour import REFERENCE_LEVEL, _ceiling_gains
@@ -62,16 +62,8 @@ def score(name, gains, exposure, rng, **options):
     found = expected = wrong = 0
     for frame, uv, visible in items:
         img = camera_cast(frame.rgb, gains, exposure, 2.0, rng)
-        matched = np.zeros(len(codes), bool)
-        for d in detect(img, frame.depth, frame.camera.K, **options):
-            dist = np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)
-            i = int(np.argmin(dist))
-            if dist[i] > 2.0 or codes[i] != d.code:
-                wrong += 1
-            else:
-                matched[i] = True
-        found += int((matched & visible).sum())
-        expected += int(visible.sum())
+        f, e, w = score_detections(detect(img, frame.depth, frame.camera.K, **options), uv, codes, visible)
+        found, expected, wrong = found + f, expected + e, wrong + w
     return found, expected, wrong
 
 

@@ -37,7 +37,7 @@ from functools import lru_cache
 import numpy as np
 
 from .detection import Detection
-from .measure import MIN_SEED_PIXELS, CeilingPlane, check_K
+from .measure import MIN_SEED_PIXELS, CeilingPlane, _plane_of, check_K
 from ..errors import InputError
 from ..geometry.distortion import check_coefficients, is_zero
 
@@ -180,17 +180,9 @@ def lens_ceiling_plane(depth, K, distortion, start: CeilingPlane | None, row_ste
 
 
 def _plane(coef, spread, n, ok) -> CeilingPlane | None:
-    """The CeilingPlane of inverse-depth coefficients ``coef``, with the pinhole fit's
-    second-order correction of the inverse-depth bias, (1 + var(e / z)) / z."""
-    a, b, c = (float(v) for v in coef)
-    if not ok or n < _MIN_INLIERS or not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)) or c <= 0:
-        return None
-    shrink = 1.0 / (1.0 + (spread / c) ** 2)
-    norm = shrink * math.sqrt(a * a + b * b + c * c)
-    normal = (shrink * a / norm, shrink * b / norm, shrink * c / norm)
-    if normal[2] < 0.5:
-        return None
-    return CeilingPlane(normal=normal, distance_m=1.0 / norm, n_inliers=int(n), residual_scale=float(spread))
+    """The CeilingPlane of a lens fit's inverse-depth coefficients ``coef`` (the pinhole fit's
+    rule, :func:`measure._plane_of`, with this module's inlier floor)."""
+    return _plane_of(coef, spread, n, ok, _MIN_INLIERS)
 
 
 def undistort_detections(detections: list[Detection], depth, K, distortion, plane: CeilingPlane | None,

@@ -8,7 +8,7 @@ from .blobs import Blobs, find_blobs
 from .detect import DetectOptions, ceiling_plane, detect
 from .detection import Detection
 from .grouping import BeaconBlobs, GroupingParams, group_beacons
-from .measure import CeilingPlane, bearing, fit_ceiling_plane, point_on_plane
+from .measure import CeilingPlane, bearing, fit_ceiling_plane, point_on_plane, refine_centres
 from .segmentation import SegmentationParams, colour_masks, segment
 
 __all__ = [
@@ -28,4 +28,5 @@ __all__ = [
     "fit_ceiling_plane",
     "bearing",
     "point_on_plane",
+    "refine_centres",
 ]

@@ -6,6 +6,19 @@ images and the depth-derived arrays the public functions hand to the kernels
 are therefore always C-contiguous and read-only (as rendered frames and PNG
 readers give them; a writable one is passed as a read-only view, no copy), the
 depth image float32: one signature per kernel, compiled once.
+
+The same holds inside the kernels, where each distinct signature is one more
+compile of a callee or of one of numba's own functions:
+
+- an integer that a kernel passes on to another starts as ``np.int64(0)``, not
+  ``0``: numba types a call while it still sees the literal 0 and compiles the
+  callee for ``Literal[int](0)`` as well as for ``int64``;
+- arrays are made with ``np.empty(shape)`` (float64) or ``np.empty(shape, dtype)``
+  and filled in loops, not with ``np.zeros``, ``np.ones``, ``np.full`` or
+  ``np.arange`` (each a compile of its own per shape type and dtype);
+- one array is copied into another element by element, never as ``a[:] = b``:
+  numba compiles the slice assignment's shape check with its error message
+  formatting, more than a whole small kernel.
 """
 
 from __future__ import annotations

@@ -67,9 +67,9 @@ def _block_sums_rows(depth, xs_col, ys_row, row_step, block, sums, by0, by1):
             x0 = bx * block
             n = min(block, w - x0)
             if block == 16 and n == 16:  # a literal trip count: LLVM unrolls the 16 columns
-                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, 16, xcs[bx], yc, sums[by, bx])
+                _column_block(dxs, cols, x0, 16, xcs[bx], yc, sums[by, bx])
             else:
-                _column_block(dxs, cols[0], cols[1], cols[2], cols[3], cols[4], x0, n, xcs[bx], yc, sums[by, bx])
+                _column_block(dxs, cols, x0, n, xcs[bx], yc, sums[by, bx])
 
 
 @njit(inline="always")
@@ -131,12 +131,17 @@ def _column_sums_row(depth, xs_col, ys_row, row_step, block, by, yc, cols):
 
 
 @njit(inline="always")
-def _column_block(dxs, col_m, col_v, col_ym, col_yv, col_yym, x0, n, xc, yc, out):
-    """The nine sums of one block from its ``n`` column sums starting at column ``x0``
-    into ``out`` (9,) float64. The sums are taken about the block's middle (xc, yc),
-    in float32 (at most 16 x 16 pixels per sum): the column sums hold y - yc, ``dxs``
-    the columns' x - xc. The sums about (0, 0) follow in float64:
-    sum x m = sum dx m + xc sum m, etc."""
+def _column_block(dxs, cols, x0, n, xc, yc, out):
+    """The nine sums of one block from its ``n`` column sums ``cols`` (5, W) (those of
+    :func:`_column_sums_row`) starting at column ``x0`` into ``out`` (9,) float64. The sums
+    are taken about the block's middle (xc, yc), in float32 (at most 16 x 16 pixels per
+    sum): the column sums hold y - yc, ``dxs`` the columns' x - xc. The sums about (0, 0)
+    follow in float64: sum x m = sum dx m + xc sum m, etc."""
+    col_m = cols[0]
+    col_v = cols[1]
+    col_ym = cols[2]
+    col_yv = cols[3]
+    col_yym = cols[4]
     t0 = t1 = t2 = t3 = t4 = t5 = t6 = t7 = t8 = np.float32(0.0)
     for j in range(n):
         x = x0 + j

@@ -52,7 +52,7 @@ def _refine_centres(rgb, n, u_c, v_c, radii, u_out, v_out):
         u_out[i], v_out[i], _ = _refine_centre(rgb, u_c[i], v_c[i], radii[i, 0], radii[i, 1])
 
 
-@njit
+@njit(inline="always")
 def _refine_centre(rgb, u0, v0, r_out, r_next):
     """Coverage-weighted centre of a beacon's outer disk [pixels]; (u, v, ok).
 
@@ -62,13 +62,11 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
     circle (radius ``r_out`` around the blob centroid ``(u0, v0)``) weighs
     (chroma - ceiling chroma) / (ring chroma - ceiling chroma), clipped to
     [0, 1]; the ring chroma is a plane fitted over the ring's interior (so an
-    illumination gradient does not bias it) and the ceiling chroma the mean
-    just outside. Pixels well inside weigh 1 and are counted row by row in
-    closed form. The weighted centroid is the centre of the disk's area, free
-    of the pixel-grid quantisation of a thresholded blob.
-
-    The plane's sums of positions are closed forms per row segment and its
-    sums of chroma exact integers, so only the edge band costs float work per pixel.
+    illumination gradient does not bias it, :func:`_ring_plane`) and the ceiling
+    chroma the mean just outside (:func:`_ceiling_chroma`). Pixels well inside
+    weigh 1 and are counted row by row in closed form (:func:`_edge_centre`). The
+    weighted centroid is the centre of the disk's area, free of the pixel-grid
+    quantisation of a thresholded blob.
     """
     h = rgb.shape[0]
     w = rgb.shape[1]
@@ -82,11 +80,22 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
     in2, edge2, bg2, lo2 = rho_in * rho_in, rho_edge * rho_edge, rho_bg * rho_bg, ring_lo * ring_lo
     ya = max(0, int(math.floor(v0 - rho_bg)))
     yb = min(h - 1, int(math.ceil(v0 + rho_bg)))
-    # ring chroma as a plane c0 + c1 dx + c2 dy over the ring interior, and the
-    # ceiling's mean chroma in the band just outside the edge
+    plane, n_ring = _ring_plane(flat, u0, v0, ya, yb, in2, lo2)
+    bg, n_bg = _ceiling_chroma(flat, u0, v0, ya, yb, edge2, bg2)
+    if n_ring < 3.0 or n_bg == 0:
+        return u0, v0, False
+    return _edge_centre(flat, u0, v0, ya, yb, in2, edge2, plane, bg / n_bg)
+
+
+@njit
+def _ring_plane(flat, u0, v0, ya, yb, in2, lo2):
+    """The ring's chroma as a plane c0 + c1 dx + c2 dy (dx = x - u0, dy = y - v0) fitted over
+    its interior, the pixels of rows ya..yb of ``flat`` (H, 3 W) between the radii
+    sqrt(lo2) and sqrt(in2) around (u0, v0); (plane (3,), pixels). The sums of positions
+    are closed forms per row segment and those of chroma exact integers; a singular fit
+    gives the flat plane at the mean chroma."""
+    w = flat.shape[1] // 3
     s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = 0.0
-    bg = 0
-    n_bg = 0
     for y in range(ya, yb + 1):
         dy = y - v0
         dy2 = dy * dy
@@ -108,6 +117,24 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
             r_x += np.float64(sxc) - u0 * np.float64(sc)
             r_y += dy * np.float64(sc)
             r_1 += np.float64(sc)
+    plane, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
+    if not ok and s_1 > 0.0:
+        plane[0] = 0.0
+        plane[1] = 0.0
+        plane[2] = r_1 / s_1
+    return plane, s_1
+
+
+@njit
+def _ceiling_chroma(flat, u0, v0, ya, yb, edge2, bg2):
+    """(sum of chroma, pixels) of the ceiling band just outside the edge: the pixels of rows
+    ya..yb of ``flat`` (H, 3 W) between the radii sqrt(edge2) and sqrt(bg2) around (u0, v0)."""
+    w = flat.shape[1] // 3
+    bg = 0
+    n_bg = 0
+    for y in range(ya, yb + 1):
+        dy = y - v0
+        dy2 = dy * dy
         ba, bb = _row_interval(u0, bg2, dy2, w)
         ea, eb = _row_interval(u0, edge2, dy2, w)
         if eb < ea:
@@ -117,14 +144,16 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
                 sc, _ = _chroma_sums(flat, y, x0, x1)
                 bg += sc
                 n_bg += x1 - x0 + 1
-    if s_1 < 3.0 or n_bg == 0:
-        return u0, v0, False
-    bgf = bg / n_bg
-    plane, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
-    if not ok:
-        plane[0] = 0.0
-        plane[1] = 0.0
-        plane[2] = r_1 / s_1
+    return bg, n_bg
+
+
+@njit
+def _edge_centre(flat, u0, v0, ya, yb, in2, edge2, plane, bgf):
+    """The coverage-weighted centroid (u, v, ok) [pixels] of the disk of radius sqrt(edge2)
+    around (u0, v0) in rows ya..yb of ``flat`` (H, 3 W): weight 1 within sqrt(in2), in
+    closed form, and on the edge band each pixel's chroma above the ceiling's ``bgf`` over
+    the ring's (``plane``, :func:`_ring_plane`) above it, clipped to [0, 1]."""
+    w = flat.shape[1] // 3
     sw = swx = swy = 0.0
     for y in range(ya, yb + 1):
         dy = y - v0

@@ -193,12 +193,14 @@ def _ceiling_gains(rgb, step):
     n_all = ((h - off + step - 1) // step) * ((w - off + step - 1) // step)
     rg = np.empty(n_all)
     bg = np.empty(n_all)
-    gains = np.ones(3)
-    n = _chromaticities(rgb, step, SATURATED, rg, bg)
+    gains = np.empty(3)
+    gains[0] = gains[1] = gains[2] = 1.0
+    # int64 arguments, not the constants' literal types: _chromaticities is compiled once
+    n = _chromaticities(rgb, step, np.int64(SATURATED), rg, bg)
     if n < BALANCE_MIN_SAMPLES or n < BALANCE_MIN_UNSATURATED * n_all:
         # most of the view saturates in some channel: take a saturated channel as 255, the
         # level it is at least; with the balanced clip that still makes the ceiling grey
-        n = _chromaticities(rgb, step, 256, rg, bg)
+        n = _chromaticities(rgb, step, np.int64(256), rg, bg)
         if n < BALANCE_MIN_SAMPLES:
             return gains
     rho_r = median_inplace(rg, n)  # rg and bg are scratch: reordered
@@ -209,7 +211,7 @@ def _ceiling_gains(rgb, step):
         return gains
     # the level: the median brightest balanced channel over every grid pixel
     level = np.empty(n_all)
-    m = 0
+    m = np.int64(0)  # int64 from the start (see ``_arrays``): median_inplace is compiled once
     for y in range(off, h, step):
         for x in range(off, w, step):
             level[m] = max(rgb[y, x, 0] / rho_r, max(np.float64(rgb[y, x, 1]), rgb[y, x, 2] / rho_b))

@@ -35,7 +35,7 @@ _COS = np.cos(2.0 * np.pi * np.arange(N_DIRECTIONS) / N_DIRECTIONS)
 _SIN = np.sin(2.0 * np.pi * np.arange(N_DIRECTIONS) / N_DIRECTIONS)
 
 
-@njit
+@njit(inline="always")
 def _enclosed(rgb, rule, x0, y0, x1, y1):
     """True when at least half of the walks outward from the ellipse inscribed in the box
     x0..x1, y0..y1 [pixels, inclusive] meet a pixel of a beacon colour (see the module)."""
@@ -63,12 +63,12 @@ def _enclosed(rgb, rule, x0, y0, x1, y1):
     return 2 * hits >= N_DIRECTIONS
 
 
-@njit
+@njit(inline="always")
 def _drop_enclosed(rgb, rule, stats, n, rows):
     """Remove from the first ``n`` rows of ``rows`` (``grouping.BeaconRows``, as ``grouping._group``
     gives them) the beacons whose outer ring (a row of ``stats``) is enclosed by colour
     (:func:`_enclosed`), keeping the order; returns how many rows remain."""
-    k = 0
+    k = np.int64(0)  # int64 from the start (see ``_arrays``)
     for i in range(n):
         o = stats[rows.members[i, 0]]
         if _enclosed(rgb, rule, o[X_MIN], o[Y_MIN], o[X_MAX], o[Y_MAX]):

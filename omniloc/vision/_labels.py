@@ -35,7 +35,9 @@ def _label_runs(row, x0, x1, cls, n):
 
     Returns (stats (N, 8) int64, run_label (n,) int32).
     """
-    parent = np.arange(n, dtype=np.int32)
+    parent = np.empty(n, np.int32)
+    for i in range(n):
+        parent[i] = i
     prev_start = 0
     prev_end = 0
     i = 0
@@ -101,7 +103,7 @@ def _label_runs(row, x0, x1, cls, n):
     return stats, label
 
 
-@njit
+@njit(inline="always")
 def _detect_blobs(rgb, rule, step, tile):
     """Fused segmentation, run-length encoding and labelling: (stats, n_tiles)."""
     row, x0, x1, cls, n, n_tiles = _sparse_runs(rgb, rule, step, tile)

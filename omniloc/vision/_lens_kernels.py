@@ -17,9 +17,13 @@ LENS_STATS = 10
 
 
 @njit
-def _undistorted_map(width, height, fx, fy, cx, cy, k1, k2, p1, p2, k3):
-    """Undistorted normalized coordinates (x, y) of every pixel centre, (H, W) float64 each;
-    NaN where the lens model cannot be inverted (see :mod:`omniloc.geometry.distortion`)."""
+def _undistorted_map(width, height, pinhole, coeffs):
+    """Undistorted normalized coordinates (x, y) of every pixel centre of an image of
+    ``width`` x ``height`` pixels, (H, W) float64 each, for the intrinsics ``pinhole``
+    (fx, fy, cx, cy) [pixels] and the lens ``coeffs`` (k1, k2, p1, p2, k3); NaN where the
+    lens model cannot be inverted (see :mod:`omniloc.geometry.distortion`)."""
+    fx, fy, cx, cy = pinhole
+    k1, k2, p1, p2, k3 = coeffs
     xs = np.empty((height, width))
     ys = np.empty((height, width))
     for v in range(height):
@@ -113,11 +117,14 @@ def _area_shift(x, y, r, k1, k2, p1, p2, k3):
 
 
 @njit
-def _lens_centres(uv, radius_px, fx, fy, cx, cy, k1, k2, p1, p2, k3):
+def _lens_centres(uv, radius_px, pinhole, coeffs):
     """Undistorted normalized centres (N, 2) of detected centres ``uv`` (N, 2) [pixels], the
     centres of the outer disks' areas in the image (radius ``radius_px`` (N,) [pixels]):
     the lens's shift of a disk's area centre (:func:`_area_shift`) removed, twice, as it
-    depends on where the centre is; NaN beyond the range where the lens can be inverted."""
+    depends on where the centre is; NaN beyond the range where the lens can be inverted.
+    ``pinhole``: (fx, fy, cx, cy) [pixels]; ``coeffs``: (k1, k2, p1, p2, k3)."""
+    fx, fy, cx, cy = pinhole
+    k1, k2, p1, p2, k3 = coeffs
     n = uv.shape[0]
     out = np.empty((n, 2))
     for i in range(n):
@@ -261,7 +268,8 @@ def _lens_plane_fit(sums, coef, sigma, minv, k_sigma, floor, trust, iterations):
         sol, fit_minv, fit_spread, ok = _solve_sums(t)
         if not ok:
             return coef, spread, 0, False
-        coef[:] = sol
+        for m in range(3):  # element by element: no slice-assignment shape check to compile
+            coef[m] = sol[m]
         if minv[2, 2] != 0.0:
             minv = fit_minv
         spread = max(fit_spread, sigma)

@@ -15,31 +15,29 @@ import math
 import numpy as np
 
 from .._jit import njit, prefetch
+from ..geometry.linalg import sym3_cofactors
 from ..geometry.numeric import median_inplace, select
 from ._arrays import PREFETCH_ROWS
 from ._blocks import BLOCK_STATS
 
 
 @njit
-def _solve3(m, r):
-    """Solve the symmetric 3 x 3 system m x = r; (x, ok)."""
-    a00, a01, a02 = m[0, 0], m[0, 1], m[0, 2]
-    a11, a12, a22 = m[1, 1], m[1, 2], m[2, 2]
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    x = np.zeros(3)
-    scale = abs(a00 * a11 * a22) + 1e-300
-    if not abs(det) > 1e-12 * scale:
-        return x, False
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    x[0] = (c00 * r[0] + c01 * r[1] + c02 * r[2]) / det
-    x[1] = (c01 * r[0] + c11 * r[1] + c12 * r[2]) / det
-    x[2] = (c02 * r[0] + c12 * r[1] + c22 * r[2]) / det
-    return x, True
+def _zeros(n):
+    """``np.zeros(n)`` in the kernels' one allocation form, ``np.empty`` and a loop (see ``_arrays``)."""
+    a = np.empty(n)
+    for i in range(n):
+        a[i] = 0.0
+    return a
+
+
+@njit
+def _zero_matrix():
+    """A 3 x 3 float64 matrix of zeros (as :func:`_zeros`)."""
+    a = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            a[i, j] = 0.0
+    return a
 
 
 @njit
@@ -67,14 +65,16 @@ def _depth_samples(depth, xs_col, ys_row, step):
 
 @njit
 def _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1):
-    """Solve the 3 x 3 normal equations of iz = a xn + b yn + c from their sums."""
-    m = np.empty((3, 3))
-    m[0, 0], m[0, 1], m[0, 2] = s_xx, s_xy, s_x
-    m[1, 0], m[1, 1], m[1, 2] = s_xy, s_yy, s_y
-    m[2, 0], m[2, 1], m[2, 2] = s_x, s_y, s_1
-    rhs = np.empty(3)
-    rhs[0], rhs[1], rhs[2] = r_x, r_y, r_1
-    return _solve3(m, rhs)
+    """Solve the 3 x 3 normal equations of iz = a xn + b yn + c from their sums
+    (``geometry.linalg.sym3_cofactors``); (x (3,), ok), x zeros when singular."""
+    det, c00, c01, c02, c11, c12, c22 = sym3_cofactors(s_xx, s_xy, s_x, s_yy, s_y, s_1)
+    x = _zeros(3)
+    if det == 0.0:
+        return x, False
+    x[0] = (c00 * r_x + c01 * r_y + c02 * r_1) / det
+    x[1] = (c01 * r_x + c11 * r_y + c12 * r_1) / det
+    x[2] = (c02 * r_x + c12 * r_y + c22 * r_1) / det
+    return x, True
 
 
 # Reassociation lets LLVM vectorise the sums of the plane fits; NaN and inf
@@ -94,8 +94,8 @@ def _fit_plane_robust(xn, yn, iz, start_quantile, start_scale, min_iterations, m
     """
     n = iz.shape[0]
     if n < 3:
-        return np.zeros(3), 0.0, False
-    start = np.zeros(3)
+        return _zeros(3), 0.0, False
+    start = _zeros(3)
     start[2] = select(iz.copy(), n, min(n - 1, int(start_quantile * n)))
     return _tukey_plane(xn, yn, iz, start, start_scale * start[2], min_iterations, max_iterations)
 
@@ -148,7 +148,8 @@ def _tukey_plane(xn, yn, iz, start, start_scale, min_iterations, max_iterations)
         if not ok:
             return coef, scale, False
         change = max(abs(sol[0] - a), abs(sol[1] - b), abs(sol[2] - c))
-        coef[:] = sol
+        for m in range(3):  # element by element: no slice-assignment shape check to compile
+            coef[m] = sol[m]
         a, b, c = coef[0], coef[1], coef[2]
         k = 0
         for i in range(n):
@@ -217,12 +218,11 @@ def _disk_plane(depth, xs_col, ys_row, disks):
             r_1 += rv
             r_vv += rvv
             n += int(rn)
-    coef = np.zeros(3)
     if n < 3:
-        return coef, 0.0, 0.0, np.zeros((3, 3)), n, False
+        return _zeros(3), 0.0, 0.0, _zero_matrix(), n, False
     coef, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
     if not ok:
-        return coef, 0.0, 0.0, np.zeros((3, 3)), n, False
+        return coef, 0.0, 0.0, _zero_matrix(), n, False
     # residual sum of squares of a least-squares fit: sum v^2 - coef . rhs
     rss = r_vv - (coef[0] * r_x + coef[1] * r_y + coef[2] * r_1)
     sigma = math.sqrt(max(rss, 0.0) / max(n - 3, 1))
@@ -239,17 +239,12 @@ def _disk_plane(depth, xs_col, ys_row, disks):
 
 @njit
 def _inverse_normal(s_xx, s_xy, s_x, s_yy, s_y, s_1):
-    """Inverse of the normal matrix [[s_xx, s_xy, s_x], [s_xy, s_yy, s_y], [s_x, s_y, s_1]]; (inv, ok)."""
-    inv = np.zeros((3, 3))
-    c00 = s_yy * s_1 - s_y * s_y
-    c01 = s_x * s_y - s_xy * s_1
-    c02 = s_xy * s_y - s_x * s_yy
-    det = s_xx * c00 + s_xy * c01 + s_x * c02
-    if not abs(det) > 1e-12 * (abs(s_xx * s_yy * s_1) + 1e-300):
-        return inv, False
-    c11 = s_xx * s_1 - s_x * s_x
-    c12 = s_xy * s_x - s_xx * s_y
-    c22 = s_xx * s_yy - s_xy * s_xy
+    """Inverse of the normal matrix [[s_xx, s_xy, s_x], [s_xy, s_yy, s_y], [s_x, s_y, s_1]]
+    (``geometry.linalg.sym3_cofactors``); (inv (3, 3), ok), inv zeros when singular."""
+    det, c00, c01, c02, c11, c12, c22 = sym3_cofactors(s_xx, s_xy, s_x, s_yy, s_y, s_1)
+    if det == 0.0:
+        return _zero_matrix(), False
+    inv = np.empty((3, 3))
     inv[0, 0], inv[0, 1], inv[0, 2] = c00 / det, c01 / det, c02 / det
     inv[1, 0], inv[1, 1], inv[1, 2] = c01 / det, c11 / det, c12 / det
     inv[2, 0], inv[2, 1], inv[2, 2] = c02 / det, c12 / det, c22 / det
@@ -271,6 +266,29 @@ def _row_interval(u0, t2, dy2, w):
         return 0, -1
     q = math.sqrt(q2)
     return max(0, int(math.ceil(u0 - q))), min(w - 1, int(math.floor(u0 + q)))
+
+
+@njit
+def _live_blocks(flat):
+    """The blocks of ``flat`` (nb, BLOCK_STATS) that hold pixels: (live (n,) their rows of
+    ``flat``, means (5, nb), columns < n: each one's pixel count, mean xn, mean yn, mean inverse
+    depth and 1 / count), so that the iterations of :func:`_fit_plane_blocks` are plain loops over arrays."""
+    nb = flat.shape[0]
+    means = np.empty((5, nb))
+    n_live = 0
+    live = np.empty(nb, np.int64)
+    for i in range(nb):
+        n = flat[i, 0]
+        if n >= 1.0:
+            live[n_live] = i
+            r = 1.0 / n
+            means[0, n_live] = n
+            means[1, n_live] = flat[i, 1] * r
+            means[2, n_live] = flat[i, 2] * r
+            means[3, n_live] = flat[i, 6] * r
+            means[4, n_live] = r
+            n_live += 1
+    return live[:n_live], means
 
 
 @njit
@@ -296,34 +314,19 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
     Stops early when an iteration takes the same blocks as the one before.
     Returns (coef (3,), pixels used, ok).
     """
-    nb = sums.shape[0] * sums.shape[1]
-    flat = sums.reshape(nb, BLOCK_STATS)
+    flat = sums.reshape(sums.shape[0] * sums.shape[1], BLOCK_STATS)
     coef = coef.copy()
     minv = minv.copy()
-    # each block's pixel count, mean position and mean inverse depth, once (the
-    # iterations below are then plain loops over arrays); no pixels: never taken
-    cnt = np.empty(nb)
-    mx = np.empty(nb)
-    my = np.empty(nb)
-    mv = np.empty(nb)
-    inv_n = np.empty(nb)
-    n_live = 0
-    live = np.empty(nb, np.int64)
-    for i in range(nb):
-        n = flat[i, 0]
-        if n >= 1.0:
-            live[n_live] = i
-            r = 1.0 / n
-            cnt[n_live] = n
-            mx[n_live] = flat[i, 1] * r
-            my[n_live] = flat[i, 2] * r
-            mv[n_live] = flat[i, 6] * r
-            inv_n[n_live] = r
-            n_live += 1
+    live, means = _live_blocks(flat)  # no pixels: never taken
+    cnt, mx, my, mv, inv_n = means[0], means[1], means[2], means[3], means[4]
+    n_live = live.shape[0]
     qs = np.empty(n_live)
-    taken = np.zeros(n_live, np.bool_)
+    taken = np.empty(n_live, np.bool_)
+    for j in range(n_live):
+        taken[j] = False
     used = 0
     ok = False
+    t = np.empty(BLOCK_STATS)
     for it in range(iterations):
         a, b, c = coef[0], coef[1], coef[2]
         slack = 2e-6 * abs(c)
@@ -334,7 +337,8 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
             qs[j] = q
             reach = min(reach, q * cnt[j])
         reach = max(reach, trust)
-        t = np.zeros(BLOCK_STATS)
+        for m in range(BLOCK_STATS):
+            t[m] = 0.0
         changed = False
         for j in range(n_live):
             q = qs[j]
@@ -345,9 +349,8 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
                 # the small absolute term covers float32 rounding when there is no noise
                 take = abs(mean_res) < k_sigma * sigma * math.sqrt(inv_n[j] + q) + slack
             if take:
-                i = live[j]
                 for m in range(BLOCK_STATS):
-                    t[m] += flat[i, m]
+                    t[m] += flat[live[j], m]
             if take != taken[j]:
                 changed = True
                 taken[j] = take
@@ -358,7 +361,8 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
         sol, ok = _normal_solve(t[3], t[4], t[1], t[5], t[2], t[0], t[7], t[8], t[6])
         if not ok:
             return coef, 0, False
-        coef[:] = sol
+        for m in range(3):
+            coef[m] = sol[m]
         if grow:
             minv, _ = _inverse_normal(t[3], t[4], t[1], t[5], t[2], t[0])
         used = int(t[0])

@@ -61,7 +61,7 @@ def _mask_runs(flat, words, height, width):
     row = np.empty(1024, np.int32)
     x0 = np.empty(1024, np.int32)
     x1 = np.empty(1024, np.int32)
-    n = 0
+    n = np.int64(0)  # int64 from the start (see ``_arrays``): _grow is compiled once
     for y in range(height):
         # grow between rows only: reallocating inside the scan loop slows it down many times
         need = n + width // 2 + 1
@@ -241,7 +241,7 @@ def _encode_tiles(rgb, rule, tile, state):
     span_e = np.empty(ntx, np.int64)
     classes = np.empty((w + 7) // 8 * 8, np.uint8)
     words = classes.view(np.uint64)
-    n = 0
+    n = np.int64(0)  # int64 from the start (see ``_arrays``): _grow is compiled once
     for ty in range(nty):
         n_spans = 0
         tx = 0
@@ -275,7 +275,7 @@ def _encode_tiles(rgb, rule, tile, state):
     return row, x0, x1, cls, n
 
 
-@njit
+@njit(inline="always")
 def _sparse_runs(rgb, rule, step, tile):
     """Runs of coloured pixels, classifying only the tiles that hold them.
 
@@ -291,7 +291,10 @@ def _sparse_runs(rgb, rule, step, tile):
     """
     nty = (rgb.shape[0] + tile - 1) // tile
     ntx = (rgb.shape[1] + tile - 1) // tile
-    state = np.zeros((nty, ntx), np.uint8)
+    state = np.empty((nty, ntx), np.uint8)
+    for ty in range(nty):
+        for tx in range(ntx):
+            state[ty, tx] = 0
     queue = np.empty(nty * ntx, np.int32)
     qn = _seed_tiles(rgb, rule, step, tile, state, queue)
     qn = _close_tiles(rgb, rule, tile, state, queue, qn)

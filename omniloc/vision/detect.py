@@ -146,8 +146,8 @@ class DetectOptions:
         return self._segmentation
 
     def colour_rule(self, rgb) -> ColourRule:
-        """The classifier's rule for the frame ``rgb`` (checked): the thresholds and this frame's gains."""
-        return ColourRule(*self._kernel_rule(rgb))
+        """The classifier's rule for the frame ``rgb``: the thresholds and this frame's gains."""
+        return ColourRule(*self._kernel_rule(check_rgb(rgb)))
 
     def _kernel_rule(self, rgb) -> tuple:
         """:meth:`colour_rule` as the plain tuple of floats the kernels take."""

@@ -242,7 +242,7 @@ def _allowed_rings(rings: tuple) -> np.ndarray:
     return allowed
 
 
-@njit
+@njit(inline="always")
 def _group(stats, height, width, rules):
     """The grouping and the rules (:data:`GroupRules`) of the module docstring on blob statistics (N, 8).
 
@@ -255,32 +255,27 @@ def _group(stats, height, width, rules):
     rules = GroupRules(*rules)
     max_rings = rules.allowed.shape[0] - 1
     keep = np.empty(stats.shape[0], np.int64)
-    nb = 0
+    nb = np.int64(0)  # int64 from the start (see ``_arrays``)
     for i in range(stats.shape[0]):
         if stats[i, AREA] >= rules.min_px:
             keep[nb] = i
             nb += 1
-    members = np.full((nb, max_rings), -1, np.int64)
-    n_members = np.zeros(nb, np.int64)
-    u = np.zeros(nb)
-    v = np.zeros(nb)
-    radii = np.zeros((nb, max_rings))
-    n_pixels = np.zeros(nb, np.int64)
-    classes = np.zeros((nb, max_rings), np.uint8)
+    rows = _empty_rows(nb, max_rings)
+    members, n_members = rows.members, rows.n_members
     cx = np.empty(nb)
     cy = np.empty(nb)
     ext = np.empty(nb)
+    used = np.empty(nb, np.bool_)
     for i in range(nb):
         r = stats[keep[i]]
         cx[i] = r[SUM_X] / r[AREA]
         cy[i] = r[SUM_Y] / r[AREA]
         ext[i] = 0.5 * ((r[X_MAX] - r[X_MIN] + 1) + (r[Y_MAX] - r[Y_MIN] + 1))
+        used[i] = False
     blobs = _Blobs(keep, cx, cy, ext)
-    rows = BeaconRows(members, n_members, u, v, radii, n_pixels, classes)
     order = _stable_order(-ext)  # largest extent first; ties keep raster order
-    used = np.zeros(nb, np.bool_)
     chosen = np.empty(nb, np.int64)
-    n = 0
+    n = np.int64(0)  # int64 from the start (see ``_arrays``): _decode is compiled once
     for ii in range(nb):
         if used[ii]:
             continue
@@ -310,11 +305,28 @@ def _group(stats, height, width, rules):
     for i in range(n):
         outer[i] = members[i, 0]
     by_raster = _stable_order(outer)
-    out = BeaconRows(np.empty((n, max_rings), np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n),
-                     np.empty((n, max_rings)), np.empty(n, np.int64), np.empty((n, max_rings), np.uint8))
+    out = _empty_rows(n, max_rings)
     for i in range(n):
         _copy_beacon(rows, by_raster[i], out, i)
     return n, out
+
+
+@njit
+def _empty_rows(n, max_rings):
+    """BeaconRows of ``n`` beacons of up to ``max_rings`` disks: no members (-1), zeros elsewhere.
+    Allocated with ``np.empty`` and filled in loops, the one allocation form of the kernels (``_arrays``)."""
+    rows = BeaconRows(np.empty((n, max_rings), np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n),
+                      np.empty((n, max_rings)), np.empty(n, np.int64), np.empty((n, max_rings), np.uint8))
+    for i in range(n):
+        rows.n_members[i] = 0
+        rows.u[i] = 0.0
+        rows.v[i] = 0.0
+        rows.n_pixels[i] = 0
+        for m in range(max_rings):
+            rows.members[i, m] = -1
+            rows.radii[i, m] = 0.0
+            rows.classes[i, m] = 0
+    return rows
 
 
 @njit
@@ -322,7 +334,9 @@ def _stable_order(keys):
     """Indices that sort ``keys`` (float64) ascending, equal keys in their given order:
     a bottom-up merge sort (plain loops, which numba compiles faster than ``np.argsort``)."""
     n = keys.shape[0]
-    a = np.arange(n)
+    a = np.empty(n, np.int64)
+    for i in range(n):
+        a[i] = i
     b = np.empty(n, np.int64)
     width = 1
     while width < n:
@@ -379,7 +393,7 @@ def _ring_around(a, b, ext_a, in_x, in_y):
     return dx * dx + dy * dy <= shift * shift
 
 
-@njit
+@njit(inline="always")
 def _decode(stats, blobs, chosen, height, width, rules, n, out):
     """Decode the candidate ``chosen`` (indices into ``blobs``, a :data:`_Blobs`, largest extent
     first) of an image of ``height`` x ``width`` pixels under ``rules`` (:data:`GroupRules`) into

@@ -105,7 +105,7 @@ def undistorted_coordinates(width: int, height: int, K, distortion) -> tuple[np.
 def _coordinates(width, height, fx, fy, cx, cy, coeffs):
     from ._lens_kernels import _undistorted_map
 
-    xs, ys = _undistorted_map(width, height, fx, fy, cx, cy, *coeffs)
+    xs, ys = _undistorted_map(width, height, (fx, fy, cx, cy), tuple(float(c) for c in coeffs))
     for a in (xs, ys):
         a.setflags(write=False)
     return xs, ys
@@ -229,7 +229,8 @@ def undistort_detections(detections: list[Detection], depth, K, distortion, plan
     # hundredths of a pixel near the corners of a k1 = 0.1 lens, is taken out before undistorting
     uv = np.array([(d.u, d.v) for d in detections], dtype=float).reshape(-1, 2)
     radius = np.array([d.radii_px[0] for d in detections], dtype=float)
-    xy = _lens_centres(uv, radius, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), *coeffs)
+    xy = _lens_centres(uv, radius, (float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])),
+                       tuple(float(c) for c in coeffs))
     a = b = c = 0.0
     if plane is not None:
         a, b, c = plane.coefficients

@@ -32,7 +32,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import _blocks, _plane
+from . import _blocks, _centre, _plane
 from ._arrays import depth_input
 from ..errors import InputError
 
@@ -45,6 +45,7 @@ __all__ = [
     "flat_ceiling",
     "point_on_plane",
     "rays",
+    "refine_centres",
 ]
 
 
@@ -342,3 +343,67 @@ def flat_ceiling(distance_m: float) -> CeilingPlane:
 def point_on_plane(u: float, v: float, K, plane: CeilingPlane) -> tuple[float, float, float] | None:
     """Where the ray through pixel (u, v) meets ``plane``: camera-frame point [m], or None if it does not."""
     return rays([u], [v], K, plane)[0][1]
+
+
+def refine_centres(rgb, centres, radii) -> np.ndarray:
+    """Sub-pixel beacon centres, as :func:`~omniloc.vision.detect` reports them with ``refine_centre=True``.
+
+    Each centre moves from its blob centroid to the coverage-weighted centre of
+    the beacon's outer disk: edge pixels weigh by how much of them the disk
+    covers, told by their chroma between the ring's and the ceiling's. This is
+    free of the pixel-grid quantisation of a thresholded blob.
+
+    Parameters
+    ----------
+    rgb : ndarray (H, W, 3) uint8
+        Colour image, RGB order. Not modified.
+    centres : array_like (N, 2)
+        The beacons' blob centroids (u, v) [pixels], e.g. ``BeaconBlobs.u``, ``.v``.
+    radii : array_like (N, 2)
+        Radius of each beacon's outer disk and of the disk inside it [pixels]
+        (``BeaconBlobs.radii_px[:2]``, ``Detection.radii_px[:2]``).
+
+    Returns
+    -------
+    ndarray (N, 2) float64
+        The refined (u, v) [pixels]; a beacon whose edge gives no estimate (its
+        ring too thin, its edge off the image or not brighter in chroma than the
+        ceiling) keeps its centroid.
+
+    Raises
+    ------
+    ValueError
+        For an image that is not (H, W, 3) uint8, or ``centres`` / ``radii`` that are
+        not finite (N, 2) arrays of the same length with radii > 0.
+    """
+    from .segmentation import check_rgb
+
+    rgb = check_rgb(rgb)
+    uv = _rows_of_two("centres", centres)
+    r = _rows_of_two("radii", radii)
+    if uv.shape[0] != r.shape[0]:
+        raise InputError(f"radii: expected one row per centre ({uv.shape[0]}), got {r.shape[0]}")
+    if not np.all(r > 0):
+        raise InputError(f"radii: expected radii > 0 [pixels], got {r.tolist()}")
+    n = uv.shape[0]
+    # the array types detect hands the kernel: float64 C-contiguous and writable
+    u_c, v_c = uv[:, 0].copy(), uv[:, 1].copy()
+    u_out, v_out = u_c.copy(), v_c.copy()
+    if n:
+        _centre._refine_centres(rgb, n, u_c, v_c, r, u_out, v_out)
+    return np.stack([u_out, v_out], axis=1)
+
+
+def _rows_of_two(name: str, value) -> np.ndarray:
+    """``value`` as a finite float64 (N, 2) C-contiguous array; InputError naming ``name`` otherwise."""
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected rows of two numbers, got {value!r}") from None
+    if arr.size == 0:
+        return np.empty((0, 2))
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise InputError(f"{name}: expected an (N, 2) array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}: expected finite values, got {arr.tolist()}")
+    return np.ascontiguousarray(arr)

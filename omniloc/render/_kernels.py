@@ -69,9 +69,10 @@ TABLE_SCALE = 4096.0
 #: The beacons' disks: radii (B, R) [m], nrings (B,), ring_rgb (B, R, 3) uint8, largest disk first;
 #: ceiling (3,) float, the colour around them.
 Disks = namedtuple("Disks", ["radii", "nrings", "ring_rgb", "ceiling"])
-#: The room in one frame: M (3, 3) = R_world_camera @ inv(K); c (3,) camera centre [m]; lo, hi (3,)
-#: the room box [m]; templates (6, 3 W) uint8 rows of each face's colour.
-RoomView = namedtuple("RoomView", ["M", "c", "lo", "hi", "templates"])
+#: The room in one frame: M (3, 3) = R_world_camera @ inv(K); T (4, 4) T_world_camera, whose last
+#: column is the camera centre [m]; lo, hi (3,) the room box [m]; templates (6, 3 W) uint8 rows of
+#: each face's colour.
+RoomView = namedtuple("RoomView", ["M", "T", "lo", "hi", "templates"])
 #: The beacons in one frame: bbox (B, 4) rows [v0, v1) and columns [u0, u1); centre_px (B, 2) projected
 #: centres and scale (2,) ceiling metres per pixel (upright camera); G (B, 3, 3) pixel-to-ceiling
 #: homographies relative to each beacon centre; upright: the camera's z axis is the world's.
@@ -212,9 +213,18 @@ def _splitmix64(x):
 # --------------------------------------------------------------------------- row sets
 #
 # A frame's rows are cut into interleaved sets (rows k, k + n, ...) that threads claim one
-# at a time from a shared counter (:func:`_render_parallel`), so every set holds its share
-# of the beacon-heavy rows and a thread that starts late finds the rest done; ``work``
-# (2,) int64 holds the next set to claim and the number of sets done.
+# at a time from a shared counter, so every set holds its share of the beacon-heavy rows and
+# a thread that starts late finds the rest done. ``sets`` = (work, n, wait, calls): ``work`` (2,)
+# int64 holds the next set to claim and the number of sets done, ``n`` the number of sets
+# (1: the whole frame in one), ``wait`` whether the thread waits for the sets other threads
+# have claimed before it returns (the calling thread does), and ``calls`` the number of
+# threads a threaded frame starts (a call that finds every set claimed returns at once).
+# Every row kernel runs
+#
+#     v = _claim_row(sets, H, _NONE)
+#     while v < H:
+#         ... row v ...
+#         v = _claim_row(sets, H, v)
 
 
 def _work_pointer(context, builder, signature, args):
@@ -250,10 +260,29 @@ def _load(typingctx, array, index):
 
 
 @njit
-def _wait_sets(work, n):
-    """Return once all ``n`` row sets are done (the calling thread's last step, when none is left to claim)."""
-    while _load(work, 1) < n:
-        pass
+def _claim_row(sets, H, v):
+    """The row this thread renders after row ``v`` (-1: its first) of a frame of ``H`` rows; H when none is left.
+
+    The next row of v's set if it has one; else v's set is done, and the first row of the
+    next unclaimed set. With none left to claim, a thread that waits (``sets[2]``) returns
+    only once every set is done, so the frame is whole when the calling thread returns.
+    """
+    work, n, wait, _ = sets
+    if v >= 0:
+        v += n
+        if v < H:
+            return v
+        _fetch_add(work, 1)
+    k = _fetch_add(work, 0)
+    while k < n:
+        if k < H:
+            return k
+        _fetch_add(work, 1)  # a set past the last row is empty: done at once
+        k = _fetch_add(work, 0)
+    if wait:
+        while _load(work, 1) < n:
+            pass
+    return H
 
 
 # --------------------------------------------------------------------------- geometry
@@ -355,14 +384,27 @@ def _to_u8(x):
 # faster and the first compile 3-8 times slower (20 s serial, 55 s threaded).
 
 
+#: Where _background_row's scratch holds the faces of the runs (the break points come first).
+_FACES = 16
+
+
+@njit
+def _run_stop(breaks, k, nb, W):
+    """End column (exclusive) of run k of a row of W columns cut at the nb sorted ``breaks``."""
+    if k == nb:
+        return W
+    stop = np.int64(math.ceil(breaks[k]))
+    return stop if stop < W else W
+
+
 @njit
 def _background_row(flat, depth, v, W, ray, box, templates, scratch):
     """Fill row v of ``flat`` (H, 3 W) uint8 and ``depth`` (H, W) float32 with the walls, floor and ceiling.
 
     The rays of the row are ``e + u f`` with ``ray`` = (e, f) (world directions, third
     camera coordinate 1); ``box`` = (alo, ahi) the room's bounds minus the camera
-    centre; ``templates`` (6, 3 W) the faces' colour rows; ``scratch`` = (breaks (16,)
-    float, faces (16,) int64). Returns the ceiling's columns [ceil0, ceil1).
+    centre; ``templates`` (6, 3 W) the faces' colour rows; ``scratch`` (32,) float: the
+    break points, then the face of each run. Returns the ceiling's columns [ceil0, ceil1).
     When the ceiling's depth is the same along the row (an upright camera), the
     whole row is first filled with the ceiling in two full-width loops and only
     the other faces' runs are written over it: the runs' short loops, not the
@@ -371,21 +413,21 @@ def _background_row(flat, depth, v, W, ray, box, templates, scratch):
     """
     e, f = ray
     alo, ahi = box
-    breaks, faces = scratch
-    nb = _row_breaks(alo, ahi, e, f, W, breaks)
+    nb = _row_breaks(alo, ahi, e, f, W, scratch)
     ceil0 = W
     ceil1 = 0
     start = 0
     for k in range(nb + 1):  # the face of each run between the break points (-1: an empty run)
-        stop = W if k == nb else min(int(math.ceil(breaks[k])), W)
-        faces[k] = -1
+        stop = _run_stop(scratch, k, nb, W)
+        face = -1
         if stop > start:
             m = 0.5 * (start + stop - 1)
-            faces[k] = _exit_face(alo, ahi, (e[0] + m * f[0], e[1] + m * f[1], e[2] + m * f[2]))
-            if faces[k] == CEILING:
-                ceil0 = min(ceil0, start)
-                ceil1 = max(ceil1, stop)
+            face = _exit_face(alo, ahi, (e[0] + m * f[0], e[1] + m * f[1], e[2] + m * f[2]))
+            if face == CEILING:
+                ceil0 = start if start < ceil0 else ceil0
+                ceil1 = stop if stop > ceil1 else ceil1
             start = stop
+        scratch[_FACES + k] = face
     prefill = ceil1 > ceil0 and f[2] == 0.0
     if prefill:
         z = np.float32(ahi[2] / e[2])
@@ -395,10 +437,10 @@ def _background_row(flat, depth, v, W, ray, box, templates, scratch):
             flat[v, i] = templates[CEILING, i]
     start = 0
     for k in range(nb + 1):
-        face = faces[k]
+        face = np.int64(scratch[_FACES + k])
         if face < 0:
             continue
-        stop = W if k == nb else min(int(math.ceil(breaks[k])), W)
+        stop = _run_stop(scratch, k, nb, W)
         if not (prefill and face == CEILING):
             axis = face // 2
             a = ahi[axis] if face % 2 else alo[axis]
@@ -590,7 +632,7 @@ def _upright_beacon_row(flat, v, cols, b, band, disks):
         cr = ring_rgb[b, k, 0]
         cg = ring_rgb[b, k, 1]
         cb = ring_rgb[b, k, 2]
-        for u in range(max(u0, int(math.ceil(ub - half))), min(u1, int(math.floor(ub + half)) + 1)):
+        for u in range(max(u0, math.ceil(ub - half)), min(u1, math.floor(ub + half) + 1)):
             flat[v, 3 * u] = cr
             flat[v, 3 * u + 1] = cg
             flat[v, 3 * u + 2] = cb
@@ -602,15 +644,12 @@ def _upright_beacon_row(flat, v, cols, b, band, disks):
         outer = math.sqrt(a2) / sx + _BAND_EPS
         c2 = (Rk - h) * (Rk - h) - qy2
         ychords = _chord(Rk, qy - hy, Rk + 1.0) + _chord(Rk, qy + hy, Rk + 1.0)
-        if Rk > h and c2 > 0.0:
-            inner = math.sqrt(c2) / sx - _BAND_EPS
-            _edge_band(flat, v, (max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub - inner)) + 1)),
-                       b, k, band, disks, ychords)
-            _edge_band(flat, v, (max(u0, int(math.ceil(ub + inner))), min(u1, int(math.floor(ub + outer)) + 1)),
-                       b, k, band, disks, ychords)
-        else:  # one band across the whole chord
-            _edge_band(flat, v, (max(u0, int(math.ceil(ub - outer))), min(u1, int(math.floor(ub + outer)) + 1)),
-                       b, k, band, disks, ychords)
+        two = Rk > h and c2 > 0.0  # a band each side of the solid chord, else one across the whole chord
+        inner = math.sqrt(c2) / sx - _BAND_EPS if two else 0.0
+        for side in range(2 if two else 1):
+            left = ub - outer if side == 0 else ub + inner
+            right = (ub - inner if side == 0 else ub + outer) if two else ub + outer
+            _edge_band(flat, v, (max(u0, math.ceil(left)), min(u1, math.floor(right) + 1)), b, k, band, disks, ychords)
 
 
 @njit
@@ -695,7 +734,8 @@ def _noise_row(flat, depth, v, W, table, off, col_x, dv, p):
     for j in range(np.uint64(3 * W)):
         s_ = (kv * col_x[j]) * np.float32(flat[v, j]) + b5
         s_ = s_ + (c0 + c1 * s_) * np.float32(table[oc + j])
-        flat[v, j] = np.uint8(min(max(np.int32(s_), 0), 255))  # (negative s_ truncates to 0 as well)
+        x = np.int32(s_)  # (negative s_ truncates to 0 as well)
+        flat[v, j] = np.uint8(0 if x < 0 else (255 if x > 255 else x))
     # depth: z + dk z^2 n, quantised to q, dropped (0) where the dropout deviate is below inv_thr
     od = off + np.uint64(3 * W)
     oi = off + np.uint64(4 * W)
@@ -720,33 +760,31 @@ def _noise_setup(noise, W):
     column factor of every byte; ncy: the principal point's row [px].
     """
     noisy = noise.shape[0] == N_PARAMS
-    par = np.zeros(N_PARAMS)
-    if noisy:  # element by element: a slice assignment would compile numba's shape-mismatch message
-        for i in range(N_PARAMS):
-            par[i] = noise[i]
-    q = par[N_QUANTUM] if par[N_QUANTUM] > 0.0 else 2.0**-20  # no quantum: round to ~1 um
     # gain, gx, gy, vignetting, black, sd0, sd1, depth coefficient, 1 / quantum, quantum, dropout threshold
-    p = (par[N_GAIN], par[N_GX], par[N_GY], par[N_VIG], par[N_BLACK], par[N_SD0], par[N_SD1],
-         par[N_DEPTH_K], 1.0 / q, q, par[N_INVALID])
-    # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2) times each channel's
-    # white-balance gain, for each byte of a row
+    p = (0.0,) * 11
+    ncy = 0.0
     col_x = np.empty(3 * W if noisy else 0, dtype=np.float32)
-    for u in range(col_x.shape[0] // 3):
-        du = u - par[N_CX]
-        x = (1.0 + par[N_GX] * du) * (1.0 - par[N_VIG] * du * du)
-        col_x[3 * u] = np.float32(x * par[N_WB_R])
-        col_x[3 * u + 1] = np.float32(x * par[N_WB_G])
-        col_x[3 * u + 2] = np.float32(x * par[N_WB_B])
-    return noisy, p, col_x, par[N_CY]
+    if noisy:
+        q = noise[N_QUANTUM] if noise[N_QUANTUM] > 0.0 else 2.0**-20  # no quantum: round to ~1 um
+        p = (noise[N_GAIN], noise[N_GX], noise[N_GY], noise[N_VIG], noise[N_BLACK], noise[N_SD0], noise[N_SD1],
+             noise[N_DEPTH_K], 1.0 / q, q, noise[N_INVALID])
+        ncy = noise[N_CY]
+        # the illumination's column factor X(du) = (1 + gx du) (1 - vig du^2) times each channel's
+        # white-balance gain, for each byte of a row
+        for u in range(W):
+            du = u - noise[N_CX]
+            x = (1.0 + noise[N_GX] * du) * (1.0 - noise[N_VIG] * du * du)
+            col_x[3 * u] = np.float32(x * noise[N_WB_R])
+            col_x[3 * u + 1] = np.float32(x * noise[N_WB_G])
+            col_x[3 * u + 2] = np.float32(x * noise[N_WB_B])
+    return noisy, p, col_x, ncy
 
 
 @njit
 def _render_rows(sets, rgb, depth, room, beacons, disks, noise):
-    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32, one claimed row set after another.
+    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32, the rows :func:`_claim_row` gives out.
 
-    ``sets`` = (work, n, wait): the shared counters (see "row sets"), the number of
-    interleaved row sets (1: all rows in one) and whether to wait, before returning,
-    for the sets other threads have claimed (the calling thread does).
+    ``sets`` = (work, n, wait, calls), see "row sets".
     ``room`` RoomView, ``beacons`` BeaconView, ``disks`` Disks, ``noise`` NoiseInput,
     each as a named or a plain tuple in field order (all arrays contiguous).
     Everything that allocates runs before the first claim, so a claimed set is always done.
@@ -758,43 +796,38 @@ def _render_rows(sets, rgb, depth, room, beacons, disks, noise):
     H, W = depth.shape
     flat = rgb.reshape(H, W * 3)
     M = room.M
-    c = room.c
+    c = (room.T[0, 3], room.T[1, 3], room.T[2, 3])
     lo = room.lo
     hi = room.hi
     f = (M[0, 0], M[1, 0], M[2, 0])
     box = ((lo[0] - c[0], lo[1] - c[1], lo[2] - c[2]), (hi[0] - c[0], hi[1] - c[1], hi[2] - c[2]))
     B = beacons.bbox.shape[0]
-    scratch = (np.empty(16), np.empty(16, np.int64))
+    scratch = np.empty(2 * _FACES)
     table = noise.table
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
-    span = np.uint64(max(table.shape[0] - 5 * W, 1))
-    work, n, wait = sets
-    k = _fetch_add(work, 0)
-    while k < n:
-        for v in range(k, H, n):
-            e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
-            cols = _background_row(flat, depth, v, W, (e, f), box, room.templates, scratch)
-            if B > 0:
-                _beacons_row(flat, v, cols, beacons, disks)
-            if noisy:
-                # this row's window into the table of normal deviates
-                off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
-                _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
-        _fetch_add(work, 1)
-        k = _fetch_add(work, 0)
-    if wait:
-        _wait_sets(work, n)
+    span = np.uint64(table.shape[0] - 5 * W if table.shape[0] > 5 * W else 1)
+    v = _claim_row(sets, H, _NONE)
+    while v < H:
+        e = (M[0, 1] * v + M[0, 2], M[1, 1] * v + M[1, 2], M[2, 1] * v + M[2, 2])
+        cols = _background_row(flat, depth, v, W, (e, f), box, room.templates, scratch)
+        if B > 0:
+            _beacons_row(flat, v, cols, beacons, disks)
+        if noisy:
+            # this row's window into the table of normal deviates
+            off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
+            _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
+        v = _claim_row(sets, H, v)
 
 
 @njit(parallel=True)
 def _render_parallel(sets, rgb, depth, room, beacons, disks, noise):
     """:func:`_render_rows` on numba's threads: each claims row sets until none is left.
 
-    ``sets`` = (work, n, False), typed as the serial call's (work, 1, True), so the
-    threads run the one compiled :func:`_render_rows`; this wrapper adds only the
-    thread launch to compile.
+    ``sets`` = (work, n, False, calls), typed as the serial call's (work, 1, True, 1), so
+    the threads run the one compiled :func:`_render_rows`; this wrapper adds only the
+    thread launch to compile. ``calls`` (one per thread) calls share the n sets.
     """
-    for _ in prange(sets[1]):
+    for _ in prange(sets[3]):
         _render_rows(sets, rgb, depth, room, beacons, disks, noise)
 
 
@@ -806,7 +839,7 @@ def _noise_image(rgb, depth, noise, key, table):
     noisy, p, col_x, ncy = _noise_setup(noise, W)
     if not noisy:
         return
-    span = np.uint64(max(table.shape[0] - 5 * W, 1))
+    span = np.uint64(table.shape[0] - 5 * W if table.shape[0] > 5 * W else 1)
     for v in range(H):
         off = _splitmix64(key + np.uint64(v) * _GOLDEN) % span
         _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
@@ -816,34 +849,35 @@ def _noise_image(rgb, depth, noise, key, table):
 def _pixel_box(out, vmin, vmax, umin, umax, height, width):
     """Write into ``out`` (4,) the rows [v0, v1) and columns [u0, u1) within 2 px of the extent
     [vmin, vmax] x [umin, umax] [px], clipped to the image; ``out`` is left as it is when that is empty."""
-    v0 = max(math.floor(vmin - 2.0), 0.0)
-    v1 = min(math.ceil(vmax + 2.0) + 1.0, float(height))
-    u0 = max(math.floor(umin - 2.0), 0.0)
-    u1 = min(math.ceil(umax + 2.0) + 1.0, float(width))
+    v0 = max(np.floor(vmin - 2.0), 0.0)
+    v1 = min(np.ceil(vmax + 2.0) + 1.0, np.float64(height))
+    u0 = max(np.floor(umin - 2.0), 0.0)
+    u1 = min(np.ceil(umax + 2.0) + 1.0, np.float64(width))
     if v1 > v0 and u1 > u0:
-        out[0] = int(v0)
-        out[1] = int(v1)
-        out[2] = int(u0)
-        out[3] = int(u1)
+        out[0] = np.int64(v0)
+        out[1] = np.int64(v1)
+        out[2] = np.int64(u0)
+        out[3] = np.int64(u1)
 
 @njit
-def _beacon_setup(M, R, c, cam, ceiling_z, centres, outer_radii, polygon):
+def _beacon_setup(out, M, T, cam, ceiling_z, centres, outer_radii, polygon):
     """Per-beacon image bounding boxes and ceiling parametrisations for one camera pose.
 
-    Returns ``bbox`` (B, 4) int64 rows [v0, v1) and columns [u0, u1) that hold every
-    pixel touching the beacon (empty when it is out of view), ``centre_px`` (B, 2)
-    its projected centre (upright camera) and ``G`` (B, 3, 3) the homography from
-    pixel (u, v, 1) to ceiling coordinates relative to the beacon centre [m].
-    ``M`` (3, 3) = R_world_camera @ inv(K), ``R`` (3, 3) and ``c`` (3,) [m] the camera's rotation and
-    optical centre, ``cam`` = (K (3, 3), (width, height) [px]); the beacons' ``centres`` (B, 2) [m] and
+    Writes into ``out`` = (bbox, centre_px, G), zeros from the caller: ``bbox`` (B, 4) int64
+    rows [v0, v1) and columns [u0, u1) that hold every pixel touching the beacon (empty
+    when it is out of view), ``centre_px`` (B, 2) its projected centre (upright camera)
+    and ``G`` (B, 3, 3) the homography from pixel (u, v, 1) to ceiling coordinates
+    relative to the beacon centre [m].
+    ``M`` (3, 3) = R_world_camera @ inv(K), ``T`` (4, 4) T_world_camera (the camera's rotation R and
+    optical centre c [m]), ``cam`` = (K (3, 3), (width, height) [px]); the beacons' ``centres`` (B, 2) [m] and
     ``outer_radii`` (B,) [m] on the ceiling at ``ceiling_z`` [m]; ``polygon`` (N, 2) is a unit polygon
     circumscribing the unit circle.
     """
     K, (width, height) = cam
+    bbox, centre_px, G = out
+    R = T  # its upper left 3 x 3
+    c = (T[0, 3], T[1, 3], T[2, 3])
     B = centres.shape[0]
-    bbox = np.zeros((B, 4), dtype=np.int64)
-    centre_px = np.zeros((B, 2))
-    G = np.zeros((B, 3, 3))
     a = ceiling_z - c[2]
     for b in range(B):
         bx = centres[b, 0]
@@ -890,31 +924,20 @@ def _beacon_setup(M, R, c, cam, ceiling_z, centres, outer_radii, polygon):
             continue
         # a pixel touches the disk's image only if its centre is within 1/sqrt(2) px of it
         _pixel_box(bbox[b], vmin, vmax, umin, umax, height, width)
-    return bbox, centre_px, G
 
 
 @njit
-def _camera_pose(pose, T_robot_camera, Kinv):
-    """T_world_camera (4, 4) for a robot pose (x, y, theta) and M = R_world_camera @ inv(K)."""
+def _camera_pose(pose, T_robot_camera, Kinv, T, M):
+    """Write T_world_camera into ``T`` (4, 4) for a robot pose (x, y, theta) and M = R_world_camera @ inv(K)
+    into ``M`` (3, 3); both zeros from the caller."""
     ct = math.cos(pose[2])
     st = math.sin(pose[2])
-    T_wr = np.zeros((4, 4))  # (written entry by entry: np.array of nested lists compiles far longer)
-    T_wr[0, 0] = ct
-    T_wr[0, 1] = -st
-    T_wr[0, 3] = pose[0]
-    T_wr[1, 0] = st
-    T_wr[1, 1] = ct
-    T_wr[1, 3] = pose[1]
-    T_wr[2, 2] = 1.0
-    T_wr[3, 3] = 1.0
-    T = np.zeros((4, 4))
+    T_wr = (ct, -st, 0.0, pose[0], st, ct, 0.0, pose[1], 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
     for i in range(4):
         for j in range(4):
             for k in range(4):
-                T[i, j] += T_wr[i, k] * T_robot_camera[k, j]
-    M = np.zeros((3, 3))
+                T[i, j] += T_wr[4 * i + k] * T_robot_camera[k, j]
     for i in range(3):
         for j in range(3):
             for k in range(3):
                 M[i, j] += T[i, k] * Kinv[k, j]
-    return T, M

@@ -28,8 +28,8 @@ from numba import prange
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _fetch_add, _noise_row, _noise_setup,
-                       _pixel_box, _pixel_colour, _quad_area, _splitmix64, _wait_sets)
+from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _claim_row, _noise_row, _noise_setup,
+                       _pixel_box, _pixel_colour, _quad_area, _splitmix64)
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
 LensRays = namedtuple("LensRays", ["centres", "corners"])
@@ -428,9 +428,8 @@ def object_boxes(R, c, objects, cam):
 
 @njit
 def render_rows(sets, rgb, depth, view, scene, lens, noise):
-    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens, one claimed row set after another.
-
-    ``sets`` = (work, n, wait) as in :func:`omniloc.render._kernels._render_rows`.
+    """Fill rgb (H, W, 3) uint8 and depth (H, W) float32 through the lens, the rows
+    :func:`omniloc.render._kernels._claim_row` gives out (``sets`` = (work, n, wait, calls), see there).
 
     ``view`` LensView, ``scene`` LensScene, ``lens`` LensRays, ``noise`` _kernels.NoiseInput,
     each a named or a plain tuple in field order (see _kernels); the same camera model
@@ -445,32 +444,27 @@ def render_rows(sets, rgb, depth, view, scene, lens, noise):
     faces = np.empty(W, np.int64)
     emit = np.zeros(W, np.int64)
     noisy, p, col_x, ncy = _noise_setup(noise.params, W)
-    span = np.uint64(max(noise.table.shape[0] - 5 * W, 1))
-    work, n, wait = sets
-    k = _fetch_add(work, 0)
-    while k < n:
-        for v in range(k, H, n):
-            _background(flat, depth, v, view, scene, lens, faces)
-            if scene.objects.shape[0] > 0:
-                _objects(flat, depth, v, view, scene, lens, faces, emit)
-            if view.bbox.shape[0] > 0:
-                _beacons(flat, v, view, scene, lens, faces)
-            if noisy:
-                off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
-                _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
-            for u in range(W):  # lamps saturate the sensor whatever the exposure
-                if emit[u]:
-                    flat[v, 3 * u] = 255
-                    flat[v, 3 * u + 1] = 255
-                    flat[v, 3 * u + 2] = 255
-        _fetch_add(work, 1)
-        k = _fetch_add(work, 0)
-    if wait:
-        _wait_sets(work, n)
+    span = np.uint64(noise.table.shape[0] - 5 * W if noise.table.shape[0] > 5 * W else 1)
+    v = _claim_row(sets, H, _NONE)
+    while v < H:
+        _background(flat, depth, v, view, scene, lens, faces)
+        if scene.objects.shape[0] > 0:
+            _objects(flat, depth, v, view, scene, lens, faces, emit)
+        if view.bbox.shape[0] > 0:
+            _beacons(flat, v, view, scene, lens, faces)
+        if noisy:
+            off = _splitmix64(noise.key + np.uint64(v) * _GOLDEN) % span
+            _noise_row(flat, depth, v, W, noise.table, off, col_x, v - ncy, p)
+        for u in range(W):  # lamps saturate the sensor whatever the exposure
+            if emit[u]:
+                flat[v, 3 * u] = 255
+                flat[v, 3 * u + 1] = 255
+                flat[v, 3 * u + 2] = 255
+        v = _claim_row(sets, H, v)
 
 
 @njit(parallel=True)
 def render_parallel(sets, rgb, depth, view, scene, lens, noise):
-    """:func:`render_rows` on numba's threads, claiming row sets (see ``_kernels._render_parallel``)."""
-    for _ in prange(sets[1]):
+    """:func:`render_rows` on numba's threads, one call per thread (see ``_kernels._render_parallel``)."""
+    for _ in prange(sets[3]):
         render_rows(sets, rgb, depth, view, scene, lens, noise)

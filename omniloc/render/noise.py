@@ -161,6 +161,17 @@ class NoiseProfile:
                 raise InputError(f"NoiseProfile.{name}: must be in [0, 1), got {getattr(self, name)!r}")
         if not 0 <= self.crosstalk <= 1:
             raise InputError(f"NoiseProfile.crosstalk: must be in [0, 1], got {self.crosstalk!r}")
+        # derived once: a profile is immutable, and render() asks for these on every frame
+        values = tuple(getattr(self, f.name) for f in fields(self))
+        object.__setattr__(self, "_hash", hash(values))
+        object.__setattr__(self, "_exact", all(getattr(self, f.name) == f.default for f in fields(self)
+                                               if f.name != "name"))
+        object.__setattr__(self, "_effects", bool(self.wb_gain_sd or self.exposure_sd or self.exposure_time_s
+                                                  or self.jpeg_quality or self.depth_holes or self.flying_pixels))
+
+    def __hash__(self) -> int:
+        """The hash of the field values (as the dataclass's own), computed once."""
+        return self._hash
 
     def _check_effects(self):
         for name in ("drift_seed", "jpeg_quality"):
@@ -183,13 +194,12 @@ class NoiseProfile:
     @property
     def is_exact(self) -> bool:
         """True when the profile changes nothing (exact colours and depth)."""
-        return all(getattr(self, f.name) == f.default for f in fields(self) if f.name != "name")
+        return self._exact
 
     @property
     def has_effects(self) -> bool:
         """True when any camera effect of :mod:`omniloc.render.effects` is switched on."""
-        return bool(self.wb_gain_sd or self.exposure_sd or self.exposure_time_s or self.jpeg_quality
-                    or self.depth_holes or self.flying_pixels)
+        return self._effects
 
 
 #: Exact colours and exact depth.

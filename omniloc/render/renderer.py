@@ -38,7 +38,7 @@ SIDE_WALL_RGB = (170, 170, 170)  # the walls y = +-width / 2
 DISK_RGB = {1: (255, 0, 0), 2: (0, 255, 0), 3: (0, 0, 255)}
 
 _POLYGON_SIDES = 32
-#: Row sets of a threaded frame (see _kernels._render_parallel).
+#: Row sets of a threaded frame (see "row sets" in _kernels).
 _ROW_CHUNKS = 8
 #: Frames of at least this many pixels use numba's threads by default with any threading
 #: layer; smaller ones only with TBB, where a busy machine cannot make the frame wait for a
@@ -227,7 +227,8 @@ def _polygon() -> np.ndarray:
 _EMPTY = np.zeros(0)
 _NO_TABLE = np.zeros(1, dtype=np.int16)
 _CEILING = np.array(CEILING_RGB, dtype=float)
-for _a in (_NO_TABLE, _CEILING):
+_NO_BLUR = np.zeros(1)  # the sub-frame times of a frame without motion blur
+for _a in (_NO_TABLE, _CEILING, _NO_BLUR):
     _a.setflags(write=False)
 
 
@@ -425,10 +426,17 @@ def _check_inputs(world, pose, camera) -> tuple:
     return p, camera, (centres, radii, rings, colours, outer, lo, hi, objects)
 
 
+def _camera_pose(camera, pose) -> tuple[np.ndarray, np.ndarray]:
+    """(T_world_camera (4, 4), M = R_world_camera @ inv(K)) of ``camera`` at robot pose ``pose``."""
+    T = np.zeros((4, 4))
+    M = np.zeros((3, 3))
+    _kernels._camera_pose(pose, camera.T_robot_camera, _camera_of(camera)[1], T, M)
+    return T, M
+
+
 def _camera_in_room(world, camera, p) -> tuple[np.ndarray, np.ndarray]:
     """(T_world_camera (4, 4), M = R_world_camera @ inv(K)) at robot pose ``p``; the optical centre must be in the room."""
-    _, Kinv, _ = _camera_of(camera)
-    T, M = _kernels._camera_pose(p, camera.T_robot_camera, Kinv)
+    T, M = _camera_pose(camera, p)
     room = world.room
     cx, cy, cz = T[0, 3], T[1, 3], T[2, 3]
     if not (abs(cx) < room.length / 2 and abs(cy) < room.width / 2 and 0.0 < cz < room.height):
@@ -530,10 +538,10 @@ def _check_velocity(velocity) -> tuple[float, float, float]:
 def _blur_offsets(profile, velocity, camera, world, cz) -> np.ndarray:
     """Sub-frame times of the motion blur (one: no blur)."""
     if velocity is None:
-        return np.zeros(1)
+        return _NO_BLUR
     v = _check_velocity(velocity)
     if not profile.exposure_time_s or not any(v):
-        return np.zeros(1)
+        return _NO_BLUR
     pixels_per_m = float(camera.K[0, 0]) / max(world.room.height - cz, 1e-3)
     radius = math.hypot(camera.width / 2, camera.height / 2)
     return effects.blur_offsets(v, profile.exposure_time_s, pixels_per_m, radius)
@@ -541,7 +549,6 @@ def _blur_offsets(profile, velocity, camera, world, cz) -> np.ndarray:
 
 def _motion_blurred(camera, world, pose, velocity, offsets, scene, threads) -> tuple[np.ndarray, np.ndarray]:
     """Clean frame averaged over the sub-frame poses (those inside the room); depth of the middle one."""
-    _, Kinv, _ = _camera_of(camera)
     clean = (_EMPTY, np.uint64(0), _NO_TABLE)
     total = np.zeros((camera.height, camera.width, 3))
     count = 0
@@ -549,7 +556,7 @@ def _motion_blurred(camera, world, pose, velocity, offsets, scene, threads) -> t
     for i, q in enumerate(effects.blur_poses(pose, _check_velocity(velocity), offsets)):
         if not world.room.contains(q[0], q[1]):
             continue
-        T, M = _kernels._camera_pose(q, camera.T_robot_camera, Kinv)
+        T, M = _camera_pose(camera, q)
         if not 0.0 < T[2, 3] < world.room.height:
             continue
         rgb_i, depth_i = _draw(camera, world, T, M, scene, clean, threads)
@@ -572,10 +579,13 @@ def _after_effects(profile, rgb, depth, rng) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(rgb), np.ascontiguousarray(depth, dtype=np.float32)
 
 
-def _row_sets(n: int) -> tuple:
-    """The ``sets`` argument of the row kernels: fresh counters, ``n`` row sets, and whether the
-    caller waits for the others' sets (the serial call, n = 1, does; numba's threads end together)."""
-    return np.zeros(2, np.int64), n, n == 1
+def _row_sets(threads: bool) -> tuple:
+    """The ``sets`` argument of the row kernels (see "row sets" in _kernels): fresh counters, the
+    number of row sets, whether the caller waits for the others' sets (the serial call does;
+    numba's threads end together) and the number of calls (one per numba thread)."""
+    if threads:
+        return np.zeros(2, np.int64), _ROW_CHUNKS, False, min(_ROW_CHUNKS, numba.get_num_threads())
+    return np.zeros(2, np.int64), 1, True, 1
 
 
 def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> None:
@@ -586,19 +596,19 @@ def _render_pinhole(rgb, depth, camera, world, T, M, scene, noise, threads) -> N
     cz = T[2, 3]
     a = world.room.height - cz
     scale = np.array([a / K[0, 0], a / K[1, 1]])
-    R = np.ascontiguousarray(T[:3, :3])
-    c = np.ascontiguousarray(T[:3, 3])
-    bbox, centre_px, G = _kernels._beacon_setup(M, R, c, (K, (camera.width, camera.height)), world.room.height,
-                                                centres, outer, _polygon())
+    B = len(centres)
+    bbox, centre_px, G = np.zeros((B, 4), np.int64), np.zeros((B, 2)), np.zeros((B, 3, 3))
+    _kernels._beacon_setup((bbox, centre_px, G), M, T, (K, (camera.width, camera.height)), world.room.height,
+                           centres, outer, _polygon())
     # plain tuples in the named tuples' field order: numba types them faster (see _kernels)
-    room = tuple(_kernels.RoomView(M, c, lo, hi, templates))
+    room = tuple(_kernels.RoomView(M, T, lo, hi, templates))
     beacons = tuple(_kernels.BeaconView(bbox, centre_px, scale, G, upright))
     disks = tuple(_kernels.Disks(radii, rings, colours, ceiling))
     noise_in = tuple(_kernels.NoiseInput(*noise))
     if threads:
-        _kernels._render_parallel(_row_sets(_ROW_CHUNKS), rgb, depth, room, beacons, disks, noise_in)
+        _kernels._render_parallel(_row_sets(True), rgb, depth, room, beacons, disks, noise_in)
     else:
-        _kernels._render_rows(_row_sets(1), rgb, depth, room, beacons, disks, noise_in)
+        _kernels._render_rows(_row_sets(False), rgb, depth, room, beacons, disks, noise_in)
 
 
 def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
@@ -616,6 +626,6 @@ def _render_lens(rgb, depth, camera, world, T, scene, noise, threads) -> None:
     lens_scene = tuple(_lens.LensScene(lo, hi, templates, centres, radii, rings, colours, ceiling, objects))
     noise_in = tuple(_kernels.NoiseInput(*noise))
     if threads:
-        _lens.render_parallel(_row_sets(_ROW_CHUNKS), rgb, depth, view, lens_scene, tuple(rays), noise_in)
+        _lens.render_parallel(_row_sets(True), rgb, depth, view, lens_scene, tuple(rays), noise_in)
     else:
-        _lens.render_rows(_row_sets(1), rgb, depth, view, lens_scene, tuple(rays), noise_in)
+        _lens.render_rows(_row_sets(False), rgb, depth, view, lens_scene, tuple(rays), noise_in)

@@ -326,6 +326,47 @@ def test_threaded_and_serial_kernels_agree():
         render(WORLD, pose, parallel="yes")
 
 
+@pytest.mark.parametrize("H, n", [(7, 1), (7, 3), (3, 8), (480, 8)])
+def test_row_claims_give_every_row_once(H, n):
+    """Threads taking turns at _claim_row get every row of the frame exactly once, sets past the
+    last row count as done, and a waiting thread returns only when every set is done."""
+    work = np.zeros(2, np.int64)
+    sets = (work, n, False, 2)
+    rows = {0: [], 1: []}
+    current = {0: int(_kernels._NONE), 1: int(_kernels._NONE)}
+    live = [0, 1]
+    turn = 0
+    while live:
+        t = live[turn % len(live)]
+        v = _kernels._claim_row(sets, H, current[t])
+        if v == H:
+            live.remove(t)
+        else:
+            rows[t].append(v)
+            current[t] = v
+        turn += 1
+    assert sorted(rows[0] + rows[1]) == list(range(H))
+    for t in (0, 1):  # a thread walks each of its sets in steps of n
+        assert all(b - a == n or b % n != a % n for a, b in zip(rows[t], rows[t][1:]))
+    assert work[0] >= n and work[1] == n
+    # the calling thread's call (wait=True) on a finished frame returns at once
+    assert _kernels._claim_row((work, n, True, 1), H, int(_kernels._NONE)) == H
+
+
+def test_noise_profile_derived_flags_follow_its_fields():
+    from dataclasses import fields, replace
+
+    from omniloc.render.noise import HARSH, NONE, REALISTIC
+
+    for profile in (NONE, REALISTIC, HARSH, replace(REALISTIC, gain=0.5), replace(NONE, name="other")):
+        assert hash(profile) == hash(tuple(getattr(profile, f.name) for f in fields(profile)))
+        assert profile.is_exact == all(getattr(profile, f.name) == f.default for f in fields(profile)
+                                       if f.name != "name")
+    assert NONE.is_exact and replace(NONE, name="other").is_exact and not replace(NONE, gain=0.5).is_exact
+    assert HARSH.has_effects and not REALISTIC.has_effects and replace(REALISTIC, jpeg_quality=80).has_effects
+    assert replace(REALISTIC, gain=0.92) == REALISTIC and hash(replace(REALISTIC, gain=0.92)) == hash(REALISTIC)
+
+
 def test_default_thread_policy(monkeypatch):
     from omniloc import _jit
     from omniloc.render import renderer

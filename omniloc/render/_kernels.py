@@ -788,6 +788,12 @@ def _render_rows(sets, rgb, depth, room, beacons, disks, noise):
     ``room`` RoomView, ``beacons`` BeaconView, ``disks`` Disks, ``noise`` NoiseInput,
     each as a named or a plain tuple in field order (all arrays contiguous).
     Everything that allocates runs before the first claim, so a claimed set is always done.
+
+    The GIL. The row kernels release it (so a second Python thread, such as the
+    simulation's detector, runs beside them), and a thread that releases it must wait
+    to take it back until the other thread lets go. The per-frame kernels that take
+    microseconds (:func:`_camera_pose`, :func:`_beacon_setup`, the lens's boxes) keep
+    it: one hand-over per frame, not three.
     """
     room = RoomView(*room)
     beacons = BeaconView(*beacons)
@@ -859,7 +865,7 @@ def _pixel_box(out, vmin, vmax, umin, umax, height, width):
         out[2] = np.int64(u0)
         out[3] = np.int64(u1)
 
-@njit
+@njit(nogil=False)  # microseconds: keeping the GIL spares a wait to take it back (see _render_rows)
 def _beacon_setup(out, M, T, cam, ceiling_z, centres, outer_radii, polygon):
     """Per-beacon image bounding boxes and ceiling parametrisations for one camera pose.
 
@@ -926,7 +932,7 @@ def _beacon_setup(out, M, T, cam, ceiling_z, centres, outer_radii, polygon):
         _pixel_box(bbox[b], vmin, vmax, umin, umax, height, width)
 
 
-@njit
+@njit(nogil=False)  # microseconds: keeping the GIL spares a wait to take it back (see _render_rows)
 def _camera_pose(pose, T_robot_camera, Kinv, T, M):
     """Write T_world_camera into ``T`` (4, 4) for a robot pose (x, y, theta) and M = R_world_camera @ inv(K)
     into ``M`` (3, 3); both zeros from the caller."""

@@ -5,8 +5,8 @@ On the same rendered 640 x 480 frames (default world, random poses, noise
 frame of:
 
 - omniloc ``detect`` with depth (segmentation, blobs, grouping, decoding,
-  sub-pixel centres, ceiling-plane fit, ranges), the same with the depth pass
-  on every 4th row, and without depth;
+  sub-pixel centres, ceiling-plane fit, ranges) by default, with ``parallel=True``
+  and ``parallel=False``, with the depth pass on every 4th row, and without depth;
 - OpenCV: three ``cv2.inRange`` plus three ``cv2.connectedComponentsWithStats``,
   with the default algorithm and with ``cv2.CCL_BBDT``, with 1 and 2 threads
   (segmentation and blobs only: no grouping, no depth);
@@ -14,7 +14,8 @@ frame of:
 - ``find_blobs`` alone against ``cv2.connectedComponentsWithStats`` on the same mask;
 
 and the ratio of omniloc to the fastest OpenCV configuration. The pipelines
-take turns frame by frame, so on a busy machine they all see the same load.
+take turns frame by frame, in a shuffled order, so on a busy machine they all see
+the same load and none always runs just after the same other one.
 The JIT compile time is measured in a fresh subprocess with an empty numba
 cache. The same stages as a pytest-benchmark suite: ``pytest benchmarks/ --benchmark-only``.
 
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import random
 import subprocess
 import sys
 import tempfile
@@ -52,18 +54,21 @@ def median_ms(fn, items, rounds: int) -> float:
     return interleaved_ms({"": fn}, items, rounds)[""]
 
 
-def interleaved_ms(fns: dict, items, rounds: int) -> dict:
+def interleaved_ms(fns: dict, items, rounds: int, seed: int = 0) -> dict:
     """Median time [ms] of one call of each function in ``fns`` on each item, the functions
-    taking turns on every item (in rotating order), so that all of them see the same load
-    of a busy machine and the same share of cold caches.
+    taking turns on every item in an order shuffled afresh for each item (seeded), so that
+    all of them see the same load of a busy machine and each is as often the first on an
+    item, or the next after any other, as the rest: a fixed cycle would always run the same
+    function right after the same other one (an OpenCV pipeline that sweeps the caches, say),
+    and bias its time.
     A function may be given as (setup, fn): ``setup()`` runs untimed before each call."""
     times = {name: [] for name in fns}
-    names = list(fns)
-    turn = 0
+    order = list(fns)
+    rng = random.Random(seed)
     for _ in range(rounds):
         for item in items:
-            turn += 1  # rotate who goes first: the first call on a frame finds it out of cache
-            for name in names[turn % len(names):] + names[:turn % len(names)]:
+            rng.shuffle(order)
+            for name in order:
                 fn = fns[name]
                 setup, call = fn if isinstance(fn, tuple) else (None, fn)
                 if setup is not None:
@@ -163,7 +168,9 @@ def main(argv=None) -> int:
         cv2 = None
     fns = {
         "omniloc detect (with depth)": lambda f: detect(f.rgb, f.depth, K),
-        "omniloc detect (with depth, helper thread: parallel=True)": lambda f: detect(f.rgb, f.depth, K, parallel=True),
+        "omniloc detect (with depth, parallel=True: a helper thread)": lambda f: detect(f.rgb, f.depth, K, parallel=True),
+        "omniloc detect (with depth, parallel=False: as the default)": lambda f: detect(f.rgb, f.depth, K,
+                                                                                      parallel=False),
         "omniloc detect (with depth, depth_row_step=4)": lambda f: detect(f.rgb, f.depth, K, depth_row_step=4),
         "omniloc detect (no depth)": lambda f: detect(f.rgb, None, K),
     }

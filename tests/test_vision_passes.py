@@ -1,5 +1,5 @@
 """The detector's tasks: one compiled signature per kernel whatever the input arrays, and the
-helper thread that runs one task beside the caller's (``omniloc.vision._passes``)."""
+helper thread that runs tasks beside the caller's (``omniloc.vision._passes``)."""
 
 import threading
 
@@ -56,8 +56,10 @@ def test_read_only_views_share_the_data():
 def test_beside_runs_both_tasks_on_either_path():
     for threads in (False, True):
         out = []
-        _passes.beside(threads, out.append, ("own",), out.append, ("other",))
-        assert sorted(out) == ["other", "own"]
+        _passes.beside(threads, out.append, ("own",), [(out.append, ("other",)), (out.append, ("third",))])
+        assert sorted(out) == ["other", "own", "third"]
+        if not threads:
+            assert out == ["own", "other", "third"]  # in order on the calling thread
 
 
 def test_beside_gives_the_other_task_to_the_helper_thread():
@@ -72,7 +74,7 @@ def test_beside_gives_the_other_task_to_the_helper_thread():
         seen["own"] = threading.get_ident()
         started.wait(5.0)  # the helper takes the other task meanwhile
 
-    _passes.beside(True, own, (), other, ())
+    _passes.beside(True, own, (), [(other, ())])
     assert seen["own"] == threading.get_ident() != seen["other"]
 
 
@@ -81,8 +83,8 @@ def test_the_caller_runs_the_other_task_when_the_helper_is_taken():
     assert helper.busy.acquire(blocking=False)  # another caller holds the helper
     try:
         where = []
-        _passes.beside(True, lambda: None, (), lambda: where.append(threading.get_ident()), ())
-        assert where == [threading.get_ident()]
+        _passes.beside(True, lambda: None, (), [(lambda: where.append(threading.get_ident()), ())] * 2)
+        assert where == [threading.get_ident()] * 2
     finally:
         helper.busy.release()
 
@@ -94,15 +96,15 @@ def test_a_failing_task_raises_in_the_caller_after_both_ended():
         raise ValueError("the other task failed")
 
     with pytest.raises(ValueError, match="the other task failed"):
-        _passes.beside(True, lambda: done.append("own"), (), fail, ())
+        _passes.beside(True, lambda: done.append("own"), (), [(fail, ())])
     assert done == ["own"]
     with pytest.raises(ValueError, match="the other task failed"):
-        _passes.beside(False, lambda: done.append("own"), (), fail, ())
+        _passes.beside(False, lambda: done.append("own"), (), [(fail, ())])
     with pytest.raises(KeyError):
-        _passes.beside(True, lambda: {}["x"], (), lambda: done.append("other"), ())
+        _passes.beside(True, lambda: {}["x"], (), [(lambda: done.append("other"), ())])
     assert done[-1] == "other"  # the helper is free again and ended its task
     out = []
-    _passes.beside(True, out.append, (1,), out.append, (2,))
+    _passes.beside(True, out.append, (1,), [(out.append, (2,))])
     assert sorted(out) == [1, 2]
 
 
@@ -111,3 +113,59 @@ def test_side_pays_follows_the_option_and_the_thread_budget():
 
     assert _passes.side_pays(False) is _passes.side_pays(None) is False
     assert _passes.side_pays(True) is (numba.get_num_threads() > 1)
+
+
+def test_the_caller_runs_the_tasks_the_helper_has_not_started():
+    where = {}
+    started, release = threading.Event(), threading.Event()
+
+    def first():  # the helper's: held until the caller has run the others
+        where[0] = threading.get_ident()
+        started.set()
+        assert release.wait(5.0)
+
+    def other(i):
+        where[i] = threading.get_ident()
+        if i == 3:
+            release.set()
+
+    def own():
+        assert started.wait(5.0)
+
+    _passes.beside(True, own, (), [(first, ()), (other, (1,)), (other, (2,)), (other, (3,))])
+    me = threading.get_ident()
+    assert where[0] != me and where[1] == where[2] == where[3] == me
+
+
+def test_row_shares_cover_every_row_once():
+    for n in (0, 1, 3, 30, 31):
+        for threads in (False, True):
+            shares = _passes.row_shares(n, threads)
+            assert len(shares) == (max(1, min(_passes.SHARES, n)) if threads else 1)
+            assert shares[0][0] == 0 and shares[-1][1] == n
+            assert all(a[1] == b[0] for a, b in zip(shares, shares[1:]))
+
+
+def test_detect_gives_the_same_bits_when_the_helper_sums_depth_shares(monkeypatch):
+    # the helper must take a share of the depth sums while the caller runs the blob pass
+    # (whatever numba's thread count: the helper is a Python thread)
+    rgb, depth = _frame()
+    want = detect(rgb, depth, K, parallel=False)
+    sums, blob_pass = _blocks._block_sums_rows, _passes._beacon_pass
+    on_helper = threading.Event()
+
+    def sums_here(*args):
+        if threading.current_thread().name == "omniloc-vision":
+            on_helper.set()
+        return sums(*args)
+
+    def blob_pass_late(*args):
+        on_helper.wait(5.0)
+        return blob_pass(*args)
+
+    monkeypatch.setattr(_passes, "side_pays", lambda parallel: parallel is True)
+    monkeypatch.setattr(_blocks, "_block_sums_rows", sums_here)
+    monkeypatch.setattr(_passes, "_beacon_pass", blob_pass_late)
+    detect(rgb, depth * 0.7, K)  # leaves other sums in the memory the next buffer may reuse
+    assert detect(rgb, depth, K, parallel=True) == want
+    assert on_helper.is_set()

@@ -1,4 +1,4 @@
-"""The detector's blob pass, and the thread that runs a task beside the caller's (private; see ``detect``).
+"""The detector's blob pass, and the thread that runs tasks beside the caller's (private; see ``detect``).
 
 Each task of a frame is one compiled entry point, called from Python and
 compiled once, whichever thread runs it: the blob pass (:func:`_beacon_pass`),
@@ -6,15 +6,16 @@ the depth image's block sums (``_blocks._block_sums_rows``), the start plane
 (``_plane._disk_seed_kernel``), the beacons' sub-pixel centres
 (``_centre._refine_centres``) and the block fit (``_plane._fit_plane_blocks``).
 The kernels release the GIL (``nogil``), so two Python threads run two of them
-at once: :func:`beside` runs one task on a second thread while the calling
-thread runs another. The tasks of a pair read different data and write
-different arrays, and each is the same strict code on either thread, so the
-results are the same bits as on the calling thread alone.
+at once: :func:`beside` runs one task on the calling thread and a list of
+others on a second thread. The tasks read different data and write different
+arrays (the depth sums go in :func:`row_shares`, each share its own block rows),
+and each is the same strict code on either thread, so the results are the same
+bits as on the calling thread alone.
 
-The calling thread never waits for a helper that has not started: when it is
-done with its own task and the helper has not yet taken the other, it runs
-that one itself. So a pair costs at most about what the two tasks cost one
-after the other, however busy the machine.
+The calling thread never waits for a task the helper has not started: when it
+is done with its own, it runs the tasks the helper has not claimed, then waits
+only for the one the helper is running. So a pair costs at most about what the
+tasks cost one after the other, plus the rest of the one share the helper holds.
 
 A kernel cannot hand back arrays of a size it finds out into buffers the
 caller made, so the beacons go into buffers of :data:`MAX_BEACONS` rows; the
@@ -66,24 +67,60 @@ def side_pays(parallel) -> bool:
     return parallel is True and numba.get_num_threads() > 1
 
 
-class _Task:
-    """One call ``fn(*args)``, taken by whichever thread claims it first."""
+#: Shares the helper thread's depth task is cut into, so that a helper the scheduler holds up
+#: keeps at most one share while the calling thread runs the others.
+SHARES = 4
 
-    __slots__ = ("fn", "args", "taken", "lock", "done", "error")
 
-    def __init__(self, fn, args):
-        self.fn, self.args = fn, args
-        self.taken = False
+def row_shares(n_rows: int, threads: bool) -> list:
+    """Ranges (start, stop) of ``n_rows`` rows in :data:`SHARES` shares with ``threads``, else one."""
+    k = max(1, min(SHARES if threads else 1, n_rows))
+    return [(i * n_rows // k, (i + 1) * n_rows // k) for i in range(k)]
+
+
+class _Batch:
+    """Calls ``fn(*args)`` of a list, each taken by whichever thread claims it first."""
+
+    __slots__ = ("tasks", "next", "lock", "running", "idle", "error")
+
+    def __init__(self, tasks):
+        self.tasks = tasks
+        self.next = 0  # the first task nobody has claimed
         self.lock = threading.Lock()
-        self.done = threading.Event()
+        self.running = 0  # claimed by the helper and not yet ended
+        self.idle = threading.Event()  # set while the helper runs none
+        self.idle.set()
         self.error = None
 
-    def claim(self) -> bool:
+    def claim(self, helper: bool):
+        """The next unclaimed task (fn, args), or None when every one is claimed."""
         with self.lock:
-            if self.taken:
-                return False
-            self.taken = True
-            return True
+            if self.next == len(self.tasks):
+                return None
+            task = self.tasks[self.next]
+            self.next += 1
+            if helper:
+                self.running += 1
+                self.idle.clear()
+            return task
+
+    def run(self, helper: bool) -> None:
+        """Claim and run tasks until none is left; keep the first exception for the caller."""
+        while True:
+            task = self.claim(helper)
+            if task is None:
+                return
+            try:
+                task[0](*task[1])
+            except BaseException as exc:  # the caller raises it
+                if self.error is None:
+                    self.error = exc
+            finally:
+                if helper:
+                    with self.lock:
+                        self.running -= 1
+                        if self.running == 0:
+                            self.idle.set()
 
 
 class _Helper:
@@ -91,7 +128,7 @@ class _Helper:
 
     def __init__(self):
         self.queue = queue.SimpleQueue()
-        self.busy = threading.Lock()  # one pair at a time; other callers run both tasks themselves
+        self.busy = threading.Lock()  # one batch at a time; other callers run every task themselves
         self.thread = None
 
     def start(self):
@@ -101,13 +138,7 @@ class _Helper:
 
     def _work(self):
         while True:
-            task = self.queue.get()
-            if task.claim():
-                try:
-                    task.fn(*task.args)
-                except BaseException as exc:  # the caller raises it
-                    task.error = exc
-                task.done.set()
+            self.queue.get().run(helper=True)
 
 
 _HELPER = _Helper()
@@ -122,31 +153,32 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_reset_after_fork)
 
 
-def beside(threads: bool, own, own_args, other, other_args) -> None:
-    """``own(*own_args)`` on the calling thread and ``other(*other_args)`` beside it on the helper
-    thread when ``threads`` (see :func:`side_pays`), else both here; returns when both are done.
+def beside(threads: bool, own, own_args, tasks) -> None:
+    """``own(*own_args)`` on the calling thread and the calls ``fn(*args)`` of ``tasks`` (a
+    sequence of (fn, args)) beside it on the helper thread when ``threads`` (see
+    :func:`side_pays`), else all here in order; returns when all are done.
 
-    The calling thread runs ``other`` itself when the helper has not started it by the time
-    ``own`` is done, or when another caller has the helper. An exception of either is raised
-    here, after both have ended.
+    The helper takes the tasks one at a time in order; the calling thread, when done with
+    ``own``, runs those the helper has not started (all of them when another caller has
+    the helper), then waits only for the one the helper is running. An exception of any
+    is raised here, after all have ended.
     """
     helper = _HELPER
     if not threads or not helper.busy.acquire(blocking=False):
         own(*own_args)
-        other(*other_args)
+        for fn, args in tasks:
+            fn(*args)
         return
     try:
-        task = _Task(other, other_args)
+        batch = _Batch(tasks)
         helper.start()
-        helper.queue.put(task)
+        helper.queue.put(batch)
         try:
             own(*own_args)
         finally:
-            if task.claim():
-                other(*other_args)
-            else:
-                task.done.wait()
-        if task.error is not None:
-            raise task.error
+            batch.run(helper=False)
+            batch.idle.wait()
+        if batch.error is not None:
+            raise batch.error
     finally:
         helper.busy.release()

@@ -315,11 +315,11 @@ def _find_beacons(frame: _Frame, opts: DetectOptions, threads: bool) -> tuple:
     rgb, sums = frame.rgb, frame.sums
     rows, rows_plain, count = _beacon_buffers(max(opts.grouping.rings))
     rule = opts._kernel_rule(rgb)
+    depth_args = (frame.depth, frame.xs_col32, frame.ys_row, int(opts.depth_row_step), BLOCK_PX, sums)
     _passes.beside(threads, _passes._beacon_pass,
                    (rgb, rule, int(opts.sample_step), int(opts.tile_px), opts._group_rules, rows_plain, count),
-                   _blocks._block_sums_rows,
-                   (frame.depth, frame.xs_col32, frame.ys_row, int(opts.depth_row_step), BLOCK_PX, sums, 0,
-                    sums.shape[0]))
+                   [(_blocks._block_sums_rows, (*depth_args, by0, by1))
+                    for by0, by1 in _passes.row_shares(sums.shape[0], threads)])
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: group again with arrays of their size
         h, w = rgb.shape[:2]
@@ -345,7 +345,7 @@ def _centres_and_plane(frame: _Frame, rows, n: int, opts: DetectOptions, threads
     if seed_ok:  # the centres beside the block fit grown from the disks' plane
         fit = []
         _passes.beside(threads and refine, _fit_blocks, (frame.sums, coef, scale, minv, fit),
-                       _refine, (refine, rgb, n, u_c, v_c, radii, u_r, v_r))
+                       [(_refine, (refine, rgb, n, u_c, v_c, radii, u_r, v_r))])
         coef, used, ok = fit[0]
         plane = _plane_of(coef, scale, used, ok)
     elif refine:

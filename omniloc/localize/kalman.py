@@ -91,17 +91,17 @@ def pose_update(x, P, z, R, gate):
             d2 += y[i] * Sinv[i, j] * y[j]
     if d2 > gate:
         return False
-    K = np.zeros((n, 3))  # K = P H' S^-1 = P[:, :3] S^-1
+    K = np.empty((n, 3))  # K = P H' S^-1 = P[:, :3] S^-1
     for i in range(n):
         for j in range(3):
             K[i, j] = P[i, 0] * Sinv[0, j] + P[i, 1] * Sinv[1, j] + P[i, 2] * Sinv[2, j]
     for i in range(n):
         x[i] += K[i, 0] * y[0] + K[i, 1] * y[1] + K[i, 2] * y[2]
     x[2] = wrap_angle_kernel(x[2])
-    AP = P.copy()  # A P = P - K P[:3, :]
+    AP = np.empty((n, n))  # A P = P - K P[:3, :]
     for i in range(n):
         for j in range(n):
-            AP[i, j] -= K[i, 0] * P[0, j] + K[i, 1] * P[1, j] + K[i, 2] * P[2, j]
+            AP[i, j] = P[i, j] - (K[i, 0] * P[0, j] + K[i, 1] * P[1, j] + K[i, 2] * P[2, j])
     for i in range(n):  # P = AP A' + K R K' = AP - AP[:, :3] K' + K R K'
         for j in range(n):
             v = AP[i, j] - (AP[i, 0] * K[j, 0] + AP[i, 1] * K[j, 1] + AP[i, 2] * K[j, 2])

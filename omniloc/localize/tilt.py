@@ -116,36 +116,36 @@ def up_kernel(normals, weights, reference, cos_max, used):
         Standard error of ``up`` about each horizontal axis [rad] (NaN with fewer than two normals).
     """
     n = normals.shape[0]
-    ref = reference.copy()
-    acc = np.zeros(3)
-    now = np.zeros(n, dtype=np.bool_)
-    used[:] = False
+    r0, r1, r2 = reference[0], reference[1], reference[2]  # the current reference
+    for i in range(n):
+        used[i] = False
     n_used = 0
     for _ in range(2):
-        rn = math.sqrt(ref[0] ** 2 + ref[1] ** 2 + ref[2] ** 2)
-        acc[:] = 0.0
+        rn = math.sqrt(r0 ** 2 + r1 ** 2 + r2 ** 2)
+        a0 = a1 = a2 = 0.0
         cnt = 0
         for i in range(n):
-            now[i] = False
-            if weights[i] > 0:
+            if _accepted(normals, weights, i, r0, r1, r2, rn, cos_max):
                 nn = math.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
-                d = (normals[i, 0] * ref[0] + normals[i, 1] * ref[1] + normals[i, 2] * ref[2]) / rn
-                if d >= cos_max * nn:
-                    for k in range(3):
-                        acc[k] += weights[i] * normals[i, k] / nn
-                    cnt += 1
-                    now[i] = True
-        if cnt == 0:
+                a0 += weights[i] * normals[i, 0] / nn
+                a1 += weights[i] * normals[i, 1] / nn
+                a2 += weights[i] * normals[i, 2] / nn
+                cnt += 1
+        if cnt == 0:  # keep the previous pass's normals and mean
             break
         n_used = cnt
-        used[:] = now
-        ref[:] = acc
-    up = np.full(3, np.nan)
+        for i in range(n):  # the same test again: the accepted normals, without a buffer
+            used[i] = _accepted(normals, weights, i, r0, r1, r2, rn, cos_max)
+        r0, r1, r2 = a0, a1, a2
+    up = np.empty(3)
     if n_used == 0:
+        for k in range(3):
+            up[k] = np.nan
         return 0, up, np.nan
-    un = math.sqrt(ref[0] ** 2 + ref[1] ** 2 + ref[2] ** 2)
-    for k in range(3):
-        up[k] = ref[k] / un
+    un = math.sqrt(r0 ** 2 + r1 ** 2 + r2 ** 2)
+    up[0] = r0 / un
+    up[1] = r1 / un
+    up[2] = r2 / un
     if n_used < 2:
         return n_used, up, np.nan
     wsum = 0.0
@@ -164,6 +164,17 @@ def up_kernel(normals, weights, reference, cos_max, used):
     n_eff = wsum * wsum / w2
     # per-axis variance of one normal ~ spread * n_eff / (n_eff - 1) / 2; of the mean: that / n_eff
     return n_used, up, math.sqrt(spread / (2.0 * max(n_eff - 1.0, 1e-9)))
+
+
+@njit(inline="always")
+def _accepted(normals, weights, i, r0, r1, r2, rn, cos_max) -> bool:
+    """Whether :func:`up_kernel`'s gate accepts normal ``i`` about the reference (r0, r1, r2) of
+    length ``rn``: a weight > 0 and an angle to the reference of at most ``acos(cos_max)``."""
+    if not weights[i] > 0:
+        return False
+    nn = math.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
+    d = (normals[i, 0] * r0 + normals[i, 1] * r1 + normals[i, 2] * r2) / rn
+    return d >= cos_max * nn
 
 
 def plane_normal(points_camera) -> np.ndarray:

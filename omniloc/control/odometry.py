@@ -24,7 +24,7 @@ from ..errors import InputError
 __all__ = ["Odometry", "dead_reckon"]
 
 
-@njit
+@njit(inline="always")  # typed into each caller: no compile of its own
 def _wheel_arc_step(x, y, th, B, d0, d1, d2):
     """Pose (x, y, th) moved by wheel rotations (d0, d1, d2) [rad]: B maps them to the body displacement."""
     dx = B[0, 0] * d0 + B[0, 1] * d1 + B[0, 2] * d2

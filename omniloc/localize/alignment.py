@@ -215,7 +215,7 @@ def _refine(s, q, p, L, max_iter):
     return p, cov, e
 
 
-@njit
+@njit(inline="always")  # typed into each caller: no compile of its own
 def refine_kernel(s, q, L, p, max_iter, cov, e):
     """Compiled core of :func:`refine_alignment` (no validation). Gauss-Newton for (x, y, theta) in place in ``p``; covariance into ``cov``, residuals into ``e``.
 
@@ -272,7 +272,7 @@ def refine_kernel(s, q, L, p, max_iter, cov, e):
     return it
 
 
-@njit
+@njit(inline="always")  # typed into each caller: no compile of its own
 def _residuals_into(s, q, p, e):
     c = math.cos(p[2])
     sn = math.sin(p[2])

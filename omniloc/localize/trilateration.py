@@ -274,7 +274,7 @@ def _linear_start(a0: np.ndarray, d: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.linalg.solve(MtW @ M, MtW @ rhs)
 
 
-@njit
+@njit(inline="always")  # typed into each caller: no compile of its own
 def _range_gradient(px, py, ax, ay):
     """Range |p - a| [m] and its gradient with respect to p (a unit vector; zero at p = a)."""
     dx = px - ax

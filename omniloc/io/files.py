@@ -39,6 +39,10 @@ __all__ = [
 ]
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: zlib level of the PNGs written here: 1 writes a 16-bit depth image in about a fifth of the time
+#: of Pillow's default 6 and an RGB frame in two thirds, for files about 5-10 % larger (a recorded
+#: sequence writes two PNGs a frame); any level decodes to the same pixels.
+PNG_COMPRESS_LEVEL = 1
 _CAMERA_KEYS = {"width", "height", "K", "depth_scale", "distortion", "T_robot_camera", "T_world_camera"}
 
 
@@ -116,7 +120,7 @@ def write_rgb(path, rgb) -> None:
         raise ImageFileError(f"{path}: expected an H x W x 3 uint8 array, got shape {rgb.shape} dtype {rgb.dtype}")
     check_output(path, str(path))
     with atomic_path(path) as tmp:
-        Image.fromarray(np.ascontiguousarray(rgb)).save(tmp, format="PNG")
+        Image.fromarray(np.ascontiguousarray(rgb)).save(tmp, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
 
 
 def read_rgb(path) -> np.ndarray:
@@ -189,7 +193,7 @@ def write_depth(path, depth_m, depth_scale: float = 0.001) -> None:
                 f"(at most {65535 * depth_scale:g} m)"
             )
         with atomic_path(path) as tmp:
-            Image.fromarray(units.astype(np.uint16)).save(tmp, format="PNG")
+            Image.fromarray(units.astype(np.uint16)).save(tmp, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
     else:
         raise ImageFileError(f"{path}: depth files must end in .png (16-bit) or .npy (float32 metres)")
 

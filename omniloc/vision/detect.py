@@ -84,10 +84,12 @@ class DetectOptions:
         sub-pixel centres beside the ceiling-plane fit, on two threads (the
         calling thread and one helper, when the process may use more than one
         thread, ``numba.set_num_threads``); the calling thread runs a task
-        itself when the helper has not started it in time. None (default) or
-        False: everything on the calling thread, which a sub-millisecond frame
-        loses little by, and nothing when the machine is busy. The detections
-        are the same either way.
+        itself when the helper has not started it in time (the depth sums go
+        in shares, so it takes the rest of them). None (default) or False:
+        everything on the calling thread, which a sub-millisecond frame loses
+        little by, and nothing when the machine is busy: there a helper that
+        the scheduler holds up while it holds the GIL can make a frame wait a
+        time slice of the scheduler. The detections are the same either way.
     """
 
     # Colour and grouping defaults come from their own parameter classes, so they live in one place.

@@ -71,7 +71,7 @@ def test_a_users_numba_cache_dir_holds_the_cache_and_the_default_is_in_the_packa
     tag = [p.name for p in cache.iterdir()]
     assert len(tag) == 1 and tag[0].startswith("omniloc-")
     names = {p.name.rsplit("-", 1)[0] for p in (cache / tag[0]).iterdir()}
-    assert {"omniloc.control.motors", "omniloc.control.odometry"} <= names
+    assert {"omniloc.control.motors", "omniloc.geometry.arc"} <= names  # the drive and its callee
     assert not (root / "omniloc" / "__pycache__" / "numba").exists()
     _probe(root, None)
     assert any((root / "omniloc" / "__pycache__" / "numba").rglob("*.nbi"))

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ._plane import _normal_solve, _row_interval
+from ._plane import _normal_solve, _row_interval, _zeros
 
 
 @njit(inline="always")
@@ -62,11 +62,10 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
     circle (radius ``r_out`` around the blob centroid ``(u0, v0)``) weighs
     (chroma - ceiling chroma) / (ring chroma - ceiling chroma), clipped to
     [0, 1]; the ring chroma is a plane fitted over the ring's interior (so an
-    illumination gradient does not bias it, :func:`_ring_plane`) and the ceiling
-    chroma the mean just outside (:func:`_ceiling_chroma`). Pixels well inside
-    weigh 1 and are counted row by row in closed form (:func:`_edge_centre`). The
-    weighted centroid is the centre of the disk's area, free of the pixel-grid
-    quantisation of a thresholded blob.
+    illumination gradient does not bias it) and the ceiling chroma the mean
+    just outside (:func:`_ring_and_ceiling`). Pixels well inside weigh 1 and are
+    counted row by row in closed form. The weighted centroid is the centre of
+    the disk's area, free of the pixel-grid quantisation of a thresholded blob.
     """
     h = rgb.shape[0]
     w = rgb.shape[1]
@@ -80,80 +79,9 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
     in2, edge2, bg2, lo2 = rho_in * rho_in, rho_edge * rho_edge, rho_bg * rho_bg, ring_lo * ring_lo
     ya = max(0, int(math.floor(v0 - rho_bg)))
     yb = min(h - 1, int(math.ceil(v0 + rho_bg)))
-    plane, n_ring = _ring_plane(flat, u0, v0, ya, yb, in2, lo2)
-    bg, n_bg = _ceiling_chroma(flat, u0, v0, ya, yb, edge2, bg2)
-    if n_ring < 3.0 or n_bg == 0:
+    plane, bgf, ok = _ring_and_ceiling(flat, u0, v0, ya, yb, (in2, edge2, bg2, lo2))
+    if not ok:
         return u0, v0, False
-    return _edge_centre(flat, u0, v0, ya, yb, in2, edge2, plane, bg / n_bg)
-
-
-@njit
-def _ring_plane(flat, u0, v0, ya, yb, in2, lo2):
-    """The ring's chroma as a plane c0 + c1 dx + c2 dy (dx = x - u0, dy = y - v0) fitted over
-    its interior, the pixels of rows ya..yb of ``flat`` (H, 3 W) between the radii
-    sqrt(lo2) and sqrt(in2) around (u0, v0); (plane (3,), pixels). The sums of positions
-    are closed forms per row segment and those of chroma exact integers; a singular fit
-    gives the flat plane at the mean chroma."""
-    w = flat.shape[1] // 3
-    s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = 0.0
-    for y in range(ya, yb + 1):
-        dy = y - v0
-        dy2 = dy * dy
-        oa, ob = _row_interval(u0, in2, dy2, w)
-        ia, ib = _row_interval(u0, lo2, dy2, w)
-        if ib < ia:
-            ia, ib = ob + 1, ob  # no hole in this row: one segment
-        for x0, x1 in ((oa, min(ia - 1, ob)), (max(ib + 1, oa), ob)):
-            if x1 < x0:
-                continue
-            n, sdx, sdx2 = _segment_moments(x0, x1, u0)
-            sc, sxc = _chroma_sums(flat, y, x0, x1)
-            s_xx += sdx2
-            s_xy += sdx * dy
-            s_x += sdx
-            s_yy += n * dy2
-            s_y += n * dy
-            s_1 += n
-            r_x += np.float64(sxc) - u0 * np.float64(sc)
-            r_y += dy * np.float64(sc)
-            r_1 += np.float64(sc)
-    plane, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
-    if not ok and s_1 > 0.0:
-        plane[0] = 0.0
-        plane[1] = 0.0
-        plane[2] = r_1 / s_1
-    return plane, s_1
-
-
-@njit
-def _ceiling_chroma(flat, u0, v0, ya, yb, edge2, bg2):
-    """(sum of chroma, pixels) of the ceiling band just outside the edge: the pixels of rows
-    ya..yb of ``flat`` (H, 3 W) between the radii sqrt(edge2) and sqrt(bg2) around (u0, v0)."""
-    w = flat.shape[1] // 3
-    bg = 0
-    n_bg = 0
-    for y in range(ya, yb + 1):
-        dy = y - v0
-        dy2 = dy * dy
-        ba, bb = _row_interval(u0, bg2, dy2, w)
-        ea, eb = _row_interval(u0, edge2, dy2, w)
-        if eb < ea:
-            ea, eb = bb + 1, bb
-        for x0, x1 in ((ba, min(ea - 1, bb)), (max(eb + 1, ba), bb)):
-            if x1 >= x0:
-                sc, _ = _chroma_sums(flat, y, x0, x1)
-                bg += sc
-                n_bg += x1 - x0 + 1
-    return bg, n_bg
-
-
-@njit
-def _edge_centre(flat, u0, v0, ya, yb, in2, edge2, plane, bgf):
-    """The coverage-weighted centroid (u, v, ok) [pixels] of the disk of radius sqrt(edge2)
-    around (u0, v0) in rows ya..yb of ``flat`` (H, 3 W): weight 1 within sqrt(in2), in
-    closed form, and on the edge band each pixel's chroma above the ceiling's ``bgf`` over
-    the ring's (``plane``, :func:`_ring_plane`) above it, clipped to [0, 1]."""
-    w = flat.shape[1] // 3
     sw = swx = swy = 0.0
     for y in range(ya, yb + 1):
         dy = y - v0
@@ -182,3 +110,58 @@ def _edge_centre(flat, u0, v0, ya, yb, in2, edge2, plane, bgf):
     if not sw > 0.0:
         return u0, v0, False
     return u0 + swx / sw, v0 + swy / sw, True
+
+
+@njit
+def _ring_and_ceiling(flat, u0, v0, ya, yb, radii2):
+    """The ring's chroma as a plane c0 + c1 dx + c2 dy (dx = x - u0, dy = y - v0) fitted over
+    its interior, and the ceiling's mean chroma in the band just outside the edge, from
+    rows ya..yb of ``flat`` (H, 3 W) around (u0, v0); ``radii2`` holds the squared radii
+    (inner edge, outer edge, outer band, inside of the ring) [pixels^2]. Returns
+    (plane (3,), ceiling chroma, ok); not ok when the ring or the band holds too few pixels.
+
+    The plane's sums of positions are closed forms per row segment and its sums of chroma
+    exact integers, so only the edge band costs float work per pixel."""
+    in2, edge2, bg2, lo2 = radii2
+    w = flat.shape[1] // 3
+    s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = 0.0
+    bg = 0
+    n_bg = 0
+    for y in range(ya, yb + 1):
+        dy = y - v0
+        dy2 = dy * dy
+        oa, ob = _row_interval(u0, in2, dy2, w)
+        ia, ib = _row_interval(u0, lo2, dy2, w)
+        if ib < ia:
+            ia, ib = ob + 1, ob  # no hole in this row: one segment
+        for x0, x1 in ((oa, min(ia - 1, ob)), (max(ib + 1, oa), ob)):
+            if x1 < x0:
+                continue
+            n, sdx, sdx2 = _segment_moments(x0, x1, u0)
+            sc, sxc = _chroma_sums(flat, y, x0, x1)
+            s_xx += sdx2
+            s_xy += sdx * dy
+            s_x += sdx
+            s_yy += n * dy2
+            s_y += n * dy
+            s_1 += n
+            r_x += np.float64(sxc) - u0 * np.float64(sc)
+            r_y += dy * np.float64(sc)
+            r_1 += np.float64(sc)
+        ba, bb = _row_interval(u0, bg2, dy2, w)
+        ea, eb = _row_interval(u0, edge2, dy2, w)
+        if eb < ea:
+            ea, eb = bb + 1, bb
+        for x0, x1 in ((ba, min(ea - 1, bb)), (max(eb + 1, ba), bb)):
+            if x1 >= x0:
+                sc, _ = _chroma_sums(flat, y, x0, x1)
+                bg += sc
+                n_bg += x1 - x0 + 1
+    if s_1 < 3.0 or n_bg == 0:
+        return _zeros(3), 0.0, False
+    plane, ok = _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1)
+    if not ok:
+        plane[0] = 0.0
+        plane[1] = 0.0
+        plane[2] = r_1 / s_1
+    return plane, bg / n_bg, True

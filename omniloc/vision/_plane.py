@@ -268,7 +268,7 @@ def _row_interval(u0, t2, dy2, w):
     return max(0, int(math.ceil(u0 - q))), min(w - 1, int(math.floor(u0 + q)))
 
 
-@njit
+@njit(inline="always")
 def _live_blocks(flat):
     """The blocks of ``flat`` (nb, BLOCK_STATS) that hold pixels: (live (n,) their rows of
     ``flat``, means (5, nb), columns < n: each one's pixel count, mean xn, mean yn, mean inverse
@@ -375,22 +375,16 @@ def _disk_plane_kernel(depth, xs_col, ys_row, disks):
     return _disk_plane(depth, xs_col, ys_row, disks)
 
 
-@njit(inline="always", fastmath=_ROW_FASTMATH)
-def _disk_seed(depth, xs_col, ys_row, disks, min_pixels):
+@njit(fastmath=_ROW_FASTMATH)
+def _disk_seed_kernel(depth, xs_col, ys_row, disks, min_pixels):
     """The start of the ceiling-plane fit from the seed disks (:func:`_disk_plane`):
     (coef (3,), pixel spread, inverse normal matrix, ok). Not ok when the disks hold
     fewer than ``min_pixels`` valid depth pixels or their plane is more than 60
     degrees from facing the camera (a wall's normal is near perpendicular to the
-    optical axis)."""
+    optical axis). The block fit that grows it (:func:`_fit_plane_blocks`) is a
+    separate call: strict code linked into a fastmath kernel gave other bits."""
     coef, sigma, _, minv, n, ok = _disk_plane(depth, xs_col, ys_row, disks)
     a, b, c = coef[0], coef[1], coef[2]
     if not (ok and n >= min_pixels and c > 0.0 and 3.0 * c * c >= a * a + b * b):
         return coef, 0.0, minv, False
     return coef, max(sigma, 1e-6 * c + 1e-12), minv, True
-
-
-@njit(fastmath=_ROW_FASTMATH)
-def _disk_seed_kernel(depth, xs_col, ys_row, disks, min_pixels):
-    """:func:`_disk_seed` on its own. The block fit that grows it (:func:`_fit_plane_blocks`)
-    is a separate call: strict code linked into a fastmath kernel gave other bits."""
-    return _disk_seed(depth, xs_col, ys_row, disks, min_pixels)

@@ -3,7 +3,8 @@ tiles that hold them (private; the labelling of the runs is ``_labels``).
 
 A *run* is a maximal horizontal stretch of pixels of one class in one row;
 runs are listed in raster order (row, then first column), as arrays
-(row, x0, x1, cls) and their count n. The images are C-contiguous (H, W, 3)
+(row, x0, x1, cls), all int32 (so that one ``_grow`` serves them all), and their
+count n. The images are C-contiguous (H, W, 3)
 uint8, the masks flat uint8 (see ``_arrays``).
 """
 
@@ -70,7 +71,9 @@ def _mask_runs(flat, words, height, width):
             x0 = _grow(x0, n, need)
             x1 = _grow(x1, n, need)
         n = _mask_row_runs(flat, words, y, width, row, x0, x1, n)
-    cls = np.ones(n, np.uint8)
+    cls = np.empty(n, np.int32)
+    for i in range(n):
+        cls[i] = 1
     return row, x0, x1, cls, n
 
 
@@ -108,28 +111,18 @@ def _seed_tiles(rgb, rule, step, tile, state, queue):
     return qn
 
 
-@njit(inline="always")
-def _coloured(rgb, y, x, rule):
-    return _classify_pixel(rgb[y, x, 0], rgb[y, x, 1], rgb[y, x, 2], rule) != 0
-
-
-
 @njit
-def _row_coloured(rgb, y, x0, x1, rule):
-    """True when any pixel of row y, columns x0..x1 (inclusive), is coloured."""
-    for x in range(x0, x1 + 1):
-        if _coloured(rgb, y, x, rule):
+def _line_coloured(rgb, y, x, dy, dx, n, rule):
+    """True when any of the ``n`` pixels (y + k dy, x + k dx), k = 0 .. n - 1, is coloured:
+    a row (dy = 0, dx = 1), a column (1, 0) or one pixel (n = 1). One kernel for every
+    edge of a tile, so the classifier is compiled into it once."""
+    for k in range(n):
+        yy = y + k * dy
+        xx = x + k * dx
+        if _classify_pixel(rgb[yy, xx, 0], rgb[yy, xx, 1], rgb[yy, xx, 2], rule) != 0:
             return True
     return False
 
-
-@njit
-def _column_coloured(rgb, x, y0, y1, rule):
-    """True when any pixel of column x, rows y0..y1 (inclusive), is coloured."""
-    for y in range(y0, y1 + 1):
-        if _coloured(rgb, y, x, rule):
-            return True
-    return False
 
 @njit
 def _close_tiles(rgb, rule, tile, state, queue, qn):
@@ -140,6 +133,8 @@ def _close_tiles(rgb, rule, tile, state, queue, qn):
     h = rgb.shape[0]
     w = rgb.shape[1]
     nty, ntx = state.shape
+    zero = np.int64(0)  # steps and counts typed int64, not as literals: _line_coloured is compiled once
+    one = np.int64(1)
     qi = 0
     while qi < qn:
         t = queue[qi]
@@ -151,10 +146,10 @@ def _close_tiles(rgb, rule, tile, state, queue, qn):
         ye = min(ys + tile, h) - 1
         xe = min(xs + tile, w) - 1
         # which edges of the tile hold colour (image borders never need a neighbour)
-        top = ty > 0 and _row_coloured(rgb, ys, xs, xe, rule)
-        bottom = ty < nty - 1 and _row_coloured(rgb, ye, xs, xe, rule)
-        left = tx > 0 and _column_coloured(rgb, xs, ys, ye, rule)
-        right = tx < ntx - 1 and _column_coloured(rgb, xe, ys, ye, rule)
+        top = ty > 0 and _line_coloured(rgb, ys, xs, zero, one, xe - xs + 1, rule)
+        bottom = ty < nty - 1 and _line_coloured(rgb, ye, xs, zero, one, xe - xs + 1, rule)
+        left = tx > 0 and _line_coloured(rgb, ys, xs, one, zero, ye - ys + 1, rule)
+        right = tx < ntx - 1 and _line_coloured(rgb, ys, xe, one, zero, ye - ys + 1, rule)
         for dy in range(-1, 2):
             ny = ty + dy
             if ny < 0 or ny >= nty:
@@ -168,7 +163,7 @@ def _close_tiles(rgb, rule, tile, state, queue, qn):
                 elif dx == 0:
                     need = top if dy < 0 else bottom
                 else:
-                    need = _coloured(rgb, ys if dy < 0 else ye, xs if dx < 0 else xe, rule)
+                    need = _line_coloured(rgb, ys if dy < 0 else ye, xs if dx < 0 else xe, zero, zero, one, rule)
                 if need:
                     state[ny, nx] = 1
                     queue[qn] = ny * ntx + nx
@@ -236,7 +231,7 @@ def _encode_tiles(rgb, rule, tile, state):
     row = np.empty(1024, np.int32)
     x0 = np.empty(1024, np.int32)
     x1 = np.empty(1024, np.int32)
-    cls = np.empty(1024, np.uint8)
+    cls = np.empty(1024, np.int32)
     span_s = np.empty(ntx, np.int64)
     span_e = np.empty(ntx, np.int64)
     classes = np.empty((w + 7) // 8 * 8, np.uint8)

@@ -18,7 +18,11 @@ compile of a callee or of one of numba's own functions:
   ``np.arange`` (each a compile of its own per shape type and dtype);
 - one array is copied into another element by element, never as ``a[:] = b``:
   numba compiles the slice assignment's shape check with its error message
-  formatting, more than a whole small kernel.
+  formatting, more than a whole small kernel;
+- a kernel called from one place only is inlined there (``inline="always"``) where that
+  compiles faster: each compiled kernel costs a fixed share and is optimised again inside
+  every kernel that calls it, while an inlined one is copied and typed again at each call
+  (with every helper inlined into it). One called from several places stays its own.
 """
 
 from __future__ import annotations

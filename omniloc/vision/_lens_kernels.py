@@ -10,6 +10,7 @@ import numpy as np
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_jacobian, _distort_point, _undistort_point
+from ..geometry.linalg import sym3_cofactors
 
 #: Least-squares sums per block: n, sx, sy, sxx, sxy, syy, sv, sxv, syv, svv
 #: (x, y the undistorted normalized coordinates, v = 1 / depth).
@@ -177,21 +178,20 @@ def _lens_disk_sums(depth, xs, ys, disks):
 
 
 @njit
-def _normal_matrix(t):
-    """The normal matrix of the sums ``t``: rows and columns (x, y, 1)."""
-    return np.array([[t[3], t[4], t[1]], [t[4], t[5], t[2]], [t[1], t[2], t[0]]])
-
-
-@njit
 def _solve_sums(t):
     """Least-squares plane (a, b, c) of the sums ``t`` (LENS_STATS,), its inverse normal matrix,
-    the per-pixel residual spread [1/m], and ok (False when singular)."""
-    m = _normal_matrix(t)
-    scale = max(abs(t[3]), abs(t[5]), abs(t[0]), 1e-300)
-    if t[0] < 3.0 or abs(np.linalg.det(m / scale)) < 1e-14:
+    the per-pixel residual spread [1/m], and ok (False when singular,
+    ``geometry.linalg.sym3_cofactors``, or fewer than 3 pixels)."""
+    det, c00, c01, c02, c11, c12, c22 = sym3_cofactors(t[3], t[4], t[1], t[5], t[2], t[0])
+    if t[0] < 3.0 or det == 0.0:
         return np.zeros(3), np.zeros((3, 3)), 0.0, False
-    minv = np.linalg.inv(m)
-    sol = minv @ np.array([t[7], t[8], t[6]])
+    minv = np.empty((3, 3))
+    minv[0, 0], minv[0, 1], minv[0, 2] = c00 / det, c01 / det, c02 / det
+    minv[1, 0], minv[1, 1], minv[1, 2] = c01 / det, c11 / det, c12 / det
+    minv[2, 0], minv[2, 1], minv[2, 2] = c02 / det, c12 / det, c22 / det
+    sol = np.empty(3)
+    for r in range(3):
+        sol[r] = minv[r, 0] * t[7] + minv[r, 1] * t[8] + minv[r, 2] * t[6]
     a, b, c = sol[0], sol[1], sol[2]
     # the residual sum of squares, sum (v - a x - b y - c)^2, from the sums
     rss = (t[9] - 2.0 * (a * t[7] + b * t[8] + c * t[6]) + a * a * t[3] + b * b * t[5] + c * c * t[0]

@@ -757,7 +757,7 @@ def _noise_row(flat, depth, v, W, table, off, col_x, dv, p):
         depth[v, u] = zq if (table[oi + u] >= thr and zq > zero) else zero
 
 
-@njit(inline="always")
+@njit(**_INNER)
 def _noise_setup(noise, W):
     """(noisy, p, col_x, ncy) for :func:`_noise_row` from the noise vector (empty: exact) and the image width.
 

@@ -165,8 +165,60 @@ def prune() -> int:
     return gone
 
 
+#: Tag of the cached payloads written here (and part of the index stamp, so that a cache written
+#: in another payload format is never read, only replaced).
+PAYLOAD_FORMAT = "omniloc-lazy-linking-1"
+
+
+def _lazy_library_classes():
+    """numba's JIT code library with its linking bitcode parsed on first use, and the loader that makes one."""
+    import llvmlite.binding as ll
+    from numba.core.codegen import JITCodeLibrary
+
+    class LazyLinkingLibrary(JITCodeLibrary):
+        """A cached kernel's code library whose bitcode for linking into later compiles (numba's
+        "shared module") is kept as bytes and parsed only when a compile in this process links it."""
+
+        @property
+        def _shared_module(self):
+            module = self.__dict__.get("_omniloc_shared")
+            if isinstance(module, bytes):
+                module = self.__dict__["_omniloc_shared"] = ll.parse_bitcode(module)
+            return module
+
+        @_shared_module.setter
+        def _shared_module(self, value):
+            self.__dict__["_omniloc_shared"] = value
+
+    def unserialize(codegen, state, defined):
+        """numba's ``JITCodeLibrary._unserialize`` of an object-code library, with the linking
+        bitcode left unparsed and its defined symbols (``defined``, listed when the kernel was
+        saved) registered with the JIT engine as numba would after parsing it."""
+        name, kind, (object_code, shared_bitcode) = state
+        library = codegen.create_library(name)
+        library.__dict__.pop("_shared_module", None)
+        library.__class__ = LazyLinkingLibrary
+        library.enable_object_caching()
+        library._set_compiled_object(object_code)
+        library._shared_module = shared_bitcode
+        library._finalize_final_module()
+        codegen._engine._defined_symbols |= defined
+        return library
+
+    return JITCodeLibrary, unserialize
+
+
+def _defined_symbols(module) -> frozenset:
+    """The names numba's JIT engine registers for a library's linking module (``_load_defined_symbols``)."""
+    return frozenset(gv.name for values in (module.functions, module.global_variables) for gv in values
+                     if not gv.is_declaration)
+
+
 def _numba_classes():
+    from numba.core import compiler
     from numba.core.caching import CompileResultCacheImpl, FunctionCache, _CacheLocator
+
+    jit_library, unserialize = _lazy_library_classes()
 
     class KeyedLocator(_CacheLocator):
         """numba cache locator: :func:`module_cache_dir`, stamped with :func:`source_key`."""
@@ -181,7 +233,7 @@ def _numba_classes():
             return self._path
 
         def get_source_stamp(self):
-            return source_key(self._module)
+            return f"{source_key(self._module)} {PAYLOAD_FORMAT}"
 
         def get_disambiguator(self):
             return str(self._lineno)
@@ -198,7 +250,31 @@ def _numba_classes():
             return self
 
     class KeyedCacheImpl(CompileResultCacheImpl):
+        """numba's compile-result cache, saving with each kernel the symbols its library defines.
+
+        A warm process then loads a kernel without parsing its linking bitcode and walking every
+        function in it (what numba does to learn those symbols): about two fifths of the load. The
+        bitcode is parsed when a compile links the kernel into another one, as numba would.
+        """
+
         _locator_classes = [KeyedLocator]
+
+        def reduce(self, cres):
+            payload = cres._reduce()
+            return PAYLOAD_FORMAT, payload, _defined_symbols(cres.library._get_module_for_linking())
+
+        def rebuild(self, target_context, data):
+            if not (isinstance(data, tuple) and len(data) == 3 and data[0] == PAYLOAD_FORMAT):
+                return None  # not written here (the index stamp keeps other formats out): compile afresh
+            _, payload, defined = data
+            codegen = target_context.codegen()
+            if payload[0][1] != "object" or codegen._library_class is not jit_library:
+                return compiler.CompileResult._rebuild(target_context, *payload)  # numba's own way
+            codegen.unserialize_library = lambda state: unserialize(codegen, state, defined)
+            try:  # numba holds its compiler lock here: no other load or compile runs meanwhile
+                return compiler.CompileResult._rebuild(target_context, *payload)
+            finally:
+                del codegen.unserialize_library
 
     class KeyedFunctionCache(FunctionCache):
         """numba's function cache in :func:`module_cache_dir`, set up on first use."""

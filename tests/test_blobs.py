@@ -116,6 +116,8 @@ def full_blob_rows(classes):
 
 
 def sparse_blob_rows(rgb, step, tile):
+    rgb = rgb.view()
+    rgb.setflags(write=False)  # read-only, as detect passes frames: the kernel's one compiled signature
     stats, _ = k._detect_blobs(rgb, SegmentationParams().rule(), step, tile)
     rows = set()
     for area, sx, sy, x0, y0, x1, y1, c in stats.tolist():

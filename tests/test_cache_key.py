@@ -2,6 +2,7 @@
 with old machine code, and a user's NUMBA_CACHE_DIR is where the cache goes."""
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -150,3 +151,54 @@ def test_a_kernel_that_cannot_be_cached_runs_with_numba_s_warning(tmp_path, monk
         warnings.simplefilter("always")
         assert kernel(0.0) == 2.0
     assert any(issubclass(w.category, NumbaWarning) and "dynamic globals" in str(w.message) for w in caught)
+
+
+# A kernel loaded from the cache, then linked into a kernel this process compiles (numba parses
+# the cached kernel's linking bitcode only then: omniloc._cache.KeyedCacheImpl).
+LINK_PROBE = textwrap.dedent("""
+    import json, math, sys
+    import numba
+    from omniloc import _compile
+    from omniloc.geometry import arc
+    if sys.argv[1] == "save":
+        value = arc.wrap_angle_kernel(7.0)
+    else:
+        @numba.njit(cache=False)
+        def caller(x):
+            return 2.0 * arc.wrap_angle_kernel(x)
+        value = caller(7.0) / 2.0
+    library = next(iter(arc.wrap_angle_kernel.overloads.values())).library
+    print(json.dumps({"value": value, "hits": sum(arc.wrap_angle_kernel.stats.cache_hits.values()),
+                      "library": type(library).__name__, "compiles": _compile.compiles()}))
+""")
+
+
+def test_a_cached_kernel_loads_without_its_linking_bitcode_and_still_links_into_new_kernels(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
+
+    def run(mode):
+        out = subprocess.run([sys.executable, "-c", LINK_PROBE, mode], env=env, capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    saved = run("save")
+    assert saved["hits"] == 0 and saved["compiles"] == 1
+    linked = run("link")  # the callee from the cache, the caller compiled here and linked against it
+    assert linked["hits"] == 1 and linked["library"] == "LazyLinkingLibrary" and linked["compiles"] == 1
+    assert linked["value"] == saved["value"] == math.remainder(7.0, 2 * math.pi)
+
+
+def test_a_cached_kernel_has_the_symbols_numba_would_register():
+    from numba.core.codegen import JitEngine
+
+    from omniloc.geometry import arc
+
+    arc.wrap_angle_kernel(1.0)  # compiled or loaded by this process
+    overload = next(iter(arc.wrap_angle_kernel.overloads.values()))
+    module = overload.library._get_module_for_linking()
+    probe = JitEngine.__new__(JitEngine)
+    probe._defined_symbols = set()
+    JitEngine._load_defined_symbols(probe, module)  # what numba itself registers for the module
+    assert probe._defined_symbols == set(_cache._defined_symbols(module))
+    assert overload.fndesc.mangled_name in probe._defined_symbols  # the kernel itself is among them

@@ -181,6 +181,13 @@ def _visibility_kernel(positions, thetas, grid, outer, view, edge_cos, edge_sin,
             spread[q, k] = math.sqrt(lam) if lam > 0.0 else 0.0
 
 
+def _kernel_array(a) -> np.ndarray:
+    """``a`` as the kernels take it: C-contiguous float64 and writable (a read-only array, as
+    ``broadcast_to`` gives, would be another signature for numba to compile)."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
+
+
 def _visibility(world: World, positions: np.ndarray, thetas: np.ndarray, camera: Camera, border_px: float,
                 want_mask: bool):
     """(mask (Q*K, B) or empty, counts (Q, K), spread (Q, K)) for positions (Q, 2) and headings (Q, K)."""
@@ -190,7 +197,7 @@ def _visibility(world: World, positions: np.ndarray, thetas: np.ndarray, camera:
     mask = np.zeros((Q * K, len(outer)) if want_mask else (0, 0), dtype=np.bool_)
     counts = np.empty((Q, K), dtype=np.int32)
     spread = np.empty((Q, K))
-    _visibility_kernel(np.ascontiguousarray(positions, dtype=np.float64), np.ascontiguousarray(thetas, dtype=np.float64),
+    _visibility_kernel(_kernel_array(positions), _kernel_array(thetas),
                        grid, outer, _view(world, camera, border_px), np.cos(phi), np.sin(phi), mask, counts, spread)
     return mask, counts, spread
 
@@ -239,7 +246,7 @@ def view_counts(centres, outer, positions, thetas, camera: Camera, ceiling: floa
         return counts, spread
     phi = np.linspace(0, 2 * np.pi, _EDGE_SAMPLES, endpoint=False)
     grid = build_grid(centres, 1.0)
-    _visibility_kernel(positions, np.ascontiguousarray(np.broadcast_to(thetas, (len(positions), len(thetas)))), grid,
+    _visibility_kernel(_kernel_array(positions), _kernel_array(np.broadcast_to(thetas, (len(positions), len(thetas)))), grid,
                        outer, _view_at(float(ceiling), camera, border_px), np.cos(phi), np.sin(phi),
                        np.zeros((0, 0), dtype=np.bool_), counts, spread)
     return counts, spread

@@ -312,7 +312,9 @@ def test_lens_plane_from_the_pinhole_fit_alone(lens, pose):
     assert math.acos(min(1.0, float(np.dot(plane.normal, normal)))) < 2e-6
     # the optical centre's distance from the ceiling
     assert plane.distance_m == pytest.approx(world.room.height - camera.T_world_camera(pose)[2, 3], abs=2e-5)
-    assert lens_ceiling_plane(np.zeros_like(frame.depth), camera.K, lens, start) is None
+    empty = np.zeros_like(frame.depth)
+    empty.setflags(write=False)  # read-only, as rendered and read frames are: the kernels' one signature
+    assert lens_ceiling_plane(empty, camera.K, lens, start) is None
 
 
 def test_never_raises_through_a_strong_lens_on_any_image():

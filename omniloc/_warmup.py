@@ -7,7 +7,9 @@ of the same types. Each *task* here does that for one group of kernels:
 ==================  =============================================================
 ``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
 ``render-threads``  the same, and on numba's threads when they pay (``omniloc._jit.threads_pay``)
-``vision``          :func:`omniloc.vision.detect` with and without depth (any frame: one array type, ``vision._arrays``)
+``vision``          the detector's blob half: :func:`omniloc.vision.detect` without depth, balance or refinement
+``vision-depth``    its depth half: the white balance, :func:`omniloc.vision.refine_centres` and
+                    :func:`omniloc.vision.fit_ceiling_plane` from the disks (``detect``'s array types)
 ``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
 ``track``           the constant-velocity filter of :mod:`omniloc.localize.track` (``locate --frames --ekf``)
 ``control``         the wheel drive and the odometry
@@ -47,6 +49,7 @@ __all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inp
 #: measures them).
 TASKS = {
     "vision": 30.0,
+    "vision-depth": 8.0,
     "render": 6.5,
     "render-threads": 8.0,
     "localize": 7.0,
@@ -57,13 +60,13 @@ TASKS = {
 
 #: The tasks of each command that compiles kernels (the others never do).
 COMMAND_TASKS = {
-    "simulate": ("vision", "render", "localize", "control"),
+    "simulate": ("vision", "vision-depth", "render", "localize", "control"),
     "render": ("render-threads",),  # its threads run the serial row kernel: one task compiles both
-    "detect": ("vision",),
-    "locate": ("vision", "localize", "track"),
-    "survey": ("vision", "localize"),
-    "evaluate": ("vision", "render", "localize"),
-    "sweep": ("vision", "render", "localize"),
+    "detect": ("vision", "vision-depth"),
+    "locate": ("vision", "vision-depth", "localize", "track"),
+    "survey": ("vision", "vision-depth", "localize"),
+    "evaluate": ("vision", "vision-depth", "render", "localize"),
+    "sweep": ("vision", "vision-depth", "render", "localize"),
     "world": ("world",),
     "layout": ("world",),
 }
@@ -219,11 +222,23 @@ def _task_render(threads: bool) -> None:
 def _task_vision() -> None:
     from .vision.detect import detect
 
+    rgb, _, K = frame(False)
+    if not detect(rgb, None, K, white_balance=None, refine_centre=False):
+        raise RuntimeError("the drawn frame gave no detection: the blob pass was not all compiled")
+
+
+def _task_vision_depth() -> None:
+    from .vision.detect import DetectOptions
+    from .vision.measure import fit_ceiling_plane, refine_centres
+
     rgb, depth, K = frame(False)
-    found = detect(rgb, depth, K)
-    if not found:
-        raise RuntimeError("the drawn frame gave no detection: the vision kernels were not all compiled")
-    detect(rgb, None, K)
+    world, camera, pose = _scene()
+    views = [(u, v, b.radii[0] * K[0, 0] / z, b.radii[1] * K[0, 0] / z)
+             for b, u, v, z, _ in _beacons_in_view(world, camera, pose)]
+    DetectOptions().colour_rule(rgb)
+    refine_centres(rgb, [(u, v) for u, v, _, _ in views], [(r0, r1) for _, _, r0, r1 in views])
+    if fit_ceiling_plane(depth, K, seeds=[(u, v, r0) for u, v, r0, _ in views]) is None:
+        raise RuntimeError("the drawn frame's depth gave no ceiling plane: the plane fit was not all compiled")
 
 
 def _task_localize() -> None:
@@ -290,7 +305,7 @@ def run_task(name: str) -> None:
         raise InputError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
     t0 = time.perf_counter()
     {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
-     "vision": _task_vision,
+     "vision": _task_vision, "vision-depth": _task_vision_depth,
      "localize": _task_localize, "track": _task_track, "control": _task_control, "world": _task_world}[name]()
     import json
 

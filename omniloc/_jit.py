@@ -133,9 +133,16 @@ BLAS_PRELOADED = _load_blas()
 _compile.install()
 
 
-def njit(*args, parallel: bool = False, **kwargs):
-    """``numba.njit`` with omniloc's options; ``parallel=True`` for kernels that use ``prange``."""
-    options = {**OPTIONS, "parallel": parallel, **kwargs}
+#: The options :func:`njit` adds for ``inner=True``: numba then builds none of the wrappers that
+#: let Python call the kernel (the unboxing of every tuple and array argument), which the module
+#: of every kernel that calls it would carry and LLVM would optimise again.
+INNER = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
+
+def njit(*args, parallel: bool = False, inner: bool = False, **kwargs):
+    """``numba.njit`` with omniloc's options; ``parallel=True`` for kernels that use ``prange``,
+    ``inner=True`` for kernels that only other kernels call (Python cannot call them)."""
+    options = {**OPTIONS, "parallel": parallel, **(INNER if inner else {}), **kwargs}
     cache = options.pop("cache")
 
     def build(func):

@@ -44,11 +44,6 @@ from numba.extending import intrinsic
 
 from .._jit import njit
 
-#: Options of the kernels only other kernels call: numba then builds none of the wrappers that
-#: let Python call a kernel (argument unboxing for every tuple and array type), which every
-#: caller's module would carry and LLVM optimise again.
-_INNER = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
-
 # Faces: 2 * axis + (1 if the upper bound else 0) -> x-, x+, y-, y+, floor, ceiling.
 CEILING = 5
 
@@ -207,7 +202,7 @@ def _disk_quad_area(R, x0, y0, x1, y1, x2, y2, x3, y3):
 # --------------------------------------------------------------------------- noise
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _splitmix64(x):
     z = x
     z = (z ^ (z >> _S30)) * _MIX1
@@ -295,7 +290,7 @@ def _claim_row(sets, H, v):
 # Helpers called per pixel take scalars and tuples only.
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _exit_face(alo, ahi, d):
     """Face index (2 * axis + upper) through which the ray t * d leaves the box.
 
@@ -317,7 +312,7 @@ def _exit_face(alo, ahi, d):
     return face
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _row_breaks(alo, ahi, e, f, width, out):
     """Sorted u in (0, width - 1) where the exit face of the rays e + u f may change.
 
@@ -351,21 +346,21 @@ def _row_breaks(alo, ahi, e, f, width, out):
     return n
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _homog(g, u, v):
     """Ceiling point (x, y) [m] of pixel (u, v) under homography g (9-tuple, row-major)."""
     w = g[6] * u + g[7] * v + g[8]
     return (g[0] * u + g[1] * v + g[2]) / w, (g[3] * u + g[4] * v + g[5]) / w
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _quad_area(quad):
     """Area [m^2] of the simple quadrilateral ``quad`` = (x0, y0, ..., x3, y3) (shoelace formula)."""
     x0, y0, x1, y1, x2, y2, x3, y3 = quad
     return 0.5 * abs((x0 * y1 - x1 * y0) + (x1 * y2 - x2 * y1) + (x2 * y3 - x3 * y2) + (x3 * y0 - x0 * y3))
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _homog_footprint(g, u, v):
     """Pixel (u, v)'s ceiling footprint under homography g: its corners (8-tuple [m]) and its area [m^2]."""
     x0, y0 = _homog(g, u - 0.5, v - 0.5)
@@ -376,7 +371,7 @@ def _homog_footprint(g, u, v):
     return quad, _quad_area(quad)
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _to_u8(x):
     return np.uint8(min(max(x + 0.5, 0.0), 255.0))
 
@@ -393,7 +388,7 @@ def _to_u8(x):
 _FACES = 16
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _run_stop(breaks, k, nb, W):
     """End column (exclusive) of run k of a row of W columns cut at the nb sorted ``breaks``."""
     if k == nb:
@@ -402,7 +397,7 @@ def _run_stop(breaks, k, nb, W):
     return stop if stop < W else W
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _background_row(flat, depth, v, W, ray, box, templates, scratch):
     """Fill row v of ``flat`` (H, 3 W) uint8 and ``depth`` (H, W) float32 with the walls, floor and ceiling.
 
@@ -464,7 +459,7 @@ def _background_row(flat, depth, v, W, ray, box, templates, scratch):
     return ceil0, ceil1
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _pixel_colour(disks, b, q, foot, known):
     """Coverage-weighted colour of a pixel near beacon b (pinhole and lens renderer).
 
@@ -536,7 +531,7 @@ _NONE = np.int64(-1)
 _BAND_EPS = 1e-6
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _edge_band(flat, v, cols, b, k, band, disks, ychords):
     """Paint columns ``cols`` = [ua, ue) of row v, which disk k's edge crosses, upright camera (see _upright_beacon_row).
 
@@ -610,7 +605,7 @@ def _edge_band(flat, v, cols, b, k, band, disks, ychords):
         q00 = q10
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _upright_beacon_row(flat, v, cols, b, band, disks):
     """Paint beacon b onto columns ``cols`` = [u0, u1) of row v, upright camera.
 
@@ -657,7 +652,7 @@ def _upright_beacon_row(flat, v, cols, b, band, disks):
             _edge_band(flat, v, (max(u0, math.ceil(left)), min(u1, math.floor(right) + 1)), b, k, band, disks, ychords)
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _beacons_row(flat, v, cols, beacons, disks):
     """Paint the beacon disks onto the ceiling columns ``cols`` = [ceil0, ceil1) of row v of ``flat`` (H, 3 W).
 
@@ -716,7 +711,7 @@ def _beacons_row(flat, v, cols, beacons, disks):
             flat[v, 3 * u + 2] = cb
 
 
-@njit(fastmath={"contract"}, **_INNER)
+@njit(fastmath={"contract"}, inner=True)
 def _noise_row(flat, depth, v, W, table, off, col_x, dv, p):
     """Apply the camera model (noise.py) to clean row v: rgb bytes ``flat[v, :3 W]``, depths ``depth[v, :W]``.
 
@@ -757,7 +752,7 @@ def _noise_row(flat, depth, v, W, table, off, col_x, dv, p):
         depth[v, u] = zq if (table[oi + u] >= thr and zq > zero) else zero
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _noise_setup(noise, W):
     """(noisy, p, col_x, ncy) for :func:`_noise_row` from the noise vector (empty: exact) and the image width.
 
@@ -856,7 +851,7 @@ def _noise_image(rgb, depth, noise, key, table):
         _noise_row(flat, depth, v, W, table, off, col_x, v - ncy, p)
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _pixel_box(out, vmin, vmax, umin, umax, height, width):
     """Write into ``out`` (4,) the rows [v0, v1) and columns [u0, u1) within 2 px of the extent
     [vmin, vmax] x [umin, umax] [px], clipped to the image; ``out`` is left as it is when that is empty."""

@@ -28,7 +28,7 @@ from numba import prange
 
 from .._jit import njit
 from ..geometry._distortion_kernels import _distort_point, _undistort_point
-from ._kernels import (_FALSE, _GOLDEN, _INNER, _NONE, CEILING, Disks, NoiseInput, _claim_row, _noise_row,
+from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _claim_row, _noise_row,
                        _noise_setup, _pixel_box, _pixel_colour, _quad_area, _splitmix64)
 
 #: Undistorted normalized coordinates of the pixel centres (H, W, 2) and pixel corners (H + 1, W + 1, 2).
@@ -81,7 +81,7 @@ LensCamera = namedtuple("LensCamera", ["K", "k", "extent", "size"])
 SEEN, BEYOND, BEHIND = 0, 1, 2
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _extent_start():
     """An empty accumulator for :func:`_project_point` (A_* layout)."""
     acc = np.empty(8)
@@ -91,7 +91,7 @@ def _extent_start():
     return acc
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _project_point(R, cam, d, acc):
     """Project a world point through the lens: ``d`` = (dx, dy, dz) [m] from the optical centre, ``R`` (3, 3)
     the world-from-camera rotation.
@@ -128,7 +128,7 @@ def _project_point(R, cam, d, acc):
     return SEEN
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _lens_box(out, acc, whole, behind, cam):
     """Write into ``out`` (4,) the image box of a point set projected by :func:`_project_point` into ``acc``.
 
@@ -149,7 +149,7 @@ def _lens_box(out, acc, whole, behind, cam):
     _pixel_box(out, acc[A_VMIN], acc[A_VMAX], acc[A_UMIN], acc[A_UMAX], height, width)
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _points_box(out, R, cam, d):
     """Write into ``out`` (4,) the image box of the points ``d`` (N, 3) [m, from the optical centre]
     (:func:`_project_point`, then :func:`_lens_box`)."""
@@ -188,7 +188,7 @@ def beacon_boxes(R, c, ceiling_z, centres, outer_radii, cam, polygon):
     return bbox
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _ceiling_point(R, c, a, x, y):
     """Ceiling point (X, Y) [m] of the ray with undistorted normalized (x, y), and whether it hits in front."""
     d0 = R[0, 0] * x + R[0, 1] * y + R[0, 2]
@@ -200,7 +200,7 @@ def _ceiling_point(R, c, a, x, y):
     return c[0] + t * d0, c[1] + t * d1, True
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _footprint(view, lens, a, u, v, bx, by):
     """Pixel (u, v)'s ceiling footprint relative to (bx, by): 8-tuple of corners, its area [m^2], ok."""
     corners = lens.corners
@@ -213,7 +213,7 @@ def _footprint(view, lens, a, u, v, bx, by):
     return quad, _quad_area(quad), ok
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _axis_exit(d, lo, hi):
     """(t, upper) of the ray t * d leaving lo <= t d <= hi on one axis (inf when d = 0)."""
     if d > 0.0:
@@ -223,7 +223,7 @@ def _axis_exit(d, lo, hi):
     return np.inf, 0
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _background(flat, depth, v, view, scene, lens, faces):
     """Walls, floor and ceiling of row v, one ray per pixel centre; the exit face of each pixel into ``faces``.
 
@@ -261,7 +261,7 @@ def _background(flat, depth, v, view, scene, lens, faces):
         flat[v, 3 * u + 2] = templates[face, 3 * u + 2]
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _beacons(flat, v, view, scene, lens, faces):
     """Paint the beacons onto the ceiling pixels of row v (``faces``: each pixel's exit face).
 
@@ -310,7 +310,7 @@ def _beacons(flat, v, view, scene, lens, faces):
             flat[v, 3 * u + 2] = cb
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _slab(o, d, lo, hi, t0, t1):
     """Clip the ray interval [t0, t1] to lo <= o + t d <= hi (one axis)."""
     if d == 0.0:
@@ -324,7 +324,7 @@ def _slab(o, d, lo, hi, t0, t1):
     return max(t0, a), min(t1, b)
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _hit_object(ob, c, d):
     """Ray parameter t > 0 of the first hit of the ray c + t d with object row ``ob``; inf when it misses."""
     ox = c[0] - ob[O_X]
@@ -376,7 +376,7 @@ def _hit_object(ob, c, d):
     return best
 
 
-@njit(**_INNER)
+@njit(inner=True)
 def _objects(flat, depth, v, view, scene, lens, faces, emit):
     """Draw the objects over row v: where a pixel's centre ray hits one before the room, its colour and depth.
 

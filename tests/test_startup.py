@@ -86,7 +86,7 @@ def test_omniloc_compile_loads_what_is_compiled(capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["compile", "--jobs", "0"], "--jobs: expected a whole number of processes from 1 to 64, got '0'"),
-    (["compile", "--tasks", "vision,nope"], "--tasks: expected names from vision, render"),
+    (["compile", "--tasks", "vision,nope"], "--tasks: expected names from vision, vision-depth, render"),
 ])
 def test_omniloc_compile_rejects_bad_options(argv, message, capsys):
     assert main(argv) == 2

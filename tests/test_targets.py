@@ -124,6 +124,7 @@ def test_group_beacons_drops_enclosed_beacons_when_given_the_image():
     img = paint_beacon(blank(), CENTRE, RADII4, "1231")
     touching_disk(img, CENTRE, RADII4[0], 0.3, 12.0, "1")
     opts = DetectOptions(rings=EVERY)
+    img.flags.writeable = False  # read-only, as detect passes frames: the kernel's one compiled signature
     stats, _ = _labels._detect_blobs(img, opts.segmentation.rule(), opts.sample_step, opts.tile_px)
     without = group_beacons(stats, img.shape, opts.grouping)
     assert [b.code for b in without] == ["231"]  # the rules on statistics alone cannot tell

@@ -18,11 +18,8 @@ comes from the fixes of frames up to k - 1, carried forward by odometry. The
 estimator still fuses each fix at the time its frame was taken (the state at
 t_k, before odometry moves it on), so only the control sees the delay. This
 lets the next frame be rendered while frame k is detected, on a second
-thread: the two stages overlap. Detection needs no prior, so a frame is handed
-to the vision thread as soon as it is rendered, and is detected while the main
-thread fuses the previous fix and steers; its pose estimate, which starts from
-the estimator's prior, follows on the same thread once that prior is known.
-With 0 the fix of frame k acts at t_k and the stages run one after the other. The run ends when the controller holds still and the *true* pose has been within
+thread: the two stages overlap. With 0 the fix of frame k acts at t_k and the
+stages run one after the other. The run ends when the controller holds still and the *true* pose has been within
 tolerance of the target for ``settle_s``, at ``max_time_s``, or with a failure
 when there has been no beacon fix for ``lost_limit_s``. Randomness (image
 noise, slip) comes from ``numpy.random.SeedSequence(seed)``: the same seed
@@ -509,33 +506,17 @@ class _Camera:
 
     def look(self, frame, prior):
         """Detections and fix of one frame, and the seconds detection and estimation took."""
-        detections, dt_detect = self._find(frame)
-        return self._locate(detections, dt_detect, prior)
-
-    def _find(self, frame):
-        """The frame's detections and the seconds they took."""
         c0 = time.perf_counter()
         detections = self._detect(frame.rgb, frame.depth, self.camera.K, distortion=self.camera.distortion,
                                   **self.detect_options)
-        return detections, time.perf_counter() - c0
-
-    def _locate(self, detections, dt_detect, prior):
-        c0 = time.perf_counter()
+        c1 = time.perf_counter()
         fix = self._estimate(detections, self.belief, self.camera, method="best", prior=prior,
                              config=self.localizer_config)
-        return detections, fix, dt_detect, time.perf_counter() - c0
+        return detections, fix, c1 - c0, time.perf_counter() - c1
 
-    def find_later(self, frame):
-        """Start detecting ``frame`` on the vision thread (it needs no prior: it can start at once)."""
-        return self._thread.submit(self._find, frame)
-
-    def locate_later(self, found, prior):
-        """Start estimating the pose from the detections of :meth:`find_later` job ``found``.
-
-        The vision thread takes its jobs in order, so ``found`` is done when this job starts;
-        :meth:`collect` gives the result of :meth:`look`.
-        """
-        return self._thread.submit(lambda: self._locate(*found.result(), prior))
+    def look_later(self, frame, prior):
+        """Start :meth:`look` on the vision thread; ``collect`` gives its result."""
+        return self._thread.submit(self.look, frame, prior)
 
     def collect(self, job):
         c0 = time.perf_counter()
@@ -677,7 +658,7 @@ class _Loop:
         self.W = wheel_matrix(world.robot)[0]
         self.n_frames = int(math.floor(config.max_time_s * config.camera_rate + 1e-9)) + 1
         self.record, self.referee = _Recorder(config), _Referee(config, self.n_frames)
-        self.fixes, self.step, self._found = 0, 0, None
+        self.fixes, self.step, self._frame = 0, 0, None
 
     def warm_up(self) -> None:
         """Load the wheel, odometry and camera kernels (before the clock starts)."""
@@ -686,9 +667,9 @@ class _Loop:
         self.eyes.warm_up(self.config.start)
 
     def begin(self) -> None:
-        """Take the first frame ahead, and start detecting it, when detection runs one frame behind."""
+        """Take the first frame ahead when detection runs one frame behind."""
         if self.eyes.pipelined:
-            self._found = self.eyes.find_later(self.eyes.take(self.drive.state[:3].copy(), self._render_rng))
+            self._frame = self.eyes.take(self.drive.state[:3].copy(), self._render_rng)
 
     def _fuse(self, detections_fix) -> tuple:
         detections, fix, dt_detect, dt_estimate = detections_fix
@@ -707,13 +688,13 @@ class _Loop:
             detections, fix = self._fuse(eyes.look(eyes.take(pose, self._render_rng), prior))
         stage_before = controller.stage
         twist = controller.command(est_filter.x) if est_filter.initialized else np.zeros(3)
-        if eyes.pipelined:  # locate this frame while the robot moves on and the next frame is taken
-            job = eyes.locate_later(self._found, prior)
+        if eyes.pipelined:  # look at this frame while the robot moves on and the next frame is taken
+            job = eyes.look_later(self._frame, prior)
         next_step = int(math.floor((k + 1) * self.per_frame + 1e-9))
         increments = self.drive.run(self.W @ twist, next_step - self.step)
         if eyes.pipelined:
-            if k < self.n_frames - 1:  # its detection needs no prior: it runs while this frame's fix is fused
-                self._found = eyes.find_later(eyes.take(self.drive.state[:3].copy(), self._render_rng))
+            if k < self.n_frames - 1:
+                self._frame = eyes.take(self.drive.state[:3].copy(), self._render_rng)
             # fused at t_k, the time of its frame: the estimator has not moved on yet
             detections, fix = self._fuse(eyes.collect(job))
         self.fixes += bool(fix.ok)
@@ -722,8 +703,6 @@ class _Loop:
         self.record.checkpoint(k, t, pose, est, stage_before, controller.stage, est_filter.initialized)
         # the robot has already been moved on speculatively: when the run ends here, that is discarded
         ending = self.referee.verdict(k, t, pose, fix, len(detections), controller.done)
-        if ending is not None and self._found is not None:
-            self._found.cancel()  # the next frame's detection, unless it has started: nothing will read it
         if ending is None:  # the odometry of the step the robot has made carries the estimate to the next frame
             self.step = next_step
             est_filter.predict(self.odometry.delta(increments))

@@ -8,8 +8,8 @@ once into one cache (``omniloc._warmup``), with exactly the array types ``detect
   ``fit_ceiling_plane(depth, K, seeds=...)`` started from the beacons' disks (the block
   sums, the start plane and the block fit).
 
-After both, in either order and each in a fresh process, ``detect(rgb, depth, K)`` compiles
-nothing: everything it runs comes from the cache.
+After both, each in a fresh process, ``detect(rgb, depth, K)`` compiles nothing: everything
+it runs comes from the cache.
 """
 
 import json
@@ -17,8 +17,6 @@ import os
 import subprocess
 import sys
 import textwrap
-
-import pytest
 
 PROBE = textwrap.dedent("""
     import json, sys
@@ -83,11 +81,9 @@ def _run(cache_dir, *steps) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("first, second", [("depth", "blobs")])
-def test_the_two_halves_compile_disjoint_kernels_that_detect_then_loads(tmp_path, first, second):
-    halves = {"blobs": BLOB_HALF, "depth": DEPTH_HALF}
-    one = _run(tmp_path, first)
-    assert one[first] == {"kernels": halves[first], "compiles": len(halves[first])}
-    two = _run(tmp_path, second, "detect")
-    assert two[second] == {"kernels": halves[second], "compiles": len(halves[second])}
+def test_the_two_halves_compile_disjoint_kernels_that_detect_then_loads(tmp_path):
+    one = _run(tmp_path, "depth")  # an empty cache: the depth half compiles all of its kernels
+    assert one["depth"] == {"kernels": DEPTH_HALF, "compiles": len(DEPTH_HALF)}
+    two = _run(tmp_path, "blobs", "detect")  # none of them again in the blob half
+    assert two["blobs"] == {"kernels": BLOB_HALF, "compiles": len(BLOB_HALF)}
     assert two["detect"] == {"kernels": [], "compiles": 0}  # all of detect's kernels came from the cache

@@ -271,10 +271,15 @@ def _row_interval(u0, t2, dy2, w):
 @njit(inline="always")
 def _live_blocks(flat):
     """The blocks of ``flat`` (nb, BLOCK_STATS) that hold pixels: (live (n,) their rows of
-    ``flat``, means (5, nb), columns < n: each one's pixel count, mean xn, mean yn, mean inverse
-    depth and 1 / count), so that the iterations of :func:`_fit_plane_blocks` are plain loops over arrays."""
+    ``flat``, then (nb,) arrays whose first n items are each one's pixel count, mean xn, mean
+    yn, mean inverse depth and 1 / count), so that the iterations of :func:`_fit_plane_blocks`
+    are plain loops over arrays."""
     nb = flat.shape[0]
-    means = np.empty((5, nb))
+    cnt = np.empty(nb)
+    mx = np.empty(nb)
+    my = np.empty(nb)
+    mv = np.empty(nb)
+    inv_n = np.empty(nb)
     n_live = 0
     live = np.empty(nb, np.int64)
     for i in range(nb):
@@ -282,13 +287,13 @@ def _live_blocks(flat):
         if n >= 1.0:
             live[n_live] = i
             r = 1.0 / n
-            means[0, n_live] = n
-            means[1, n_live] = flat[i, 1] * r
-            means[2, n_live] = flat[i, 2] * r
-            means[3, n_live] = flat[i, 6] * r
-            means[4, n_live] = r
+            cnt[n_live] = n
+            mx[n_live] = flat[i, 1] * r
+            my[n_live] = flat[i, 2] * r
+            mv[n_live] = flat[i, 6] * r
+            inv_n[n_live] = r
             n_live += 1
-    return live[:n_live], means
+    return live[:n_live], cnt, mx, my, mv, inv_n
 
 
 @njit
@@ -317,8 +322,7 @@ def _fit_plane_blocks(sums, coef, sigma, k_sigma, iterations, minv, trust, grow)
     flat = sums.reshape(sums.shape[0] * sums.shape[1], BLOCK_STATS)
     coef = coef.copy()
     minv = minv.copy()
-    live, means = _live_blocks(flat)  # no pixels: never taken
-    cnt, mx, my, mv, inv_n = means[0], means[1], means[2], means[3], means[4]
+    live, cnt, mx, my, mv, inv_n = _live_blocks(flat)  # no pixels: never taken
     n_live = live.shape[0]
     qs = np.empty(n_live)
     taken = np.empty(n_live, np.bool_)

@@ -8,12 +8,14 @@ once into one cache (``omniloc._warmup``), with exactly the array types ``detect
   ``fit_ceiling_plane(depth, K, seeds=...)`` started from the beacons' disks (the block
   sums, the start plane and the block fit).
 
-After both, each in a fresh process, ``detect(rgb, depth, K)`` compiles nothing: everything
-it runs comes from the cache.
+Each half, in a fresh process with an empty cache, compiles exactly its own kernels; with both
+halves' caches together, ``detect(rgb, depth, K)`` compiles nothing: everything it runs comes
+from the cache.
 """
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -82,8 +84,8 @@ def _run(cache_dir, *steps) -> dict:
 
 
 def test_the_two_halves_compile_disjoint_kernels_that_detect_then_loads(tmp_path):
-    one = _run(tmp_path, "depth")  # an empty cache: the depth half compiles all of its kernels
-    assert one["depth"] == {"kernels": DEPTH_HALF, "compiles": len(DEPTH_HALF)}
-    two = _run(tmp_path, "blobs", "detect")  # none of them again in the blob half
-    assert two["blobs"] == {"kernels": BLOB_HALF, "compiles": len(BLOB_HALF)}
-    assert two["detect"] == {"kernels": [], "compiles": 0}  # all of detect's kernels came from the cache
+    blobs, depth = tmp_path / "blobs", tmp_path / "depth"
+    assert _run(blobs, "blobs") == {"blobs": {"kernels": BLOB_HALF, "compiles": len(BLOB_HALF)}}
+    assert _run(depth, "depth") == {"depth": {"kernels": DEPTH_HALF, "compiles": len(DEPTH_HALF)}}
+    shutil.copytree(blobs, depth, dirs_exist_ok=True)  # as two processes compiling into one cache leave it
+    assert _run(depth, "detect") == {"detect": {"kernels": [], "compiles": 0}}

@@ -315,11 +315,13 @@ def _find_beacons(frame: _Frame, opts: DetectOptions, threads: bool) -> tuple:
     rgb, sums = frame.rgb, frame.sums
     rows, rows_plain, count = _beacon_buffers(max(opts.grouping.rings))
     rule = opts._kernel_rule(rgb)
-    _passes.beside(threads, _passes._beacon_pass,
-                   (rgb, rule, int(opts.sample_step), int(opts.tile_px), opts._group_rules, rows_plain, count),
-                   _blocks._block_sums_rows,
-                   (frame.depth, frame.xs_col32, frame.ys_row, int(opts.depth_row_step), BLOCK_PX, sums, 0,
-                    sums.shape[0]))
+    blob_args = (rgb, rule, int(opts.sample_step), int(opts.tile_px), opts._group_rules, rows_plain, count)
+    if frame.has_depth:
+        _passes.beside(threads, _passes._beacon_pass, blob_args, _blocks._block_sums_rows,
+                       (frame.depth, frame.xs_col32, frame.ys_row, int(opts.depth_row_step), BLOCK_PX, sums, 0,
+                        sums.shape[0]))
+    else:  # no block sums to make (so a frame without depth never compiles their kernel)
+        _passes._beacon_pass(*blob_args)
     n = int(count[0])
     if n > _passes.MAX_BEACONS:  # more beacons than the buffers hold: group again with arrays of their size
         h, w = rgb.shape[:2]

@@ -8,17 +8,17 @@ once into one cache (``omniloc._warmup``), with exactly the array types ``detect
   ``fit_ceiling_plane(depth, K, seeds=...)`` started from the beacons' disks (the block
   sums, the start plane and the block fit).
 
-After both, in either order and each in a fresh process, ``detect(rgb, depth, K)`` compiles
-nothing: everything it runs comes from the cache.
+Each half, in a fresh process with an empty cache, compiles exactly its own kernels; with both
+halves' caches together, ``detect(rgb, depth, K)`` compiles nothing: everything it runs comes
+from the cache.
 """
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
-
-import pytest
 
 PROBE = textwrap.dedent("""
     import json, sys
@@ -83,11 +83,9 @@ def _run(cache_dir, *steps) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("first, second", [("depth", "blobs")])
-def test_the_two_halves_compile_disjoint_kernels_that_detect_then_loads(tmp_path, first, second):
-    halves = {"blobs": BLOB_HALF, "depth": DEPTH_HALF}
-    one = _run(tmp_path, first)
-    assert one[first] == {"kernels": halves[first], "compiles": len(halves[first])}
-    two = _run(tmp_path, second, "detect")
-    assert two[second] == {"kernels": halves[second], "compiles": len(halves[second])}
-    assert two["detect"] == {"kernels": [], "compiles": 0}  # all of detect's kernels came from the cache
+def test_the_two_halves_compile_disjoint_kernels_that_detect_then_loads(tmp_path):
+    blobs, depth = tmp_path / "blobs", tmp_path / "depth"
+    assert _run(blobs, "blobs") == {"blobs": {"kernels": BLOB_HALF, "compiles": len(BLOB_HALF)}}
+    assert _run(depth, "depth") == {"depth": {"kernels": DEPTH_HALF, "compiles": len(DEPTH_HALF)}}
+    shutil.copytree(blobs, depth, dirs_exist_ok=True)  # as two processes compiling into one cache leave it
+    assert _run(depth, "detect") == {"detect": {"kernels": [], "compiles": 0}}

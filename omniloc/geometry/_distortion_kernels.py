@@ -16,7 +16,7 @@ _TOL = 1e-12
 _MAX_ITER = 50
 
 
-@njit(inner=True)
+@njit
 def _distort_point(x, y, k1, k2, p1, p2, k3):
     """Distorted normalized point (xd, yd) of the undistorted one (x, y); see the module docstring."""
     r2 = x * x + y * y
@@ -26,7 +26,7 @@ def _distort_point(x, y, k1, k2, p1, p2, k3):
     return xd, yd
 
 
-@njit(inner=True)
+@njit
 def _distort_jacobian(x, y, k1, k2, p1, p2, k3):
     """Partial derivatives (dxd/dx, dxd/dy, dyd/dx, dyd/dy) of the distortion at (x, y)."""
     r2 = x * x + y * y
@@ -39,7 +39,7 @@ def _distort_jacobian(x, y, k1, k2, p1, p2, k3):
     return a, b, c, d
 
 
-@njit(inner=True)
+@njit
 def _newton(xd, yd, x, y, k1, k2, p1, p2, k3):
     """Damped Newton for distort(x, y) = (xd, yd) from (x, y): (x, y, converged).
 
@@ -79,7 +79,7 @@ def _newton(xd, yd, x, y, k1, k2, p1, p2, k3):
     return x, y, False
 
 
-@njit(inner=True)
+@njit
 def _undistort_point(xd, yd, k1, k2, p1, p2, k3):
     """Undistorted normalized point (x, y) whose distortion is (xd, yd); (NaN, NaN) when it does not converge.
 

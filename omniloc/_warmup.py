@@ -48,14 +48,14 @@ __all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inp
 #: notice's estimate and the split between processes (``benchmarks/bench_startup.py --tasks``
 #: measures them).
 TASKS = {
-    "vision": 30.0,
-    "vision-depth": 8.0,
-    "render": 6.5,
-    "render-threads": 8.0,
+    "vision": 11.0,
+    "vision-depth": 8.5,
+    "render": 8.5,
+    "render-threads": 11.5,
     "localize": 7.0,
-    "track": 5.0,
+    "track": 2.5,
     "control": 1.0,
-    "world": 3.0,
+    "world": 4.5,
 }
 
 #: The tasks of each command that compiles kernels (the others never do).

@@ -101,10 +101,14 @@ def test_python_m_omniloc_compile():
     assert "omniloc compile: loaded (already compiled) 1 kernel groups in" in out.stdout
 
 
-def test_tasks_split_longest_first_between_processes():
-    parts = _warmup._split(["control", "vision", "render", "localize"], 2)
-    assert parts[0] == ["vision"] and sorted(parts[1]) == ["control", "localize", "render"]
-    assert _warmup.estimate_s(["vision", "control"]) == _warmup.TASKS["vision"]
+def test_tasks_split_longest_first_between_processes(monkeypatch):
+    monkeypatch.setattr(_warmup, "TASKS", {"vision": 11.0, "vision-depth": 8.5, "render": 8.0, "localize": 7.0,
+                                           "control": 1.0})
+    parts = _warmup._split(["control", "vision", "render", "localize", "vision-depth"], 2)
+    # longest first, each to the process with the least so far: 11 | 8.5, then 8 and 7 to the lighter
+    assert parts == [["vision", "localize"], ["vision-depth", "render", "control"]]
+    assert _warmup.estimate_s(["vision", "render", "localize", "vision-depth", "control"]) == 18.0
+    assert _warmup.estimate_s(["vision", "control"]) == 11.0
     assert _warmup.estimate_s([]) == 0.0
     with pytest.raises(ValueError, match="task: expected one of"):
         _warmup.run_tasks(["nope"])

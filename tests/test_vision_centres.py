@@ -47,7 +47,7 @@ def test_a_beacon_without_an_estimate_keeps_its_centroid_and_none_gives_an_empty
     ([(1.0, np.nan)], [(5.0, 3.0)], "centres: expected finite"),
     ([(1.0, 2.0)], [(5.0, 3.0), (4.0, 2.0)], "radii: expected one row per centre \\(1\\), got 2"),
     ([(1.0, 2.0)], [(5.0, 0.0)], "radii: expected radii > 0"),
-    ("ab", [(5.0, 3.0)], "centres: expected rows of two numbers"),
+    ("ab", [(5.0, 3.0)], "centres: expected rows \\(u, v\\) \\[pixels\\] of numbers"),
 ])
 def test_bad_centres_or_radii_are_named(centres, radii, match):
     with pytest.raises(ValueError, match=match):

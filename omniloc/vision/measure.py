@@ -318,17 +318,10 @@ def _check_seeds(seeds) -> np.ndarray:
     """``seeds`` as a finite float (N, 3) array of disks (u, v, radius > 0) [pixels]; (0, 3) for None."""
     if seeds is None:
         return np.empty((0, 3))
-    try:
-        arr = np.array(seeds, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"seeds: expected rows (u, v, radius) of numbers, got {seeds!r}") from None
-    if arr.size == 0:
-        return np.empty((0, 3))
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise InputError(f"seeds: expected an (N, 3) array of rows (u, v, radius) [pixels], got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)) or not np.all(arr[:, 2] > 0):
-        raise InputError(f"seeds: expected finite (u, v) and radius > 0 [pixels], got {arr.tolist()}")
-    return np.ascontiguousarray(arr)
+    arr = _finite_rows("seeds", seeds, 3, "(u, v, radius) [pixels]")
+    if not np.all(arr[:, 2] > 0):
+        raise InputError(f"seeds: expected radius > 0 [pixels], got {arr.tolist()}")
+    return arr
 
 
 def flat_ceiling(distance_m: float) -> CeilingPlane:
@@ -379,8 +372,8 @@ def refine_centres(rgb, centres, radii) -> np.ndarray:
     from .segmentation import check_rgb
 
     rgb = check_rgb(rgb)
-    uv = _rows_of_two("centres", centres)
-    r = _rows_of_two("radii", radii)
+    uv = _finite_rows("centres", centres, 2, "(u, v) [pixels]")
+    r = _finite_rows("radii", radii, 2, "(outer, next) [pixels]")
     if uv.shape[0] != r.shape[0]:
         raise InputError(f"radii: expected one row per centre ({uv.shape[0]}), got {r.shape[0]}")
     if not np.all(r > 0):
@@ -394,16 +387,17 @@ def refine_centres(rgb, centres, radii) -> np.ndarray:
     return np.stack([u_out, v_out], axis=1)
 
 
-def _rows_of_two(name: str, value) -> np.ndarray:
-    """``value`` as a finite float64 (N, 2) C-contiguous array; InputError naming ``name`` otherwise."""
+def _finite_rows(name: str, value, columns: int, row: str) -> np.ndarray:
+    """``value`` as a finite float64 (N, ``columns``) C-contiguous array of rows ``row`` (said in
+    the errors), (0, ``columns``) when empty; InputError naming ``name`` otherwise."""
     try:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise InputError(f"{name}: expected rows of two numbers, got {value!r}") from None
+        raise InputError(f"{name}: expected rows {row} of numbers, got {value!r}") from None
     if arr.size == 0:
-        return np.empty((0, 2))
-    if arr.ndim != 2 or arr.shape[1] != 2:
-        raise InputError(f"{name}: expected an (N, 2) array, got shape {arr.shape}")
+        return np.empty((0, columns))
+    if arr.ndim != 2 or arr.shape[1] != columns:
+        raise InputError(f"{name}: expected an (N, {columns}) array of rows {row}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{name}: expected finite values, got {arr.tolist()}")
     return np.ascontiguousarray(arr)

@@ -215,10 +215,12 @@ def _defined_symbols(module) -> frozenset:
 
 
 def _numba_classes():
-    from numba.core import compiler
-    from numba.core.caching import CompileResultCacheImpl, FunctionCache, _CacheLocator
+    """omniloc's numba cache classes, defined on first use (they subclass numba's, imported here)."""
+    return _function_cache_class(_cache_impl_class(_locator_class()))
 
-    jit_library, unserialize = _lazy_library_classes()
+
+def _locator_class():
+    from numba.core.caching import _CacheLocator
 
     class KeyedLocator(_CacheLocator):
         """numba cache locator: :func:`module_cache_dir`, stamped with :func:`source_key`."""
@@ -249,6 +251,15 @@ def _numba_classes():
                 return None
             return self
 
+    return KeyedLocator
+
+
+def _cache_impl_class(locator):
+    from numba.core import compiler
+    from numba.core.caching import CompileResultCacheImpl
+
+    jit_library, unserialize = _lazy_library_classes()
+
     class KeyedCacheImpl(CompileResultCacheImpl):
         """numba's compile-result cache, saving with each kernel the symbols its library defines.
 
@@ -257,7 +268,7 @@ def _numba_classes():
         bitcode is parsed when a compile links the kernel into another one, as numba would.
         """
 
-        _locator_classes = [KeyedLocator]
+        _locator_classes = [locator]
 
         def reduce(self, cres):
             payload = cres._reduce()
@@ -276,10 +287,16 @@ def _numba_classes():
             finally:
                 del codegen.unserialize_library
 
+    return KeyedCacheImpl
+
+
+def _function_cache_class(impl):
+    from numba.core.caching import FunctionCache
+
     class KeyedFunctionCache(FunctionCache):
         """numba's function cache in :func:`module_cache_dir`, set up on first use."""
 
-        _impl_class = KeyedCacheImpl
+        _impl_class = impl
 
         def __init__(self, py_func):  # deferred: nothing is hashed or created at import
             self._py_func = py_func

@@ -215,33 +215,44 @@ def animate_run(result, path, frames: int = 60, fps: int = 12) -> None:
             marks.append(ax_img.text(u + radius + 6, v, code, color="yellow", fontsize=8, va="center",
                                      animated=True))
 
-    from PIL import Image
-
-    fig.set_dpi(80)
-    fig.canvas.draw()
-    fig.set_layout_engine("none")  # lay out once; the axes, ticks and labels are then drawn once
     # What changes, and what the map draws above the footprint (zorder 1, after the room
     # outline), is drawn each frame over a copy of the rest, in matplotlib's drawing order.
     room_outline = ax_map.patches[0]
     moving = [a for a in ax_map.get_children() if a is not room_outline and a.get_zorder() >= foot.get_zorder()
               and a in (*ax_map.patches, *ax_map.lines)] + [title, img]
+    images = _blitted_frames(fig, (ax_map, ax_img), moving, update, len(idx))
+    plt.close(fig)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
+                   duration=round(1000 / fps), loop=0, optimize=False)
+
+
+def _blitted_frames(fig, axes, moving, update, count: int) -> list:
+    """The ``count`` frames of an animation of ``fig`` as palette images (Pillow).
+
+    The figure is laid out and drawn once without the ``moving`` artists; each frame
+    (``update(j)``, j = 0 .. count - 1) then draws only them, in matplotlib's drawing order, over
+    a copy of the rest.
+    """
+    from PIL import Image
+
+    fig.set_dpi(80)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")  # lay out once; the axes, ticks and labels are then drawn once
     for a in moving:
         a.set_animated(True)
     fig.canvas.draw()
     background = fig.canvas.copy_from_bbox(fig.bbox)
     images = []
-    for j in range(len(idx)):
+    for j in range(count):
         update(j)
         fig.canvas.restore_region(background)
-        for ax in (ax_map, ax_img):
+        for ax in axes:
             for a in sorted((a for a in ax.get_children() if a.get_animated()), key=lambda a: a.get_zorder()):
                 ax.draw_artist(a)
         # a fast octree palette per frame (median cut takes about a hundred times as long)
         images.append(Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3])
                       .quantize(colors=128, method=Image.Quantize.FASTOCTREE))
-    plt.close(fig)
-    images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
-                   duration=round(1000 / fps), loop=0, optimize=False)
+    return images
 
 
 def plot_trajectory(traj, world, path) -> None:

@@ -217,20 +217,11 @@ def inner_reach(camera: Camera, ceiling: float, radius: float, border_px: float 
 
 
 def _disks_in_view(camera: Camera, ceiling: float, radius: float, border_px: float, xy: np.ndarray) -> np.ndarray:
-    """(N,) True where a disk centred at robot-frame ``xy`` [m] on the ceiling is inside the image (rim sampled as in coverage)."""
-    K, T = camera.K, camera.T_robot_camera
-    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-    ring = np.concatenate([[[0.0, 0.0]], radius * np.column_stack([np.cos(ang), np.sin(ang)])])
-    pts = xy[:, None, :] + ring[None]
-    p = np.concatenate([pts, np.full(pts.shape[:2] + (1,), float(ceiling))], axis=2)
-    c = (p - T[:3, 3]) @ T[:3, :3]  # R^T (p - t) for row vectors
-    z = c[..., 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = K[0, 0] * c[..., 0] / z + K[0, 2]
-        v = K[1, 1] * c[..., 1] / z + K[1, 2]
-    lo = border_px - 0.5
-    inside = (z > 0) & (u >= lo) & (u <= camera.width - 0.5 - border_px) & (v >= lo) & (v <= camera.height - 0.5 - border_px)
-    return inside.all(axis=1)
+    """(N,) True where a disk centred at robot-frame ``xy`` [m] on the ceiling is in full view: the test of
+    :func:`~omniloc.world.coverage.view_counts`, for one disk at the origin seen from the robot at ``-xy``, heading 0."""
+    counts, _ = view_counts(np.zeros((1, 2)), [float(radius)], -np.asarray(xy, dtype=np.float64), [0.0], camera,
+                            ceiling, border_px)
+    return counts[:, 0] == 1
 
 
 # --------------------------------------------------------------------------- lattice, repair, removal

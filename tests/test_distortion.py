@@ -9,11 +9,11 @@ from omniloc.errors import InputError
 from omniloc.geometry.camera import Camera, intrinsics, mount_transform
 from omniloc.geometry.distortion import (
     DistortionError,
-    _distort_point,
-    _undistort_point,
     check_coefficients,
+    distort_point_kernel,
     distort,
     undistort,
+    undistort_point_kernel,
 )
 
 cv2 = pytest.importorskip("cv2")
@@ -123,8 +123,8 @@ def test_kernels_are_callable_from_numba_code():
 
     @njit(cache=False)
     def there_and_back(x, y, k1, k2, p1, p2, k3):
-        xd, yd = _distort_point(x, y, k1, k2, p1, p2, k3)
-        return _undistort_point(xd, yd, k1, k2, p1, p2, k3)
+        xd, yd = distort_point_kernel(x, y, k1, k2, p1, p2, k3)
+        return undistort_point_kernel(xd, yd, k1, k2, p1, p2, k3)
 
     x, y = there_and_back(0.4, -0.3, *LENSES[0])
     assert abs(x - 0.4) < 1e-11 and abs(y + 0.3) < 1e-11

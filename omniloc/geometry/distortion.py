@@ -52,16 +52,22 @@ __all__ = [
 NO_DISTORTION = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 # The compiled kernels live in ``_distortion_kernels`` so that importing the
-# camera model does not import numba; they are reachable from here by name
-# (PEP 562), for numba code elsewhere: ``from .distortion import _undistort_point``.
-_KERNELS = ("_distort_point", "_undistort_point", "_distort_jacobian", "_distort_many", "_undistort_many")
+# camera model does not import numba. The per-point ones are public here, by name (PEP 562),
+# for the compiled code of other packages (the lens renderer, the lens detector):
+# ``from ..geometry.distortion import undistort_point_kernel`` (not in ``__all__``, so that
+# ``import *`` does not import numba).
+_KERNELS = {
+    "distort_point_kernel": "_distort_point",
+    "undistort_point_kernel": "_undistort_point",
+    "distort_jacobian_kernel": "_distort_jacobian",
+}
 
 
 def __getattr__(name):
     if name in _KERNELS:
         from . import _distortion_kernels
 
-        return getattr(_distortion_kernels, name)
+        return getattr(_distortion_kernels, _KERNELS[name])
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from numba import prange
 
 from .._jit import njit
-from ..geometry._distortion_kernels import _distort_point, _undistort_point
+from ..geometry.distortion import distort_point_kernel, undistort_point_kernel
 from ._kernels import (_FALSE, _GOLDEN, _NONE, CEILING, Disks, NoiseInput, _claim_row, _noise_row,
                        _noise_setup, _pixel_box, _pixel_colour, _quad_area, _splitmix64)
 
@@ -61,11 +61,11 @@ def lens_rays(fx, fy, cx, cy, width, height, k):
     corners = np.empty((height + 1, width + 1, 2))
     for v in range(height + 1):
         for u in range(width + 1):
-            x, y = _undistort_point((u - 0.5 - cx) / fx, (v - 0.5 - cy) / fy, k1, k2, p1, p2, k3)
+            x, y = undistort_point_kernel((u - 0.5 - cx) / fx, (v - 0.5 - cy) / fy, k1, k2, p1, p2, k3)
             corners[v, u, 0] = x
             corners[v, u, 1] = y
             if v < height and u < width:
-                x, y = _undistort_point((u - cx) / fx, (v - cy) / fy, k1, k2, p1, p2, k3)
+                x, y = undistort_point_kernel((u - cx) / fx, (v - cy) / fy, k1, k2, p1, p2, k3)
                 centres[v, u, 0] = x
                 centres[v, u, 1] = y
     return LensRays(centres, corners)
@@ -117,7 +117,7 @@ def _project_point(R, cam, d, acc):
     if xn * xn + yn * yn > r_max * r_max:
         return BEYOND
     k1, k2, p1, p2, k3 = cam.k
-    xd, yd = _distort_point(xn, yn, k1, k2, p1, p2, k3)
+    xd, yd = distort_point_kernel(xn, yn, k1, k2, p1, p2, k3)
     K = cam.K
     u = K[0, 0] * xd + K[0, 2]
     v = K[1, 1] * yd + K[1, 2]

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from ..geometry._distortion_kernels import _distort_jacobian, _distort_point, _undistort_point
+from ..geometry.distortion import distort_jacobian_kernel, distort_point_kernel, undistort_point_kernel
 from ..geometry.linalg import sym3_cofactors
 
 #: Least-squares sums per block: n, sx, sy, sxx, sxy, syy, sv, sxv, syv, svv
@@ -30,7 +30,7 @@ def _undistorted_map(width, height, pinhole, coeffs):
     for v in range(height):
         yd = (v - cy) / fy
         for u in range(width):
-            xs[v, u], ys[v, u] = _undistort_point((u - cx) / fx, yd, k1, k2, p1, p2, k3)
+            xs[v, u], ys[v, u] = undistort_point_kernel((u - cx) / fx, yd, k1, k2, p1, p2, k3)
     return xs, ys
 
 
@@ -99,12 +99,12 @@ def _area_shift(x, y, r, k1, k2, p1, p2, k3):
     (x, y), radius r) off the image of its centre: (dx, dy) in distorted normalized units.
     The disk's edge is a polygon of :data:`_EDGE_VERTICES` vertices taken through the lens;
     the centre of its area by Green's theorem."""
-    xd0, yd0 = _distort_point(x, y, k1, k2, p1, p2, k3)
+    xd0, yd0 = distort_point_kernel(x, y, k1, k2, p1, p2, k3)
     step = 2.0 * math.pi / _EDGE_VERTICES
-    px, py = _distort_point(x + r, y, k1, k2, p1, p2, k3)
+    px, py = distort_point_kernel(x + r, y, k1, k2, p1, p2, k3)
     area = cx = cy = 0.0
     for i in range(1, _EDGE_VERTICES + 1):
-        qx, qy = _distort_point(x + r * math.cos(i * step), y + r * math.sin(i * step), k1, k2, p1, p2, k3)
+        qx, qy = distort_point_kernel(x + r * math.cos(i * step), y + r * math.sin(i * step), k1, k2, p1, p2, k3)
         # about the image of the centre, so the sums do not lose digits
         ax, ay, bx, by = px - xd0, py - yd0, qx - xd0, qy - yd0
         cross = ax * by - bx * ay
@@ -131,15 +131,15 @@ def _lens_centres(uv, radius_px, pinhole, coeffs):
     for i in range(n):
         xm = (uv[i, 0] - cx) / fx
         ym = (uv[i, 1] - cy) / fy
-        x, y = _undistort_point(xm, ym, k1, k2, p1, p2, k3)
+        x, y = undistort_point_kernel(xm, ym, k1, k2, p1, p2, k3)
         for _ in range(2):
             if not (math.isfinite(x) and math.isfinite(y)):
                 break
-            a, b, c, d = _distort_jacobian(x, y, k1, k2, p1, p2, k3)
+            a, b, c, d = distort_jacobian_kernel(x, y, k1, k2, p1, p2, k3)
             # the disk's radius in undistorted units: its image radius over the lens's local scale
             r = radius_px[i] / math.sqrt(fx * fy * abs(a * d - b * c))
             dx, dy = _area_shift(x, y, r, k1, k2, p1, p2, k3)
-            x, y = _undistort_point(xm - dx, ym - dy, k1, k2, p1, p2, k3)
+            x, y = undistort_point_kernel(xm - dx, ym - dy, k1, k2, p1, p2, k3)
         out[i, 0] = x
         out[i, 1] = y
     return out

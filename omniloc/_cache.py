@@ -169,6 +169,18 @@ def prune() -> int:
 #: in another payload format is never read, only replaced).
 PAYLOAD_FORMAT = "omniloc-lazy-linking-1"
 
+#: The numba release (major, minor) whose ``JITCodeLibrary._unserialize`` the lazy loader below
+#: follows step by step. With any other numba a cached kernel loads numba's own way, as it does
+#: when the lazy loader meets numba internals it does not know.
+LAZY_NUMBA = (0, 68)
+
+
+def _lazy_loading_fits() -> bool:
+    """Whether the installed numba is the release the lazy loader follows (:data:`LAZY_NUMBA`)."""
+    import numba
+
+    return tuple(int(part) for part in numba.__version__.split(".")[:2] if part.isdigit()) == LAZY_NUMBA
+
 
 def _lazy_library_classes():
     """numba's JIT code library with its linking bitcode parsed on first use, and the loader that makes one."""
@@ -279,13 +291,15 @@ def _cache_impl_class(locator):
                 return None  # not written here (the index stamp keeps other formats out): compile afresh
             _, payload, defined = data
             codegen = target_context.codegen()
-            if payload[0][1] != "object" or codegen._library_class is not jit_library:
-                return compiler.CompileResult._rebuild(target_context, *payload)  # numba's own way
-            codegen.unserialize_library = lambda state: unserialize(codegen, state, defined)
-            try:  # numba holds its compiler lock here: no other load or compile runs meanwhile
-                return compiler.CompileResult._rebuild(target_context, *payload)
-            finally:
-                del codegen.unserialize_library
+            if payload[0][1] == "object" and codegen._library_class is jit_library and _lazy_loading_fits():
+                codegen.unserialize_library = lambda state: unserialize(codegen, state, defined)
+                try:  # numba holds its compiler lock here: no other load or compile runs meanwhile
+                    return compiler.CompileResult._rebuild(target_context, *payload)
+                except (AttributeError, TypeError):  # numba's internals are not the ones followed
+                    pass
+                finally:
+                    del codegen.unserialize_library
+            return compiler.CompileResult._rebuild(target_context, *payload)  # numba's own way
 
     return KeyedCacheImpl
 

@@ -10,6 +10,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
 
 from omniloc import _cache
 
@@ -187,6 +188,26 @@ def test_a_cached_kernel_loads_without_its_linking_bitcode_and_still_links_into_
     linked = run("link")  # the callee from the cache, the caller compiled here and linked against it
     assert linked["hits"] == 1 and linked["library"] == "LazyLinkingLibrary" and linked["compiles"] == 1
     assert linked["value"] == saved["value"] == math.remainder(7.0, 2 * math.pi)
+
+
+@pytest.mark.parametrize("how", ["another numba release", "numba internals the loader does not know"])
+def test_a_cached_kernel_loads_numbas_own_way_when_the_lazy_loader_does_not_fit(tmp_path, how):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
+    save = subprocess.run([sys.executable, "-c", LINK_PROBE, "save"], env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert save.returncode == 0, save.stderr
+    if how == "another numba release":
+        patch = "_cache.LAZY_NUMBA = (0, 1)\n"
+    else:  # the lazy loader fails inside: the kernel still loads, numba's own way
+        patch = ("from numba.core.codegen import JITCodeLibrary\n"
+                 "def broken(*args, **kwargs):\n    raise AttributeError('moved')\n"
+                 "_cache._lazy_library_classes = lambda: (JITCodeLibrary, broken)\n")
+    probe = "from omniloc import _cache\n" + patch + LINK_PROBE.replace("if sys.argv[1] == \"save\":", "if False:")
+    out = subprocess.run([sys.executable, "-c", probe, "link"], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    loaded = json.loads(out.stdout)
+    assert loaded["hits"] == 1 and loaded["library"] != "LazyLinkingLibrary"
+    assert loaded["value"] == math.remainder(7.0, 2 * math.pi)
 
 
 def test_a_cached_kernel_has_the_symbols_numba_would_register():

@@ -271,6 +271,7 @@ def _cache_impl_class(locator):
     from numba.core.caching import CompileResultCacheImpl
 
     jit_library, unserialize = _lazy_library_classes()
+    lazy = _lazy_loading_fits()
 
     class KeyedCacheImpl(CompileResultCacheImpl):
         """numba's compile-result cache, saving with each kernel the symbols its library defines.
@@ -291,7 +292,7 @@ def _cache_impl_class(locator):
                 return None  # not written here (the index stamp keeps other formats out): compile afresh
             _, payload, defined = data
             codegen = target_context.codegen()
-            if payload[0][1] == "object" and codegen._library_class is jit_library and _lazy_loading_fits():
+            if lazy and payload[0][1] == "object" and codegen._library_class is jit_library:
                 codegen.unserialize_library = lambda state: unserialize(codegen, state, defined)
                 try:  # numba holds its compiler lock here: no other load or compile runs meanwhile
                     return compiler.CompileResult._rebuild(target_context, *payload)

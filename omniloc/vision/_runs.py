@@ -193,21 +193,23 @@ def _span_runs(classes, words, y, xs, xe, row, x0, x1, cls, n):
         c = classes[x]
         if c != cur:
             if cur != 0:
-                row[n] = y
-                x0[n] = start
-                x1[n] = x - 1
-                cls[n] = cur
-                n += 1
+                n = _add_run(row, x0, x1, cls, n, y, start, x - 1, cur)
             cur = c
             start = x
         x += 1
     if cur != 0:
-        row[n] = y
-        x0[n] = start
-        x1[n] = xe - 1
-        cls[n] = cur
-        n += 1
+        n = _add_run(row, x0, x1, cls, n, y, start, xe - 1, cur)
     return n
+
+
+@njit(inline="always")
+def _add_run(row, x0, x1, cls, n, y, start, stop, c):
+    """Write run ``n`` (row y, columns start..stop inclusive, class c); returns n + 1."""
+    row[n] = y
+    x0[n] = start
+    x1[n] = stop
+    cls[n] = c
+    return n + 1
 
 
 @njit(inline="always")

@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import pickle
 import re
 import shutil
 import sys
@@ -220,6 +221,98 @@ def _lazy_library_classes():
     return JITCodeLibrary, unserialize
 
 
+def _runtime_file(codegen) -> str:
+    """The file in :func:`cache_root` that holds numba's runtime (NRT) compiled for this
+    numba, llvmlite, CPU and NRT debug setting."""
+    import llvmlite
+    import numba
+    from numba.core import config
+
+    what = (numba.__version__, llvmlite.__version__, codegen.magic_tuple(), config.DEBUG_NRT,
+            config.DEBUG_NRT_STACK_LIMIT, config.MACHINE_BITS)
+    return os.path.join(cache_root(), f"nrt-{hashlib.sha1(repr(what).encode()).hexdigest()[:16]}.pickle")
+
+
+def _read_runtime(path: str):
+    """The serialized runtime library in ``path`` (numba's ``(name, "object", (code, bitcode))``), or None."""
+    try:
+        with open(path, "rb") as fh:
+            state = pickle.load(fh)
+    except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, ValueError, TypeError):
+        return None
+    ok = (isinstance(state, tuple) and len(state) == 3 and state[1] == "object" and isinstance(state[2], tuple)
+          and len(state[2]) == 2 and all(isinstance(part, bytes) for part in state[2]))
+    return state if ok else None
+
+
+def _write_runtime(path: str, state) -> None:
+    """Write ``state`` to ``path`` whole or not at all (another process may be writing it too)."""
+    try:
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".nrt-")
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump(state, fh, protocol=4)
+        os.replace(tmp, path)
+    except OSError:  # a read-only cache: the next process compiles the runtime again
+        try:
+            os.unlink(tmp)
+        except (OSError, UnboundLocalError):
+            pass
+
+
+def _runtime_from_cache(rtsys, target_context) -> None:
+    """numba's ``_Runtime.initialize``, with the runtime's machine code read from
+    :func:`_runtime_file` when an earlier process wrote it there (and written there when not)."""
+    from llvmlite import binding as ll
+    from numba.core import config
+    from numba.core.compiler_lock import global_compiler_lock
+    from numba.core.runtime import _nrt_python, nrtdynmod
+
+    with global_compiler_lock:
+        if rtsys._init:
+            return
+        if config.NRT_STATS:
+            _nrt_python.memsys_enable_stats()
+        for name, address in _nrt_python.c_helpers.items():
+            ll.add_symbol(name if name.startswith("_") else "NRT_" + name, address)
+        codegen = target_context.codegen()
+        path = _runtime_file(codegen)
+        state = _read_runtime(path)
+        if state is not None:
+            library = codegen.unserialize_library(state)
+        else:
+            module, library = nrtdynmod.create_nrt_module(target_context)
+            library.enable_object_caching()  # so that its machine code can be saved
+            library.add_ir_module(module)
+            library.finalize()
+            _write_runtime(path, library.serialize_using_object_code())
+        rtsys._library = library
+        rtsys._init = True
+
+
+def initialize_runtime(target_context) -> None:
+    """Set up numba's runtime (NRT), which every kernel needs, once per process.
+
+    numba builds the runtime's few functions (reference counts, atomics) from LLVM IR in every
+    process, a large part of a warm command's kernel loading. On the numba release the cache
+    follows (:data:`LAZY_NUMBA`) they are compiled once and their machine code is kept in the
+    cache like a kernel's; on any other release, or when the steps followed do not fit the
+    installed numba, numba sets the runtime up its own way.
+    """
+    from numba.core.runtime import rtsys
+
+    if _LAZY_RUNTIME[0] is None:
+        _LAZY_RUNTIME[0] = _lazy_loading_fits()
+    if _LAZY_RUNTIME[0] and not rtsys._init:
+        try:
+            _runtime_from_cache(rtsys, target_context)
+        except (AttributeError, TypeError, ValueError, RuntimeError):  # numba's internals are not the ones followed
+            pass
+    rtsys.initialize(target_context)  # numba's own (returns at once when the runtime is set up)
+
+
+_LAZY_RUNTIME = [None]  # whether initialize_runtime reads the runtime from the cache (decided once)
+
+
 def _defined_symbols(module) -> frozenset:
     """The names numba's JIT engine registers for a library's linking module (``_load_defined_symbols``)."""
     return frozenset(gv.name for values in (module.functions, module.global_variables) for gv in values
@@ -338,12 +431,11 @@ def _function_cache_class(impl):
             every typing and lowering registry numba has (importing most of its modules): what a
             *compile* needs, and numba's compiler refreshes the context itself before it compiles.
             A cached kernel is rebuilt from its machine code and needs only numba's runtime (NRT)
-            to be set up, which is done here; a miss goes on to numba's compile as usual.
+            to be set up, which is done here (:func:`initialize_runtime`); a miss goes on to
+            numba's compile as usual.
             """
             self._setup()
-            from numba.core.runtime import rtsys
-
-            rtsys.initialize(target_context)  # once per process; cheap after the first call
+            initialize_runtime(target_context)  # once per process; cheap after the first call
             with self._guard_against_spurious_io_errors():
                 return self._load_overload(sig, target_context)
 

@@ -223,3 +223,54 @@ def test_a_cached_kernel_has_the_symbols_numba_would_register():
     JitEngine._load_defined_symbols(probe, module)  # what numba itself registers for the module
     assert probe._defined_symbols == set(_cache._defined_symbols(module))
     assert overload.fndesc.mangled_name in probe._defined_symbols  # the kernel itself is among them
+
+
+# numba's runtime (NRT) in a process that loads a cached kernel, then compiles one that allocates
+# (so links against the runtime and calls it); ``made`` counts the runtime's builds from LLVM IR.
+RUNTIME_PROBE = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    import numba
+    from numba.core.runtime import nrtdynmod
+    from omniloc import _cache
+    made = []
+    create = nrtdynmod.create_nrt_module
+    def counted(ctx):
+        made.append(1)
+        return create(ctx)
+    nrtdynmod.create_nrt_module = counted
+    exec(sys.argv[1])  # the case's change, if any
+    from omniloc.geometry import arc
+    first = arc.wrap_angle_kernel(7.0)
+    @numba.njit(cache=False)
+    def halves(n):
+        out = np.empty(n)
+        for i in range(n):
+            out[i] = arc.wrap_angle_kernel(7.0 * i)
+        return out[: n // 2].copy()
+    print(json.dumps({"made": len(made), "values": halves(9).tolist() + [first]}))
+""")
+
+
+def test_numbas_runtime_is_built_once_then_read_from_the_cache(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
+
+    def run(change=""):
+        out = subprocess.run([sys.executable, "-c", RUNTIME_PROBE, change], env=env, capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    built = run()
+    assert built["made"] == 1
+    [saved] = list(tmp_path.glob("omniloc-*/nrt-*.pickle"))
+    read = run()
+    assert read["made"] == 0 and read["values"] == built["values"]  # the runtime's machine code from the file
+    saved.write_bytes(b"not a pickle")
+    mended = run()  # an unreadable file: the runtime is built again and the file written anew
+    assert mended["made"] == 1 and mended["values"] == built["values"]
+    assert run()["made"] == 0
+    other = run("_cache.LAZY_NUMBA = (0, 1)")  # another numba release: numba sets its runtime up itself
+    assert other["made"] == 1 and other["values"] == built["values"]
+    broken = run("_cache._read_runtime = lambda path: ('nrt', 'object', (b'', b''))")  # steps that do not fit
+    assert broken["made"] == 1 and broken["values"] == built["values"]

@@ -50,7 +50,10 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 from .errors import InputError
 
-OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+#: ``no_cfunc_wrapper``: numba would also build each kernel a C-callable wrapper, for passing it
+#: to C code or to other kernels as a first-class function value; omniloc does neither, and the
+#: wrapper is code to compile in every kernel.
+OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy", "no_cfunc_wrapper": True}
 
 
 def _load_tbb() -> str | None:
@@ -133,10 +136,19 @@ BLAS_PRELOADED = _load_blas()
 _compile.install()
 
 
-#: The options :func:`njit` adds for ``inner=True``: numba then builds none of the wrappers that
-#: let Python call the kernel (the unboxing of every tuple and array argument), which the module
-#: of every kernel that calls it would carry and LLVM would optimise again.
-INNER = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+#: The option :func:`njit` adds for ``inner=True``: numba then builds no wrapper that lets Python
+#: call the kernel (the unboxing of every tuple and array argument): code that would be compiled
+#: and optimised for nothing, since only other kernels call it.
+INNER = {"no_cpython_wrapper": True}
+
+
+class _InnerKernel(numba.core.registry.CPUDispatcher):
+    """A kernel built with ``inner=True``: other kernels call it; a call from Python raises
+    (the compiled code has no Python entry point to call)."""
+
+    def __call__(self, *args, **kwargs):
+        raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is a kernel for other kernels "
+                        f"to call (omniloc._jit.njit(inner=True)); Python cannot call it")
 
 
 def njit(*args, parallel: bool = False, inner: bool = False, **kwargs):
@@ -147,6 +159,8 @@ def njit(*args, parallel: bool = False, inner: bool = False, **kwargs):
 
     def build(func):
         dispatcher = numba.njit(cache=False, **options)(func)
+        if inner:
+            dispatcher.__class__ = _InnerKernel
         if cache:
             _cache.enable(dispatcher)
         return dispatcher

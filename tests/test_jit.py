@@ -65,3 +65,36 @@ def test_the_tbb_package_gives_numba_the_tbb_layer():
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert out.stdout.split() == ["True", "True", "tbb"], out.stdout + out.stderr
+
+
+
+def _defined(kernel) -> list[str]:
+    """Names of the functions a kernel compiled in this process defines (its own module, fresh)."""
+    [overload] = kernel.overloads.values()
+    return [f.name for f in overload.library._final_module.functions if not f.is_declaration]
+
+
+def test_an_inner_kernel_is_called_by_kernels_and_refused_by_python():
+    @_jit.njit(cache=False, inner=True)
+    def doubled(x):
+        return 2.0 * x
+
+    @_jit.njit(cache=False)
+    def caller(x):
+        return doubled(x) + 1.0
+
+    assert caller(3.0) == 7.0
+    with pytest.raises(TypeError, match=r"test_jit\..*doubled is a kernel for other kernels"):
+        doubled(3.0)  # no Python entry point: refused, not a crash
+    assert not any(n.startswith(("cfunc.", "_ZN7cpython")) for n in _defined(doubled))  # neither wrapper
+    assert any(n.startswith("_ZN7cpython") for n in _defined(caller))  # Python calls this one
+    assert not any(n.startswith("cfunc.") for n in _defined(caller))  # no C-callable wrapper: nothing uses it
+
+
+def test_the_vision_helpers_only_kernels_call_are_inner():
+    import numpy as np
+
+    from omniloc.vision import _runs
+
+    with pytest.raises(TypeError, match=r"omniloc\.vision\._runs\._grow is a kernel for other kernels"):
+        _runs._grow(np.arange(3, dtype=np.int32), 3, 6)

@@ -94,7 +94,7 @@ class _Search(NamedTuple):
     gate: float  # poses farther than this from the prior are not looked for [m]
 
 
-@njit
+@njit(inner=True)
 def _admissible(m, search, j, reach) -> bool:
     """Map beacon j can be seen by a detection ``reach`` [m] from the robot centre at a pose within the gate."""
     if not search.use_prior:
@@ -140,7 +140,7 @@ def _score(src, det_code, m, thr, x, y, th, match, resid):
     return count, cost
 
 
-@njit
+@njit(inner=True)
 def _known(poses, h, x, y, th, tol) -> bool:
     """True when one of the first ``h`` poses agrees with (x, y, th) within ``tol`` [m, rad]."""
     for k in range(h):
@@ -152,7 +152,7 @@ def _known(poses, h, x, y, th, tol) -> bool:
     return False
 
 
-@njit
+@njit(inner=True)
 def _add(poses, counts, costs, h, x, y, th, count, cost, tol):
     """Put a scored pose into the list, merging it with one that agrees within ``tol``; returns the new length."""
     for k in range(h):
@@ -274,7 +274,7 @@ def inliers(src, det_code, index: MapIndex, thr: float, pose):
     return sel, match[sel], float(cost)
 
 
-@njit
+@njit(inner=True)
 def _align_matched(src, m, match, s, q, w) -> tuple:
     """Alignment of the matched detections (``match[i] >= 0``) onto their map beacons:
     (count, x, y, theta, ok); ok False when fewer than two or their points coincide."""
@@ -379,21 +379,21 @@ class Association(NamedTuple):
     places: int
 
 
-@njit
+@njit(inner=True)
 def _angle_gap(a, b) -> float:
     """|a - b| wrapped to [0, pi] [rad]."""
     d = abs(a - b) % (2.0 * math.pi)
     return min(d, 2.0 * math.pi - d)
 
 
-@njit
+@njit(inner=True)
 def _differ(poses, a, b, tol) -> bool:
     """Hypotheses a and b put the robot in clearly different places (farther than ``tol`` [m, rad])."""
     return math.hypot(poses[a, 0] - poses[b, 0], poses[a, 1] - poses[b, 1]) > tol \
         or _angle_gap(poses[a, 2], poses[b, 2]) > tol
 
 
-@njit
+@njit(inner=True)
 def _choose_kernel(poses, counts, costs, h, search, has_prior):
     """The hypothesis with most inliers (least residual among equals, the earlier on ties); a prior
     decides between places that fit equally well. Returns (index, status, places)."""

@@ -30,7 +30,7 @@ def holes(depth, discs, target):
                     lost += 1
 
 
-@njit
+@njit(inner=True)
 def _unit(key, index, stream):
     """A uniform number in [0, 1) from (key, pixel index, stream)."""
     h = _splitmix64(key + np.uint64(index) * _GOLDEN + np.uint64(stream))

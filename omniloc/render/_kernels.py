@@ -152,7 +152,7 @@ def _disk_rect_area(R, x0, x1, y0, y1):
     )
 
 
-@njit
+@njit(inner=True)
 def _disk_triangle_area(R, ax, ay, bx, by):
     """Signed area of the disk of radius R at the origin inside the triangle (origin, a, b)."""
     dx = bx - ax

@@ -22,7 +22,9 @@ compile of a callee or of one of numba's own functions:
 - a kernel called from one place only is inlined there (``inline="always"``) where that
   compiles faster: each compiled kernel costs a fixed share and is optimised again inside
   every kernel that calls it, while an inlined one is copied and typed again at each call
-  (with every helper inlined into it). One called from several places stays its own.
+  (with every helper inlined into it). One called from several places stays its own;
+- a kernel that only other kernels call is built with ``njit(inner=True)``
+  (:mod:`omniloc._jit`): no wrapper for calls from Python is compiled for it.
 """
 
 from __future__ import annotations

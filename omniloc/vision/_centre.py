@@ -112,7 +112,7 @@ def _refine_centre(rgb, u0, v0, r_out, r_next):
     return u0 + swx / sw, v0 + swy / sw, True
 
 
-@njit
+@njit(inner=True)
 def _ring_and_ceiling(flat, u0, v0, ya, yb, radii2):
     """The ring's chroma as a plane c0 + c1 dx + c2 dy (dx = x - u0, dy = y - v0) fitted over
     its interior, and the ceiling's mean chroma in the band just outside the edge, from

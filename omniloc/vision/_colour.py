@@ -164,7 +164,7 @@ def _segment_image(rgb, rule, out):
         _classify_span(flat, y, 0, w, rule, out[y])
 
 
-@njit
+@njit(inner=True)
 def _chromaticities(rgb, step, saturated, rg, bg):
     """r / g and b / g of the grid pixels of ``step`` whose channels are all at least
     BALANCE_MIN_LEVEL and below ``saturated`` into ``rg``, ``bg``; returns how many."""

@@ -29,7 +29,7 @@ def _find(parent, i):
     return i
 
 
-@njit
+@njit(inner=True)
 def _label_runs(row, x0, x1, cls, n):
     """Join 8-connected runs of equal class; statistics of each blob in raster order.
 

@@ -93,7 +93,7 @@ def _lens_block_sums(depth, xs, ys, row_step, block):
 _EDGE_VERTICES = 48
 
 
-@njit
+@njit(inner=True)
 def _area_shift(x, y, r, k1, k2, p1, p2, k3):
     """How far the lens moves the centre of the area of a disk (undistorted normalized centre
     (x, y), radius r) off the image of its centre: (dx, dy) in distorted normalized units.

@@ -21,7 +21,7 @@ from ._arrays import PREFETCH_ROWS
 from ._blocks import BLOCK_STATS
 
 
-@njit
+@njit(inner=True)
 def _zeros(n):
     """``np.zeros(n)`` in the kernels' one allocation form, ``np.empty`` and a loop (see ``_arrays``)."""
     a = np.empty(n)
@@ -30,7 +30,7 @@ def _zeros(n):
     return a
 
 
-@njit
+@njit(inner=True)
 def _zero_matrix():
     """A 3 x 3 float64 matrix of zeros (as :func:`_zeros`)."""
     a = np.empty((3, 3))
@@ -63,7 +63,7 @@ def _depth_samples(depth, xs_col, ys_row, step):
     return xn[:n], yn[:n], iz[:n]
 
 
-@njit
+@njit(inner=True)
 def _normal_solve(s_xx, s_xy, s_x, s_yy, s_y, s_1, r_x, r_y, r_1):
     """Solve the 3 x 3 normal equations of iz = a xn + b yn + c from their sums
     (``geometry.linalg.sym3_cofactors``); (x (3,), ok), x zeros when singular."""
@@ -100,7 +100,7 @@ def _fit_plane_robust(xn, yn, iz, start_quantile, start_scale, min_iterations, m
     return _tukey_plane(xn, yn, iz, start, start_scale * start[2], min_iterations, max_iterations)
 
 
-@njit(fastmath=_ROW_FASTMATH)
+@njit(fastmath=_ROW_FASTMATH, inner=True)
 def _tukey_plane(xn, yn, iz, start, start_scale, min_iterations, max_iterations):
     """Tukey-weighted least squares of iz = a xn + b yn + c from the plane ``start`` (3,)
     with the residual scale ``start_scale``; (coef (3,), scale, ok).
@@ -237,7 +237,7 @@ def _disk_plane(depth, xs_col, ys_row, disks):
     return coef, sigma, sigma * math.sqrt(worst), minv, n, True
 
 
-@njit
+@njit(inner=True)
 def _inverse_normal(s_xx, s_xy, s_x, s_yy, s_y, s_1):
     """Inverse of the normal matrix [[s_xx, s_xy, s_x], [s_xy, s_yy, s_y], [s_x, s_y, s_1]]
     (``geometry.linalg.sym3_cofactors``); (inv (3, 3), ok), inv zeros when singular."""

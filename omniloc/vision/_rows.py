@@ -12,7 +12,7 @@ from .._jit import njit
 BeaconRows = namedtuple("BeaconRows", ["members", "n_members", "u", "v", "radii", "n_pixels", "classes"])
 
 
-@njit
+@njit(inner=True)
 def _copy_beacon(src, i, dst, k):
     """Row ``i`` of the BeaconRows ``src`` into row ``k`` of ``dst`` (same ring count), element by
     element: plain loops, so there is no slice-assignment shape check to compile."""

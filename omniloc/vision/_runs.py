@@ -17,7 +17,7 @@ from ._arrays import PREFETCH_ROWS
 from ._colour import _classify_pixel, _classify_span
 
 
-@njit
+@njit(inner=True)
 def _grow(a, n, need):
     """A copy of ``a[:n]`` in a larger array that holds at least ``need`` items."""
     b = np.empty(max(2 * a.shape[0], need), a.dtype)
@@ -26,7 +26,7 @@ def _grow(a, n, need):
     return b
 
 
-@njit
+@njit(inner=True)
 def _mask_row_runs(flat, words, y, width, row, x0, x1, n):
     """Append the runs of row ``y`` of a flat mask; returns the new run count."""
     n8 = words.shape[0] * 8
@@ -51,7 +51,7 @@ def _mask_row_runs(flat, words, y, width, row, x0, x1, n):
     return n
 
 
-@njit
+@njit(inner=True)
 def _mask_runs(flat, words, height, width):
     """Runs of non-zero bytes of a row-major (height, width) mask.
 
@@ -77,7 +77,7 @@ def _mask_runs(flat, words, height, width):
     return row, x0, x1, cls, n
 
 
-@njit
+@njit(inner=True)
 def _seed_tiles(rgb, rule, step, tile, state, queue):
     """Queue each tile that holds a coloured pixel of the sparse grid (every ``step``-th
     row and column); returns the queue length."""
@@ -111,7 +111,7 @@ def _seed_tiles(rgb, rule, step, tile, state, queue):
     return qn
 
 
-@njit
+@njit(inner=True)
 def _line_coloured(rgb, y, x, dy, dx, n, rule):
     """True when any of the ``n`` pixels (y + k dy, x + k dx), k = 0 .. n - 1, is coloured:
     a row (dy = 0, dx = 1), a column (1, 0) or one pixel (n = 1). One kernel for every
@@ -124,7 +124,7 @@ def _line_coloured(rgb, y, x, dy, dx, n, rule):
     return False
 
 
-@njit
+@njit(inner=True)
 def _close_tiles(rgb, rule, tile, state, queue, qn):
     """Grow the queued tiles to every tile a coloured blob reaches: a tile whose
     edge row or column holds a coloured pixel queues the neighbour across that
@@ -221,7 +221,7 @@ def _prefetch_spans(flat, y, span_s, span_e, n_spans):
         prefetch(flat, y, 3 * span_e[k] - 1)
 
 
-@njit
+@njit(inner=True)
 def _encode_tiles(rgb, rule, tile, state):
     """Classify the pixels of the marked tiles and run-length encode them in raster
     order: (row, x0, x1, cls, n). Consecutive marked tiles of a tile row form one

@@ -311,7 +311,7 @@ def _group(stats, height, width, rules):
     return n, out
 
 
-@njit
+@njit(inner=True)
 def _empty_rows(n, max_rings):
     """BeaconRows of ``n`` beacons of up to ``max_rings`` disks: no members (-1), zeros elsewhere.
     Allocated with ``np.empty`` and filled in loops, the one allocation form of the kernels (``_arrays``)."""
@@ -329,7 +329,7 @@ def _empty_rows(n, max_rings):
     return rows
 
 
-@njit
+@njit(inner=True)
 def _stable_order(keys):
     """Indices that sort ``keys`` (float64) ascending, equal keys in their given order:
     a bottom-up merge sort (plain loops, which numba compiles faster than ``np.argsort``)."""

@@ -11,7 +11,7 @@ from .grid import PointGrid
 __all__ = ["radius_into", "rect_into"]
 
 
-@njit
+@njit(inner=True)
 def _cell_range(lo: float, hi: float, origin: float, cell: float, n: int):
     """First and last cell index (inclusive) along one axis overlapping [lo, hi]; first > last when none."""
     a = (lo - origin) / cell

@@ -111,7 +111,7 @@ def beacon_grid(world: World) -> tuple[PointGrid, np.ndarray]:
     return grid, outer
 
 
-@njit
+@njit(inner=True)
 def _point_in_view(view, dx, dy, c, s) -> bool:
     """True when the ceiling point at (dx, dy) [m] from the robot, heading (cos, sin), projects inside the image."""
     R, t = view.R, view.t
@@ -126,7 +126,7 @@ def _point_in_view(view, dx, dy, c, s) -> bool:
     return view.u_lo <= u <= view.u_hi and view.v_lo <= v <= view.v_hi
 
 
-@njit
+@njit(inner=True)
 def _disk_in_view(view, edge_cos, edge_sin, bx, by, r, x, y, c, s) -> bool:
     """True when all edge samples of the disk (bx, by, r) [m] project inside the image at pose (x, y, cos, sin)."""
     # the centre first: the disk's projection contains the centre's, so a centre outside the image rejects it

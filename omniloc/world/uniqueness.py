@@ -105,7 +105,7 @@ def _view_rows_kernel(positions, thetas, grid, outer, view, edge_cos, edge_sin, 
             counts[r] = n
 
 
-@njit
+@njit(inner=True)
 def _next_subset(idx, L, k):
     """Step ``idx`` (k ascending indices below L) to the next k-subset in lexicographic order;
     False when ``idx`` was the last one."""

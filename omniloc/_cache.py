@@ -168,7 +168,7 @@ def prune() -> int:
 
 #: Tag of the cached payloads written here (and part of the index stamp, so that a cache written
 #: in another payload format is never read, only replaced).
-PAYLOAD_FORMAT = "omniloc-lazy-linking-1"
+PAYLOAD_FORMAT = "omniloc-lazy-linking-2"
 
 #: The numba release (major, minor) whose ``JITCodeLibrary._unserialize`` the lazy loader below
 #: follows step by step. With any other numba a cached kernel loads numba's own way, as it does
@@ -313,6 +313,51 @@ def initialize_runtime(target_context) -> None:
 _LAZY_RUNTIME = [None]  # whether initialize_runtime reads the runtime from the cache (decided once)
 
 
+class _NumbaEnvironment:
+    """Pickles as the environment of one of numba's own functions (an array allocation, a ufunc,
+    ``min``) that a cached kernel links in, without importing numba's module of it on load.
+
+    numba saves with a kernel the environment (module globals and constants for object code)
+    of every function linked into it, and loading the kernel imports each one's module to
+    rebuild it: for numba's array and ufunc code that is most of numba's lowering machinery,
+    the largest part of a warm command's kernel loading. Code compiled in nopython mode never
+    reads those globals, so an environment that holds no constants is rebuilt with its
+    module's globals only when that module is already imported, else with just its name.
+    """
+
+    __slots__ = ("module", "name")
+
+    def __init__(self, module: str, name: str):
+        self.module, self.name = module, name
+
+    def __reduce__(self):
+        return _numba_environment, (self.module, self.name)
+
+
+def _numba_environment(module: str, name: str):
+    """The environment ``name`` of a function of numba's module ``module`` (see :class:`_NumbaEnvironment`)."""
+    from numba.core.environment import Environment, lookup_environment
+
+    env = lookup_environment(name)
+    if env is None:
+        loaded = sys.modules.get(module)
+        env = Environment(loaded.__dict__ if loaded is not None else {"__name__": module})
+        env.env_name = name
+        Environment._memo[name] = env  # as numba's own rebuild does: one object per name
+    return env
+
+
+def _light_environments(envs) -> tuple:
+    """``envs`` (a cached kernel's referenced environments) with numba's own constant-free ones
+    as :class:`_NumbaEnvironment`."""
+    out = []
+    for env in envs:
+        module = env.globals.get("__name__") if isinstance(env.globals, dict) else None
+        plain = isinstance(module, str) and module.split(".")[0] == "numba" and not env.consts
+        out.append(_NumbaEnvironment(module, env.env_name) if plain else env)
+    return tuple(out)
+
+
 def _defined_symbols(module) -> frozenset:
     """The names numba's JIT engine registers for a library's linking module (``_load_defined_symbols``)."""
     return frozenset(gv.name for values in (module.functions, module.global_variables) for gv in values
@@ -371,13 +416,17 @@ def _cache_impl_class(locator):
 
         A warm process then loads a kernel without parsing its linking bitcode and walking every
         function in it (what numba does to learn those symbols): about two fifths of the load. The
-        bitcode is parsed when a compile links the kernel into another one, as numba would.
+        bitcode is parsed when a compile links the kernel into another one, as numba would. The
+        environments of numba's own functions linked into the kernel are saved as
+        :class:`_NumbaEnvironment`, so loading imports none of numba's lowering modules.
         """
 
         _locator_classes = [locator]
 
         def reduce(self, cres):
             payload = cres._reduce()
+            if lazy:  # the referenced environments come last (CompileResult._reduce)
+                payload = payload[:-1] + (_light_environments(payload[-1]),)
             return PAYLOAD_FORMAT, payload, _defined_symbols(cres.library._get_module_for_linking())
 
         def rebuild(self, target_context, data):

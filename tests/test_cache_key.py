@@ -274,3 +274,39 @@ def test_numbas_runtime_is_built_once_then_read_from_the_cache(tmp_path):
     assert other["made"] == 1 and other["values"] == built["values"]
     broken = run("_cache._read_runtime = lambda path: ('nrt', 'object', (b'', b''))")  # steps that do not fit
     assert broken["made"] == 1 and broken["values"] == built["values"]
+
+
+# A cached kernel that links numba's own array code (``a[:n].copy()``): loading it should import
+# none of numba's lowering modules, and a kernel compiled afterwards links the same code.
+ENV_PROBE = textwrap.dedent("""
+    import json, sys
+    import numpy as np
+    from omniloc.geometry import numeric
+    value = numeric.median(np.array([3.0, 1.0, 2.0, 5.0]), 4)
+    imported = sorted(m for m in ("numba.np.arrayobj", "numba.np.npyimpl") if m in sys.modules)
+    if sys.argv[1] == "compile after":
+        import numba
+        @numba.njit(cache=False)
+        def both(a):
+            return a[:2].copy().sum() + numeric.median(a, 3)
+        value = [value, both(np.array([3.0, 1.0, 2.0]))]
+    print(json.dumps({"value": value, "hits": sum(numeric.median.stats.cache_hits.values()),
+                      "imported": imported}))
+""")
+
+
+def test_a_cached_kernel_loads_without_importing_numbas_lowering_modules(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
+
+    def run(mode):
+        out = subprocess.run([sys.executable, "-c", ENV_PROBE, mode], env=env, capture_output=True, text=True,
+                             timeout=600)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    saved = run("save")
+    assert saved["hits"] == 0 and saved["value"] == 2.5
+    loaded = run("load")
+    assert loaded["hits"] == 1 and loaded["value"] == 2.5 and loaded["imported"] == []
+    after = run("compile after")  # numba's array code compiled into a new kernel beside the loaded one
+    assert after["hits"] == 1 and after["value"] == [2.5, 4.0 + 2.0]

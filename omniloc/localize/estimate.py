@@ -71,7 +71,7 @@ import numpy as np
 from .._jit import njit
 from ..geometry.numeric import median
 from ..geometry.se2 import wrap_angle
-from .alignment import align_unchecked, refine_kernel
+from .alignment import align_kernel, refine_kernel
 from .association import AMBIGUOUS, MAX_HYPOTHESES, NO_TWO, TOO_MANY, UNDECIDED, associate, map_index
 from .tilt import levelling_kernel, plane_normal, up_kernel
 from .trilateration import (
@@ -87,7 +87,7 @@ from .trilateration import (
 __all__ = ["PoseFix", "LocalizerConfig", "estimate_pose", "METHODS"]
 
 from . import METHODS  # noqa: E402  accepted values of ``method``, defined where importing is free
-from ..errors import InputError
+from ..errors import InputError, InputTypeError
 _BEST = "pose"
 _NEEDS = {"pose": 2, "lsq": 3, "paper": 3}
 
@@ -220,23 +220,68 @@ def _fail(method: str, reason: str, tilt=(0.0, 0.0)) -> PoseFix:
     return PoseFix(ok=False, method=method, reason=reason, tilt_deg=tilt)
 
 
-# --------------------------------------------------------------------------- map cache
+# --------------------------------------------------------------------------- per-run constants
 
-_MAP_CACHE: list = []  # [(world, codes -> indices, xy, MapIndex, code ids)], a few entries, identity-keyed
+_MAP_CACHE: list = []  # [(world, _Map)], a few entries, identity-keyed
+_SETUP_CACHE: list = []  # [(world, camera, config, _Setup)], a few entries, identity-keyed
 
 
-def _map_of(world):
+class _Map(NamedTuple):
+    """The map as the localizer searches it."""
+
+    index: dict  # code -> indices of the map beacons with that code
+    xy: np.ndarray  # (m, 2) beacon positions [m]
+    by_code: object  # association.MapIndex
+    code_ids: dict  # code -> id in by_code
+
+
+def _map_of(world) -> _Map:
     for entry in _MAP_CACHE:
         if entry[0] is world:
-            return entry[1:]
+            return entry[1]
     index: dict[str, list[int]] = {}
     for i, b in enumerate(world.beacons):
         index.setdefault(b.code, []).append(i)
     xy = np.array([[b.x, b.y] for b in world.beacons], dtype=float).reshape(-1, 2)
     by_code, code_ids = map_index([b.code for b in world.beacons], xy)
-    _MAP_CACHE.insert(0, (world, index, xy, by_code, code_ids))
+    the_map = _Map(index, xy, by_code, code_ids)
+    _MAP_CACHE.insert(0, (world, the_map))
     del _MAP_CACHE[8:]
-    return index, xy, by_code, code_ids
+    return the_map
+
+
+class _Setup(NamedTuple):
+    """What stays the same from frame to frame of one map, camera and config."""
+
+    mount: "_Mount"
+    ref_up: np.ndarray  # (3,) nominal up direction, camera frame
+    params: np.ndarray  # (cos_max, h0 [m], range tolerance [m], weight of a range [1/m^2], weight of h0 [1/m^2])
+    tilt_floor: float  # config.tilt_std_floor_deg [rad]
+    tilt_unmeasured: float  # tilt std when nothing measured the attitude [rad]
+    the_map: _Map
+
+
+def _setup_of(world, camera, cfg) -> "_Setup":
+    """The :class:`_Setup` of a checked ``world``, ``camera`` and ``cfg``, kept for the next call
+    with the same three objects when all three are immutable (World, Camera and LocalizerConfig
+    are frozen, their arrays read-only); ValueError for a camera that is not below the ceiling."""
+    from ..geometry.camera import Camera
+    from ..world.model import World
+
+    for entry in _SETUP_CACHE:
+        if entry[0] is world and entry[1] is camera and entry[2] is cfg:
+            return entry[3]
+    mount = _mount_of(world, camera)
+    params = np.array([math.cos(math.radians(cfg.max_tilt_deg)), mount.h0, max(cfg.range_tolerance, 3 * cfg.range_std),
+                       1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2])
+    params.setflags(write=False)
+    setup = _Setup(
+        mount, np.array(mount.R_rc[2, :]), params,
+        math.radians(cfg.tilt_std_floor_deg), math.radians(cfg.max_tilt_deg) / 3, _map_of(world))
+    if type(world) is World and type(camera) is Camera and type(cfg) is LocalizerConfig:
+        _SETUP_CACHE.insert(0, (world, camera, cfg, setup))
+        del _SETUP_CACHE[8:]
+    return setup
 
 
 # --------------------------------------------------------------------------- input
@@ -302,21 +347,11 @@ _BEARING, _POINT, _RANGE, _NORMAL, _PIXELS = slice(0, 3), slice(3, 6), 6, slice(
 _COLUMNS = 11
 
 
-class _Measurements(NamedTuple):
-    """What each detection whose code is in the map measured, camera frame, as arrays."""
-
-    bearing: np.ndarray  # (n, 3) unit direction to the beacon centre
-    point: np.ndarray  # (n, 3) beacon centre [m], NaN rows without depth
-    range: np.ndarray  # (n,) distance to the centre [m], NaN without depth
-    normal: np.ndarray  # (n, 3) ceiling normal, NaN rows without a plane fit
-    n_pixels: np.ndarray  # (n,) pixels of the beacon (weights), >= 1
-    has_point: np.ndarray  # (n,) bool: point and range known
-
-
-def _measurements(known) -> _Measurements:
-    """The measurement table of the detections ``known`` [(index, Detection)]; ValueError naming a bad field.
-
-    A range without a point, or a point without a range, gives the other.
+def _measurements(known) -> np.ndarray:
+    """The measurement table (n, 11) of the detections ``known`` [(index, Detection)], C order, columns
+    bearing (3), point [m] (3), range [m], normal (3), pixels, camera frame; NaN for a point, range or
+    normal not measured. A range without a point, or a point without a range, gives the other.
+    ValueError naming a bad field.
     """
     try:
         A = np.array(
@@ -335,22 +370,21 @@ def _measurements(known) -> _Measurements:
     complete = A is not None and bool(np.isfinite(A).all())  # the usual case: every field given
     if not complete and (A is None or not _fields_ok(A)):
         _check_fields(known)  # raises, naming the detection
-    bear = np.ascontiguousarray(A[:, _BEARING])
-    pts = np.ascontiguousarray(A[:, _POINT])
-    rng = np.ascontiguousarray(A[:, _RANGE])
-    nrm = np.ascontiguousarray(A[:, _NORMAL])
-    given_r = ~np.isnan(rng)
-    if np.any(given_r & ~(rng > 0)):
-        k = int(np.flatnonzero(given_r & ~(rng > 0))[0])
-        raise InputError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, got {rng[k]!r}")
-    if not complete:
+    rng = A[:, _RANGE]
+    if not (complete and (rng > 0).all()):
+        given_r = ~np.isnan(rng)
+        if np.any(given_r & ~(rng > 0)):
+            k = int(np.flatnonzero(given_r & ~(rng > 0))[0])
+            raise InputError(f"detections[{known[k][0]}].range_m: expected a finite range > 0 [m] or None, "
+                             f"got {rng[k]!r}")
+        bear, pts = A[:, _BEARING], A[:, _POINT]
         no_pt = np.isnan(pts[:, 0]) & given_r
         if no_pt.any():
-            pts[no_pt] = bear[no_pt] / np.linalg.norm(bear[no_pt], axis=1)[:, None] * rng[no_pt, None]
+            A[no_pt, _POINT] = bear[no_pt] / np.linalg.norm(bear[no_pt], axis=1)[:, None] * rng[no_pt, None]
         no_r = ~given_r & ~np.isnan(pts[:, 0])
         if no_r.any():
-            rng[no_r] = np.linalg.norm(pts[no_r], axis=1)
-    return _Measurements(bear, pts, rng, nrm, np.maximum(A[:, _PIXELS], 1.0), np.isfinite(rng))
+            A[no_r, _RANGE] = np.linalg.norm(pts[no_r], axis=1)
+    return A
 
 
 class _Levelled(NamedTuple):
@@ -384,40 +418,70 @@ class _LevelOut(NamedTuple):
     bad_range: np.ndarray  # (n,) bool
 
 
-def _level(meas: _Measurements, R_rc, t_rc, h0: float, cfg: LocalizerConfig) -> _Levelled:
+def _level(A: np.ndarray, setup: _Setup) -> _Levelled:
     """Attitude from the normals (or the plane through the points), levelled bearings, ceiling
-    distance and the range check: :func:`omniloc.localize.tilt.up_kernel`,
-    :func:`~omniloc.localize.tilt.levelling_kernel`, then :func:`_ceiling_kernel`."""
-    R_rc = np.ascontiguousarray(R_rc)
-    ref_up = np.ascontiguousarray(R_rc[2, :])  # nominal up, camera frame
-    has_n = np.isfinite(meas.normal[:, 0])
-    cos_max = math.cos(math.radians(cfg.max_tilt_deg))
-    n = len(meas.range)
+    distance and the range check of the measurement table ``A``: :func:`_level_kernel`, once more
+    with the plane through the points when no normal was measured."""
+    n = A.shape[0]
     used = np.empty(n, dtype=np.bool_)
-    n_used, up, tilt_std = up_kernel(meas.normal, np.where(has_n, meas.n_pixels, 0.0), ref_up, cos_max, used)
+    flat = np.empty((n, 4))  # src (2), nL (2)
+    flags = np.empty((n, 2), dtype=np.bool_)  # good, bad_range
+    mount = setup.mount
+    n_used, tilt_std, roll, pitch, h, h_std = _level_kernel(A, setup.ref_up, False, mount.R_rc, mount.t_rc,
+                                                            setup.params, used, flat, flags)
     measured_plane = False
-    if n_used == 0:
-        up = ref_up
-        if not has_n.any() and meas.has_point.sum() >= 3:
+    if n_used == 0 and np.isnan(A[:, 7]).all():
+        has_pt = np.isfinite(A[:, _RANGE])
+        if has_pt.sum() >= 3:
             try:
-                cand = plane_normal(meas.point[meas.has_point])
-                if cand @ ref_up >= cos_max:
-                    up, measured_plane = np.ascontiguousarray(cand), True
+                cand = plane_normal(A[has_pt, _POINT])
             except ValueError:
-                pass
-    RL = np.empty((3, 3))
-    roll, pitch = levelling_kernel(up, R_rc, RL)
-    out = _LevelOut(np.empty((n, 2)), np.empty((n, 2)), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_))
-    ceiling = _Ceiling(h0, max(cfg.range_tolerance, 3 * cfg.range_std), 1.0 / cfg.range_std**2,
-                       1.0 / cfg.height_prior_std**2)
-    h, h_std = _ceiling_kernel(meas.bearing, meas.point, meas.has_point, RL, np.ascontiguousarray(t_rc), ceiling, out)
+                cand = None
+            if cand is not None and cand @ setup.ref_up >= setup.params[0]:
+                measured_plane = True
+                _, tilt_std, roll, pitch, h, h_std = _level_kernel(
+                    A, np.ascontiguousarray(cand, dtype=np.float64), True, mount.R_rc, mount.t_rc, setup.params,
+                    used, flat, flags)
     if n_used == 0 and not measured_plane:
         tilt = (0.0, 0.0)
-        tilt_std = math.radians(cfg.max_tilt_deg) / 3  # nothing measured it: as much as allowed
+        tilt_std = setup.tilt_unmeasured  # nothing measured it: as much as allowed
     else:
         tilt = (math.degrees(roll), math.degrees(pitch))
-    tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, math.radians(cfg.tilt_std_floor_deg))
-    return _Levelled(out.src, out.nL, out.good, out.bad_range, tilt, tilt_std, h, h_std)
+    tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, setup.tilt_floor)
+    return _Levelled(flat[:, 0:2], flat[:, 2:4], flags[:, 0], flags[:, 1], tilt, tilt_std, h, h_std)
+
+
+@njit
+def _level_kernel(A, up_in, up_given, R_rc, t_rc, params, used, flat, flags):
+    """:func:`omniloc.localize.tilt.up_kernel` on the normals of the measurement table ``A``
+    (weighted by pixels; ``used`` marks the normals it averages), or ``up_in`` when ``up_given``;
+    :func:`~omniloc.localize.tilt.levelling_kernel`; then :func:`_ceiling_kernel`.
+
+    ``params`` = (cos_max, h0 [m], range tolerance [m], weight of a range [1/m^2], weight of h0
+    [1/m^2]) (:class:`_Setup`). Fills ``flat`` (n, 4) with src (2) [m] and nL (2), ``flags``
+    (n, 2) with good and bad_range. Returns (normals used, tilt std [rad], roll [rad],
+    pitch [rad], h [m], h std [m]); without normals used, the nominal ``up_in`` levels.
+    """
+    n = A.shape[0]
+    bear, pts, nrm = A[:, 0:3], A[:, 3:6], A[:, 7:10]
+    has_pt = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        has_pt[i] = math.isfinite(A[i, 6])
+    n_used, tilt_std = 0, np.nan
+    up = up_in
+    if not up_given:
+        w = np.empty(n)
+        for i in range(n):
+            w[i] = max(A[i, 10], 1.0) if math.isfinite(A[i, 7]) else 0.0
+        n_used, mean_up, tilt_std = up_kernel(nrm, w, up_in, params[0], used)
+        if n_used > 0:
+            up = mean_up
+    RL = np.empty((3, 3))
+    roll, pitch = levelling_kernel(up, R_rc, RL)
+    out = _LevelOut(flat[:, 0:2], flat[:, 2:4], flags[:, 0], flags[:, 1])
+    h, h_std = _ceiling_kernel(bear, pts, has_pt, RL, t_rc, _Ceiling(params[1], params[2], params[3], params[4]),
+                               out)
+    return n_used, tilt_std, roll, pitch, h, h_std
 
 
 # --------------------------------------------------------------------------- main
@@ -456,39 +520,42 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         For an unknown method or malformed input (a detection with a
         non-finite bearing, a camera above the ceiling, a bad prior).
     """
-    dets, name, cam = _checked(detections, world, camera, method)
     cfg = _DEFAULT_CONFIG if config is None else config
+    dets, name, setup = _checked(detections, world, camera, method, cfg)
     prior_pose = _prior_pose(prior)
-    index, map_xy, by_code, code_ids = _map_of(world)
+    the_map, cam = setup.the_map, setup.mount
     if not dets:
         return _fail(name, "no beacons detected")
 
     # ---- gather the detections whose code is in the map, level them
+    index = the_map.index
     known = [(i, d) for i, d in enumerate(dets) if d.code in index]
     if not known:
         seen = sorted({str(d.code) for d in dets})
         return _fail(name, f"none of the detected beacons ({', '.join(seen)}) is in the map")
     codes = [d.code for _, d in known]
-    meas = _measurements(known)
-    lev = _level(meas, cam.R_rc, cam.t_rc, cam.h0, cfg)
+    A = _measurements(known)
+    lev = _level(A, setup)
     sig_lat = cfg.pixel_std / cam.focal * lev.h
     idx = np.flatnonzero(lev.good)
+    good_codes = [codes[i] for i in idx.tolist()]
     if len(idx) < 2:
-        return _fail(name, _too_few(name, [codes[i] for i in idx], lev.bad_range), lev.tilt)
+        return _fail(name, _too_few(name, good_codes, lev.bad_range), lev.tilt)
 
     # ---- association and consensus
-    assoc = _associate([codes[i] for i in idx], index, lev.src[idx], (map_xy, by_code, code_ids),
-                       max(cfg.outlier_threshold, 6 * sig_lat), prior_pose, cfg.prior_gate)
+    assoc = _associate(good_codes, lev.src[idx], the_map, max(cfg.outlier_threshold, 6 * sig_lat), prior_pose,
+                       cfg.prior_gate)
     if isinstance(assoc, str):
         return _fail(name, assoc, lev.tilt)
     sel, mapi, pose0 = assoc
     det_i = idx[sel]
 
-    common = _Common(lev.src, lev.nL, meas.range, meas.has_point, lev.h, lev.h_std, sig_lat, lev.tilt_std,
+    rng = A[:, _RANGE]
+    common = _Common(lev.src, lev.nL, rng, np.isfinite(rng), lev.h, lev.h_std, sig_lat, lev.tilt_std,
                      cfg.range_std, cam.t_rc, codes, lev.tilt)
     if name == "pose":
-        return _fix_pose(common, det_i, mapi, map_xy, pose0)
-    return _fix_range(common, det_i, mapi, map_xy, pose0, name)
+        return _fix_pose(common, det_i, mapi, the_map.xy, pose0)
+    return _fix_range(common, det_i, mapi, the_map.xy, pose0, name)
 
 
 class _Mount(NamedTuple):
@@ -500,11 +567,9 @@ class _Mount(NamedTuple):
     focal: float  # mean focal length [px]
 
 
-def _checked(detections, world, camera, method):
-    """(detections as a list, the method's name, the camera's _Mount) after checking the inputs'
-    types and values; InputTypeError or InputError naming the first bad one."""
-    from ..errors import InputTypeError
-
+def _checked(detections, world, camera, method, cfg):
+    """(detections as a list, the method's name, the :class:`_Setup` of world, camera and ``cfg``)
+    after checking the inputs' types and values; InputTypeError or InputError naming the first bad one."""
     if isinstance(detections, (str, bytes)) or not hasattr(detections, "__iter__"):
         raise InputTypeError(f"detections: expected a sequence of Detection, got {type(detections).__name__}")
     detections = list(detections)
@@ -515,18 +580,24 @@ def _checked(detections, world, camera, method):
         raise InputTypeError(f"world: expected an omniloc World, got {type(world).__name__}")
     if not isinstance(method, str) or method not in METHODS:
         raise InputError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    name = _BEST if method == "best" else method
+    return detections, name, _setup_of(world, camera, cfg)
+
+
+def _mount_of(world, camera) -> _Mount:
+    """The camera's :class:`_Mount` over ``world``'s ceiling; InputError when it is no Camera or
+    not below the ceiling."""
     T = getattr(camera, "T_robot_camera", None)
     K = getattr(camera, "K", None)
     if T is None or K is None:
         raise InputError(f"camera: expected an omniloc Camera (with K and T_robot_camera), got {type(camera).__name__}")
-    t_rc = T[:3, 3]
+    t_rc = np.array(T[:3, 3], dtype=np.float64)
     h0 = float(world.room.height - t_rc[2])
     if not h0 > 0:
         raise InputError(
             f"camera: optical centre at {t_rc[2]:g} m is not below the ceiling (room.height = {world.room.height:g} m)"
         )
-    name = _BEST if method == "best" else method
-    return detections, name, _Mount(T[:3, :3], t_rc, h0, 0.5 * float(K[0, 0] + K[1, 1]))
+    return _Mount(np.array(T[:3, :3], dtype=np.float64), t_rc, h0, 0.5 * float(K[0, 0] + K[1, 1]))
 
 
 def _too_few(name, codes_ok, bad_range) -> str:
@@ -560,32 +631,31 @@ class _Common:
 # --------------------------------------------------------------------------- association
 
 
-def _associate(codes, index, src, the_map, thr, prior, gate):
+def _associate(codes, src, the_map: _Map, thr, prior, gate):
     """Inlier detections, their map beacons and a first pose; or a reason string.
 
     Returns ``(sel, mapi, pose)`` with ``sel`` indices into ``codes``/``src`` and
     ``mapi`` the map index of each.
     """
-    map_xy, by_code, code_ids = the_map
+    index = the_map.index
     n = len(codes)
-    unique = all(len(index[c]) == 1 for c in codes) and len(set(codes)) == n
+    firsts = [index[c] for c in codes]
+    unique = all(len(f) == 1 for f in firsts) and len(set(codes)) == n
     if unique:
-        mapi = np.array([index[c][0] for c in codes])
-        q = map_xy[mapi]
-        try:
-            pose = align_unchecked(src, q, np.ones(n))
-        except DegenerateGeometryError:
+        mapi = np.array([f[0] for f in firsts])
+        pose = np.empty(3)
+        spread, scale2, r_max = _align_all_kernel(src, the_map.xy[mapi], pose)
+        if not spread > 1e-24 * scale2:
             return "the beacons' image positions coincide"
-        r = _res_norm(src, q, pose)
-        if r.max() <= thr:
+        if r_max <= thr:
             return np.arange(n), mapi, pose
         if n == 2:
             return (
                 f"the two visible beacons ({codes[0]}, {codes[1]}) disagree with the map by "
-                f"{r.max() * 2:.3f} m; cannot tell which is wrong"
+                f"{r_max * 2:.3f} m; cannot tell which is wrong"
             )
-    det_code = np.array([code_ids[c] for c in codes], dtype=np.int64)
-    found = associate(src, det_code, by_code, thr, prior, gate)
+    det_code = np.array([the_map.code_ids[c] for c in codes], dtype=np.int64)
+    found = associate(src, det_code, the_map.by_code, thr, prior, gate)
     listed = ", ".join(codes)
     if found.status == TOO_MANY:
         return f"ambiguous association of beacons ({listed}): more than {MAX_HYPOTHESES} poses fit; give a prior"
@@ -599,22 +669,21 @@ def _associate(codes, index, src, the_map, thr, prior, gate):
     return found.sel, found.mapi, found.pose
 
 
-def _res_norm(src, q, pose):
-    """|R(theta) s_i + t - q_i| (N,) [m]."""
-    return _res_norm_kernel(np.ascontiguousarray(src), np.ascontiguousarray(q), float(pose[0]), float(pose[1]),
-                            float(pose[2]))
-
-
 @njit
-def _res_norm_kernel(src, q, x, y, th):
+def _align_all_kernel(s, q, pose):
+    """:func:`omniloc.localize.alignment.align_kernel` of the points ``s`` (n, 2) onto ``q``, all
+    weights 1, into ``pose`` (x, y, theta) [m, m, rad]; returns (spread [m^2], its scale, the largest
+    residual ``|R(theta) s_i + t - q_i|`` [m]). The points coincide when spread <= 1e-24 * scale."""
+    x, y, th, spread, scale2 = align_kernel(s, q, np.ones(s.shape[0]))
+    pose[0], pose[1], pose[2] = x, y, th
     c = math.cos(th)
-    s = math.sin(th)
-    out = np.empty(src.shape[0])
-    for i in range(src.shape[0]):
-        dx = x + c * src[i, 0] - s * src[i, 1] - q[i, 0]
-        dy = y + s * src[i, 0] + c * src[i, 1] - q[i, 1]
-        out[i] = math.sqrt(dx * dx + dy * dy)
-    return out
+    sn = math.sin(th)
+    r_max = 0.0
+    for i in range(s.shape[0]):
+        dx = x + c * s[i, 0] - sn * s[i, 1] - q[i, 0]
+        dy = y + sn * s[i, 0] + c * s[i, 1] - q[i, 1]
+        r_max = max(r_max, math.sqrt(dx * dx + dy * dy))
+    return spread, scale2, r_max
 
 
 # --------------------------------------------------------------------------- fixes

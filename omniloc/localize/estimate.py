@@ -265,12 +265,12 @@ def _setup_of(world, camera, cfg) -> "_Setup":
     """The :class:`_Setup` of a checked ``world``, ``camera`` and ``cfg``, kept for the next call
     with the same three objects when all three are immutable (World, Camera and LocalizerConfig
     are frozen, their arrays read-only); ValueError for a camera that is not below the ceiling."""
-    from ..geometry.camera import Camera
-    from ..world.model import World
-
     for entry in _SETUP_CACHE:
         if entry[0] is world and entry[1] is camera and entry[2] is cfg:
             return entry[3]
+    from ..geometry.camera import Camera
+    from ..world.model import World
+
     mount = _mount_of(world, camera)
     params = np.array([math.cos(math.radians(cfg.max_tilt_deg)), mount.h0, max(cfg.range_tolerance, 3 * cfg.range_std),
                        1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2])
@@ -451,7 +451,7 @@ def _level(A: np.ndarray, setup: _Setup) -> _Levelled:
     return _Levelled(flat[:, 0:2], flat[:, 2:4], flags[:, 0], flags[:, 1], tilt, tilt_std, h, h_std)
 
 
-@njit
+@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
 def _level_kernel(A, up_in, up_given, R_rc, t_rc, params, used, flat, flags):
     """:func:`omniloc.localize.tilt.up_kernel` on the normals of the measurement table ``A``
     (weighted by pixels; ``used`` marks the normals it averages), or ``up_in`` when ``up_given``;
@@ -669,7 +669,7 @@ def _associate(codes, src, the_map: _Map, thr, prior, gate):
     return found.sel, found.mapi, found.pose
 
 
-@njit
+@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
 def _align_all_kernel(s, q, pose):
     """:func:`omniloc.localize.alignment.align_kernel` of the points ``s`` (n, 2) onto ``q``, all
     weights 1, into ``pose`` (x, y, theta) [m, m, rad]; returns (spread [m^2], its scale, the largest
@@ -722,7 +722,7 @@ def _fix_pose(cm, det_i, mapi, map_xy, pose0):
     )
 
 
-@njit
+@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
 def _pose_refine_kernel(s, q, nl, var_lat, var_h, pose, max_iter, cov, e):
     """Per-beacon information ``inv(var_lat I + var_h nl nl')`` (robot frame), then Gauss-Newton."""
     n = s.shape[0]

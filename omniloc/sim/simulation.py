@@ -411,7 +411,7 @@ class _Recorder:
 
     def checkpoint(self, k: int, t: float, pose, est, stage_before: str, stage: str, localized: bool) -> None:
         """Add a table row when frame ``k`` is the start, ends a controller stage, or passes the next interval."""
-        true_t = tuple(float(v) for v in pose)
+        true_t = tuple(pose.tolist())
         target = self._config.target
         if k == 0:
             note = "start"
@@ -464,6 +464,7 @@ class _Camera:
         self.world, self.config = world, config
         self.belief, self.localizer_config = belief, localizer_config  # the map the robot localizes against
         self.camera = Camera.from_params(world.camera)
+        self._distortion = self.camera.distortion if self.camera.distorted else None  # None: a pinhole lens
         tilt = config.tilt_error_deg
         self.true_camera = self.camera.with_tilt(tilt) if any(tilt) else self.camera
         if config.render_distortion is not None:
@@ -507,7 +508,7 @@ class _Camera:
     def look(self, frame, prior):
         """Detections and fix of one frame, and the seconds detection and estimation took."""
         c0 = time.perf_counter()
-        detections = self._detect(frame.rgb, frame.depth, self.camera.K, distortion=self.camera.distortion,
+        detections = self._detect(frame.rgb, frame.depth, self.camera.K, distortion=self._distortion,
                                   **self.detect_options)
         c1 = time.perf_counter()
         fix = self._estimate(detections, self.belief, self.camera, method="best", prior=prior,
@@ -698,7 +699,7 @@ class _Loop:
             # fused at t_k, the time of its frame: the estimator has not moved on yet
             detections, fix = self._fuse(eyes.collect(job))
         self.fixes += bool(fix.ok)
-        est = tuple(float(v) for v in est_filter.x) if est_filter.initialized else _NAN3
+        est = tuple(est_filter.x.tolist()) if est_filter.initialized else _NAN3
         self.record.frame(t, pose, est, fix, wheels, twist, detections, controller.stage)
         self.record.checkpoint(k, t, pose, est, stage_before, controller.stage, est_filter.initialized)
         # the robot has already been moved on speculatively: when the run ends here, that is discarded

@@ -255,7 +255,8 @@ class _Setup(NamedTuple):
 
     mount: "_Mount"
     ref_up: np.ndarray  # (3,) nominal up direction, camera frame
-    params: np.ndarray  # (cos_max, h0 [m], range tolerance [m], weight of a range [1/m^2], weight of h0 [1/m^2])
+    cos_max: float  # cosine of config.max_tilt_deg
+    ceiling: "_Ceiling"
     tilt_floor: float  # config.tilt_std_floor_deg [rad]
     tilt_unmeasured: float  # tilt std when nothing measured the attitude [rad]
     the_map: _Map
@@ -272,11 +273,10 @@ def _setup_of(world, camera, cfg) -> "_Setup":
     from ..world.model import World
 
     mount = _mount_of(world, camera)
-    params = np.array([math.cos(math.radians(cfg.max_tilt_deg)), mount.h0, max(cfg.range_tolerance, 3 * cfg.range_std),
-                       1.0 / cfg.range_std**2, 1.0 / cfg.height_prior_std**2])
-    params.setflags(write=False)
     setup = _Setup(
-        mount, np.array(mount.R_rc[2, :]), params,
+        mount, np.array(mount.R_rc[2, :]), math.cos(math.radians(cfg.max_tilt_deg)),
+        _Ceiling(mount.h0, max(cfg.range_tolerance, 3 * cfg.range_std), 1.0 / cfg.range_std**2,
+                 1.0 / cfg.height_prior_std**2),
         math.radians(cfg.tilt_std_floor_deg), math.radians(cfg.max_tilt_deg) / 3, _map_of(world))
     if type(world) is World and type(camera) is Camera and type(cfg) is LocalizerConfig:
         _SETUP_CACHE.insert(0, (world, camera, cfg, setup))
@@ -335,7 +335,7 @@ def _prior_pose(prior):
     if isinstance(prior, PoseFix):
         return prior.pose if prior.ok else None
     p = np.asarray(prior, dtype=float)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
+    if p.shape != (3,) or not np.isfinite(p).all():
         raise InputError(f"prior: expected (x, y, theta) [m, m, rad] or a PoseFix, got {prior!r}")
     return p
 
@@ -420,68 +420,42 @@ class _LevelOut(NamedTuple):
 
 def _level(A: np.ndarray, setup: _Setup) -> _Levelled:
     """Attitude from the normals (or the plane through the points), levelled bearings, ceiling
-    distance and the range check of the measurement table ``A``: :func:`_level_kernel`, once more
-    with the plane through the points when no normal was measured."""
+    distance and the range check of the measurement table ``A``:
+    :func:`omniloc.localize.tilt.up_kernel`, :func:`~omniloc.localize.tilt.levelling_kernel`,
+    then :func:`_ceiling_kernel` (three kernels: one that called them would compile them again)."""
     n = A.shape[0]
+    bear = np.ascontiguousarray(A[:, _BEARING])
+    pts = np.ascontiguousarray(A[:, _POINT])
+    nrm = np.ascontiguousarray(A[:, _NORMAL])
+    has_pt = np.isfinite(A[:, _RANGE])
+    has_n = np.isfinite(nrm[:, 0])
+    weights = np.maximum(A[:, _PIXELS], 1.0)
+    if not has_n.all():
+        weights = np.where(has_n, weights, 0.0)
+    ref_up, cos_max = setup.ref_up, setup.cos_max
     used = np.empty(n, dtype=np.bool_)
-    flat = np.empty((n, 4))  # src (2), nL (2)
-    flags = np.empty((n, 2), dtype=np.bool_)  # good, bad_range
-    mount = setup.mount
-    n_used, tilt_std, roll, pitch, h, h_std = _level_kernel(A, setup.ref_up, False, mount.R_rc, mount.t_rc,
-                                                            setup.params, used, flat, flags)
+    n_used, up, tilt_std = up_kernel(nrm, weights, ref_up, cos_max, used)
     measured_plane = False
-    if n_used == 0 and np.isnan(A[:, 7]).all():
-        has_pt = np.isfinite(A[:, _RANGE])
-        if has_pt.sum() >= 3:
+    if n_used == 0:
+        up = ref_up
+        if not has_n.any() and has_pt.sum() >= 3:
             try:
-                cand = plane_normal(A[has_pt, _POINT])
+                cand = plane_normal(pts[has_pt])
+                if cand @ ref_up >= cos_max:
+                    up, measured_plane = np.ascontiguousarray(cand), True
             except ValueError:
-                cand = None
-            if cand is not None and cand @ setup.ref_up >= setup.params[0]:
-                measured_plane = True
-                _, tilt_std, roll, pitch, h, h_std = _level_kernel(
-                    A, np.ascontiguousarray(cand, dtype=np.float64), True, mount.R_rc, mount.t_rc, setup.params,
-                    used, flat, flags)
+                pass
+    RL = np.empty((3, 3))
+    roll, pitch = levelling_kernel(up, setup.mount.R_rc, RL)
+    out = _LevelOut(np.empty((n, 2)), np.empty((n, 2)), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_))
+    h, h_std = _ceiling_kernel(bear, pts, has_pt, RL, setup.mount.t_rc, setup.ceiling, out)
     if n_used == 0 and not measured_plane:
         tilt = (0.0, 0.0)
         tilt_std = setup.tilt_unmeasured  # nothing measured it: as much as allowed
     else:
         tilt = (math.degrees(roll), math.degrees(pitch))
     tilt_std = max(tilt_std if math.isfinite(tilt_std) else 0.0, setup.tilt_floor)
-    return _Levelled(flat[:, 0:2], flat[:, 2:4], flags[:, 0], flags[:, 1], tilt, tilt_std, h, h_std)
-
-
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
-def _level_kernel(A, up_in, up_given, R_rc, t_rc, params, used, flat, flags):
-    """:func:`omniloc.localize.tilt.up_kernel` on the normals of the measurement table ``A``
-    (weighted by pixels; ``used`` marks the normals it averages), or ``up_in`` when ``up_given``;
-    :func:`~omniloc.localize.tilt.levelling_kernel`; then :func:`_ceiling_kernel`.
-
-    ``params`` = (cos_max, h0 [m], range tolerance [m], weight of a range [1/m^2], weight of h0
-    [1/m^2]) (:class:`_Setup`). Fills ``flat`` (n, 4) with src (2) [m] and nL (2), ``flags``
-    (n, 2) with good and bad_range. Returns (normals used, tilt std [rad], roll [rad],
-    pitch [rad], h [m], h std [m]); without normals used, the nominal ``up_in`` levels.
-    """
-    n = A.shape[0]
-    bear, pts, nrm = A[:, 0:3], A[:, 3:6], A[:, 7:10]
-    has_pt = np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        has_pt[i] = math.isfinite(A[i, 6])
-    n_used, tilt_std = 0, np.nan
-    up = up_in
-    if not up_given:
-        w = np.empty(n)
-        for i in range(n):
-            w[i] = max(A[i, 10], 1.0) if math.isfinite(A[i, 7]) else 0.0
-        n_used, mean_up, tilt_std = up_kernel(nrm, w, up_in, params[0], used)
-        if n_used > 0:
-            up = mean_up
-    RL = np.empty((3, 3))
-    roll, pitch = levelling_kernel(up, R_rc, RL)
-    out = _LevelOut(flat[:, 0:2], flat[:, 2:4], flags[:, 0], flags[:, 1])
-    h, h_std = _ceiling_kernel(bear, pts, has_pt, RL, t_rc, _Ceiling(params[1], params[2], params[3], params[4]),
-                               out)
-    return n_used, tilt_std, roll, pitch, h, h_std
+    return _Levelled(out.src, out.nL, out.good, out.bad_range, tilt, tilt_std, h, h_std)
 
 
 # --------------------------------------------------------------------------- main
@@ -644,7 +618,7 @@ def _associate(codes, src, the_map: _Map, thr, prior, gate):
     if unique:
         mapi = np.array([f[0] for f in firsts])
         pose = np.empty(3)
-        spread, scale2, r_max = _align_all_kernel(src, the_map.xy[mapi], pose)
+        spread, scale2, r_max = _align_all_kernel(src, the_map.xy[mapi], np.ones(n), pose)
         if not spread > 1e-24 * scale2:
             return "the beacons' image positions coincide"
         if r_max <= thr:
@@ -670,11 +644,12 @@ def _associate(codes, src, the_map: _Map, thr, prior, gate):
 
 
 @njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
-def _align_all_kernel(s, q, pose):
-    """:func:`omniloc.localize.alignment.align_kernel` of the points ``s`` (n, 2) onto ``q``, all
-    weights 1, into ``pose`` (x, y, theta) [m, m, rad]; returns (spread [m^2], its scale, the largest
-    residual ``|R(theta) s_i + t - q_i|`` [m]). The points coincide when spread <= 1e-24 * scale."""
-    x, y, th, spread, scale2 = align_kernel(s, q, np.ones(s.shape[0]))
+def _align_all_kernel(s, q, w, pose):
+    """:func:`omniloc.localize.alignment.align_kernel` of the points ``s`` (n, 2) onto ``q`` with
+    weights ``w`` (n,) into ``pose`` (x, y, theta) [m, m, rad]; returns (spread [m^2], its scale,
+    the largest residual ``|R(theta) s_i + t - q_i|`` [m]). The points coincide when
+    spread <= 1e-24 * scale."""
+    x, y, th, spread, scale2 = align_kernel(s, q, w)
     pose[0], pose[1], pose[2] = x, y, th
     c = math.cos(th)
     sn = math.sin(th)
@@ -690,8 +665,7 @@ def _align_all_kernel(s, q, pose):
 
 
 def _tilt_cov(cov, cm):
-    """Add the common shift of every beacon that the tilt uncertainty causes."""
-    cov = cov.copy()
+    """``cov`` (3, 3) plus, in place, the common shift of every beacon that the tilt uncertainty causes."""
     v = (cm.tilt_std * cm.h) ** 2
     cov[0, 0] += v
     cov[1, 1] += v
@@ -716,7 +690,7 @@ def _fix_pose(cm, det_i, mapi, map_xy, pose0):
         theta=wrap_angle(pose[2]),
         covariance=_tilt_cov(cov, cm),
         residual_m=resid,
-        codes_used=tuple(cm.codes[i] for i in det_i),
+        codes_used=tuple([cm.codes[i] for i in det_i.tolist()]),
         method="pose",
         tilt_deg=cm.tilt,
     )
@@ -832,7 +806,7 @@ def _robot_pose(cm, cam, cov_c, src, q):
     return xy, th, Jr @ cov3 @ Jr.T
 
 
-@njit
+@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
 def _ceiling_kernel(bear, pts, has_pt, RL, t_rc, ceiling, out):
     """Levelled bearings, the ceiling distance and the range check, in one pass.
 

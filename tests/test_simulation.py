@@ -333,3 +333,26 @@ def test_lost_fix_exits_1(tmp_path, capsys):
                  "--controller", "holonomic"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "lost the beacon fix" in err
+
+
+def test_the_vision_stage_thread_returns_results_and_raises_errors_of_its_calls():
+    import threading
+
+    from omniloc.sim.simulation import _Stage
+
+    stage = _Stage("omniloc-test-stage")
+    stage.shutdown()  # never started: nothing to end
+    names = []
+    stage.start(lambda a, b: (names.append(threading.current_thread().name), a + b)[1], 2, 3)
+    assert stage.result() == 5 and names == ["omniloc-test-stage"]
+
+    def fails():
+        raise KeyError("from the stage")
+
+    stage.start(fails)
+    with pytest.raises(KeyError, match="from the stage"):
+        stage.result()
+    stage.start(len, "abc")  # the thread goes on after an error
+    assert stage.result() == 3
+    stage.shutdown()
+    assert not any(t.name == "omniloc-test-stage" for t in threading.enumerate())

@@ -30,8 +30,9 @@ from __future__ import annotations
 
 import csv
 import math
+import queue
+import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -446,6 +447,50 @@ class _Recorder:
         return tuple(self.checkpoints) + (end,), trace
 
 
+class _Stage:
+    """A daemon thread that runs one call at a time for its owner: :meth:`start` hands it the
+    call, :meth:`result` waits for what it returned (or raises what it raised). Two queues and
+    no futures: the hand-over costs the owner's per-frame Python little."""
+
+    def __init__(self, name: str):
+        self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        self._results: queue.SimpleQueue = queue.SimpleQueue()
+        self._name = name
+        self._thread = None  # started by the first call
+
+    def _work(self) -> None:
+        while True:
+            call = self._calls.get()
+            if call is None:
+                return
+            fn, args = call
+            try:
+                self._results.put((True, fn(*args)))
+            except BaseException as exc:  # the owner raises it
+                self._results.put((False, exc))
+
+    def start(self, fn, *args) -> None:
+        """Run ``fn(*args)`` on the thread; at most one call is outstanding."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._work, name=self._name, daemon=True)
+            self._thread.start()
+        self._calls.put((fn, args))
+
+    def result(self):
+        """What the started call returned; re-raises what it raised."""
+        ok, value = self._results.get()
+        if not ok:
+            raise value
+        return value
+
+    def shutdown(self) -> None:
+        """End the thread after the call it is running, if any."""
+        if self._thread is not None:
+            self._calls.put(None)
+            self._thread.join()
+            self._thread = None
+
+
 class _Camera:
     """Rendering, detection and pose estimation of the run's frames, with the time each takes.
 
@@ -479,7 +524,7 @@ class _Camera:
         self.spent = {"render": 0.0, "detect": 0.0, "estimate": 0.0, "wait": 0.0}  # [s]
         self._thread = None
         if self.pipelined:
-            self._thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="omniloc-vision")
+            self._thread = _Stage("omniloc-sim-vision")
 
     def warm_up(self, start_pose) -> None:
         """Load the compiled kernels and build the noise table before the clock starts.
@@ -490,12 +535,14 @@ class _Camera:
         """
         from ..render.noise import noise_profile, normal_table
 
-        table = None
-        if not noise_profile(self.config.noise).is_exact:
-            table = self._thread.submit(normal_table) if self.pipelined else normal_table()
+        noisy = not noise_profile(self.config.noise).is_exact
+        if noisy and self.pipelined:
+            self._thread.start(normal_table)
+        elif noisy:
+            normal_table()
         self.look(self._render(self.world, start_pose, camera=self.true_camera, **self.render_options), None)
-        if self.pipelined and table is not None:
-            table.result()
+        if noisy and self.pipelined:
+            self._thread.result()
 
     def take(self, pose, rng):
         """Render the frame the true camera sees at the true ``pose``."""
@@ -515,13 +562,14 @@ class _Camera:
                              config=self.localizer_config)
         return detections, fix, c1 - c0, time.perf_counter() - c1
 
-    def look_later(self, frame, prior):
-        """Start :meth:`look` on the vision thread; ``collect`` gives its result."""
-        return self._thread.submit(self.look, frame, prior)
+    def look_later(self, frame, prior) -> None:
+        """Start :meth:`look` on the vision thread; :meth:`collect` gives its result."""
+        self._thread.start(self.look, frame, prior)
 
-    def collect(self, job):
+    def collect(self):
+        """The result of the :meth:`look` that :meth:`look_later` started (waiting for it)."""
         c0 = time.perf_counter()
-        result = job.result()
+        result = self._thread.result()
         self.spent["wait"] += time.perf_counter() - c0
         return result
 
@@ -690,14 +738,14 @@ class _Loop:
         stage_before = controller.stage
         twist = controller.command(est_filter.x) if est_filter.initialized else np.zeros(3)
         if eyes.pipelined:  # look at this frame while the robot moves on and the next frame is taken
-            job = eyes.look_later(self._frame, prior)
+            eyes.look_later(self._frame, prior)
         next_step = int(math.floor((k + 1) * self.per_frame + 1e-9))
         increments = self.drive.run(self.W @ twist, next_step - self.step)
         if eyes.pipelined:
             if k < self.n_frames - 1:
                 self._frame = eyes.take(self.drive.state[:3].copy(), self._render_rng)
             # fused at t_k, the time of its frame: the estimator has not moved on yet
-            detections, fix = self._fuse(eyes.collect(job))
+            detections, fix = self._fuse(eyes.collect())
         self.fixes += bool(fix.ok)
         est = tuple(est_filter.x.tolist()) if est_filter.initialized else _NAN3
         self.record.frame(t, pose, est, fix, wheels, twist, detections, controller.stage)

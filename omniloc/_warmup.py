@@ -4,17 +4,26 @@ numba compiles a kernel for the argument types of its first call, so a kernel
 is compiled ahead by calling the public function that uses it on a small input
 of the same types. Each *task* here does that for one group of kernels:
 
-==================  =============================================================
-``render``          :func:`omniloc.render.render` on this process's thread (noise none and realistic)
-``render-threads``  the same, and on numba's threads when they pay (``omniloc._jit.threads_pay``)
-``vision``          the detector's blob half: :func:`omniloc.vision.detect` without depth, balance or refinement
-``vision-depth``    its depth half: the white balance, :func:`omniloc.vision.refine_centres` and
-                    :func:`omniloc.vision.fit_ceiling_plane` from the disks (``detect``'s array types)
-``localize``        :func:`omniloc.localize.estimate_pose` on exact detections, the EKF
-``track``           the constant-velocity filter of :mod:`omniloc.localize.track` (``locate --frames --ekf``)
-``control``         the wheel drive and the odometry
-``world``           the coverage kernels of :mod:`omniloc.world.coverage` (``omniloc world``)
-==================  =============================================================
+=======================  ========================================================
+``render``               :func:`omniloc.render.render` on this process's thread (noise none and realistic)
+``render-threads``       the same, and on numba's threads when they pay (``omniloc._jit.threads_pay``)
+``render-lens``          the lens renderer (a camera with distortion, or ceiling objects) on this thread
+``render-lens-threads``  the lens renderer as ``omniloc render`` runs it (on numba's threads when they pay)
+``vision``               the detector's blob half: :func:`omniloc.vision.detect` without depth, balance or
+                         refinement
+``vision-depth``         its depth half: the white balance, :func:`omniloc.vision.refine_centres` and
+                         :func:`omniloc.vision.fit_ceiling_plane` from the disks (``detect``'s array types)
+``lens``                 ``detect`` through a lens: the undistorted geometry of :mod:`omniloc.vision.lens`
+``localize``             :func:`omniloc.localize.estimate_pose` with ``method="best"`` (with and without a
+                         prior) on exact detections, the EKF: what ``simulate`` uses
+``localize-methods``     the other methods, ``"paper"`` and ``"lsq"`` (``--method``)
+``associate``            the association search of :mod:`omniloc.localize.association` (a map that reuses
+                         codes)
+``track``                the constant-velocity filter of :mod:`omniloc.localize.track` (``locate --frames
+                         --ekf``)
+``control``              the wheel drive and the odometry
+``world``                the coverage kernels of :mod:`omniloc.world.coverage` (``omniloc world``)
+=======================  ========================================================
 
 The vision task detects a frame drawn here with numpy (the beacons of the
 default world, as the camera sees them), so it needs no renderer, and the
@@ -24,6 +33,9 @@ gives the longest tasks to a child process (``python -m omniloc._warmup TASK
 ...``) and runs the rest itself; whatever a task does not cover compiles on
 first use, as always.
 
+A command's tasks are its own (:data:`COMMAND_TASKS`) and those its inputs add
+(:func:`input_tasks`: a lens, ceiling objects, a map that reuses codes, a
+method other than ``"best"``), so that a command compiles only what it uses.
 :func:`prepare` is a command's cold path: when a task the command needs has not
 run to the end with the current kernel sources (:func:`missing_tasks`), it prints the compile notice at once, compiles the
 command's tasks in two processes and returns the seconds it took.
@@ -41,7 +53,7 @@ import time
 from . import _cache
 from .errors import InputError
 
-__all__ = ["TASKS", "COMMAND_TASKS", "run_tasks", "prepare", "run_command", "inputs_checked", "missing_tasks", "used_kernel_modules",
+__all__ = ["TASKS", "COMMAND_TASKS", "input_tasks", "command_tasks", "run_tasks", "prepare", "run_command", "inputs_checked", "missing_tasks", "used_kernel_modules",
            "estimate_s"]
 
 #: Seconds each task takes to compile on a quiet 2-core x86-64 machine, longest first: the
@@ -52,13 +64,20 @@ TASKS = {
     "vision-depth": 8.5,
     "render": 8.5,
     "render-threads": 11.5,
-    "localize": 7.0,
+    "render-lens": 8.0,
+    "render-lens-threads": 13.0,
+    "render-harsh": 1.5,
+    "lens": 6.0,
+    "localize": 6.0,
+    "localize-methods": 1.5,
+    "associate": 12.0,
     "track": 2.5,
     "control": 1.0,
     "world": 4.5,
+    "uniqueness": 9.0,
 }
 
-#: The tasks of each command that compiles kernels (the others never do).
+#: The tasks of each command that compiles kernels (the others never do), whatever its inputs.
 COMMAND_TASKS = {
     "simulate": ("vision", "vision-depth", "render", "localize", "control"),
     "render": ("render-threads",),  # its threads run the serial row kernel: one task compiles both
@@ -68,8 +87,80 @@ COMMAND_TASKS = {
     "evaluate": ("vision", "vision-depth", "render", "localize"),
     "sweep": ("vision", "vision-depth", "render", "localize"),
     "world": ("world",),
-    "layout": ("world",),
+    "layout": ("world", "uniqueness"),
 }
+
+# What each command does with its inputs: renders (the lens task it renders through), detects, localizes.
+_RENDERS = {"simulate": "render-lens", "evaluate": "render-lens", "sweep": "render-lens",
+            "render": "render-lens-threads"}
+_DETECTS = ("simulate", "detect", "locate", "survey", "evaluate", "sweep")
+_LOCALIZES = ("simulate", "locate", "survey", "evaluate", "sweep")
+
+
+def input_tasks(command: str, world=None, *, map_world=None, distortion=None, render_distortion=None,
+                method: str = "best", noise: str = "none", views: bool = False) -> tuple[str, ...]:
+    """The tasks ``command``'s inputs add to its own (:data:`COMMAND_TASKS`).
+
+    Parameters
+    ----------
+    command : str
+        The subcommand (``"simulate"``, ``"locate"``, ...).
+    world : World, optional
+        The world the command renders and, unless ``map_world`` is given, localizes in.
+    map_world : World, optional
+        The world whose beacons are the map (``--map``); default ``world``.
+    distortion : sequence of 5 float, optional
+        The lens the detector undistorts (``camera.json``'s); default the world camera's.
+    render_distortion : sequence of 5 float, optional
+        The lens the command renders through (``--render-distortion``); default ``distortion``.
+    method : str
+        The localizer's method (``--method``); any but ``"best"`` and ``"pose"`` adds
+        ``localize-methods``.
+    noise : str
+        The image noise rendered (``--noise``); ``"harsh"`` adds ``render-harsh``.
+    views : bool
+        ``omniloc world --views``: adds ``uniqueness``.
+
+    Returns
+    -------
+    tuple of str
+        Among ``render-lens`` / ``render-lens-threads`` (rendering through a lens or ceiling
+        objects), ``render-harsh``, ``lens`` (detecting through a lens), ``associate`` (a map
+        that reuses a code, or a lens rendered other than the localizer assumes it, whose
+        detections miss the map so that the outlier search runs), ``localize-methods`` and
+        ``uniqueness``.
+    """
+    from .geometry.distortion import is_zero
+
+    if distortion is None and world is not None:
+        distortion = world.camera.distortion
+    if render_distortion is None:
+        render_distortion = distortion
+    lens = distortion is not None and not is_zero(distortion)
+    miscalibrated = render_distortion is not None and tuple(render_distortion) != tuple(distortion or (0.0,) * 5)
+    out = []
+    if command in _RENDERS and world is not None and (world.objects or (
+            render_distortion is not None and not is_zero(render_distortion))):
+        out.append(_RENDERS[command])
+    if command in _RENDERS and noise == "harsh":
+        out.append("render-harsh")
+    if command in _DETECTS and lens:
+        out.append("lens")
+    the_map = map_world if map_world is not None else world
+    if command in _LOCALIZES:
+        codes = [] if the_map is None else [b.code for b in the_map.beacons]
+        if len(codes) > len(set(codes)) or (command in _RENDERS and miscalibrated):
+            out.append("associate")
+        if method not in ("best", "pose"):
+            out.append("localize-methods")
+    if command == "world" and views:
+        out.append("uniqueness")
+    return tuple(out)
+
+
+def command_tasks(command: str, **inputs) -> tuple[str, ...]:
+    """Every task ``command`` uses with ``inputs`` (the keywords of :func:`input_tasks`), in order."""
+    return tuple(dict.fromkeys(COMMAND_TASKS.get(command, ()) + input_tasks(command, **inputs)))
 
 
 def _marker(task: str) -> str:
@@ -117,14 +208,25 @@ def estimate_s(tasks) -> float:
     return max(sum(TASKS[t] for t in part) for part in _split(tasks, 2) if part) if tasks else 0.0
 
 
+#: Tasks that compile some kernels of another task (its callees' top-level kernels): when both
+#: are to run, they run in one process, that one first, so that nothing compiles twice.
+SHARES = {"localize-methods": "localize", "render-lens-threads": "render-lens", "render-threads": "render"}
+
+
 def _split(tasks, processes: int) -> list[list[str]]:
-    """Longest task first, each to the process with the least so far."""
+    """Longest unit first, each to the process with the least so far; a unit is a task and the
+    tasks that share its kernels (:data:`SHARES`), in that order."""
+    units = {}
+    for task in tasks:
+        units.setdefault(SHARES[task] if SHARES.get(task) in tasks else task, []).append(task)
+    for head, unit in units.items():
+        unit.sort(key=lambda t: t != head)
     parts = [[] for _ in range(processes)]
     load = [0.0] * processes
-    for task in sorted(tasks, key=lambda t: -TASKS[t]):
+    for unit in sorted(units.values(), key=lambda u: -sum(TASKS[t] for t in u)):
         i = load.index(min(load))
-        parts[i].append(task)
-        load[i] += TASKS[task]
+        parts[i].extend(unit)
+        load[i] += sum(TASKS[t] for t in unit)
     return parts
 
 
@@ -206,6 +308,10 @@ def detections():
 
 # --------------------------------------------------------------------------- tasks
 
+#: The lens the lens tasks compile through (Brown-Conrady ``(k1, k2, p1, p2, k3)``, mild barrel).
+LENS = (-0.05, 0.01, 0.0005, -0.0005, 0.0)
+
+
 
 def _task_render(threads: bool) -> None:
     import numpy as np
@@ -241,6 +347,26 @@ def _task_vision_depth() -> None:
         raise RuntimeError("the drawn frame's depth gave no ceiling plane: the plane fit was not all compiled")
 
 
+def _task_lens() -> None:
+    from .vision.lens import undistort_detections
+
+    _, depth, K = frame(False)
+    dets, _, _ = detections()
+    if not undistort_detections(dets, depth, K, LENS, None):  # detect's arrays: a read-only float32 depth
+        raise RuntimeError("the exact detections gave none through the lens: the lens kernels were not all compiled")
+
+
+def _task_render_lens(threads: bool) -> None:
+    import numpy as np
+
+    from .render.renderer import render
+
+    world, camera, pose = _scene()
+    lens = camera.with_distortion(LENS)
+    for noise in ("none", "realistic"):  # parallel=None: as omniloc render decides for the default camera
+        render(world, pose, noise=noise, rng=np.random.default_rng(0), camera=lens, parallel=None if threads else False)
+
+
 def _task_localize() -> None:
     import numpy as np
 
@@ -250,13 +376,45 @@ def _task_localize() -> None:
     dets, world, camera = detections()
     fix = estimate_pose(dets, world, camera, method="best")
     estimate_pose(dets, world, camera, method="best", prior=(fix.x, fix.y, fix.theta) if fix.ok else None)
-    for method in ("paper", "lsq", "pose"):
-        estimate_pose(dets, world, camera, method=method)
     ekf = make_estimator("ekf")
     if fix.ok:
         ekf.update(fix)
         ekf.predict(np.zeros(3))
         ekf.update(fix)
+
+
+def _task_localize_methods() -> None:
+    from .localize.estimate import estimate_pose
+
+    dets, world, camera = detections()
+    for method in ("paper", "lsq"):
+        estimate_pose(dets, world, camera, method=method)
+
+
+def reused_codes_world():
+    """The default world and a copy of its beacons one room length further on (a room three times as
+    long): every code is on two beacons that are never in view together."""
+    from dataclasses import replace
+
+    world, _, _ = _scene()
+    shift = world.room.length
+    return replace(world, room=replace(world.room, length=3 * world.room.length),
+                   beacons=world.beacons + tuple(replace(b, x=b.x + shift) for b in world.beacons))
+
+
+def _task_associate() -> None:
+    from .localize.association import OK, associate, map_index
+
+    twins = reused_codes_world()
+    index, ids = map_index([b.code for b in twins.beacons], [(b.x, b.y) for b in twins.beacons])
+    world, camera, pose = _scene()  # at the origin the levelled robot frame is the world frame
+    seen = [b for b, *_ in _beacons_in_view(world, camera, pose)]
+    src = [(b.x, b.y) for b in seen]
+    codes = [ids[b.code] for b in seen]
+    associate(src, codes, index, 0.05)  # both places fit: ambiguous without a prior
+    if associate(src, codes, index, 0.05, prior=(0.0, 0.0, 0.0), gate=0.5).status != OK:
+        raise RuntimeError("the prior did not decide between the places of the reused codes: the association "
+                           "was not all compiled")
 
 
 class _Fix:
@@ -292,6 +450,24 @@ def _task_control() -> None:
     odometry.delta(drive.run(np.ones(3), 34))
 
 
+def _task_render_harsh() -> None:
+    import numpy as np
+
+    from .render.effects import depth_holes, flying_pixels
+
+    depth = np.full((48, 64), 3.9, np.float32)
+    depth[:, 32:] = 2.0  # an edge for the flying pixels
+    rng = np.random.default_rng(0)
+    flying_pixels(depth_holes(depth, 0.01, 3.0, rng), 0.01, rng)
+
+
+def _task_uniqueness() -> None:
+    from .world.uniqueness import view_uniqueness
+
+    world, _, _ = _scene()
+    view_uniqueness(world, step=1.0, headings=2, margin=0.3)
+
+
 def _task_world() -> None:
     from .world.coverage import coverage
 
@@ -305,8 +481,11 @@ def run_task(name: str) -> None:
         raise InputError(f"task: expected one of {', '.join(TASKS)}, got {name!r}")
     t0 = time.perf_counter()
     {"render": lambda: _task_render(False), "render-threads": lambda: _task_render(True),
-     "vision": _task_vision, "vision-depth": _task_vision_depth,
-     "localize": _task_localize, "track": _task_track, "control": _task_control, "world": _task_world}[name]()
+     "render-lens": lambda: _task_render_lens(False), "render-lens-threads": lambda: _task_render_lens(True),
+     "vision": _task_vision, "vision-depth": _task_vision_depth, "lens": _task_lens,
+     "localize": _task_localize, "localize-methods": _task_localize_methods, "associate": _task_associate,
+     "render-harsh": _task_render_harsh, "uniqueness": _task_uniqueness,
+     "track": _task_track, "control": _task_control, "world": _task_world}[name]()
     import json
 
     path = _marker(name)
@@ -356,15 +535,16 @@ def run_tasks(tasks, processes: int = 2) -> float:
     return time.perf_counter() - t0
 
 
-def prepare(command: str, prog: str, stream=None) -> float:
+def prepare(command: str, prog: str, stream=None, tasks=None) -> float:
     """The cold path of ``command``: compile its kernels ahead when the cache lacks any of them.
 
-    Prints the compile notice (and a progress line on a terminal) on ``stream``
-    (default stderr) and returns the seconds spent; 0.0 when nothing was missing.
+    ``tasks`` are the command's tasks (default :data:`COMMAND_TASKS`' for it; with its inputs,
+    :func:`command_tasks`). Prints the compile notice (and a progress line on a terminal) on
+    ``stream`` (default stderr) and returns the seconds spent; 0.0 when nothing was missing.
     """
     from . import _compile
 
-    tasks = COMMAND_TASKS.get(command, ())
+    tasks = COMMAND_TASKS.get(command, ()) if tasks is None else tuple(tasks)
     if not tasks or os.environ.get("OMNILOC_NO_PRECOMPILE"):
         return 0.0
     todo = missing_tasks(tasks)
@@ -409,9 +589,12 @@ def run_command(run, args, command: str, prog: str):
         _compile.watch(None)
 
 
-def inputs_checked() -> None:
+def inputs_checked(**inputs) -> None:
     """Say that the running command has checked its inputs: run its cold path now, once.
 
+    ``inputs`` are the keywords of :func:`input_tasks` (``world``, ``map_world``,
+    ``distortion``, ``render_distortion``, ``method``): what the command read, which decides
+    the tasks beyond its own (a lens, ceiling objects, reused codes, another method).
     Outside :func:`run_command` (a library user calling the functions directly) it does nothing.
     """
     from . import _compile
@@ -419,10 +602,11 @@ def inputs_checked() -> None:
     if not _cold_path:
         return
     command, prog, quiet = _cold_path.pop()
+    tasks = command_tasks(command, **inputs)
     _compile.watch(None)  # prepare prints its own notice: one line, not one per compiling kernel
-    _compile.note_ahead(prepare(command, prog, stream=io.StringIO() if quiet else None))
+    _compile.note_ahead(prepare(command, prog, stream=io.StringIO() if quiet else None, tasks=tasks))
     if not quiet:
-        _compile.watch(_compile.Notice(prog, estimate_s(COMMAND_TASKS.get(command, ())) or 5.0))
+        _compile.watch(_compile.Notice(prog, estimate_s(tasks) or 5.0))
 
 
 def _main(argv) -> int:

@@ -31,8 +31,10 @@ def pytest_sessionstart(session):
 
     When the cache lacks simulate's kernels, they are compiled by a real ``omniloc simulate
     --json`` run with a fresh cache of its own (its result is kept for the fresh-against-warm
-    test, ``startup_runs.fresh_run()``) and copied into the suite's cache; ``omniloc._warmup``
-    then compiles the rest. An xdist worker does nothing here: the controller has done it, and
+    test, ``startup_runs.fresh_run()``), then the commands whose inputs add tasks (a lens,
+    reused codes, ``startup_runs.INPUT_COMMANDS``) run in that cache, each recording what
+    compiled after its cold path (``startup_runs.input_runs()``), and the cache is copied into
+    the suite's; ``omniloc._warmup`` then compiles the rest. An xdist worker does nothing here: the controller has done it, and
     passes the fresh run on in the environment the workers inherit. ``OMNILOC_TEST_PRECOMPILE=0``
     leaves every kernel to compile on first use instead (a quick run of a few tests).
     """
@@ -54,6 +56,9 @@ def pytest_sessionstart(session):
         scratch = tempfile.mkdtemp(prefix="omniloc-fresh-cache-")
         _SCRATCH.append(scratch)
         startup_runs.keep_fresh_run(startup_runs.run_simulate(os.path.join(scratch, "cache")), scratch)
+        runs = os.path.join(scratch, "inputs")
+        os.mkdir(runs)
+        startup_runs.keep_input_runs(startup_runs.run_input_commands(os.path.join(scratch, "cache"), runs), scratch)
         startup_runs.donate(os.path.join(scratch, "cache"), _cache.cache_root())
     missing = _warmup.missing_tasks(_warmup.TASKS)
     if missing:

@@ -91,3 +91,105 @@ def donate(cache_dir, root: str) -> None:
     source = Path(cache_dir) / tag
     if source.is_dir():
         shutil.copytree(source, root, dirs_exist_ok=True)
+
+
+# --------------------------------------------------------------------------- commands whose inputs add tasks
+
+#: Runs ``omniloc ARGS...`` in this process and writes to the JSON file named first: the tasks its
+#: cold path compiled, every top-level kernel compiled after it, and the exit status.
+_LISTEN = """
+import json, sys
+from numba.core import event
+from omniloc import _warmup
+from omniloc.cli import main
+compiled, prepared = [], []
+class Listener(event.Listener):
+    depth = 0
+    def on_start(self, ev):
+        self.depth += 1
+    def on_end(self, ev):
+        self.depth -= 1
+        if self.depth == 0:
+            d = ev.data["dispatcher"]
+            compiled.append(d.py_func.__module__ + "." + d.py_func.__name__)
+event.register("numba:compile", Listener())
+prepare = _warmup.prepare
+def traced(command, prog, stream=None, tasks=None):
+    prepared.extend(tasks)
+    seconds = prepare(command, prog, stream, tasks)
+    compiled.clear()  # what the cold path compiled in this process: the tasks' own kernels
+    return seconds
+_warmup.prepare = traced
+status = main(sys.argv[2:])
+with open(sys.argv[1], "w", encoding="utf-8") as fh:
+    json.dump({"status": status, "tasks": prepared, "compiled": compiled}, fh)
+"""
+
+#: Command lines whose inputs need the tasks beyond the commands' own (a lens, reused codes, another
+#: method, harsh noise, the view check), each run after the ones before it in one cache; WORLD is a
+#: world whose camera has a lens and whose map reuses every code, SEQ a sequence rendered in it.
+INPUT_COMMANDS = {
+    "render": ["render", "--path", "TRAJ", "--world", "WORLD", "--noise", "harsh", "--out", "SEQ"],
+    "locate": ["locate", "--frames", "SEQ", "--world", "WORLD", "--method", "lsq", "--ekf", "--json", "OUT"],
+    "simulate": ["simulate", "--world", "WORLD", "--target", "0.3,0.1,5", "--noise", "harsh", "--max-time", "3",
+                 "--json", "OUT"],
+    "layout": ["layout", "--room", "5,3,3", "--time-limit", "3", "--out", "OUT.toml"],
+}
+
+
+def lens_reused_world(folder) -> str:
+    """Write the world of :data:`INPUT_COMMANDS` into ``folder``; its path."""
+    from dataclasses import replace
+
+    from omniloc import _warmup
+    from omniloc.world.model import world_to_toml
+
+    world = _warmup.reused_codes_world()
+    world = replace(world, camera=replace(world.camera, distortion=(-0.08, 0.02, 0.0005, -0.0005, 0.0)))
+    path = os.path.join(str(folder), "lens-reused.toml")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(world_to_toml(world))
+    return path
+
+
+def run_input_commands(cache_dir, folder) -> dict:
+    """Each of :data:`INPUT_COMMANDS` in a fresh process with ``NUMBA_CACHE_DIR=cache_dir``, in order:
+    {name: {"status", "tasks" (its cold path's), "compiled" (top-level kernels compiled after it)}}."""
+    folder = Path(folder)
+    world = lens_reused_world(folder)
+    traj = folder / "path.csv"
+    traj.write_text("t_s,x_m,y_m,theta_rad\n0.0,0.0,0.0,0.0\n0.1,0.2,0.05,0.1\n0.2,0.4,0.1,0.2\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.pop("OMNILOC_NO_PRECOMPILE", None)
+    names = {"TRAJ": str(traj), "WORLD": world, "SEQ": str(folder / "seq")}
+    out = {}
+    for name, argv in INPUT_COMMANDS.items():
+        result = folder / f"{name}-compiles.json"
+        args = [names.get(a, str(folder / f"{name}-out{a[3:]}") if a.startswith("OUT") else a) for a in argv]
+        proc = subprocess.run([sys.executable, "-c", _LISTEN, str(result), *args], env=env, capture_output=True,
+                              text=True, timeout=1200, cwd=folder)
+        out[name] = json.loads(result.read_text()) if result.is_file() else {"status": None}
+        out[name]["stderr"] = proc.stderr[-2000:]
+    return out
+
+
+#: Environment variable naming the JSON file of :func:`run_input_commands` the session's warm-up made.
+INPUT_RUNS_VARIABLE = "OMNILOC_TEST_INPUT_RUNS"
+
+
+def keep_input_runs(runs: dict, folder) -> None:
+    """Keep ``runs`` for :func:`input_runs` (this session and the processes it starts)."""
+    path = os.path.join(str(folder), "input-runs.json")
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(runs, fh)
+    os.environ[INPUT_RUNS_VARIABLE] = path
+
+
+def input_runs() -> dict:
+    """The :func:`run_input_commands` result of this session's warm-up, else an empty dict."""
+    path = os.environ.get(INPUT_RUNS_VARIABLE)
+    if path and os.path.isfile(path):
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    return {}

@@ -11,8 +11,8 @@ HELP = "compile omniloc's numba kernels for this CPU ahead of the first run, in 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--jobs", default="2", metavar="N", help="processes to compile in (default 2)")
-    parser.add_argument("--tasks", metavar="A,B", help="only these groups of kernels (default: all; "
-                        "vision, render, render-threads, localize, control, world)")
+    parser.add_argument("--tasks", metavar="A,B", help="only these groups of kernels (default: all; e.g. "
+                        "vision,vision-depth,localize; every name is in docs/architecture.md)")
     parser.add_argument("--prune", action="store_true",
                         help="also delete cache directories left by earlier versions of the sources")
 

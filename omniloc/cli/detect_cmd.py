@@ -108,7 +108,7 @@ def run(args) -> int:
 
     options = _options(args)
     rgb, depth, camera = _read(args)
-    inputs_checked()
+    inputs_checked(distortion=camera.distortion)
     detections = detect(rgb, depth, camera.K, distortion=camera.distortion, **options)
     if args.overlay:
         from ..io import files as imageio

@@ -125,7 +125,8 @@ def run(args) -> int:
     config = config_from_args(args, map_error_m=map_error_arg(args.map_error))
     map_world = None if args.map is None else load_world_arg(args.map)
     poses = check_grid(world, config)
-    inputs_checked()
+    inputs_checked(world=world, map_world=map_world, render_distortion=config.render_distortion, method=config.method,
+                   noise=config.noise)
     with make_progress(args, poses * config.draws, "evaluate") as bar:
         try:
             ev = evaluate(world, config, workers=args.workers, scheduler=args.scheduler, progress=bar,

@@ -79,7 +79,7 @@ def run(args) -> int:
             f"{args.camera}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
             f"not below the world's ceiling at {world.room.height:g} m"
         )
-    inputs_checked()
+    inputs_checked(world=world, distortion=camera.distortion, method=args.method)
     detections = detect(rgb, depth, camera.K, distortion=camera.distortion, ceiling_distance_m=ceiling,
                         rings=world.ring_counts)
     fix = estimate_pose(detections, world, camera, method=args.method)
@@ -145,7 +145,7 @@ def report_frames(args, sequence, world, camera) -> int:
     if not world.room.height - float(camera.T_robot_camera[2, 3]) > 0:
         raise CLIError(f"{args.frames}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
                        f"not below the world's ceiling at {world.room.height:g} m")
-    inputs_checked()
+    inputs_checked(world=world, distortion=camera.distortion, method=args.method)
     traj = locate_sequence(sequence, world, camera, method=args.method, smooth=args.ekf)
     if args.out:
         write_trajectory(args.out, traj)

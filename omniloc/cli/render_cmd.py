@@ -100,7 +100,7 @@ def run(args) -> int:
     lens = camera
     if args.render_distortion is not None:
         lens = camera.with_distortion(parse_vector(args.render_distortion, 5, "--render-distortion"))
-    inputs_checked()
+    inputs_checked(world=world, render_distortion=lens.distortion, noise=args.noise)
     rng = np.random.default_rng(seed)
     frame = render(world, pose, noise=args.noise, rng=rng, camera=lens, time_s=args.time, velocity=velocity)
     out.mkdir(exist_ok=True)
@@ -138,7 +138,7 @@ def run_path(args) -> int:
         if not world.room.contains(x, y):
             raise CLIError(f"--path: {args.path}, line {i + 2}: ({x:g}, {y:g}) m is outside the "
                            f"{world.room.length:g} x {world.room.width:g} m room")
-    inputs_checked()
+    inputs_checked(world=world, noise=args.noise)
     rng = np.random.default_rng(seed)
     out.mkdir(exist_ok=True)
     camera = None

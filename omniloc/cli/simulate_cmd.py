@@ -123,7 +123,8 @@ def run(args) -> int:
         check_start_and_target(world, config)
     except ValueError as exc:
         raise CLIError(f"--{exc}") from None
-    inputs_checked()
+    inputs_checked(world=world, map_world=map_world, render_distortion=config.render_distortion,
+                   noise=config.noise)
     try:
         result = simulate(world, config, map_world=map_world)
     except ValueError as exc:

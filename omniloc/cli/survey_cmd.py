@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 import sys
+
+from .._warmup import inputs_checked
 from . import CLIError
 from ._args import check_outputs, load_world_arg, parse_vector, write_json
 
@@ -102,6 +104,7 @@ def run(args) -> int:
             raise CLIError(f"--anchor: beacon index {i} is not in {args.world} "
                            f"({len(nominal.beacons)} beacons, 0-{len(nominal.beacons) - 1})")
     seq = open_sequence(args.frames)
+    inputs_checked(world=nominal, distortion=seq.camera.distortion)
     frames, skipped = _detections(seq, nominal)
     result = survey(frames, nominal, camera=seq.camera, anchors=anchors, config=config)
     write_text(args.out, world_to_toml(result.world))

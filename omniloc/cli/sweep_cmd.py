@@ -56,7 +56,8 @@ def run(args) -> int:
     for v in values:  # every value gives a valid world and grid before any work
         w, c = apply_parameter(world, config, param, v)
         check_grid(w, c)
-    inputs_checked()
+    inputs_checked(world=world, render_distortion=config.render_distortion, method=config.method,
+                   noise=config.noise)
     poses = check_grid(world, config)
     total = poses * (config.trials if param in ("depth-noise", "colour-noise") else config.draws)
     with make_progress(args, total * len(values), "sweep") as bar:

@@ -42,7 +42,7 @@ def run(args) -> int:
         raise CLIError(f"--margin: must be >= 0 metres, got {args.margin:g}")
     world = load_world_arg(args.world)
     check_grid_poses(world, args.step, args.headings, args.margin, "--step/--headings/--margin")
-    inputs_checked()
+    inputs_checked(views=args.views)
     cov = coverage(world, step=args.step, headings=args.headings, margin=args.margin)
     data = world_to_dict(world)
     data["coverage"] = {"step_m": args.step, "headings": args.headings, "margin_m": args.margin, **cov.summary()}

@@ -9,6 +9,7 @@ of the same types. Each *task* here does that for one group of kernels:
 ``render-threads``       the same, and on numba's threads when they pay (``omniloc._jit.threads_pay``)
 ``render-lens``          the lens renderer (a camera with distortion, or ceiling objects) on this thread
 ``render-lens-threads``  the lens renderer as ``omniloc render`` runs it (on numba's threads when they pay)
+``render-harsh``         the depth holes and flying pixels of the harsh noise profile
 ``vision``               the detector's blob half: :func:`omniloc.vision.detect` without depth, balance or
                          refinement
 ``vision-depth``         its depth half: the white balance, :func:`omniloc.vision.refine_centres` and
@@ -23,6 +24,7 @@ of the same types. Each *task* here does that for one group of kernels:
                          --ekf``)
 ``control``              the wheel drive and the odometry
 ``world``                the coverage kernels of :mod:`omniloc.world.coverage` (``omniloc world``)
+``uniqueness``           the view check of :mod:`omniloc.world.uniqueness` (``world --views``, ``layout``)
 =======================  ========================================================
 
 The vision task detects a frame drawn here with numpy (the beacons of the
@@ -35,7 +37,9 @@ first use, as always.
 
 A command's tasks are its own (:data:`COMMAND_TASKS`) and those its inputs add
 (:func:`input_tasks`: a lens, ceiling objects, a map that reuses codes, a
-method other than ``"best"``), so that a command compiles only what it uses.
+method other than ``"best"``, harsh noise, the view check), so that a command
+compiles only what it uses. A task that compiles some of another's top-level
+kernels runs in that one's process, after it (:data:`SHARES`).
 :func:`prepare` is a command's cold path: when a task the command needs has not
 run to the end with the current kernel sources (:func:`missing_tasks`), it prints the compile notice at once, compiles the
 command's tasks in two processes and returns the seconds it took.
@@ -53,8 +57,8 @@ import time
 from . import _cache
 from .errors import InputError
 
-__all__ = ["TASKS", "COMMAND_TASKS", "input_tasks", "command_tasks", "run_tasks", "prepare", "run_command", "inputs_checked", "missing_tasks", "used_kernel_modules",
-           "estimate_s"]
+__all__ = ["TASKS", "COMMAND_TASKS", "SHARES", "input_tasks", "command_tasks", "run_tasks", "prepare", "run_command",
+           "inputs_checked", "missing_tasks", "used_kernel_modules", "estimate_s", "reused_codes_world"]
 
 #: Seconds each task takes to compile on a quiet 2-core x86-64 machine, longest first: the
 #: notice's estimate and the split between processes (``benchmarks/bench_startup.py --tasks``
@@ -392,14 +396,15 @@ def _task_localize_methods() -> None:
 
 
 def reused_codes_world():
-    """The default world and a copy of its beacons one room length further on (a room three times as
-    long): every code is on two beacons that are never in view together."""
+    """The default world and its beacons mirrored across the x axis one room length further on (a
+    room three times as long): every code is on two beacons that are never in view together, and
+    no view of one half fits the other (a mirror image is no rigid motion of it)."""
     from dataclasses import replace
 
     world, _, _ = _scene()
     shift = world.room.length
     return replace(world, room=replace(world.room, length=3 * world.room.length),
-                   beacons=world.beacons + tuple(replace(b, x=b.x + shift) for b in world.beacons))
+                   beacons=world.beacons + tuple(replace(b, x=b.x + shift, y=-b.y) for b in world.beacons))
 
 
 def _task_associate() -> None:
@@ -411,7 +416,7 @@ def _task_associate() -> None:
     seen = [b for b, *_ in _beacons_in_view(world, camera, pose)]
     src = [(b.x, b.y) for b in seen]
     codes = [ids[b.code] for b in seen]
-    associate(src, codes, index, 0.05)  # both places fit: ambiguous without a prior
+    associate(src, codes, index, 0.05)
     if associate(src, codes, index, 0.05, prior=(0.0, 0.0, 0.0), gate=0.5).status != OK:
         raise RuntimeError("the prior did not decide between the places of the reused codes: the association "
                            "was not all compiled")

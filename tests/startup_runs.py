@@ -126,12 +126,14 @@ with open(sys.argv[1], "w", encoding="utf-8") as fh:
 """
 
 #: Command lines whose inputs need the tasks beyond the commands' own (a lens, reused codes, another
-#: method, harsh noise, the view check), each run after the ones before it in one cache; WORLD is a
-#: world whose camera has a lens and whose map reuses every code, SEQ a sequence rendered in it.
+#: method, harsh noise, the view check), each run after the ones before it in one cache but for
+#: ``layout``, whose tasks no other command has, beside ``simulate`` (whose cold path compiles one
+#: task, on one core); WORLD is a world whose camera has a lens and whose map reuses every code,
+#: SEQ a sequence rendered in it.
 INPUT_COMMANDS = {
     "render": ["render", "--path", "TRAJ", "--world", "WORLD", "--noise", "harsh", "--out", "SEQ"],
     "locate": ["locate", "--frames", "SEQ", "--world", "WORLD", "--method", "lsq", "--ekf", "--json", "OUT"],
-    "simulate": ["simulate", "--world", "WORLD", "--target", "0.3,0.1,5", "--noise", "harsh", "--max-time", "3",
+    "simulate": ["simulate", "--world", "WORLD", "--target", "0.2,0.05,0", "--noise", "harsh", "--max-time", "2",
                  "--json", "OUT"],
     "layout": ["layout", "--room", "5,3,3", "--time-limit", "3", "--out", "OUT.toml"],
 }
@@ -164,13 +166,19 @@ def run_input_commands(cache_dir, folder) -> dict:
     env.pop("OMNILOC_NO_PRECOMPILE", None)
     names = {"TRAJ": str(traj), "WORLD": world, "SEQ": str(folder / "seq")}
     out = {}
-    for name, argv in INPUT_COMMANDS.items():
-        result = folder / f"{name}-compiles.json"
-        args = [names.get(a, str(folder / f"{name}-out{a[3:]}") if a.startswith("OUT") else a) for a in argv]
-        proc = subprocess.run([sys.executable, "-c", _LISTEN, str(result), *args], env=env, capture_output=True,
-                              text=True, timeout=1200, cwd=folder)
-        out[name] = json.loads(result.read_text()) if result.is_file() else {"status": None}
-        out[name]["stderr"] = proc.stderr[-2000:]
+    for wave in (["render"], ["locate"], ["simulate", "layout"]):
+        procs = {}
+        for name in wave:
+            args = [names.get(a, str(folder / f"{name}-out{a[3:]}") if a.startswith("OUT") else a)
+                    for a in INPUT_COMMANDS[name]]
+            procs[name] = subprocess.Popen([sys.executable, "-c", _LISTEN, str(folder / f"{name}-compiles.json"),
+                                            *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                           text=True, cwd=folder)
+        for name, proc in procs.items():
+            _, err = proc.communicate(timeout=1200)
+            result = folder / f"{name}-compiles.json"
+            out[name] = json.loads(result.read_text()) if result.is_file() else {"status": None}
+            out[name]["stderr"] = err[-2000:]
     return out
 
 

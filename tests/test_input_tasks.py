@@ -135,7 +135,8 @@ def input_runs(tmp_path_factory):
 ])
 def test_from_an_empty_cache_a_command_compiles_nothing_beyond_its_tasks(input_runs, command, tasks):
     run = input_runs[command]
-    assert run["status"] == 0, run["stderr"]
+    # simulate's 2 s end before the target: exit status 1 says so (a result, not an error)
+    assert run["status"] == (1 if command == "simulate" else 0), run["stderr"]
     assert tasks <= set(run["tasks"])
     assert run["compiled"] == [], f"{command} compiled {run['compiled']} beyond its tasks {run['tasks']}"
 

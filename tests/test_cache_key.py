@@ -174,28 +174,26 @@ LINK_PROBE = textwrap.dedent("""
 """)
 
 
+def _run_probe(probe: str, arg: str, cache_dir) -> dict:
+    """Run ``probe`` (a script printing one JSON line) with ``arg`` in a fresh process whose numba cache
+    is ``cache_dir``; its JSON."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), PYTHONPATH=str(PACKAGE.parent))
+    out = subprocess.run([sys.executable, "-c", probe, arg], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
 def test_a_cached_kernel_loads_without_its_linking_bitcode_and_still_links_into_new_kernels(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
-
-    def run(mode):
-        out = subprocess.run([sys.executable, "-c", LINK_PROBE, mode], env=env, capture_output=True, text=True,
-                             timeout=600)
-        assert out.returncode == 0, out.stderr
-        return json.loads(out.stdout)
-
-    saved = run("save")
+    saved = _run_probe(LINK_PROBE, "save", tmp_path)
     assert saved["hits"] == 0 and saved["compiles"] == 1
-    linked = run("link")  # the callee from the cache, the caller compiled here and linked against it
+    linked = _run_probe(LINK_PROBE, "link", tmp_path)  # the callee from the cache, the caller compiled here and linked against it
     assert linked["hits"] == 1 and linked["library"] == "LazyLinkingLibrary" and linked["compiles"] == 1
     assert linked["value"] == saved["value"] == math.remainder(7.0, 2 * math.pi)
 
 
 @pytest.mark.parametrize("how", ["another numba release", "numba internals the loader does not know"])
 def test_a_cached_kernel_loads_numbas_own_way_when_the_lazy_loader_does_not_fit(tmp_path, how):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
-    save = subprocess.run([sys.executable, "-c", LINK_PROBE, "save"], env=env, capture_output=True, text=True,
-                          timeout=600)
-    assert save.returncode == 0, save.stderr
+    _run_probe(LINK_PROBE, "save", tmp_path)
     if how == "another numba release":
         patch = "_cache.LAZY_NUMBA = (0, 1)\n"
     else:  # the lazy loader fails inside: the kernel still loads, numba's own way
@@ -203,9 +201,7 @@ def test_a_cached_kernel_loads_numbas_own_way_when_the_lazy_loader_does_not_fit(
                  "def broken(*args, **kwargs):\n    raise AttributeError('moved')\n"
                  "_cache._lazy_library_classes = lambda: (JITCodeLibrary, broken)\n")
     probe = "from omniloc import _cache\n" + patch + LINK_PROBE.replace("if sys.argv[1] == \"save\":", "if False:")
-    out = subprocess.run([sys.executable, "-c", probe, "link"], env=env, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr
-    loaded = json.loads(out.stdout)
+    loaded = _run_probe(probe, "link", tmp_path)
     assert loaded["hits"] == 1 and loaded["library"] != "LazyLinkingLibrary"
     assert loaded["value"] == math.remainder(7.0, 2 * math.pi)
 
@@ -253,13 +249,8 @@ RUNTIME_PROBE = textwrap.dedent("""
 
 
 def test_numbas_runtime_is_built_once_then_read_from_the_cache(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
-
     def run(change=""):
-        out = subprocess.run([sys.executable, "-c", RUNTIME_PROBE, change], env=env, capture_output=True, text=True,
-                             timeout=600)
-        assert out.returncode == 0, out.stderr
-        return json.loads(out.stdout)
+        return _run_probe(RUNTIME_PROBE, change, tmp_path)
 
     built = run()
     assert built["made"] == 1
@@ -296,17 +287,9 @@ ENV_PROBE = textwrap.dedent("""
 
 
 def test_a_cached_kernel_loads_without_importing_numbas_lowering_modules(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(PACKAGE.parent))
-
-    def run(mode):
-        out = subprocess.run([sys.executable, "-c", ENV_PROBE, mode], env=env, capture_output=True, text=True,
-                             timeout=600)
-        assert out.returncode == 0, out.stderr
-        return json.loads(out.stdout)
-
-    saved = run("save")
+    saved = _run_probe(ENV_PROBE, "save", tmp_path)
     assert saved["hits"] == 0 and saved["value"] == 2.5
-    loaded = run("load")
+    loaded = _run_probe(ENV_PROBE, "load", tmp_path)
     assert loaded["hits"] == 1 and loaded["value"] == 2.5 and loaded["imported"] == []
-    after = run("compile after")  # numba's array code compiled into a new kernel beside the loaded one
+    after = _run_probe(ENV_PROBE, "compile after", tmp_path)  # numba's array code compiled into a new kernel beside the loaded one
     assert after["hits"] == 1 and after["value"] == [2.5, 4.0 + 2.0]

@@ -86,7 +86,7 @@ COMMAND_TASKS = {
     "simulate": ("vision", "vision-depth", "render", "localize", "control"),
     "render": ("render-threads",),  # its threads run the serial row kernel: one task compiles both
     "detect": ("vision", "vision-depth"),
-    "locate": ("vision", "vision-depth", "localize", "track"),
+    "locate": ("vision", "vision-depth", "localize"),  # and "track" with --ekf (input_tasks)
     "survey": ("vision", "vision-depth", "localize"),
     "evaluate": ("vision", "vision-depth", "render", "localize"),
     "sweep": ("vision", "vision-depth", "render", "localize"),
@@ -102,7 +102,8 @@ _LOCALIZES = ("simulate", "locate", "survey", "evaluate", "sweep")
 
 
 def input_tasks(command: str, world=None, *, map_world=None, distortion=None, render_distortion=None,
-                method: str = "best", noise: str = "none", views: bool = False) -> tuple[str, ...]:
+                method: str = "best", noise: str = "none", views: bool = False,
+                ekf: bool = False) -> tuple[str, ...]:
     """The tasks ``command``'s inputs add to its own (:data:`COMMAND_TASKS`).
 
     Parameters
@@ -124,6 +125,8 @@ def input_tasks(command: str, world=None, *, map_world=None, distortion=None, re
         The image noise rendered (``--noise``); ``"harsh"`` adds ``render-harsh``.
     views : bool
         ``omniloc world --views``: adds ``uniqueness``.
+    ekf : bool
+        ``omniloc locate --frames --ekf``: adds ``track``.
 
     Returns
     -------
@@ -131,8 +134,8 @@ def input_tasks(command: str, world=None, *, map_world=None, distortion=None, re
         Among ``render-lens`` / ``render-lens-threads`` (rendering through a lens or ceiling
         objects), ``render-harsh``, ``lens`` (detecting through a lens), ``associate`` (a map
         that reuses a code, or a lens rendered other than the localizer assumes it, whose
-        detections miss the map so that the outlier search runs), ``localize-methods`` and
-        ``uniqueness``.
+        detections miss the map so that the outlier search runs), ``localize-methods``,
+        ``uniqueness`` and ``track``.
     """
     from .geometry.distortion import is_zero
 
@@ -159,6 +162,8 @@ def input_tasks(command: str, world=None, *, map_world=None, distortion=None, re
             out.append("localize-methods")
     if command == "world" and views:
         out.append("uniqueness")
+    if command == "locate" and ekf:
+        out.append("track")
     return tuple(out)
 
 

@@ -76,6 +76,7 @@ def test_options_that_add_tasks():
     assert _tasks("locate", world=world, method="pose") == set()  # "best" is "pose"
     assert _tasks("simulate", world=world, noise="harsh") == {"render-harsh"}
     assert _tasks("world", views=True) == {"uniqueness"} and _tasks("world") == set()
+    assert _tasks("locate", world=world, ekf=True) == {"track"} and "track" not in _warmup.COMMAND_TASKS["locate"]
     assert "uniqueness" in _warmup.COMMAND_TASKS["layout"]
 
 
@@ -86,7 +87,7 @@ def test_every_task_is_some_command_s_and_omniloc_compile_runs_them_all():
     lens = replace(default_world(), camera=replace(default_world().camera, distortion=LENS))
     for command in _warmup.COMMAND_TASKS:
         used |= set(_warmup.input_tasks(command, world=_warmup.reused_codes_world(), distortion=LENS,
-                                        method="lsq", noise="harsh", views=True))
+                                        method="lsq", noise="harsh", views=True, ekf=True))
         used |= set(_warmup.input_tasks(command, world=lens))
     assert used == set(_warmup.TASKS)
 

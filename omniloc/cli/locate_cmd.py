@@ -145,7 +145,7 @@ def report_frames(args, sequence, world, camera) -> int:
     if not world.room.height - float(camera.T_robot_camera[2, 3]) > 0:
         raise CLIError(f"{args.frames}: the camera sits {camera.T_robot_camera[2, 3]:g} m above the floor, "
                        f"not below the world's ceiling at {world.room.height:g} m")
-    inputs_checked(world=world, distortion=camera.distortion, method=args.method)
+    inputs_checked(world=world, distortion=camera.distortion, method=args.method, ekf=args.ekf)
     traj = locate_sequence(sequence, world, camera, method=args.method, smooth=args.ekf)
     if args.out:
         write_trajectory(args.out, traj)

@@ -176,8 +176,10 @@ PAYLOAD_FORMAT = "omniloc-lazy-linking-2"
 LAZY_NUMBA = (0, 68)
 
 
+@functools.lru_cache(maxsize=1)
 def _lazy_loading_fits() -> bool:
-    """Whether the installed numba is the release the lazy loader follows (:data:`LAZY_NUMBA`)."""
+    """Whether the installed numba is the release the lazy loader follows (:data:`LAZY_NUMBA`),
+    decided once per process."""
     import numba
 
     return tuple(int(part) for part in numba.__version__.split(".")[:2] if part.isdigit()) == LAZY_NUMBA
@@ -247,16 +249,15 @@ def _read_runtime(path: str):
 
 def _write_runtime(path: str, state) -> None:
     """Write ``state`` to ``path`` whole or not at all (another process may be writing it too)."""
+    tmp = None
     try:
         fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".nrt-")
         with os.fdopen(fd, "wb") as fh:
             pickle.dump(state, fh, protocol=4)
         os.replace(tmp, path)
     except OSError:  # a read-only cache: the next process compiles the runtime again
-        try:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
-        except (OSError, UnboundLocalError):
-            pass
 
 
 def _runtime_from_cache(rtsys, target_context) -> None:
@@ -300,17 +301,13 @@ def initialize_runtime(target_context) -> None:
     """
     from numba.core.runtime import rtsys
 
-    if _LAZY_RUNTIME[0] is None:
-        _LAZY_RUNTIME[0] = _lazy_loading_fits()
-    if _LAZY_RUNTIME[0] and not rtsys._init:
+    if _lazy_loading_fits() and not rtsys._init:
         try:
             _runtime_from_cache(rtsys, target_context)
         except (AttributeError, TypeError, ValueError, RuntimeError):  # numba's internals are not the ones followed
             pass
     rtsys.initialize(target_context)  # numba's own (returns at once when the runtime is set up)
 
-
-_LAZY_RUNTIME = [None]  # whether initialize_runtime reads the runtime from the cache (decided once)
 
 
 class _NumbaEnvironment:

@@ -151,10 +151,18 @@ class _InnerKernel(numba.core.registry.CPUDispatcher):
                         f"to call (omniloc._jit.njit(inner=True)); Python cannot call it")
 
 
-def njit(*args, parallel: bool = False, inner: bool = False, **kwargs):
+def njit(*args, parallel: bool = False, inner: bool = False, keep_gil: bool = False, **kwargs):
     """``numba.njit`` with omniloc's options; ``parallel=True`` for kernels that use ``prange``,
-    ``inner=True`` for kernels that only other kernels call (Python cannot call them)."""
+    ``inner=True`` for kernels that only other kernels call (Python cannot call them).
+
+    ``keep_gil=True`` for a kernel that Python calls once a frame and that takes microseconds
+    (a frame's setup, the levelling, the filters' updates, a wheel step): the others release the
+    GIL, so a second Python thread runs beside them, but with the renderer or the detector busy
+    on another thread, each release of a microsecond kernel can cost a wait to take the GIL back.
+    """
     options = {**OPTIONS, "parallel": parallel, **(INNER if inner else {}), **kwargs}
+    if keep_gil:
+        options["nogil"] = False
     cache = options.pop("cache")
 
     def build(func):

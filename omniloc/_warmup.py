@@ -321,7 +321,6 @@ def detections():
 LENS = (-0.05, 0.01, 0.0005, -0.0005, 0.0)
 
 
-
 def _task_render(threads: bool) -> None:
     import numpy as np
 

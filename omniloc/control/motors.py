@@ -36,7 +36,7 @@ __all__ = ["Drive", "advance", "STATE_FIELDS"]
 STATE_FIELDS = ("x", "y", "theta", "w0", "w1", "w2", "i0", "i1", "i2")
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def _advance(state, ref, B, params, n, dt, increments):
     """Advance ``state`` (9,) in place by ``n`` steps of ``dt`` [s] towards wheel speeds ``ref`` (3,).
 

@@ -33,7 +33,7 @@ def _wheel_arc_step(x, y, th, B, d0, d1, d2):
     return arc_step(x, y, th, dx, dy, dth)
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def _dead_reckon(pose, increments, n, B, slip):
     """Integrate ``n`` rows of wheel rotations (scaled by ``slip`` (3,)) into ``pose`` (3,) in place."""
     x, y, th = pose[0], pose[1], pose[2]

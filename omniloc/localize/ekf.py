@@ -71,7 +71,7 @@ class EKFParams:
             raise InputError(f"EKFParams.max_rejects: must be an integer >= 1, got {self.max_rejects!r}")
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def _predict(x, P, dx, dy, dth, st, sr):
     """x <- x (+) (dx, dy, dth); P <- F P F^T + diag(st^2, st^2, sr^2), in place."""
     c, s = math.cos(x[2]), math.sin(x[2])

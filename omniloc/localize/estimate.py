@@ -643,7 +643,7 @@ def _associate(codes, src, the_map: _Map, thr, prior, gate):
     return found.sel, found.mapi, found.pose
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def _align_all_kernel(s, q, w, pose):
     """:func:`omniloc.localize.alignment.align_kernel` of the points ``s`` (n, 2) onto ``q`` with
     weights ``w`` (n,) into ``pose`` (x, y, theta) [m, m, rad]; returns (spread [m^2], its scale,
@@ -696,7 +696,7 @@ def _fix_pose(cm, det_i, mapi, map_xy, pose0):
     )
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def _pose_refine_kernel(s, q, nl, var_lat, var_h, pose, max_iter, cov, e):
     """Per-beacon information ``inv(var_lat I + var_h nl nl')`` (robot frame), then Gauss-Newton."""
     n = s.shape[0]
@@ -806,7 +806,7 @@ def _robot_pose(cm, cam, cov_c, src, q):
     return xy, th, Jr @ cov3 @ Jr.T
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def _ceiling_kernel(bear, pts, has_pt, RL, t_rc, ceiling, out):
     """Levelled bearings, the ceiling distance and the range check, in one pass.
 

@@ -30,7 +30,7 @@ DEFAULT_FIX_COV = np.diag([1e-3**2, 1e-3**2, math.radians(0.1) ** 2])
 DEFAULT_FIX_COV.setflags(write=False)
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def _usable(R):
     """True when R (3, 3) is finite, symmetric and positive definite (Sylvester's criterion)."""
     for i in range(3):
@@ -62,7 +62,7 @@ def fix_measurement(fix, scale: float) -> tuple[np.ndarray, np.ndarray]:
     return z, fix_covariance(fix, scale)
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def pose_update(x, P, z, R, gate):
     """Fuse the pose measurement ``z`` (3,) with covariance ``R`` (3, 3) into the state, in place.
 

@@ -84,7 +84,7 @@ def estimate_up(normals_camera, weights=None, reference=None, max_angle_deg: flo
     return (up if n_used else None), float(std), used
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def up_kernel(normals, weights, reference, cos_max, used):
     """Compiled core of :func:`estimate_up` (no validation): two gated passes of a weighted mean.
 
@@ -257,7 +257,7 @@ def levelling_rotation(up_camera, R_robot_camera) -> np.ndarray:
     return RL
 
 
-@njit(nogil=False)  # microseconds per frame: keeping the GIL spares a wait to take it back (render._kernels._render_rows)
+@njit(keep_gil=True)
 def levelling_kernel(up, R_rc, RL):
     """Compiled core of :func:`tilt_from_up` and :func:`levelling_rotation` (no validation).
 

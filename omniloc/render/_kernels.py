@@ -865,7 +865,7 @@ def _pixel_box(out, vmin, vmax, umin, umax, height, width):
         out[2] = np.int64(u0)
         out[3] = np.int64(u1)
 
-@njit(nogil=False)  # microseconds: keeping the GIL spares a wait to take it back (see _render_rows)
+@njit(keep_gil=True)
 def _beacon_setup(out, M, T, cam, ceiling_z, centres, outer_radii, polygon):
     """Per-beacon image bounding boxes and ceiling parametrisations for one camera pose.
 
@@ -932,7 +932,7 @@ def _beacon_setup(out, M, T, cam, ceiling_z, centres, outer_radii, polygon):
         _pixel_box(bbox[b], vmin, vmax, umin, umax, height, width)
 
 
-@njit(nogil=False)  # microseconds: keeping the GIL spares a wait to take it back (see _render_rows)
+@njit(keep_gil=True)
 def _camera_pose(pose, T_robot_camera, Kinv, T, M):
     """Write T_world_camera into ``T`` (4, 4) for a robot pose (x, y, theta) and M = R_world_camera @ inv(K)
     into ``M`` (3, 3); both zeros from the caller."""

@@ -165,7 +165,7 @@ def _points_box(out, R, cam, d):
     _lens_box(out, acc, whole, behind, cam)
 
 
-@njit(nogil=False)  # microseconds: keeping the GIL spares a wait to take it back (see _render_rows)
+@njit(keep_gil=True)
 def beacon_boxes(R, c, ceiling_z, centres, outer_radii, cam, polygon):
     """Image boxes (B, 4) int64: rows [v0, v1) and columns [u0, u1) holding every pixel that touches a beacon.
 
@@ -407,7 +407,7 @@ def _objects(flat, depth, v, view, scene, lens, faces, emit):
                 flat[v, 3 * u + 2] = np.uint8(objects[k, O_B])
 
 
-@njit(nogil=False)  # microseconds: keeping the GIL spares a wait to take it back (see _render_rows)
+@njit(keep_gil=True)
 def object_boxes(R, c, objects, cam):
     """Image boxes (N, 4) of the objects (see :func:`beacon_boxes`) from the 8 corners of their bounding boxes."""
     cam = LensCamera(*cam)

@@ -8,7 +8,8 @@ Prints
 - with ``--breakdown``: where a warm process's time goes (interpreter and imports, loading
   the cached kernels, the work);
 - with ``--profile``: the compile time of each compiled entry point (kernels that Python
-  calls), one process, empty cache, callees counted in their first caller;
+  calls), one process, empty cache, callees counted in their first caller, and the part of
+  it Python's cycle collector took;
 - with ``--tasks``: each compile-ahead task of ``omniloc._warmup`` alone, empty cache.
 
 ``--tree PATH`` (repeatable) times the omniloc of each source tree (a checkout, or a
@@ -165,10 +166,18 @@ print(f"  second detect + estimate  {t_second - t_first:6.3f} s  (the work)")
 """
 
 PROFILE = r"""
-import collections, sys, threading, time
+import collections, gc, sys, threading, time
 from numba.core import event
 inclusive = collections.defaultdict(float)
 state = threading.local()
+collector = [0.0, 0, 0.0]  # seconds in Python's cycle collector, collections, start of the current one
+def on_collect(phase, info):
+    if phase == "start":
+        collector[2] = time.perf_counter()
+    else:
+        collector[0] += time.perf_counter() - collector[2]
+        collector[1] += 1
+gc.callbacks.append(on_collect)
 class Clock(event.Listener):
     def on_start(self, ev):
         state.stack = getattr(state, "stack", [])
@@ -185,6 +194,7 @@ for task in sys.argv[1:]:
 for name, seconds in sorted(inclusive.items(), key=lambda kv: -kv[1]):
     print(f"  {seconds:7.2f} s  {name}")
 print(f"  {sum(inclusive.values()):7.2f} s  in all")
+print(f"  {collector[0]:7.2f} s  of it in Python's cycle collector ({collector[1]} collections)")
 """
 
 

@@ -11,10 +11,18 @@ and after) from its wall time and reports it apart.
 stderr at once, and on a terminal a progress line that counts the seconds.
 :func:`watch` arms a notice for compiles nobody planned (a cache that exists
 but misses kernels, another CPU's cache): it shows when the first one starts.
+
+While any thread compiles, Python's cycle collector runs less often
+(:data:`COMPILE_GC_THRESHOLD`): numba makes and drops hundreds of thousands of
+small objects per kernel, and at the default thresholds the collector walks
+them about 1,400 times in the detector's compile, about 9 % of its CPU
+(``python benchmarks/bench_startup.py --profile vision`` prints that time).
+The thresholds in force before the first compile come back when the last one ends.
 """
 
 from __future__ import annotations
 
+import gc
 import sys
 import threading
 import time
@@ -29,6 +37,12 @@ _totals = {"seconds": 0.0, "compiles": 0, "active": 0}
 _installed = False
 _watcher: "Notice | None" = None
 _ahead = [0.0]
+_gc_before: list = []  # the collector's thresholds while a compile runs, to put back after it
+
+#: Collector thresholds while numba compiles (each one at least what was set before): young
+#: collections every 50,000 new objects instead of 700, so the garbage a compile makes is
+#: walked a few dozen times, and the older generations about never within a compile.
+COMPILE_GC_THRESHOLD = (50_000, 20, 20)
 
 
 def _start(event) -> None:
@@ -38,6 +52,10 @@ def _start(event) -> None:
         _local.t0 = time.perf_counter()
         with _lock:
             _totals["active"] += 1
+            if _totals["active"] == 1:
+                before = gc.get_threshold()
+                _gc_before[:] = [before]
+                gc.set_threshold(*(max(a, b) for a, b in zip(COMPILE_GC_THRESHOLD, before)))
         watcher = _watcher
         if watcher is not None:
             watcher.start()
@@ -50,6 +68,8 @@ def _end(event) -> None:
             _totals["seconds"] += time.perf_counter() - _local.t0
             _totals["compiles"] += 1
             _totals["active"] -= 1
+            if _totals["active"] == 0 and _gc_before:
+                gc.set_threshold(*_gc_before.pop())
 
 
 def install() -> None:

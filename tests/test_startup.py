@@ -1,6 +1,7 @@
 """What a command does about compiling: the notice, ``omniloc compile``, compile time kept out of a
 run's own time, and the same results whether the kernels were compiled fresh or loaded."""
 
+import gc
 import io
 import json
 import os
@@ -51,6 +52,34 @@ def test_compile_seconds_count_compiles_only():
     assert kernel(3.0) == 6.0  # compiled already: nothing counted
     assert (_compile.seconds(), _compile.compiles()) == (s1, n1)
     assert not _compile.active()
+
+
+@pytest.mark.parametrize("before", [(700, 10, 10), (90_000, 5, 30)])
+def test_the_cycle_collector_runs_less_often_while_numba_compiles(before):
+    from numba.core import event
+
+    seen = []
+
+    class During(event.Listener):  # registered after _compile's, so it sees what that one set
+        def on_start(self, ev):
+            seen.append(gc.get_threshold())
+
+        def on_end(self, ev):
+            pass
+
+    listener = During()
+    saved = gc.get_threshold()
+    gc.set_threshold(*before)
+    event.register("numba:compile", listener)
+    try:
+        assert _fresh_kernel()(2) == 4
+        after = gc.get_threshold()
+    finally:
+        event.unregister("numba:compile", listener)
+        gc.set_threshold(*saved)
+    # each threshold at least the compile one, none lowered from what was set; put back after
+    assert seen == [tuple(max(a, b) for a, b in zip(_compile.COMPILE_GC_THRESHOLD, before))]
+    assert after == before
 
 
 def test_the_notice_shows_once_when_a_compile_starts():

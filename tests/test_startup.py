@@ -244,6 +244,37 @@ def test_import_omniloc_and_the_parser_import_no_numba_and_no_kernels():
         assert [m for m in _under(modules, "omniloc") if m.rsplit(".", 1)[-1].startswith("_kernels")] == []
 
 
+#: Runs ``omniloc ARGS...`` up to its cold path, then prints whether numba was imported by then.
+_AT_COLD_PATH = """
+import os, sys
+from omniloc import _warmup
+from omniloc.cli import main
+def at_cold_path(*args, **kwargs):
+    print("numba imported" if "numba" in sys.modules else "numba not imported", flush=True)
+    os._exit(0)
+_warmup.prepare = at_cold_path
+main(sys.argv[1:])
+print("no cold path")
+"""
+
+
+def test_the_compile_notice_comes_before_numba_is_imported(tmp_path):
+    # numba's import takes about a third of a second, so a command checks its inputs and reaches its
+    # cold path (which prints the notice) with none of its kernel modules imported (layout aside:
+    # its inputs are checked by the layout module itself, which is built on compiled kernels)
+    frame = tmp_path / "frame"
+    assert main(["render", "--pose", "1.2,0.4,30", "--out", str(frame)]) == 0
+    files = ["--rgb", str(frame / "rgb.png"), "--depth", str(frame / "depth.npy"), "--camera", str(frame / "camera.json")]
+    commands = [["simulate", "--target", "3,1,-11.6"], ["render", "--pose", "1,1,0", "--out", str(tmp_path / "out")],
+                ["detect", *files], ["locate", *files], ["evaluate", "--grid", "2.0"], ["sweep", "hfov", "60", "70"],
+                ["world", "--views"]]
+    env = dict(os.environ, PYTHONPATH=str(startup_runs.ROOT))
+    for argv in commands:
+        out = subprocess.run([sys.executable, "-c", _AT_COLD_PATH, *argv], env=env, capture_output=True, text=True,
+                             cwd=tmp_path, timeout=300)
+        assert (argv[0], out.stdout.strip()) == (argv[0], "numba not imported"), out.stderr
+
+
 def test_locate_one_frame_imports_neither_the_renderer_nor_plotting(tmp_path):
     frame = tmp_path / "frame"
     assert main(["render", "--pose", "1.2,0.4,30", "--out", str(frame)]) == 0

@@ -104,11 +104,11 @@ def _read(args):
 
 def run(args) -> int:
     check_outputs((args.json, "--json", None), (args.overlay, "--overlay", (".png",)))
-    from ..vision.detect import detect
-
     options = _options(args)
     rgb, depth, camera = _read(args)
     inputs_checked(distortion=camera.distortion)
+    from ..vision.detect import detect  # after the cold path's notice: it imports numba
+
     detections = detect(rgb, depth, camera.K, distortion=camera.distortion, **options)
     if args.overlay:
         from ..io import files as imageio

@@ -66,8 +66,6 @@ def run(args) -> int:
         if getattr(args, option):
             raise CLIError(f"--{option}: only with --frames (a recorded sequence)")
     from ..io.files import read_frame_files
-    from ..localize.estimate import estimate_pose
-    from ..vision.detect import detect
 
     check_outputs((args.json, "--json", None))
     world = load_world_arg(args.world)
@@ -80,6 +78,9 @@ def run(args) -> int:
             f"not below the world's ceiling at {world.room.height:g} m"
         )
     inputs_checked(world=world, distortion=camera.distortion, method=args.method)
+    from ..localize.estimate import estimate_pose  # after the cold path's notice: they import numba
+    from ..vision.detect import detect
+
     detections = detect(rgb, depth, camera.K, distortion=camera.distortion, ceiling_distance_m=ceiling,
                         rings=world.ring_counts)
     fix = estimate_pose(detections, world, camera, method=args.method)

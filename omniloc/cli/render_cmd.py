@@ -76,8 +76,6 @@ def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> 
 def run(args) -> int:
     from ..geometry.camera import Camera
     from ..io.files import write_camera_json, write_depth, write_rgb
-    from ..render import render
-
     from ..io.output import check_output_dir
 
     if args.path is not None:
@@ -101,6 +99,8 @@ def run(args) -> int:
     if args.render_distortion is not None:
         lens = camera.with_distortion(parse_vector(args.render_distortion, 5, "--render-distortion"))
     inputs_checked(world=world, render_distortion=lens.distortion, noise=args.noise)
+    from ..render import render  # after the cold path's notice: it imports numba
+
     rng = np.random.default_rng(seed)
     frame = render(world, pose, noise=args.noise, rng=rng, camera=lens, time_s=args.time, velocity=velocity)
     out.mkdir(exist_ok=True)
@@ -124,7 +124,6 @@ def run_path(args) -> int:
     from ..io.output import check_output_dir
     from ..io.sequence import write_frame, write_times
     from ..io.trajectory import read_path
-    from ..render import render
 
     if args.preview is not None:
         raise CLIError("--preview: only for one frame (--pose)")
@@ -139,6 +138,8 @@ def run_path(args) -> int:
             raise CLIError(f"--path: {args.path}, line {i + 2}: ({x:g}, {y:g}) m is outside the "
                            f"{world.room.length:g} x {world.room.width:g} m room")
     inputs_checked(world=world, noise=args.noise)
+    from ..render import render  # after the cold path's notice: it imports numba
+
     rng = np.random.default_rng(seed)
     out.mkdir(exist_ok=True)
     camera = None

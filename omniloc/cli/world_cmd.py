@@ -29,8 +29,6 @@ def run(args) -> int:
         world = load_world(args.check)
         print(f"{args.check}: ok ({len(world.beacons)} beacons, room {world.room.length} x {world.room.width} x {world.room.height} m)")
         return 0
-    from ..world.coverage import coverage
-
     from ..validate import MAX_HEADINGS
 
     args.step = parse_vector(args.step, 1, "--step")[0]
@@ -43,6 +41,8 @@ def run(args) -> int:
     world = load_world_arg(args.world)
     check_grid_poses(world, args.step, args.headings, args.margin, "--step/--headings/--margin")
     inputs_checked(views=args.views)
+    from ..world.coverage import coverage  # after the cold path's notice: it imports numba
+
     cov = coverage(world, step=args.step, headings=args.headings, margin=args.margin)
     data = world_to_dict(world)
     data["coverage"] = {"step_m": args.step, "headings": args.headings, "margin_m": args.margin, **cov.summary()}

@@ -1,9 +1,13 @@
-"""Omni-wheel kinematics, wheel motors, odometry and pose controllers."""
+"""Omni-wheel kinematics, wheel motors, odometry and pose controllers.
+
+``Drive``, ``advance``, ``Odometry`` and ``dead_reckon`` come from the compiled modules
+:mod:`omniloc.control.motors` and :mod:`omniloc.control.odometry`, imported on first use: a
+command checks its controller (:mod:`omniloc.control.controllers`) before anything compiles,
+and importing a compiled module imports numba (about a third of a second).
+"""
 
 from .controllers import Controller, HolonomicController, PaperController, make_controller
 from .kinematics import body_twist, saturate_twist, wheel_matrix, wheel_speeds
-from .motors import Drive, advance
-from .odometry import Odometry, dead_reckon
 
 __all__ = [
     "wheel_speeds",
@@ -19,3 +23,13 @@ __all__ = [
     "HolonomicController",
     "make_controller",
 ]
+
+_COMPILED = {"Drive": "motors", "advance": "motors", "Odometry": "odometry", "dead_reckon": "odometry"}
+
+
+def __getattr__(name):
+    if name in _COMPILED:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_COMPILED[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

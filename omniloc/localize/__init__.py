@@ -13,3 +13,5 @@ Import the submodule you need.
 #: The estimators of ``estimate_pose(method=...)``, best first. Defined here, where importing
 #: costs nothing, so the command line can offer them without loading the compiled code.
 METHODS = ("best", "pose", "lsq", "paper")
+#: The closed loop's estimators (``ekf.make_estimator``), likewise defined where importing is free.
+ESTIMATORS = ("ekf", "raw")

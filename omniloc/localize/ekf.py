@@ -24,11 +24,11 @@ from .._jit import njit
 from ..errors import InputError
 from ..geometry.arc import wrap_angle_kernel
 from ..geometry.se2 import wrap_angle
+from . import ESTIMATORS  # defined in the package, where importing compiles nothing
 from .kalman import GatedPoseFilter, fix_covariance, fix_measurement
 
 __all__ = ["EKFParams", "PoseEKF", "RawEstimator", "make_estimator", "ESTIMATORS", "fix_covariance"]
 
-ESTIMATORS = ("ekf", "raw")
 
 @dataclass(frozen=True)
 class EKFParams:

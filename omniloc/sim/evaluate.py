@@ -17,7 +17,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..world.coverage import pose_grid, visible_mask
 from ..geometry.se2 import wrap_angle
 from ..geometry.camera import Camera
 from ..world.model import World
@@ -115,7 +114,7 @@ class EvalConfig:
 
             object.__setattr__(self, "render_distortion",
                                check_coefficients(self.render_distortion, "render_distortion"))
-        from ..localize.estimate import METHODS
+        from ..localize import METHODS
 
         if self.method not in METHODS:
             raise InputError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
@@ -191,6 +190,7 @@ def evaluate_poses(world: World, poses, start: int, config: EvalConfig, map_worl
     from ..localize.trilateration import dop
     from ..vision.detect import detect
     from ..deploy.map_error import believed_map, localizer_config
+    from ..world.coverage import visible_mask
 
     belief = believed_map(world, config.map_error_m, config.seed, map_world)
     loc_config = localizer_config(config.map_error_m)  # the estimator knows how far off its map is
@@ -264,6 +264,7 @@ def make_tasks(world: World, config: EvalConfig, workers: int = 1, chunk: int | 
         The believed map (see :func:`evaluate_poses`).
     """
     from .parallel import split
+    from ..world.coverage import pose_grid  # compiled: imported when used, so that checking a config compiles nothing
 
     xs, ys, thetas, grid = pose_grid(world, config.step, config.headings, config.margin)
     flat = np.ascontiguousarray(grid.reshape(-1, 3))

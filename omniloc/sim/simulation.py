@@ -144,7 +144,7 @@ class SimConfig:
 
     def __post_init__(self):
         from ..control.controllers import CONTROLLERS
-        from ..localize.ekf import ESTIMATORS
+        from ..localize import ESTIMATORS
 
         object.__setattr__(self, "target", _pose3(self.target, "target"))
         object.__setattr__(self, "start", _pose3(self.start, "start"))

@@ -14,9 +14,10 @@ but misses kernels, another CPU's cache): it shows when the first one starts.
 
 While any thread compiles, Python's cycle collector runs less often
 (:data:`COMPILE_GC_THRESHOLD`): numba makes and drops hundreds of thousands of
-small objects per kernel, and at the default thresholds the collector walks
-them about 1,400 times in the detector's compile, about 9 % of its CPU
-(``python benchmarks/bench_startup.py --profile vision`` prints that time).
+small objects per kernel, and at the default thresholds the collector ran 1,330
+times in the detector's compile, 2.3 s of its 19.8 s; at these, 36 times, 0.8 s of
+16.3 s (``python benchmarks/bench_startup.py --profile vision --tree OLD --tree .``
+prints the collector's share for a tree without this and one with it).
 The thresholds in force before the first compile come back when the last one ends.
 """
 

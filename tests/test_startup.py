@@ -260,14 +260,13 @@ print("no cold path")
 
 def test_the_compile_notice_comes_before_numba_is_imported(tmp_path):
     # numba's import takes about a third of a second, so a command checks its inputs and reaches its
-    # cold path (which prints the notice) with none of its kernel modules imported (layout aside:
-    # its inputs are checked by the layout module itself, which is built on compiled kernels)
+    # cold path (which prints the notice) with none of its kernel modules imported
     frame = tmp_path / "frame"
     assert main(["render", "--pose", "1.2,0.4,30", "--out", str(frame)]) == 0
     files = ["--rgb", str(frame / "rgb.png"), "--depth", str(frame / "depth.npy"), "--camera", str(frame / "camera.json")]
     commands = [["simulate", "--target", "3,1,-11.6"], ["render", "--pose", "1,1,0", "--out", str(tmp_path / "out")],
                 ["detect", *files], ["locate", *files], ["evaluate", "--grid", "2.0"], ["sweep", "hfov", "60", "70"],
-                ["world", "--views"]]
+                ["world", "--views"], ["layout", "--room", "5,3,3", "--out", str(tmp_path / "layout.toml")]]
     env = dict(os.environ, PYTHONPATH=str(startup_runs.ROOT))
     for argv in commands:
         out = subprocess.run([sys.executable, "-c", _AT_COLD_PATH, *argv], env=env, capture_output=True, text=True,

@@ -45,7 +45,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     from ..io.output import atomic_path
-    from ..world.layout import LayoutConfig, LayoutTimeLimit, propose_layout
+    from ..world.layout_config import LayoutConfig, LayoutTimeLimit
     from ..world.model import RING_COUNTS, CameraParams, Room, load_world, world_to_dict, world_to_toml
 
     length, width, height = parse_vector(args.room, 3, "--room")
@@ -84,6 +84,8 @@ def run(args) -> int:
         name, _, rest = str(exc).partition(":")
         raise CLIError(f"--{name.replace('_', '-')}:{rest}") from None
     inputs_checked()
+    from ..world.layout import propose_layout  # after the cold path's notice: it imports numba
+
     status = _status_line() if sys.stderr.isatty() else None
     try:
         layout = propose_layout(room, camera, rings=args.rings, radii=radii, config=config,

@@ -38,75 +38,11 @@ from .grid import build_grid, close_pairs, query_radius
 from ..geometry.camera import Camera
 from .uniqueness import Uniqueness, make_views_unique
 from ..errors import InputError
+from .layout_config import LayoutConfig, LayoutTimeLimit, TooFewCodes
 from .model import RING_COUNTS, DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
 
 __all__ = ["LayoutConfig", "Layout", "propose_layout", "TooFewCodes", "LayoutTimeLimit", "default_radii", "inner_reach",
            "assign_codes", "tiled_world"]
-
-
-@dataclass(frozen=True)
-class LayoutConfig:
-    """Settings of :func:`propose_layout`.
-
-    Attributes
-    ----------
-    margin : float
-        Distance from the walls within which every pose must be covered [m].
-    step, headings : float, int
-        Coarse design grid: spacing [m] and headings per position.
-    check_step, check_headings : float, int
-        Finer grid that the layout must also cover [m], [-].
-    min_spread : float
-        Smallest RMS distance [m] of the visible beacons from a line.
-    border_px : float
-        Margin a beacon's outer disk must keep from the image edge [pixels].
-    iterations : int
-        Most beacons tried for removal after the check grid is covered.
-    lattices : int
-        Lattices tried in rooms whose first lattice has at most 60 beacons: the sparsest
-        that covers the design grid and the next denser ones; the fewest beacons after
-        repair and removal wins (fewer beacons, with less slack between the poses of
-        the check grid).
-    attempts : int
-        Most rounds of adding beacons where the check grid is short.
-    seed : int
-        Seed of the removal order and of the code changes for unique views.
-    max_beacons : int
-        Give up above this many beacons.
-    """
-
-    margin: float = 0.25
-    step: float = 0.25
-    headings: int = 16
-    check_step: float = 0.1
-    check_headings: int = 16
-    min_spread: float = 0.1
-    border_px: float = 1.0
-    iterations: int = 3000
-    lattices: int = 1
-    attempts: int = 10
-    seed: int = 0
-    max_beacons: int = 400
-
-    def __post_init__(self):
-        from ..validate import MAX_HEADINGS, check_int, check_number
-
-        for name in ("margin", "step", "check_step", "min_spread", "border_px"):
-            object.__setattr__(self, name, check_number(name, getattr(self, name)))
-        for name in ("headings", "check_headings"):
-            check_int(name, getattr(self, name), 1, MAX_HEADINGS)
-        for name in ("iterations", "lattices", "attempts", "seed", "max_beacons"):
-            check_int(name, getattr(self, name), 0 if name == "seed" else 1)
-        for name in ("step", "check_step"):
-            if not getattr(self, name) > 0:
-                raise InputError(f"{name}: must be > 0 metres, got {getattr(self, name)!r}")
-        for name in ("headings", "check_headings", "iterations", "lattices", "attempts", "max_beacons"):
-            if int(getattr(self, name)) < 1:
-                raise InputError(f"{name}: must be >= 1, got {getattr(self, name)!r}")
-        if not self.margin >= 0:
-            raise InputError(f"margin: must be >= 0 metres, got {self.margin!r}")
-        if not self.min_spread >= 0:
-            raise InputError(f"min_spread: must be >= 0 metres, got {self.min_spread!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,18 +85,6 @@ class Layout:
             **self.coverage.summary(),
             **({"views": self.uniqueness.summary()} if self.uniqueness is not None else {}),
         }
-
-
-class TooFewCodes(InputError):
-    """The codes of the ring count asked for cannot repeat far enough apart; ``rings_needed`` would do."""
-
-    def __init__(self, message: str, rings_needed: int):
-        super().__init__(message)
-        self.rings_needed = rings_needed
-
-
-class LayoutTimeLimit(RuntimeError):
-    """The time limit passed before any layout met the guarantees (three usable beacons at every pose)."""
 
 
 def default_radii(rings: int) -> tuple[float, ...]:

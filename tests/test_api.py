@@ -22,3 +22,18 @@ def test_root_export_resolves_and_is_documented(name):
 def test_unknown_name_raises_attribute_error():
     with pytest.raises(AttributeError):
         omniloc.no_such_thing  # noqa: B018
+
+
+@pytest.mark.parametrize("package, homes", [
+    ("omniloc.render", {"render": "renderer", "Frame": "renderer"}),
+    ("omniloc.control", {"Drive": "motors", "advance": "motors", "Odometry": "odometry", "dead_reckon": "odometry"}),
+])
+def test_packages_that_import_their_compiled_modules_on_use_still_give_every_name(package, homes):
+    pkg = importlib.import_module(package)
+    for name in pkg.__all__:
+        assert name in dir(pkg), f"{package}.{name} missing from dir()"
+        obj = getattr(pkg, name)
+        if name in homes:  # the object its compiled module defines
+            assert obj is getattr(importlib.import_module(f"{package}.{homes[name]}"), name)
+    with pytest.raises(AttributeError):
+        getattr(pkg, "no_such_thing")

@@ -28,8 +28,14 @@ _COMPILED = {"Drive": "motors", "advance": "motors", "Odometry": "odometry", "de
 
 
 def __getattr__(name):
-    if name in _COMPILED:
-        import importlib
+    if name not in _COMPILED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
 
-        return getattr(importlib.import_module(f".{_COMPILED[name]}", __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_COMPILED[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

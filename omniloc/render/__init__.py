@@ -12,8 +12,14 @@ __all__ = ["Camera", "intrinsics", "mount_transform", "render", "Frame", "NoiseP
 
 
 def __getattr__(name):
-    if name in ("render", "Frame"):
-        from . import renderer
+    if name not in ("render", "Frame"):
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from . import renderer
 
-        return getattr(renderer, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(renderer, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -55,13 +55,21 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    module = _EXPORTS.get(name)
+def _import_on_use(package: str, namespace: dict, homes: dict, name: str):
+    """The attribute ``name`` of ``package`` from its module ``homes[name]`` (relative to it),
+    imported now and kept in ``namespace`` (the package's globals) for the next lookup;
+    AttributeError for a name ``homes`` lacks. The ``__getattr__`` of this package and of the
+    subpackages that import their compiled modules on use."""
+    module = homes.get(name)
     if module is None:
-        raise AttributeError(f"module 'omniloc' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"omniloc.{module}"), name)
-    globals()[name] = value
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{package}.{module}"), name)
+    namespace[name] = value
     return value
+
+
+def __getattr__(name):
+    return _import_on_use(__name__, globals(), _EXPORTS, name)
 
 
 def __dir__():

@@ -602,8 +602,10 @@ def inputs_checked(**inputs) -> None:
     """Say that the running command has checked its inputs: run its cold path now, once.
 
     ``inputs`` are the keywords of :func:`input_tasks` (``world``, ``map_world``,
-    ``distortion``, ``render_distortion``, ``method``): what the command read, which decides
-    the tasks beyond its own (a lens, ceiling objects, reused codes, another method).
+    ``distortion``, ``render_distortion``, ``method``, ``noise``, ``views``, ``ekf``): what the
+    command read, which decides the tasks beyond its own (a lens, ceiling objects, reused codes,
+    another method, harsh noise, the view check, the filter). A command imports its kernel
+    modules after this call: they import numba, which would hold the notice back.
     Outside :func:`run_command` (a library user calling the functions directly) it does nothing.
     """
     from . import _compile

@@ -6,6 +6,7 @@ command checks its controller (:mod:`omniloc.control.controllers`) before anythi
 and importing a compiled module imports numba (about a third of a second).
 """
 
+from .. import _import_on_use
 from .controllers import Controller, HolonomicController, PaperController, make_controller
 from .kinematics import body_twist, saturate_twist, wheel_matrix, wheel_speeds
 
@@ -24,17 +25,11 @@ __all__ = [
     "make_controller",
 ]
 
-_COMPILED = {"Drive": "motors", "advance": "motors", "Odometry": "odometry", "dead_reckon": "odometry"}
+_ON_USE = {"Drive": "motors", "advance": "motors", "Odometry": "odometry", "dead_reckon": "odometry"}
 
 
 def __getattr__(name):
-    if name not in _COMPILED:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(f".{_COMPILED[name]}", __name__), name)
-    globals()[name] = value
-    return value
+    return _import_on_use(__name__, globals(), _ON_USE, name)
 
 
 def __dir__():

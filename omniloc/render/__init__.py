@@ -5,20 +5,18 @@ noise profiles (:mod:`omniloc.render.noise`) are read by commands before anythin
 and importing the renderer imports numba (about a third of a second).
 """
 
+from .. import _import_on_use
 from ..geometry.camera import Camera, intrinsics, mount_transform
 from .noise import NONE, REALISTIC, NoiseProfile
 
 __all__ = ["Camera", "intrinsics", "mount_transform", "render", "Frame", "NoiseProfile", "NONE", "REALISTIC"]
 
 
-def __getattr__(name):
-    if name not in ("render", "Frame"):
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    from . import renderer
+_ON_USE = {"render": "renderer", "Frame": "renderer"}
 
-    value = getattr(renderer, name)
-    globals()[name] = value
-    return value
+
+def __getattr__(name):
+    return _import_on_use(__name__, globals(), _ON_USE, name)
 
 
 def __dir__():

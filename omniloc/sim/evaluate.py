@@ -264,7 +264,7 @@ def make_tasks(world: World, config: EvalConfig, workers: int = 1, chunk: int | 
         The believed map (see :func:`evaluate_poses`).
     """
     from .parallel import split
-    from ..world.coverage import pose_grid  # compiled: imported when used, so that checking a config compiles nothing
+    from ..world.coverage import pose_grid  # imports numba: here, not when a config is checked
 
     xs, ys, thetas, grid = pose_grid(world, config.step, config.headings, config.margin)
     flat = np.ascontiguousarray(grid.reshape(-1, 3))

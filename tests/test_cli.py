@@ -76,3 +76,18 @@ def test_python_dash_m_works():
     # the executable's quick exit (omniloc.cli.console) still flushes what it printed and keeps the status
     proc = subprocess.run([sys.executable, "-m", "omniloc", "world", "--json", "-"], capture_output=True, text=True)
     assert proc.returncode == 0 and json.loads(proc.stdout)["room"]
+
+
+def test_a_value_may_start_with_a_minus_in_either_form(tmp_path, capsys):
+    from omniloc.cli import build_parser
+
+    args = build_parser("simulate").parse_args(["simulate", "--target", "-3,1,0", "--start", "-.5,-0.5,-90",
+                                                "--seed", "-2"])
+    assert (args.target, args.start, args.seed) == ("-3,1,0", "-.5,-0.5,-90", "-2")
+    assert build_parser("simulate").parse_args(["simulate", "--target=-3,1,0"]).target == "-3,1,0"
+    # a whole command: the pose is read, checked against the room and rendered
+    assert main(["render", "--pose", "-1.5,-0.5,-30", "--noise", "none", "--out", str(tmp_path / "f")]) == 0
+    assert (tmp_path / "f" / "rgb.png").is_file()
+    # an option where a value belongs is still an error naming the option
+    assert main(["simulate", "--target", "--seed", "1"]) == 2
+    assert "--target" in capsys.readouterr().err

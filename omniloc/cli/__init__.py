@@ -13,6 +13,7 @@ import gc
 import importlib
 import importlib.util
 import os
+import re
 import sys
 import traceback
 import warnings
@@ -31,6 +32,13 @@ class CLIError(InputError):
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # A word that starts with a minus and a digit (or ".digit") is a value, not an option:
+        # "--target -3,1,0" as well as "--seed -3". argparse's own pattern takes only single
+        # numbers ("-3", "-0.5") so; no option of omniloc looks like a number.
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
+
     def error(self, message):  # one line, status 2 (docs/conventions.md)
         raise CLIError(message)
 

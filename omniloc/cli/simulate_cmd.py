@@ -14,7 +14,7 @@ HELP = "drive the robot to --target in closed loop (camera, detection, localizat
 
 def add_arguments(parser) -> None:
     parser.add_argument("--target", required=True, metavar="X,Y,THETA_DEG",
-                        help="target pose [m, m, degrees]; a leading minus needs --target=-1,0,0")
+                        help="target pose [m, m, degrees], e.g. 3,1,-11.6 or -1,0,0")
     parser.add_argument("--start", default="0,0,0", metavar="X,Y,THETA_DEG", help="start pose (default 0,0,0)")
     add_world_argument(parser)
     parser.add_argument("--noise", default="realistic", help="none | realistic (default) | harsh: image noise (harsh: real cameras' troubles too) and wheel slip")

@@ -429,3 +429,27 @@ def test_render_path_refuses_a_folder_with_a_sequence(rendered, tmp_path, capsys
     (tmp_path / "p.csv").write_text("t_s,x_m,y_m,theta_rad\n0,0,0,0\n")
     assert main(["render", "--path", str(tmp_path / "p.csv"), "--out", str(rendered)]) == 2
     assert "already holds a sequence" in capsys.readouterr().err
+
+
+def test_locate_sequence_takes_the_world_mount_for_an_intrinsics_only_camera(rendered, tmp_path):
+    """A camera.json with only the required keys: the Python API takes the world's mount, as `locate` does."""
+    import json
+    import shutil
+
+    from omniloc.localize.track import locate_sequence
+    from omniloc.world.model import default_world
+
+    seq_dir = tmp_path / "intrinsics_only"
+    shutil.copytree(rendered, seq_dir)
+    full = json.loads((rendered / "camera.json").read_text())
+    (seq_dir / "camera.json").write_text(json.dumps({k: full[k] for k in ("width", "height", "K")}))
+    seq = open_sequence(seq_dir)
+    assert not seq.camera.has_mount
+    world = default_world()
+    traj = locate_sequence(seq, world)
+    assert traj.ok.all()
+    np.testing.assert_array_equal(traj.pose, locate_sequence(open_sequence(rendered), world).pose)
+    with pytest.raises(InputTypeError, match="camera"):
+        locate_sequence(seq, world, camera=object())
+    with pytest.raises(InputTypeError, match="world"):
+        locate_sequence(seq, object())

@@ -237,7 +237,9 @@ def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: 
     world : World
         The map; the detector looks for the ring counts of its beacons (``world.ring_counts``).
     camera : Camera, optional
-        The camera (intrinsics and mount); default ``sequence.camera``.
+        The camera (intrinsics and mount); default ``sequence.camera``. A camera without a
+        mount (``T_robot_camera`` None: a ``camera.json`` with intrinsics only) takes the mount
+        of the world's ``[camera]``, as ``omniloc locate --frames`` does (docs/conventions.md).
     method : str
         As for :func:`~omniloc.localize.estimate.estimate_pose`.
     smooth : bool
@@ -255,6 +257,8 @@ def locate_sequence(sequence, world, camera=None, method: str = "best", smooth: 
     ------
     InputError
         When the camera does not sit below the world's ceiling.
+    InputTypeError
+        When ``sequence``, ``world`` or ``camera`` is not what it should be.
     """
     from ..vision.detect import detect
     from .estimate import estimate_pose
@@ -289,12 +293,30 @@ def _checked(sequence, world, camera, readers):
     if not all(hasattr(sequence, name) for name in ("frame", "times", "camera", "__len__")):
         raise InputTypeError(f"sequence: expected an omniloc Sequence (open_sequence), got {type(sequence).__name__}")
     readers = check_int("readers", readers, 1, 64)
+    if not (hasattr(world, "room") and hasattr(world, "beacons") and hasattr(world, "camera")):
+        raise InputTypeError(f"world: expected an omniloc World, got {type(world).__name__}")
     camera = sequence.camera if camera is None else camera
+    if not (hasattr(camera, "K") and hasattr(camera, "T_robot_camera") and hasattr(camera, "distortion")):
+        raise InputTypeError(f"camera: expected an omniloc Camera (intrinsics and mount), got {type(camera).__name__}")
+    if camera.T_robot_camera is None:  # an intrinsics-only camera.json: the mount is the world's
+        camera = _with_world_mount(camera, world)
     ceiling = float(world.room.height - camera.T_robot_camera[2, 3])
     if not ceiling > 0:
         raise InputError(f"camera: it sits {camera.T_robot_camera[2, 3]:g} m above the floor, not below the "
                          f"world's ceiling at {world.room.height:g} m")
     return camera, readers, {"ceiling_distance_m": ceiling, "rings": world.ring_counts}
+
+
+def _with_world_mount(camera, world):
+    """``camera`` with the mount of ``world``'s ``[camera]`` (for a camera that has none)."""
+    from ..geometry.camera import Camera
+
+    if not hasattr(camera, "with_mount"):
+        raise InputError(
+            f"camera: {type(camera).__name__} has no mount T_robot_camera; give a Camera with one "
+            "(Camera.with_mount, e.g. Camera.from_params(world.camera).T_robot_camera)"
+        )
+    return camera.with_mount(Camera.from_params(world.camera).T_robot_camera)
 
 
 class _Rows:

@@ -83,6 +83,60 @@ def test_mixed_world_one_count_at_a_time():
               {c: uv for c, uv in want.items() if len(c) == n})
 
 
+@pytest.mark.parametrize("size", [(160, 120), (128, 96), (112, 84)])
+def test_an_inner_disk_too_small_for_a_blob_never_leaves_a_shorter_code(size):
+    # The default corridor's 3-disk beacons seen by a low-resolution camera: the inner disk
+    # (0.06 m) is under 2 px in radius, too small for a blob, so the outer two disks alone look
+    # like a 2-disk beacon. Every count is searched (the default): each detection must be a
+    # beacon of the map with its own code at its own place, and at 160 x 120 most are still found.
+    from dataclasses import replace
+
+    from omniloc.world.model import default_world
+
+    w, h = size
+    world = default_world()
+    world = replace(world, camera=replace(world.camera, width=w, height=h))
+    rng = np.random.default_rng(0)
+    found = 0
+    for _ in range(12):
+        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-math.pi, math.pi))
+        frame = render(world, pose, noise="realistic", rng=rng)
+        T_cw = np.linalg.inv(frame.T_world_camera)
+        centres = np.array([[b.x, b.y, world.room.height] for b in world.beacons])
+        uv = frame.camera.project(centres @ T_cw[:3, :3].T + T_cw[:3, 3])
+        for d in detect(frame.rgb, frame.depth, frame.camera.K):
+            nearest = int(np.argmin(np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)))
+            assert d.code == world.beacons[nearest].code, (size, pose, d.code)
+            assert math.hypot(uv[nearest, 0] - d.u, uv[nearest, 1] - d.v) < 0.5
+            found += 1
+    if w == 160:
+        assert found >= 30
+
+
+def test_a_mixed_world_of_two_and_three_disks_keeps_every_code_at_low_resolution():
+    # 2-disk beacons beside 3-disk ones whose outer two disks have the same colours: the outer
+    # part of a 3-disk beacon must never be reported as the 2-disk code.
+    from omniloc.world.model import CameraParams
+
+    three = [("121", -3, -0.75), ("131", -1.5, 0.75), ("232", 0, -0.75), ("313", 1.5, 0.75), ("323", 3, -0.75),
+             ("212", -3, 0.75), ("123", 0, 0.75), ("321", 3, 0.75)]
+    two = [("12", -2.25, 0), ("13", -0.75, 0), ("23", 0.75, 0), ("31", 2.25, 0), ("21", -1.5, -0.75),
+           ("32", 1.5, -0.75)]
+    world = World(room=Room(8.0, 3.0, 4.0),
+                  beacons=tuple([Beacon(c, x, y) for c, x, y in three] + [Beacon(c, x, y, (0.2, 0.1)) for c, x, y in two]),
+                  camera=CameraParams(width=160, height=120))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-math.pi, math.pi))
+        frame = render(world, pose, noise="realistic", rng=rng)
+        T_cw = np.linalg.inv(frame.T_world_camera)
+        centres = np.array([[b.x, b.y, world.room.height] for b in world.beacons])
+        uv = frame.camera.project(centres @ T_cw[:3, :3].T + T_cw[:3, 3])
+        for d in detect(frame.rgb, frame.depth, frame.camera.K, rings=world.ring_counts):
+            nearest = int(np.argmin(np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)))
+            assert d.code == world.beacons[nearest].code, (pose, d.code)
+
+
 # ---------------------------------------------------------------- omniloc detect --world / --rings
 
 

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 import omniloc
 from omniloc.localize.alignment import align_2d, alignment_residuals, refine_alignment
 from omniloc.localize.estimate import LocalizerConfig, PoseFix, estimate_pose
+from omniloc.errors import InputError, InputTypeError
 from omniloc.geometry.camera import Camera
 from omniloc.localize.trilateration import DegenerateGeometryError
 from omniloc.vision.detection import Detection
@@ -351,6 +352,36 @@ def test_bad_input_raises():
         estimate_pose(dets, WORLD, object())
     with pytest.raises(ValueError, match="LocalizerConfig.pixel_std"):
         LocalizerConfig(pixel_std=0)
+
+
+def test_a_none_among_the_detections_is_a_type_error():
+    """A bad element that is None itself is reported, not an AttributeError further on."""
+    pose, dets = _visible_pose()
+    with pytest.raises(InputTypeError, match=r"detections\[%d\]: expected a Detection.*NoneType" % len(dets)):
+        estimate_pose(dets + [None], WORLD, CAM)
+    with pytest.raises(InputTypeError, match=r"detections\[0\]: expected a Detection.*int"):
+        estimate_pose([3] + dets, WORLD, CAM)
+
+
+def test_a_camera_without_a_mount_is_refused_with_how_to_give_it():
+    pose, dets = _visible_pose()
+    with pytest.raises(InputError, match=r"needs the camera's mount T_robot_camera.*with_mount"):
+        estimate_pose(dets, WORLD, Camera(CAM.width, CAM.height, CAM.K))
+    assert estimate_pose(dets, WORLD, Camera(CAM.width, CAM.height, CAM.K).with_mount(CAM.T_robot_camera)).ok
+
+
+@pytest.mark.parametrize("normal", [(0.0, 0.0, 0.0), (1e-200, 0.0, 0.0)])
+def test_a_zero_length_normal_is_refused_not_averaged_into_the_tilt(normal):
+    """A normal of zero (or underflowing) length is no direction: InputError naming it, as for a range of 0,
+    instead of a NaN up direction that left every beacon unusable."""
+    pose, dets = _visible_pose()
+    assert any(d.normal_camera is not None for d in dets)
+    bad = list(dets)
+    bad[1] = dataclasses.replace(dets[1], normal_camera=normal)
+    with pytest.raises(InputError, match=r"detections\[1\].normal_camera: expected a direction"):
+        estimate_pose(bad, WORLD, CAM)
+    bad[1] = dataclasses.replace(dets[1], normal_camera=None)  # no normal: the others give the tilt
+    assert estimate_pose(bad, WORLD, CAM).ok
 
 
 # --------------------------------------------------------------------------- PoseFix

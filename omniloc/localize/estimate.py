@@ -370,6 +370,12 @@ def _measurements(known) -> np.ndarray:
     complete = A is not None and bool(np.isfinite(A).all())  # the usual case: every field given
     if not complete and (A is None or not _fields_ok(A)):
         _check_fields(known)  # raises, naming the detection
+    with np.errstate(over="ignore", under="ignore"):  # the squared length the tilt kernel divides by
+        nn = np.einsum("ij,ij->i", A[:, _NORMAL], A[:, _NORMAL])
+    if (nn == 0).any():  # NaN (no normal) is not 0; a length that underflows is
+        k = int(np.flatnonzero(nn == 0)[0])
+        raise InputError(f"detections[{known[k][0]}].normal_camera: expected a direction (3 finite numbers, "
+                         f"not all 0: a unit normal) or None, got {known[k][1].normal_camera!r}")
     rng = A[:, _RANGE]
     if not (complete and (rng > 0).all()):
         given_r = ~np.isnan(rng)
@@ -472,8 +478,9 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
         The map: beacon codes and positions; beacons lie on the ceiling at
         ``world.room.height`` [m].
     camera : Camera
-        Intrinsics and the *nominal* mount ``T_robot_camera``; the actual tilt is
-        measured from the ceiling normals of the detections.
+        Intrinsics and the *nominal* mount ``T_robot_camera`` (required: a camera read
+        from an intrinsics-only file gets it with :meth:`Camera.with_mount`); the actual
+        tilt is measured from the ceiling normals of the detections.
     method : {"best", "pose", "lsq", "paper"}
         See the module docstring; ``"best"`` is ``"pose"``.
     prior : PoseFix or array_like (3,), optional
@@ -490,9 +497,13 @@ def estimate_pose(detections, world, camera, method: str = "best", prior=None, c
 
     Raises
     ------
-    ValueError
+    InputError (ValueError)
         For an unknown method or malformed input (a detection with a
-        non-finite bearing, a camera above the ceiling, a bad prior).
+        non-finite bearing, a zero-length normal or a range <= 0, a camera
+        without a mount or above the ceiling, a bad prior).
+    InputTypeError (TypeError)
+        When ``detections`` is not a sequence of Detection (an element that is
+        None, say) or ``world`` is no World.
     """
     cfg = _DEFAULT_CONFIG if config is None else config
     dets, name, setup = _checked(detections, world, camera, method, cfg)
@@ -547,9 +558,10 @@ def _checked(detections, world, camera, method, cfg):
     if isinstance(detections, (str, bytes)) or not hasattr(detections, "__iter__"):
         raise InputTypeError(f"detections: expected a sequence of Detection, got {type(detections).__name__}")
     detections = list(detections)
-    bad = next((d for d in detections if not (hasattr(d, "code") and hasattr(d, "bearing"))), None)
-    if bad is not None:
-        raise InputTypeError(f"detections: expected Detection objects (from detect), got {type(bad).__name__} {bad!r:.60}")
+    bad = next((i for i, d in enumerate(detections) if not (hasattr(d, "code") and hasattr(d, "bearing"))), None)
+    if bad is not None:  # an index: a bad element may itself be None
+        d = detections[bad]
+        raise InputTypeError(f"detections[{bad}]: expected a Detection (from detect), got {type(d).__name__} {d!r:.60}")
     if not (hasattr(world, "room") and hasattr(world, "beacons")):
         raise InputTypeError(f"world: expected an omniloc World, got {type(world).__name__}")
     if not isinstance(method, str) or method not in METHODS:
@@ -563,8 +575,14 @@ def _mount_of(world, camera) -> _Mount:
     not below the ceiling."""
     T = getattr(camera, "T_robot_camera", None)
     K = getattr(camera, "K", None)
-    if T is None or K is None:
+    if K is None or not hasattr(camera, "T_robot_camera"):
         raise InputError(f"camera: expected an omniloc Camera (with K and T_robot_camera), got {type(camera).__name__}")
+    if T is None:
+        raise InputError(
+            "camera: estimate_pose needs the camera's mount T_robot_camera, which this camera does not have "
+            "(an intrinsics-only camera file); give it with Camera.with_mount, e.g. "
+            "camera.with_mount(Camera.from_params(world.camera).T_robot_camera) for the world's [camera] mount"
+        )
     t_rc = np.array(T[:3, 3], dtype=np.float64)
     h0 = float(world.room.height - t_rc[2])
     if not h0 > 0:

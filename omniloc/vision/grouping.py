@@ -63,7 +63,8 @@ class GroupingParams:
         Allowed numbers of disks per beacon (default every count a world may
         hold, ``omniloc.world.model.RING_COUNTS``; a world's own counts are
         ``World.ring_counts``). Every count may be searched at once: the inside
-        of a target with more disks is never taken for a beacon of fewer.
+        of a target with more disks is never taken for a beacon of fewer, nor are its outer
+        disks when its inner disk is too small for a blob (``_enclosure``).
     min_blob_pixels : int
         Blobs with fewer pixels are ignored [pixels].
     centre_tolerance : float

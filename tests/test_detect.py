@@ -672,3 +672,36 @@ def _blob_seeds(frame):
     opts = DetectOptions()
     stats, _ = _labels._detect_blobs(frame.rgb, opts.colour_rule(frame.rgb), opts.sample_step, opts.tile_px)
     return [(b.u, b.v, b.radii_px[0]) for b in grouping.group_beacons(stats, frame.rgb.shape, opts.grouping)]
+
+
+@pytest.mark.parametrize("lens", [None, (-0.25, 0.05, 0.002, -0.001, 0.0)])
+def test_wrong_depth_returns_inside_the_disks_move_no_range(lens):
+    # Speckle (a valid but wrong depth: a stereo mismatch) on a few pixels of one beacon's disk:
+    # the start plane of the ceiling fit is robust to it, so every range stays as it was and the
+    # fix stays exact; a plain least-squares start was moved 15 mm by 3 pixels of 2,000.
+    from omniloc.geometry.camera import Camera
+    from omniloc.localize.estimate import estimate_pose
+    from omniloc.render import render
+
+    world = default_world()
+    camera = Camera.from_params(world.camera)
+    if lens is not None:
+        camera = camera.with_distortion(lens)
+    pose = (1.2, 0.4, math.radians(30))
+    frame = render(world, pose, noise="none", camera=camera)
+    clean = detect(frame.rgb, frame.depth, camera.K, distortion=lens)
+    assert len(clean) >= 4
+    first = clean[0]
+    for pixels in (1, 3, 10, 30):
+        for wrong in (0.5, 8.0):
+            depth = np.array(frame.depth)
+            angles = np.linspace(0.0, 2.0 * np.pi, pixels, endpoint=False)
+            r = 0.5 * first.radii_px[0]
+            depth[np.round(first.v + r * np.sin(angles)).astype(int),
+                  np.round(first.u + r * np.cos(angles)).astype(int)] = wrong
+            dets = detect(frame.rgb, depth, camera.K, distortion=lens)
+            assert [d.code for d in dets] == [d.code for d in clean]
+            for d, c in zip(dets, clean):
+                assert abs(d.range_m - c.range_m) < 1e-6, (pixels, wrong, d.code)
+            fix = estimate_pose(dets, world, camera)
+            assert fix.ok and math.hypot(fix.x - pose[0], fix.y - pose[1]) < 1e-4

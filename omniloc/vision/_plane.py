@@ -168,20 +168,92 @@ def _tukey_plane(xn, yn, iz, start, start_scale, min_iterations, max_iterations)
     return coef, scale, ok
 
 
+#: Disk pixels sampled for the robust start of the seed plane: about this many at most.
+SEED_SAMPLES = 512
+#: The seed plane keeps the disk pixels within this many robust spreads of the robust plane
+#: fitted to the samples (Tukey's cut: a pixel of Gaussian noise falls outside it about once
+#: in 400 000).
+SEED_CUT = 4.685
+
+
+@njit(inline="always")
+def _disk_samples(depth, xs_col, ys_row, disks, stride):
+    """Normalised coordinates and inverse depth of every ``stride``-th valid depth pixel
+    within the disks ``disks`` (N, 3), rows (u, v, radius) [pixels], in scan order:
+    (xn, yn, iz) arrays."""
+    h, w = depth.shape
+    bound = 0
+    for i in range(disks.shape[0]):
+        side = 2 * int(math.ceil(disks[i, 2])) + 2
+        bound += side * side
+    size = bound // stride + 1
+    xn = np.empty(size)
+    yn = np.empty(size)
+    iz = np.empty(size)
+    k = 0
+    seen = 0
+    for i in range(disks.shape[0]):
+        u0, v0, r = disks[i, 0], disks[i, 1], disks[i, 2]
+        r2 = r * r
+        for y in range(max(0, int(math.ceil(v0 - r))), min(h - 1, int(math.floor(v0 + r))) + 1):
+            x0, x1 = _row_interval(u0, r2, (y - v0) * (y - v0), w)
+            for x in range(x0, x1 + 1):
+                z = np.float64(depth[y, x])
+                if z > 0.0 and z < np.inf:
+                    if seen % stride == 0 and k < size:
+                        xn[k] = xs_col[x]
+                        yn[k] = ys_row[y]
+                        iz[k] = 1.0 / z
+                        k += 1
+                    seen += 1
+    return xn[:k], yn[:k], iz[:k]
+
+
+@njit(inline="always")
+def _robust_start(depth, xs_col, ys_row, disks):
+    """A robust plane through the disks' depth and the cut around it [1/m]: Tukey-weighted
+    least squares (:func:`_tukey_plane`) over about :data:`SEED_SAMPLES` of the disk pixels,
+    started flat at their median inverse depth with the scale of their median absolute
+    deviation. (coef (3,), cut, ok); a wrong depth return (a speckle, another surface seen
+    through a hole) lies far outside the cut and takes no part in the seed plane."""
+    area = 0.0
+    for i in range(disks.shape[0]):
+        area += math.pi * disks[i, 2] * disks[i, 2]
+    stride = max(1, int(area / SEED_SAMPLES))
+    xn, yn, iz = _disk_samples(depth, xs_col, ys_row, disks, stride)
+    n = iz.shape[0]
+    start = _zeros(3)
+    if n < 3:
+        return start, np.inf, False
+    e = iz.copy()
+    start[2] = median_inplace(e, n)
+    for i in range(n):
+        e[i] = abs(iz[i] - start[2])
+    spread = 1.4826 * median_inplace(e, n)
+    coef, scale, ok = _tukey_plane(xn, yn, iz, start, spread, 3, 50)
+    return coef, SEED_CUT * scale, ok
+
+
 @njit(inline="always", fastmath=_ROW_FASTMATH)
 def _disk_plane(depth, xs_col, ys_row, disks):
     """Least-squares plane iz = a xn + b yn + c over the valid depth pixels within the
-    disks ``disks`` (N, 3), rows (u, v, radius) [pixels]: surfaces known to lie on
-    the ceiling (the beacons), so nothing needs to be rejected. A pixel in two
-    disks counts twice (beacons do not overlap).
+    disks ``disks`` (N, 3), rows (u, v, radius) [pixels]: surfaces known to lie on the
+    ceiling (the beacons). Only pixels within the cut of a robust plane through a sample
+    of them take part (:func:`_robust_start`), so a few wrong depth returns inside a
+    disk move nothing; with depth as the ceiling gives it no pixel is left out. A pixel in
+    two disks counts twice (beacons do not overlap).
 
     Returns (coef (3,), sigma, se, minv (3, 3), n, ok): ``sigma`` is the RMS
-    inverse-depth residual of the pixels, ``se`` the largest standard error
+    inverse-depth residual of the pixels used, ``se`` the largest standard error
     of the fitted plane at the four image corners [1/m], ``minv`` the inverse
     of the fit's normal matrix (its covariance is sigma**2 * minv), ``n`` the
     pixels used.
     """
     h, w = depth.shape
+    start, cut, robust = _robust_start(depth, xs_col, ys_row, disks)
+    if not robust:
+        cut = np.inf
+    a0, b0, c0 = start[0], start[1], start[2]
     s_xx = s_xy = s_x = s_yy = s_y = s_1 = r_x = r_y = r_1 = r_vv = 0.0
     n = 0
     for i in range(disks.shape[0]):
@@ -195,12 +267,15 @@ def _disk_plane(depth, xs_col, ys_row, disks):
                 prefetch(depth, min(y + PREFETCH_ROWS, h - 1), xp)
             # row sums first: x and x^2 of the row's pixels, the rest per pixel
             rn = rx = rxx = rv = rxv = rvv = 0.0
+            row_plane = b0 * yv + c0
             for x in range(x0, x1 + 1):
                 z = np.float64(depth[y, x])
-                ok = (z > 0.0) & (z < np.inf)
-                m = 1.0 if ok else 0.0  # branch-free, so the loop vectorises
-                v = 1.0 / z if ok else 0.0
                 xv = xs_col[x]
+                ok = (z > 0.0) & (z < np.inf)
+                v = 1.0 / z if ok else 0.0
+                ok = ok & (abs(v - (a0 * xv + row_plane)) < cut)
+                m = 1.0 if ok else 0.0  # branch-free, so the loop vectorises
+                v = v if ok else 0.0
                 rn += m
                 rx += xv * m
                 rxx += xv * xv * m

@@ -122,6 +122,40 @@ def test_stacked_input_solves_every_triple():
     assert np.allclose(out, p, atol=1e-6)
 
 
+@pytest.mark.parametrize("scale", [1e-160, 1e-120, 1e120, 1e200])
+def test_stacked_triples_of_very_different_scale_are_each_scaled_alone(scale):
+    """One triple far outside the safe range for squares must not set the scale of the others:
+    each answer in a stack is its answer alone (bit for bit), and exact."""
+    a = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]])
+    p = np.array([1.0, 2.0])
+    d = np.linalg.norm(a - p, axis=1)
+    a2 = np.array([[-2.0, 1.0], [3.0, 5.0], [1.0, -4.0]])  # another metre-size triple
+    d2 = np.linalg.norm(a2 - p, axis=1)
+    stack_a, stack_d = np.stack([a, a * scale, a2]), np.stack([d, d * scale, d2])
+    out = trilaterate(stack_a, stack_d)
+    for i in range(3):
+        np.testing.assert_array_equal(out[i], trilaterate(stack_a[i], stack_d[i]))
+    np.testing.assert_allclose(out / np.array([[1.0], [scale], [1.0]]), [p, p, p], rtol=1e-9)
+    # and deeper stacks: the tiny or huge triple anywhere in a (2, 2) stack
+    out4 = trilaterate(np.stack([stack_a[:2], stack_a[1:]]), np.stack([stack_d[:2], stack_d[1:]]))
+    np.testing.assert_array_equal(out4, np.stack([out[:2], out[1:]]))
+
+
+def test_distances_beyond_any_finite_position_raise_not_nan():
+    """Anchors 1e-170 m apart and distances of 1 m: no finite position, a DegenerateGeometryError (no
+    endless rescaling, no NaN)."""
+    a = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 3.0]])
+    with np.errstate(all="ignore"):
+        with pytest.raises(DegenerateGeometryError, match="no finite position"):
+            trilaterate(a * 1e-170, [1.0, 1.0, 1.0000001])
+        with pytest.raises(DegenerateGeometryError, match=r"no finite position at index \(1,\)"):
+            trilaterate(np.stack([a, a * 1e-170]), [[1.0, 1.0, 1.0], [1.0, 1.0, 1.0000001]])
+    np.testing.assert_allclose(trilaterate(a * 1e-101, [1.0, 1.0, 1.0]), [2e-101, 1.5e-101])  # was a RecursionError
+    assert np.isfinite(multilaterate(a * 1e-101, [1.0, 1.0, 1.0])).all()  # was a RecursionError too
+    with np.errstate(all="ignore"), pytest.raises(DegenerateGeometryError, match="no finite position"):
+        multilaterate(a * 1e-170, [1.0, 1.0, 1.0])
+
+
 def test_least_squares_minimises_the_weighted_cost():
     """The answer is a minimum: every small step makes the cost larger."""
     rng = np.random.default_rng(4)

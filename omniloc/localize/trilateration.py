@@ -108,19 +108,25 @@ def _flatness(a: np.ndarray, w: np.ndarray) -> float:
 _SAFE_SCALE = (1e-100, 1e100)  # coordinates [m] whose squares and products stay far inside float64
 
 
-def _out_of_scale(a: np.ndarray, d: np.ndarray) -> bool:
-    """True when anchors or distances are too large (or the anchor spread too small) to square safely."""
+def _scale_each(a: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Per anchor set (anchors ``(..., N, 2)``, distances ``(..., N)``): True where its anchors or
+    distances are too large (or its anchor spread too small) to square safely; shape ``(...)``."""
     lo, hi = _SAFE_SCALE
-    big = max(float(np.abs(a).max(initial=0.0)), float(np.abs(d).max(initial=0.0)))
-    spread = float(np.ptp(a, axis=-2).max(initial=0.0)) if a.size else 0.0
-    return big > hi or 0.0 < spread < lo
+    big = np.maximum(np.abs(a).max(axis=(-2, -1), initial=0.0), np.abs(d).max(axis=-1, initial=0.0))
+    spread = np.ptp(a, axis=-2).max(axis=-1, initial=0.0) if a.shape[-2] else np.zeros(a.shape[:-2])
+    return (big > hi) | ((spread > 0) & (spread < lo))
 
 
-def _frame_of(a: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, float]:
-    """Centre (per anchor set, shape (..., 1, 2)) and one scale [m] that bring a problem to unit size."""
-    c = a.mean(axis=-2, keepdims=True)
-    k = max(float(np.abs(a - c).max()), float(np.abs(d).max(initial=0.0)))
-    return c, (k if k > 0 else 1.0)
+def _out_of_scale(a: np.ndarray, d: np.ndarray) -> bool:
+    """True when any anchor set is too large (or its anchor spread too small) to square safely."""
+    return bool(_scale_each(a, d).any())
+
+
+def _frame_of(a: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (shape (..., 1, 2)) and scale [m] (shape (...)) of each anchor set that bring it to unit size."""
+    c = (a / a.shape[-2]).sum(axis=-2, keepdims=True)  # the mean, without overflowing a sum of huge values
+    k = np.maximum(np.abs(a - c).max(axis=(-2, -1)), np.abs(d).max(axis=-1, initial=0.0))
+    return c, np.where(k > 0, k, 1.0)
 
 
 def triangle_flatness(a: np.ndarray) -> np.ndarray:
@@ -148,7 +154,11 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     Subtracting the circle equations pairwise gives two linear equations
     ``A x + B y = C`` and ``D x + E y = F`` solved by Cramer's rule. The anchors
     are first shifted to their centroid (and the answer shifted back), which is
-    the same algebra but avoids cancellation when coordinates are large.
+    the same algebra but avoids cancellation when coordinates are large. A triple
+    whose coordinates or distances are beyond 1e100 m, or whose anchors lie within
+    1e-100 m, is solved at unit size (its own centre and scale) so that no square
+    overflows or underflows; in a stack each triple is scaled alone, so its answer
+    does not depend on the others.
 
     Parameters
     ----------
@@ -168,7 +178,9 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     Raises
     ------
     DegenerateGeometryError
-        When a triple of anchors is collinear or nearly so (flatness < ``min_flatness``).
+        When a triple of anchors is collinear or nearly so (flatness < ``min_flatness``),
+        or its distances are so large against its anchors' spread (beyond about 1e150
+        times) that the position is not a finite number.
     ValueError
         For wrong shapes, non-finite values or negative distances.
 
@@ -181,9 +193,21 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     if a.shape[-2:] != (3, 2):
         raise InputError(f"anchors: expected shape (..., 3, 2), got shape {a.shape}")
     d = _distances(distances, a.shape[:-1])
-    if _out_of_scale(a, d):  # the solution moves and scales with the anchors: solve where squares are safe
-        c, k = _frame_of(a, d)
-        return trilaterate((a - c) / k, d / k, min_flatness) * k + c[..., 0, :]
+    each = _scale_each(a, d)
+    if not each.any():
+        return _closed_form(a, d, min_flatness, (a, d))
+    # The solution moves and scales with its anchors: each triple whose squares would not be safe is
+    # solved at unit size (its own centre and scale), the others as they are (bit for bit as alone).
+    c, k = _frame_of(a, d)
+    c = np.where(each[..., None, None], c, 0.0)
+    k = np.where(each, k, 1.0)
+    p = _closed_form((a - c) / k[..., None, None], d / k[..., None], min_flatness, (a, d))
+    return p * k[..., None] + c[..., 0, :]
+
+
+def _closed_form(a: np.ndarray, d: np.ndarray, min_flatness: float, given: tuple) -> np.ndarray:
+    """:func:`trilaterate` on checked arrays whose squares are safe; ``given``: the anchors and
+    distances as given (before any scaling), for the message of a degenerate triple."""
     f = triangle_flatness(a)
     bad = ~(f >= min_flatness)
     if np.any(bad):
@@ -191,7 +215,7 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
         where = "" if a.ndim == 2 else f" at index {tuple(int(i) for i in idx[0])} ({len(idx)} triple(s))"
         raise DegenerateGeometryError(
             f"anchors: collinear{where}, flatness {float(f[bad].min()):.3g} < {min_flatness:g}; "
-            f"anchors {a[tuple(idx[0])].tolist() if a.ndim > 2 else a.tolist()}"
+            f"anchors {given[0][tuple(idx[0])].tolist()}"
         )
     c = a.mean(axis=-2)
     a0 = a - c[..., None, :]
@@ -207,7 +231,14 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     den = A * E - D * B
     x = (C * E - F * B) / den  # eq. 10
     y = (C * D - F * A) / (B * D - A * E)  # eq. 13
-    return np.stack([x, y], axis=-1) + c
+    p = np.stack([x, y], axis=-1) + c
+    if not np.isfinite(p).all():  # distances beyond 1e150 anchor spreads: the point is at infinity
+        i = tuple(int(j) for j in np.argwhere(~np.isfinite(p).all(axis=-1))[0])
+        raise DegenerateGeometryError(
+            f"anchors: no finite position{f' at index {i}' if i else ''}: the distances are too large "
+            f"for the anchors' spread; anchors {given[0][i].tolist()}, distances {given[1][i].tolist()}"
+        )
+    return p
 
 
 # --------------------------------------------------------------------------- least squares
@@ -403,7 +434,8 @@ def multilaterate(anchors, distances, weights=None, min_flatness: float = MIN_FL
     Raises
     ------
     DegenerateGeometryError
-        Collinear anchors.
+        Collinear anchors, or distances so large against the anchors' spread (beyond
+        about 1e150 times) that the position is not a finite number.
     ValueError
         Wrong shapes, fewer than three anchors, non-finite values, negative distances or weights.
 
@@ -412,14 +444,27 @@ def multilaterate(anchors, distances, weights=None, min_flatness: float = MIN_FL
     multilaterate_with_covariance : the same, with the 2 x 2 covariance.
     """
     a, d, w = _check_set(anchors, distances, weights, min_flatness)
-    if _out_of_scale(a, d):  # as trilaterate: solved in coordinates where squares are safe
+    if _out_of_scale(a, d):  # as trilaterate: solved once, in coordinates where squares are safe
         c, k = _frame_of(a, d)
-        return multilaterate((a - c) / k, d / k, w, min_flatness) * k + c[0]
+        return _multilaterate_solve((a - c) / k, d / k, w, (a, d)) * k + c[0]
+    return _multilaterate_solve(a, d, w, (a, d))
+
+
+def _multilaterate_solve(a, d, w, given) -> np.ndarray:
+    """:func:`multilaterate` on checked arrays whose squares are safe; ``given``: the anchors and
+    distances as given, for the message when there is no finite position."""
     c = (a * w[:, None]).sum(axis=0) / w.sum()
     a0 = a - c
     scale = max(float(np.abs(a0).max()), float(d.max()), 1e-300)
-    p = _linear_start(a0, d, w)
-    _lm_kernel(np.ascontiguousarray(a0), d, w, p, scale, 50)
+    try:
+        p = _linear_start(a0, d, w)
+    except np.linalg.LinAlgError:
+        p = np.full(2, np.nan)
+    if np.isfinite(p).all():
+        _lm_kernel(np.ascontiguousarray(a0), d, w, p, scale, 50)
+    if not np.isfinite(p).all():  # distances beyond 1e150 anchor spreads: the point is at infinity
+        raise DegenerateGeometryError(f"anchors: no finite position: the distances are too large for the anchors' "
+                                      f"spread; anchors {given[0].tolist()}, distances {given[1].tolist()}")
     return p + c
 
 

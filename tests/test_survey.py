@@ -222,3 +222,27 @@ def test_analytic_jacobian_matches_finite_differences(drive, nominal):
                                 sparsity=s._sparsity(pb)).toarray()
     assert np.abs(analytic - numeric).max() < 1e-5 * np.abs(numeric).max()
     assert not analytic[s._sparsity(pb).toarray() == 0].any()
+
+
+def test_cli_survey_takes_the_world_mount_for_an_intrinsics_only_camera(tmp_path, capsys):
+    """camera.json without T_robot_camera (it is optional): the world's [camera] mount, as locate --frames."""
+    import json
+
+    from omniloc.io.files import write_camera_json
+    from omniloc.io.sequence import write_frame
+
+    seq = tmp_path / "run"
+    seq.mkdir()
+    for i, pose in enumerate(drive_poses(WORLD, 40)):
+        frame = render(WORLD, pose)
+        write_frame(seq, i, frame.rgb, frame.depth)
+    write_camera_json(seq / "camera.json", Camera.from_params(WORLD.camera))
+    nom = tmp_path / "nominal.toml"
+    nom.write_text(world_to_toml(WORLD))
+    assert main(["survey", "--frames", str(seq), "--world", str(nom), "--out", str(tmp_path / "full.toml")]) == 0
+    full = json.loads((seq / "camera.json").read_text())
+    (seq / "camera.json").write_text(json.dumps({k: full[k] for k in ("width", "height", "K")}))
+    capsys.readouterr()
+    assert main(["survey", "--frames", str(seq), "--world", str(nom), "--out", str(tmp_path / "bare.toml")]) == 0, \
+        capsys.readouterr().err
+    assert (tmp_path / "bare.toml").read_text() == (tmp_path / "full.toml").read_text()

@@ -9,7 +9,7 @@ import sys
 from . import CLIError
 
 __all__ = ["parse_vector", "parse_pose_deg", "parse_int", "parse_seed", "load_world_arg", "write_json",
-           "add_world_argument", "check_outputs", "check_grid_poses"]
+           "add_world_argument", "check_outputs", "check_grid_poses", "with_world_mount"]
 
 
 def parse_vector(text: str, n: int, name: str) -> tuple[float, ...]:
@@ -44,6 +44,16 @@ def load_world_arg(path):
     from ..world.model import default_world, load_world
 
     return default_world() if path is None else load_world(path)
+
+
+def with_world_mount(camera, world):
+    """``camera``, or with the world's ``[camera]`` mount when its file had none (an intrinsics-only
+    camera.json: ``T_robot_camera`` is optional, docs/conventions.md); ``locate`` and ``survey`` use it."""
+    if camera.has_mount:
+        return camera
+    from ..geometry.camera import Camera
+
+    return camera.with_mount(Camera.from_params(world.camera).T_robot_camera)
 
 
 def write_json(data, target: str) -> None:

@@ -20,7 +20,7 @@ import math
 
 from . import CLIError
 from .._warmup import inputs_checked
-from ._args import add_world_argument, check_outputs, load_world_arg, write_json
+from ._args import add_world_argument, check_outputs, load_world_arg, with_world_mount, write_json
 
 HELP = "estimate the robot pose (x, y, theta) from an RGB image, a depth image and camera.json"
 
@@ -70,7 +70,7 @@ def run(args) -> int:
     check_outputs((args.json, "--json", None))
     world = load_world_arg(args.world)
     rgb, depth, camera = read_frame_files(args.rgb, args.depth, args.camera)
-    camera = _with_world_mount(camera, world)
+    camera = with_world_mount(camera, world)
     ceiling = world.room.height - float(camera.T_robot_camera[2, 3])
     if not ceiling > 0:
         raise CLIError(
@@ -125,16 +125,7 @@ def run_frames(args) -> int:
         if (camera.width, camera.height) != (sequence.camera.width, sequence.camera.height):
             raise CLIError(f"--camera: {args.camera} is {camera.width} x {camera.height} but the frames of "
                            f"{args.frames} are {sequence.camera.width} x {sequence.camera.height}")
-    return report_frames(args, sequence, world, _with_world_mount(camera, world))
-
-
-def _with_world_mount(camera, world):
-    """``camera``, or with the world's ``[camera]`` mount when its file had none (intrinsics only)."""
-    if camera.has_mount:
-        return camera
-    from ..geometry.camera import Camera
-
-    return camera.with_mount(Camera.from_params(world.camera).T_robot_camera)
+    return report_frames(args, sequence, world, with_world_mount(camera, world))
 
 
 def report_frames(args, sequence, world, camera) -> int:

@@ -1,5 +1,8 @@
 """``omniloc survey``: the beacon map, ceiling height and mount tilt from a recorded sequence.
 
+The camera's mount comes from camera.json's ``T_robot_camera`` when the file has
+it, else from the nominal world's ``[camera]``, as for ``locate --frames``.
+
 Exit status: 0 when the survey ran (moved or unseen beacons are reported, not
 errors); 2 for bad input (a missing or broken sequence folder or world file, a
 bad option, frames that never localize against the nominal map).
@@ -12,14 +15,15 @@ import sys
 
 from .._warmup import inputs_checked
 from . import CLIError
-from ._args import check_outputs, load_world_arg, parse_vector, write_json
+from ._args import check_outputs, load_world_arg, parse_vector, with_world_mount, write_json
 
 HELP = "survey the beacon positions, ceiling height and camera tilt from a recorded sequence (--frames DIR)"
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--frames", required=True, metavar="DIR",
-                        help="recorded sequence folder: rgb_NNNNNN.png, depth_NNNNNN.png|.npy, camera.json")
+                        help="recorded sequence folder: rgb_NNNNNN.png, depth_NNNNNN.png|.npy, camera.json (without "
+                             "T_robot_camera, the --world's [camera] mount is used)")
     parser.add_argument("--world", required=True, metavar="NOMINAL.toml",
                         help="the nominal map (design or tape-measured): codes, rough positions, ceiling height")
     parser.add_argument("--out", required=True, metavar="SURVEYED.toml", help="write the surveyed world here")
@@ -104,9 +108,10 @@ def run(args) -> int:
             raise CLIError(f"--anchor: beacon index {i} is not in {args.world} "
                            f"({len(nominal.beacons)} beacons, 0-{len(nominal.beacons) - 1})")
     seq = open_sequence(args.frames)
-    inputs_checked(world=nominal, distortion=seq.camera.distortion)
+    camera = with_world_mount(seq.camera, nominal)  # an intrinsics-only camera.json: the world's [camera] mount
+    inputs_checked(world=nominal, distortion=camera.distortion)
     frames, skipped = _detections(seq, nominal)
-    result = survey(frames, nominal, camera=seq.camera, anchors=anchors, config=config)
+    result = survey(frames, nominal, camera=camera, anchors=anchors, config=config)
     write_text(args.out, world_to_toml(result.world))
     if args.json:
         data = result.to_dict()

@@ -162,6 +162,34 @@ def test_missing_camera(tmp_path):
         open_sequence(tmp_path)
 
 
+def test_camera_file_replaces_the_folders_camera_json(tmp_path):
+    """open_sequence(folder, camera_file): the folder needs no camera.json, and the file's depth_scale decodes."""
+    (tmp_path / "seq").mkdir()
+    rgb, depth = _write(tmp_path / "seq", 2)
+    (tmp_path / "seq" / "camera.json").unlink()
+    other = tmp_path / "other.json"
+    write_camera_json(other, CAMERA)
+    seq = open_sequence(tmp_path / "seq", other)
+    assert seq.camera_file == other
+    np.testing.assert_array_equal(seq.frame(1)[0], rgb[1])
+    # a camera.json in the folder that says another depth scale is not read
+    import json
+
+    data = json.loads(other.read_text())
+    data["depth_scale"] = 0.002
+    (tmp_path / "seq" / "camera.json").write_text(json.dumps(data))
+    assert open_sequence(tmp_path / "seq").frame(1)[1] == pytest.approx(2 * depth[1])
+    np.testing.assert_array_equal(open_sequence(tmp_path / "seq", other).frame(1)[1], depth[1])
+    with pytest.raises(InputError, match="missing.json: no such file"):
+        open_sequence(tmp_path / "seq", tmp_path / "missing.json")
+    with pytest.raises(InputTypeError, match="camera_file"):
+        open_sequence(tmp_path / "seq", 3)
+    small = tmp_path / "small.json"
+    write_camera_json(small, Camera.from_params(CameraParams(width=8, height=4, hfov_deg=60.0)))
+    with pytest.raises(FrameError, match=r"frame 0: .* is 8 x 5 but .*small.json says 8 x 4"):
+        open_sequence(tmp_path / "seq", small).frame(0)
+
+
 @pytest.mark.parametrize(
     "text, match",
     [
@@ -453,3 +481,36 @@ def test_locate_sequence_takes_the_world_mount_for_an_intrinsics_only_camera(ren
         locate_sequence(seq, world, camera=object())
     with pytest.raises(InputTypeError, match="world"):
         locate_sequence(seq, object())
+
+
+def test_locate_frames_camera_option_replaces_the_folders_camera_json(rendered, tmp_path, capsys):
+    """--camera FILE with --frames: DIR/camera.json need not exist and is not read (its depth_scale neither)."""
+    import json
+    import shutil
+
+    from omniloc.cli import main
+
+    good = tmp_path / "good.json"
+    shutil.copy(rendered / "camera.json", good)
+    assert main(["locate", "--frames", str(rendered), "--out", str(tmp_path / "ref.csv")]) == 0
+    ref = (tmp_path / "ref.csv").read_text()
+    no_cam = tmp_path / "no_cam"
+    shutil.copytree(rendered, no_cam)
+    (no_cam / "camera.json").unlink()
+    assert main(["locate", "--frames", str(no_cam), "--camera", str(good), "--out", str(tmp_path / "a.csv")]) == 0
+    assert (tmp_path / "a.csv").read_text() == ref
+    wrong = tmp_path / "wrong_scale"
+    shutil.copytree(rendered, wrong)
+    data = json.loads(good.read_text())
+    data["depth_scale"] = 0.002
+    (wrong / "camera.json").write_text(json.dumps(data))
+    assert main(["locate", "--frames", str(wrong), "--camera", str(good), "--out", str(tmp_path / "b.csv")]) == 0
+    assert (tmp_path / "b.csv").read_text() == ref
+    capsys.readouterr()
+    data = json.loads(good.read_text())
+    data["width"], data["height"] = 320, 240
+    small = tmp_path / "small.json"
+    small.write_text(json.dumps(data))
+    assert main(["locate", "--frames", str(no_cam), "--camera", str(small)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--camera" in err and "320 x 240" in err and "640 x 480" in err

@@ -33,7 +33,8 @@ def add_arguments(parser) -> None:
                         help="depth image: float32 .npy in metres or 16-bit PNG (camera.json depth_scale)")
     parser.add_argument("--camera", metavar="FILE",
                         help="camera.json (width, height, K; the mount T_robot_camera when known, else the "
-                             "world's [camera] mount is used); with --frames: instead of DIR/camera.json")
+                             "world's [camera] mount is used); with --frames: instead of DIR/camera.json, which then need "
+                             "not exist (its depth_scale decodes the depth PNGs)")
     add_world_argument(parser)
     parser.add_argument("--method", choices=METHODS, default="best",
                         help="paper: closed-form trilateration of the best triple; lsq: range least squares; "
@@ -116,16 +117,24 @@ def run_frames(args) -> int:
         raise CLIError("--frames: reads the sequence folder; leave out --rgb and --depth")
     check_outputs((args.out, "--out", (".csv",)), (args.plot, "--plot", (".png",)), (args.json, "--json", None))
     world = load_world_arg(args.world)
-    sequence = open_sequence(args.frames)
-    camera = sequence.camera
+    sequence = open_sequence(args.frames, args.camera)  # --camera: instead of DIR/camera.json, depth_scale too
     if args.camera is not None:
-        from ..io.files import read_camera_json
+        size = _image_size(sequence.rgb_files[0])
+        if size is not None and size != (sequence.camera.width, sequence.camera.height):
+            raise CLIError(f"--camera: {args.camera} is {sequence.camera.width} x {sequence.camera.height} but the "
+                           f"frames of {args.frames} are {size[0]} x {size[1]} ({sequence.rgb_files[0].name})")
+    return report_frames(args, sequence, world, with_world_mount(sequence.camera, world))
 
-        camera, _ = read_camera_json(args.camera)
-        if (camera.width, camera.height) != (sequence.camera.width, sequence.camera.height):
-            raise CLIError(f"--camera: {args.camera} is {camera.width} x {camera.height} but the frames of "
-                           f"{args.frames} are {sequence.camera.width} x {sequence.camera.height}")
-    return report_frames(args, sequence, world, with_world_mount(camera, world))
+
+def _image_size(path):
+    """(width, height) of an image from its header, or None when it cannot be read (that frame's row says why)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return im.size
+    except Exception:  # noqa: BLE001 - any unreadable file: Sequence.frame reports it per frame
+        return None
 
 
 def report_frames(args, sequence, world, camera) -> int:

@@ -91,13 +91,16 @@ class Sequence:
     path : Path
         The folder.
     camera : Camera
-        From ``camera.json``.
+        From ``camera.json`` (or the camera file given to :func:`open_sequence`); its
+        ``depth_scale`` decodes the depth PNGs and its size is the frames'.
     T_world_camera : ndarray (4, 4) or None
-        From ``camera.json`` when present (a rendered sequence) [m].
+        From that file when present (a rendered sequence) [m].
     times : ndarray (N,) float64
         Time of each frame [s], strictly increasing.
     rgb_files, depth_files : tuple of Path
         The files of each frame.
+    camera_file : Path or None
+        The camera file read (``path / "camera.json"`` unless another was given).
     """
 
     path: Path
@@ -106,6 +109,7 @@ class Sequence:
     times: np.ndarray
     rgb_files: tuple
     depth_files: tuple
+    camera_file: Path | None = None
 
     def __len__(self) -> int:
         return len(self.rgb_files)
@@ -116,7 +120,7 @@ class Sequence:
         Raises
         ------
         FrameError
-            When a file of the frame is missing, corrupt or of another size than ``camera.json``.
+            When a file of the frame is missing, corrupt or of another size than the camera file.
         InputError, InputTypeError
             For ``i`` outside ``0 .. len - 1`` or not an integer.
         """
@@ -133,7 +137,7 @@ class Sequence:
         for file, shape in ((rgb_file, rgb.shape[:2]), (depth_file, depth.shape)):
             if shape != want:
                 raise FrameError(
-                    f"frame {i}: {file} is {shape[1]} x {shape[0]} but camera.json says "
+                    f"frame {i}: {file} is {shape[1]} x {shape[0]} but {self.camera_file or 'camera.json'} says "
                     f"{self.camera.width} x {self.camera.height} (width x height)"
                 )
         return rgb, depth
@@ -208,7 +212,7 @@ def _read_times(path: Path, n: int) -> np.ndarray:
     return times
 
 
-def open_sequence(folder) -> Sequence:
+def open_sequence(folder, camera_file=None) -> Sequence:
     """Open a recorded sequence folder and check its structure (the images are read later, per frame).
 
     Parameters
@@ -216,6 +220,9 @@ def open_sequence(folder) -> Sequence:
     folder : str or Path
         The folder with ``camera.json``, ``rgb_NNNNNN.png``, ``depth_NNNNNN.png`` or ``.npy``
         and optionally ``times.csv``.
+    camera_file : str or Path, optional
+        A camera file to use instead of ``folder/camera.json`` (which then need not exist): its
+        intrinsics, lens, mount and ``depth_scale`` (for the depth PNGs) are the sequence's.
 
     Returns
     -------
@@ -226,18 +233,20 @@ def open_sequence(folder) -> Sequence:
     SequenceError
         For a missing folder, no frames, gaps in the numbering, a frame without depth, or a bad ``times.csv``.
     ImageFileError
-        For a missing or invalid ``camera.json``.
+        For a missing or invalid ``camera.json`` (or ``camera_file``).
     InputTypeError
-        When ``folder`` is not a path.
+        When ``folder`` or ``camera_file`` is not a path.
     """
-    if not isinstance(folder, (str, Path)):
-        raise InputTypeError(f"folder: expected a path (str or Path), got {type(folder).__name__} {folder!r}")
+    for name, value in (("folder", folder), ("camera_file", camera_file)):
+        if not isinstance(value, (str, Path)) and not (name == "camera_file" and value is None):
+            raise InputTypeError(f"{name}: expected a path (str or Path), got {type(value).__name__} {value!r}")
     folder = Path(folder)
     if not folder.is_dir():
         raise SequenceError(f"{folder}: no such directory (expected a sequence folder)")
     rgb, depth = _scan(folder)
     n = _check_numbering(folder, rgb, depth)
-    camera, T_wc = read_camera_json(folder / "camera.json")
+    camera_file = folder / "camera.json" if camera_file is None else Path(camera_file)
+    camera, T_wc = read_camera_json(camera_file)
     times_path = folder / "times.csv"
     times = _read_times(times_path, n) if times_path.exists() else np.arange(n) * FRAME_PERIOD_S
     times.setflags(write=False)
@@ -248,6 +257,7 @@ def open_sequence(folder) -> Sequence:
         times=times,
         rgb_files=tuple(rgb[i] for i in range(n)),
         depth_files=tuple(depth[i] for i in range(n)),
+        camera_file=camera_file,
     )
 
 

@@ -229,6 +229,30 @@ def test_bad_input_raises_value_error_naming_the_argument(anchors, distances, ma
         multilaterate(anchors, distances)
 
 
+@pytest.mark.parametrize("value, error, match", [
+    (0, "InputError", r"min_flatness: must be in \(0, 1\].*got 0"),
+    (-1, "InputError", r"min_flatness: must be in \(0, 1\].*got -1"),
+    (1.5, "InputError", r"min_flatness: must be in \(0, 1\].*got 1.5"),
+    (float("nan"), "InputError", "min_flatness: expected a finite number"),
+    (float("inf"), "InputError", "min_flatness: expected a finite number"),
+    ("x", "InputTypeError", "min_flatness: expected a number, got str"),
+    (None, "InputTypeError", "min_flatness: expected a number, got NoneType"),
+])
+def test_min_flatness_is_checked(value, error, match):
+    """0 or less used to accept collinear anchors (NaN, -inf), NaN gave an odd message, a str a numpy error."""
+    import omniloc.errors
+
+    exc = getattr(omniloc.errors, error)
+    for anchors in ([[0, 0], [1, 0], [2, 0]], [[0, 0], [4, 0], [0, 3]]):
+        with pytest.raises(exc, match=match):
+            trilaterate(anchors, [1, 1, 1], min_flatness=value)
+        with pytest.raises(exc, match=match):
+            multilaterate(anchors, [1, 1, 1], min_flatness=value)
+    assert np.isfinite(trilaterate([[0, 0], [4, 0], [0, 3]], [1, 1, 1], min_flatness=np.float32(0.3))).all()
+    with pytest.raises(DegenerateGeometryError, match="flatness 0.48 < 1"):  # 1 is allowed: no triangle reaches it
+        trilaterate([[0, 0], [4, 0], [0, 3]], [1, 1, 1], min_flatness=1)
+
+
 def test_bad_weights_and_dop_input():
     a = [[0, 0], [4, 0], [0, 3], [4, 3]]
     with pytest.raises(ValueError, match="weights"):

@@ -14,6 +14,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import InputError
+from ..validate import check_number
 
 __all__ = [
     "DegenerateGeometryError",
@@ -72,6 +73,19 @@ def _weights(weights, n, name="weights") -> np.ndarray:
     if np.count_nonzero(w) < 3:
         raise InputError(f"{name}: at least three anchors need a positive weight, got {w.tolist()}")
     return w
+
+
+def _min_flatness(value) -> float:
+    """``min_flatness`` as a float in (0, 1]; InputTypeError or InputError naming it otherwise."""
+    if value is MIN_FLATNESS:  # the default: nothing to check
+        return value
+    v = check_number("min_flatness", value)
+    if not 0.0 < v <= 1.0:
+        raise InputError(
+            f"min_flatness: must be in (0, 1] (a flatness, see flatness(); 0 would accept collinear anchors; "
+            f"default {MIN_FLATNESS:g}), got {v!r}"
+        )
+    return v
 
 
 def flatness(anchors, weights=None) -> float:
@@ -168,7 +182,8 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
         Distance from the unknown point to each anchor [m], >= 0. 3-D ranges to
         anchors that all lie at one height give the same horizontal answer.
     min_flatness : float
-        Triangles with :func:`flatness` below this are degenerate (default 1e-6).
+        Triangles with :func:`flatness` below this are degenerate: a number in (0, 1]
+        (dimensionless; default 1e-6).
 
     Returns
     -------
@@ -182,7 +197,10 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
         or its distances are so large against its anchors' spread (beyond about 1e150
         times) that the position is not a finite number.
     ValueError
-        For wrong shapes, non-finite values or negative distances.
+        For wrong shapes, non-finite values or negative distances, or ``min_flatness``
+        outside (0, 1].
+    TypeError
+        For a ``min_flatness`` that is not a number (InputTypeError).
 
     Examples
     --------
@@ -193,6 +211,7 @@ def trilaterate(anchors, distances, min_flatness: float = MIN_FLATNESS) -> np.nd
     if a.shape[-2:] != (3, 2):
         raise InputError(f"anchors: expected shape (..., 3, 2), got shape {a.shape}")
     d = _distances(distances, a.shape[:-1])
+    min_flatness = _min_flatness(min_flatness)
     each = _scale_each(a, d)
     if not each.any():
         return _closed_form(a, d, min_flatness, (a, d))
@@ -250,6 +269,7 @@ def _check_set(anchors, distances, weights, min_flatness):
         raise InputError(f"anchors: need at least three anchors as (N, 2), got shape {a.shape}")
     d = _distances(distances, (a.shape[0],))
     w = _weights(weights, a.shape[0])
+    min_flatness = _min_flatness(min_flatness)
     f = _flatness(a, w)
     if not f >= min_flatness:
         raise DegenerateGeometryError(
@@ -424,7 +444,8 @@ def multilaterate(anchors, distances, weights=None, min_flatness: float = MIN_FL
         Non-negative weights w_i [1/m^2], e.g. ``1 / sigma_i**2``; at least three positive.
         Default: all 1.
     min_flatness : float
-        Anchor sets with :func:`flatness` below this are degenerate.
+        Anchor sets with :func:`flatness` below this are degenerate: a number in (0, 1]
+        (dimensionless; default 1e-6).
 
     Returns
     -------
@@ -437,7 +458,10 @@ def multilaterate(anchors, distances, weights=None, min_flatness: float = MIN_FL
         Collinear anchors, or distances so large against the anchors' spread (beyond
         about 1e150 times) that the position is not a finite number.
     ValueError
-        Wrong shapes, fewer than three anchors, non-finite values, negative distances or weights.
+        Wrong shapes, fewer than three anchors, non-finite values, negative distances or weights,
+        ``min_flatness`` outside (0, 1].
+    TypeError
+        For a ``min_flatness`` that is not a number (InputTypeError).
 
     See Also
     --------

@@ -185,6 +185,8 @@ def test_cli_writes_a_world_file_and_plot(tmp_path, capsys):
     (["--room", "3,2,3", "--rings", "7"], "--rings"),
     (["--room", "3,2,3", "--time-limit", "0"], "--time-limit"),
     (["--room", "3,2,3", "--radii", "0.2,x"], "--radii"),
+    (["--room", "3,2,3", "--radii", "0.2,0.19,0.18"], "--radii: disk 2 is 0.95 of the radius"),
+    (["--room", "3,2,3", "--rings", "4", "--radii", "0.2,0.1,0.05"], "--radii: 3 radii given"),
     (["--room", "3,2,3", "--lattices", "0"], "--lattices"),
 ])
 def test_cli_bad_input_exits_2(tmp_path, argv, text, capsys):

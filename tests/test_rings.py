@@ -137,6 +137,27 @@ def test_a_mixed_world_of_two_and_three_disks_keeps_every_code_at_low_resolution
             assert d.code == world.beacons[nearest].code, (pose, d.code)
 
 
+@pytest.mark.parametrize("radii", [(0.2, 0.17, 0.0425), (0.2, 0.05)])
+def test_radii_at_the_ratio_limits_are_detected(radii):
+    # World accepts each disk at 0.25 to 0.85 of the one around it (RING_RATIO_LIMITS): such
+    # beacons must all be found where they are whole in view
+    from dataclasses import replace
+
+    from omniloc.world.model import RING_RATIO_LIMITS, default_world
+
+    assert min(b / a for a, b in zip(radii, radii[1:])) == pytest.approx(RING_RATIO_LIMITS[0]) or \
+        max(b / a for a, b in zip(radii, radii[1:])) == pytest.approx(RING_RATIO_LIMITS[1])
+    base = default_world()
+    world = replace(base, beacons=tuple(Beacon(b.code[:len(radii)], b.x, b.y, radii) for b in base.beacons))
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        pose = (rng.uniform(-3, 3), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi))
+        frame = render(world, pose, noise="realistic", rng=rng)
+        seen = int(visible_mask(world, frame.pose, frame.camera)[0].sum())
+        assert seen >= 3
+        assert len(detect(frame.rgb, frame.depth, frame.camera.K, rings=world.ring_counts)) == seen
+
+
 # ---------------------------------------------------------------- omniloc detect --world / --rings
 
 

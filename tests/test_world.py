@@ -204,3 +204,24 @@ def test_code_reuse_check_matches_the_quadratic_reference():
         else:
             with pytest.raises(WorldError, match=rf"beacons\[{expect[0]}\]\.code: .* beacons\[{expect[1]}\] only"):
                 world_from_dict(data)
+
+
+def test_a_beacon_without_radii_takes_the_default_of_its_disk_count(tmp_path):
+    from omniloc.world.model import DEFAULT_RADII, default_radii, load_world
+
+    assert Beacon("121", 0, 0).radii == DEFAULT_RADII
+    for code in ("12", "1212", "12121", "121212"):
+        radii = Beacon(code, 0, 0).radii
+        assert radii == default_radii(len(code)) and len(radii) == len(code)
+    path = tmp_path / "w.toml"
+    path.write_text('[room]\nlength = 4.0\nwidth = 3.0\nheight = 3.0\n\n[[beacons]]\ncode = "1212"\nx = 0.0\ny = 0.0\n')
+    assert load_world(path).beacons[0].radii == default_radii(4)
+
+
+@pytest.mark.parametrize("radii, disk", [((0.2, 0.19, 0.18), 2), ((0.2, 0.1, 0.02), 3), ((0.2, 0.13, 0.12), 3)])
+def test_radii_the_detector_cannot_tell_apart_are_refused(radii, disk):
+    # each disk must be 0.25 to 0.85 of the radius of the one around it (RING_RATIO_LIMITS);
+    # (that the bounds themselves are detected: tests/test_rings.py renders them)
+    with pytest.raises(WorldError, match=f"disk {disk} is .* each disk must be 0.25 to 0.85"):
+        Beacon("121", 0, 0, radii)
+    assert Beacon("121", 0, 0, (0.2, 0.17, 0.0425)).radii == (0.2, 0.17, 0.0425)

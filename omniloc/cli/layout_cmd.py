@@ -70,6 +70,7 @@ def run(args) -> int:
     if args.radii is not None:
         parts = args.radii.split(",")
         radii = parse_vector(args.radii, len(parts), "--radii")
+        _check_radii(radii, args.rings)
     check_outputs((args.out, "--out", (".toml",)), (args.plot, "--plot", (".png",)), (args.json, "--json", None))
     if args.iterations < 1:
         raise CLIError(f"--iterations: must be >= 1, got {args.iterations}")
@@ -127,6 +128,19 @@ def run(args) -> int:
               + (f"; any {margin} beacons seen together identify it" if margin else ""))
     print(f"wrote {out}")
     return 0
+
+
+def _check_radii(radii, rings) -> None:
+    """``--radii`` gets the checks of a world file's beacon radii (``Beacon``), before any compile."""
+    from ..world.model import RING_COUNTS, Beacon, WorldError, valid_codes
+
+    if len(radii) not in RING_COUNTS or (rings is not None and len(radii) != rings):
+        wanted = f"{rings} (--rings)" if rings is not None else f"{RING_COUNTS[0]} to {RING_COUNTS[-1]}"
+        raise CLIError(f"--radii: {len(radii)} radii given; one per disk is needed: {wanted}")
+    try:
+        Beacon(valid_codes(len(radii))[0], 0.0, 0.0, tuple(radii))
+    except WorldError as exc:
+        raise CLIError(f"--radii: {str(exc).removeprefix('beacon radii: ')}") from None
 
 
 class _status_line:

@@ -39,7 +39,7 @@ from ..geometry.camera import Camera
 from .uniqueness import Uniqueness, make_views_unique
 from ..errors import InputError
 from .layout_config import LayoutConfig, LayoutTimeLimit, TooFewCodes
-from .model import RING_COUNTS, DEFAULT_RADII, Beacon, CameraParams, Room, World, code_reuse_spacing, valid_codes
+from .model import RING_COUNTS, Beacon, CameraParams, Room, World, code_reuse_spacing, default_radii, valid_codes
 
 __all__ = ["LayoutConfig", "Layout", "propose_layout", "TooFewCodes", "LayoutTimeLimit", "default_radii", "inner_reach",
            "assign_codes", "tiled_world"]
@@ -85,16 +85,6 @@ class Layout:
             **self.coverage.summary(),
             **({"views": self.uniqueness.summary()} if self.uniqueness is not None else {}),
         }
-
-
-def default_radii(rings: int) -> tuple[float, ...]:
-    """Disk radii [m] for ``rings`` disks: the default three, else evenly spaced below 0.20 m."""
-    if int(rings) != rings or rings < 2:
-        raise InputError(f"rings: must be an integer >= 2 (the detector needs two or more disks), got {rings!r}")
-    if rings == 3:
-        return DEFAULT_RADII
-    outer = DEFAULT_RADII[0]
-    return tuple(round(outer * (rings - k) / rings, 4) for k in range(rings))
 
 
 # --------------------------------------------------------------------------- geometry of the view

@@ -28,6 +28,8 @@ __all__ = [
     "OBJECT_SHAPES",
     "COLOUR_NAMES",
     "DEFAULT_RADII",
+    "RING_RATIO_LIMITS",
+    "default_radii",
     "valid_codes",
     "is_valid_code",
     "default_world",
@@ -41,8 +43,14 @@ __all__ = [
 #: Digit of a code -> colour name. Codes list colours from the largest disk.
 COLOUR_NAMES = {"1": "red", "2": "green", "3": "blue"}
 
-#: Default disk radii of a beacon [m], outer ring first.
+#: Default disk radii of a beacon [m], outer ring first (three disks; :func:`default_radii`
+#: gives them for any count).
 DEFAULT_RADII = (0.20, 0.13, 0.06)
+
+#: Least and greatest ratio of a disk's radius to that of the disk around it. The detector
+#: tells a disk from the ring around it by their extents in the image, within
+#: ``GroupingParams.ring_ratio`` (0.2 to 0.9); these bounds leave room for pixel rounding.
+RING_RATIO_LIMITS = (0.25, 0.85)
 
 # Ring (disk) counts a beacon may have: the one definition that world files,
 # ``omniloc layout --rings`` and the detector's default search share. Two disks
@@ -137,6 +145,17 @@ class Room:
         return abs(x) <= self.length / 2 - margin and abs(y) <= self.width / 2 - margin
 
 
+def default_radii(rings: int) -> tuple[float, ...]:
+    """Disk radii [m] of a beacon of ``rings`` disks, outer first: :data:`DEFAULT_RADII` for
+    three, else evenly spaced below 0.20 m (0.2 * (rings - k) / rings for disk k = 0, 1, ...)."""
+    if isinstance(rings, bool) or int(rings) != rings or rings < 2:
+        raise InputError(f"rings: must be an integer >= 2 (the detector needs two or more disks), got {rings!r}")
+    if rings == 3:
+        return DEFAULT_RADII
+    outer = DEFAULT_RADII[0]
+    return tuple(round(outer * (rings - k) / rings, 4) for k in range(int(rings)))
+
+
 @dataclass(frozen=True)
 class Beacon:
     """A ceiling beacon: concentric disks, largest first.
@@ -148,13 +167,15 @@ class Beacon:
     x, y : float
         Centre of the disks on the ceiling, world frame [m].
     radii : tuple of float
-        Disk radii [m], strictly decreasing, one per digit of ``code``.
+        Disk radii [m], strictly decreasing, one per digit of ``code``, each disk
+        :data:`RING_RATIO_LIMITS` of the one around it; default :func:`default_radii`
+        for the code's disk count.
     """
 
     code: str
     x: float
     y: float
-    radii: tuple[float, ...] = DEFAULT_RADII
+    radii: tuple[float, ...] | None = None
 
     def __post_init__(self):
         if not is_valid_code(self.code):
@@ -164,6 +185,8 @@ class Beacon:
             )
         object.__setattr__(self, "x", _finite("beacon x", self.x))
         object.__setattr__(self, "y", _finite("beacon y", self.y))
+        if self.radii is None:
+            object.__setattr__(self, "radii", default_radii(len(self.code)))
         try:
             radii = tuple(self.radii)
         except TypeError:
@@ -176,6 +199,12 @@ class Beacon:
             )
         if any(a <= b for a, b in zip(radii, radii[1:])):
             raise WorldError(f"beacon radii: must be strictly decreasing (outer first), got {list(radii)}")
+        lo, hi = RING_RATIO_LIMITS
+        for k, (a, b) in enumerate(zip(radii, radii[1:]), start=2):
+            if not lo <= b / a <= hi:
+                raise WorldError(
+                    f"beacon radii: disk {k} is {b / a:.3g} of the radius of the disk around it in {list(radii)}; "
+                    f"each disk must be {lo:g} to {hi:g} of the one around it for the detector to tell them apart")
         object.__setattr__(self, "radii", radii)
 
     @property

@@ -37,8 +37,10 @@ __all__ = [
     "check_image_size",
     "check_grid_poses",
     "check_intrinsics",
+    "check_ceiling_distance",
     "parse_finite",
     "FOCAL_RANGE_PX",
+    "CEILING_DISTANCE_RANGE_M",
 ]
 
 MAX_IMAGE_SIDE = 16384
@@ -155,6 +157,29 @@ def check_grid_poses(poses: int, where: str) -> int:
 
 #: Focal lengths [pixels] a camera may have: from a fisheye's fraction of a pixel to a long telephoto.
 FOCAL_RANGE_PX = (1e-3, 1e7)
+
+
+#: Camera-to-ceiling distances [m] an assumed flat ceiling may be at (``ceiling_distance_m`` of
+#: :func:`omniloc.vision.detect`): from a millimetre to 10 km, far beyond any room a camera sees
+#: beacons in, and far inside what squares of 3-D points in float64 allow.
+CEILING_DISTANCE_RANGE_M = (1e-3, 1e4)
+
+
+def check_ceiling_distance(value, name: str = "ceiling_distance_m") -> float:
+    """``value`` [m] as a float within :data:`CEILING_DISTANCE_RANGE_M`.
+
+    Raises
+    ------
+    InputTypeError
+        For a value that is not a real number.
+    InputError
+        For NaN, infinity or a distance out of the range.
+    """
+    v = check_number(name, value, unit="m")
+    lo, hi = CEILING_DISTANCE_RANGE_M
+    if not lo <= v <= hi:
+        raise InputError(f"{name}: the camera-to-ceiling distance must be in [{lo:g}, {hi:g}] m, got {v!r}")
+    return v
 
 
 def check_intrinsics(K, name: str = "K") -> np.ndarray:

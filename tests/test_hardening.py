@@ -397,6 +397,31 @@ def test_detect_arguments():
         detect(rgb, None, CAMERA.K, ceiling_distance_m=np.float64(-1.0))
 
 
+@pytest.mark.parametrize("value", [1e-300, 1e-4, 2e4, 1e300])
+def test_detect_ceiling_distance_has_a_physical_range(value):
+    """1e-300 m gave range_m = 0.0 (which estimate_pose refuses), 1e300 m an OverflowError out of detect:
+    the assumed ceiling is 1 mm to 10 km away (omniloc.validate.CEILING_DISTANCE_RANGE_M), else InputError."""
+    from omniloc.localize.estimate import estimate_pose
+    from omniloc.render import render
+    from omniloc.validate import CEILING_DISTANCE_RANGE_M
+    from omniloc.vision.detect import DetectOptions, detect
+    from omniloc.vision.measure import flat_ceiling
+
+    world = default_world()
+    camera = Camera.from_params(world.camera)
+    rgb = render(world, (1.2, 0.4, 0.5)).rgb
+    for call in (lambda: detect(rgb, None, camera.K, ceiling_distance_m=value),
+                 lambda: DetectOptions(ceiling_distance_m=value), lambda: flat_ceiling(value)):
+        with pytest.raises(InputError, match=r"ceiling_distance_m: .*must be in \[0.001, 10000\] m, got"):
+            call()
+    for edge in CEILING_DISTANCE_RANGE_M:  # the ends are allowed, and give ranges estimate_pose takes
+        dets = detect(rgb, None, camera.K, ceiling_distance_m=edge)
+        assert dets and all(0 < d.range_m < 1e9 for d in dets)
+        estimate_pose(dets, world, camera)
+    with pytest.raises(InputTypeError, match="ceiling_distance_m: expected a number"):
+        detect(rgb, None, camera.K, ceiling_distance_m="3.9")
+
+
 @pytest.mark.parametrize("scale", [1e200, 1e-200, 1e-5, 1.0, 1e5])
 def test_trilateration_at_any_scale(scale):
     from omniloc.localize.trilateration import flatness, multilaterate, trilaterate

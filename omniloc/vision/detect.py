@@ -70,7 +70,8 @@ class DetectOptions:
     ceiling_distance_m : float or None
         Distance from the optical centre to the ceiling [m], perpendicular to
         the optical axis, used when there is no depth image or it holds no
-        usable ceiling. None: no range then.
+        usable ceiling; within ``omniloc.validate.CEILING_DISTANCE_RANGE_M``
+        (1e-3 to 1e4 m). None: no range then.
     white_balance : "auto", tuple of 3 float, or None
         How colours are balanced before they are classified. "auto": each
         frame's gains bring the ceiling's colour (the median over a sparse grid)
@@ -114,10 +115,9 @@ class DetectOptions:
 
     def __post_init__(self):
         if self.ceiling_distance_m is not None:  # numpy scalars are numbers too
-            from ..validate import check_number
+            from ..validate import check_ceiling_distance
 
-            object.__setattr__(self, "ceiling_distance_m",
-                               check_number("ceiling_distance_m", self.ceiling_distance_m, positive=True, unit="m"))
+            object.__setattr__(self, "ceiling_distance_m", check_ceiling_distance(self.ceiling_distance_m))
         object.__setattr__(self, "_segmentation", SegmentationParams(
             self.min_chroma, self.min_saturation, self.hue_tolerance_deg))
         object.__setattr__(self, "_grouping", GroupingParams(

@@ -325,12 +325,12 @@ def _check_seeds(seeds) -> np.ndarray:
 
 
 def flat_ceiling(distance_m: float) -> CeilingPlane:
-    """An assumed ceiling perpendicular to the optical axis at ``distance_m`` [m] (no depth image)."""
-    if isinstance(distance_m, bool) or not isinstance(distance_m, (int, float)) or not (
-        math.isfinite(distance_m) and distance_m > 0
-    ):
-        raise InputError(f"ceiling_distance_m: expected a positive distance in metres, got {distance_m!r}")
-    return CeilingPlane(normal=(0.0, 0.0, 1.0), distance_m=float(distance_m), measured=False)
+    """An assumed ceiling perpendicular to the optical axis at ``distance_m`` [m] (no depth image),
+    within :data:`omniloc.validate.CEILING_DISTANCE_RANGE_M` (1e-3 to 1e4 m)."""
+    from ..validate import check_ceiling_distance
+
+    distance = check_ceiling_distance(distance_m)
+    return CeilingPlane(normal=(0.0, 0.0, 1.0), distance_m=distance, measured=False)
 
 
 def point_on_plane(u: float, v: float, K, plane: CeilingPlane) -> tuple[float, float, float] | None:

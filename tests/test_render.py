@@ -512,7 +512,8 @@ def test_cli_render_writes_files(tmp_path, capsys):
 
 @pytest.mark.parametrize(
     "argv, message",
-    [(["--pose", "9,0,0"], "outside"), (["--pose", "0,0"], "--pose"), (["--pose", "0,0,0", "--noise", "bad"], "noise"),
+    [(["--pose", "9,0,0"], "outside"), (["--pose", "4,0,0"], "--pose: at (4, 0) m the camera's optical centre"),
+     (["--pose", "0,0"], "--pose"), (["--pose", "0,0,0", "--noise", "bad"], "noise"),
      (["--pose", "0,0,0", "--preview", "x.jpg"], "--preview")],
 )
 def test_cli_render_errors(tmp_path, capsys, argv, message):

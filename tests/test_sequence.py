@@ -451,6 +451,80 @@ def test_render_path_bad_file(tmp_path, capsys, text, match):
     assert not (tmp_path / "seq").exists()
 
 
+def test_render_path_checks_every_pose_before_writing(tmp_path, capsys):
+    """A pose on a wall (the camera not strictly inside the room) is refused before any frame is written,
+    naming the file, the line and the pose; the same --out then takes a good path."""
+    from omniloc.cli import main
+
+    (tmp_path / "wall.csv").write_text("t_s,x_m,y_m,theta_rad\n0,0,0,0\n0.1,1,0,0\n0.2,2,0,0\n0.3,4,1.5,0\n0.4,3,0,0\n")
+    out = tmp_path / "seq"
+    assert main(["render", "--path", str(tmp_path / "wall.csv"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--path: {tmp_path / 'wall.csv'}, line 5" in err and "(4, 1.5)" in err
+    assert "strictly inside" in err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["wall.csv"]
+    out.mkdir()  # an existing empty --out is kept empty too
+    assert main(["render", "--path", str(tmp_path / "wall.csv"), "--out", str(out)]) == 2
+    assert not any(out.iterdir())
+    (tmp_path / "ok.csv").write_text("t_s,x_m,y_m,theta_rad\n0,0,0,0\n0.1,1,0,0\n")
+    assert main(["render", "--path", str(tmp_path / "ok.csv"), "--out", str(out)]) == 0
+    assert len(open_sequence(out)) == 2 and sorted(p.name for p in out.iterdir())[0] == "camera.json"
+
+
+@pytest.mark.parametrize("exists", [False, True])
+def test_render_path_leaves_no_partial_sequence(tmp_path, capsys, monkeypatch, exists):
+    """A frame that fails midway leaves --out as it was: the frames go to a staging folder first."""
+    import omniloc.render
+    from omniloc.cli import main
+
+    real, calls = omniloc.render.render, []
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("boom")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(omniloc.render, "render", failing)
+    (tmp_path / "p.csv").write_text("t_s,x_m,y_m,theta_rad\n" + "".join(f"{i / 10},{i / 10},0,0\n" for i in range(4)))
+    out = tmp_path / "seq"
+    if exists:
+        out.mkdir()
+    assert main(["render", "--path", str(tmp_path / "p.csv"), "--out", str(out)]) == 3
+    assert len(calls) == 3 and "boom" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.csv"] + (["seq"] if exists else [])
+    assert not exists or not any(out.iterdir())
+
+
+def test_render_path_options(rendered, tmp_path, capsys):
+    """--velocity and --time are for one frame: refused with --path (as --preview); --render-distortion is honoured."""
+    import shutil
+
+    from omniloc.cli import main
+
+    path = tmp_path / "p.csv"
+    shutil.copy(rendered.parent / "path.csv", path)
+    for argv, option in ((["--velocity", "1,0,0"], "--velocity"), (["--time", "5"], "--time"),
+                         (["--preview", str(tmp_path / "p.png")], "--preview")):
+        assert main(["render", "--path", str(path), "--out", str(tmp_path / "x"), *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"omniloc render: error: {option}: only for one frame")
+        assert not (tmp_path / "x").exists()
+    lens = tmp_path / "lens"
+    assert main(["render", "--path", str(path), "--out", str(lens), "--render-distortion", "0.3,0,0,0,0"]) == 0
+    assert (lens / "rgb_000001.png").read_bytes() != (rendered / "rgb_000001.png").read_bytes()
+    assert (lens / "camera.json").read_text() == (rendered / "camera.json").read_text()  # the world's lens
+    from omniloc.render import render
+    from omniloc.world.model import default_world
+
+    world = default_world()
+    camera = Camera.from_params(world.camera).with_distortion((0.3, 0, 0, 0, 0))
+    frame = render(world, PATH[1][1:], camera=camera, time_s=PATH[1][0])
+    np.testing.assert_array_equal(open_sequence(lens).frame(1)[0], frame.rgb)
+    assert main(["render", "--path", str(path), "--out", str(tmp_path / "y"), "--render-distortion", "1,2"]) == 2
+    assert "--render-distortion" in capsys.readouterr().err
+
+
 def test_render_path_refuses_a_folder_with_a_sequence(rendered, tmp_path, capsys):
     from omniloc.cli import main
 

@@ -3,7 +3,9 @@ or a recorded sequence along a path (``--path traj.csv``: the folder format ``lo
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 
 import numpy as np
 
@@ -28,12 +30,15 @@ def add_arguments(parser) -> None:
                         help="camera model (default: none, exact images); harsh adds white-balance and exposure "
                              "drift, motion blur (with --velocity), JPEG 4:2:0, depth holes and flying pixels")
     parser.add_argument("--velocity", metavar="VX,VY,OMEGA_DEG",
-                        help="the robot's body velocity during the exposure [m/s, m/s, deg/s], for motion blur")
+                        help="the robot's body velocity during the exposure [m/s, m/s, deg/s], for motion blur "
+                             "(one frame only, not with --path)")
     parser.add_argument("--time", type=float, metavar="S",
-                        help="time of the frame [s]: white balance and exposure follow their drift path")
+                        help="time of the frame [s]: white balance and exposure follow their drift path (one frame "
+                             "only; with --path each frame's time is its t_s)")
     parser.add_argument("--render-distortion", metavar="K1,K2,P1,P2,K3",
                         help="render through this lens instead of the world's [camera] distortion; camera.json "
-                             "still gets the world's (a miscalibrated lens, as the localizer would see it)")
+                             "still gets the world's (a miscalibrated lens, as the localizer would see it); "
+                             "with --pose or --path")
     parser.add_argument("--seed", default="0", metavar="N",
                         help="seed of the noise (default 0); the same seed gives the same images")
     parser.add_argument("--out", required=True, metavar="DIR",
@@ -85,19 +90,15 @@ def run(args) -> int:
     out = check_output_dir(args.out, "--out")
     check_outputs((args.preview, "--preview", (".png",)))
     world = load_world_arg(args.world)
-    x, y, _ = pose
-    if not world.room.contains(x, y):
-        raise CLIError(f"--pose: ({x:g}, {y:g}) m is outside the {world.room.length:g} x {world.room.width:g} m room")
+    camera = Camera.from_params(world.camera)  # what camera.json says: the localizer's lens
+    check_pose_in_room(world, camera, pose, "--pose")
     velocity = None
     if args.velocity is not None:
         vx, vy, w = parse_vector(args.velocity, 3, "--velocity")
         velocity = (vx, vy, math.radians(w))
     if args.time is not None and not math.isfinite(args.time):
         raise CLIError(f"--time: expected a finite time in seconds, got {args.time!r}")
-    camera = Camera.from_params(world.camera)  # what camera.json says: the localizer's lens
-    lens = camera
-    if args.render_distortion is not None:
-        lens = camera.with_distortion(parse_vector(args.render_distortion, 5, "--render-distortion"))
+    lens = render_lens(camera, args.render_distortion)
     inputs_checked(world=world, render_distortion=lens.distortion, noise=args.noise)
     from ..render import render  # after the cold path's notice: it imports numba
 
@@ -118,36 +119,85 @@ def run(args) -> int:
     return 0
 
 
+def check_pose_in_room(world, camera, pose, where: str) -> None:
+    """CLIError naming ``where`` unless the robot at ``pose`` and its camera's optical centre are strictly
+    inside the room, as the renderer needs (a pose on a wall is refused here, before anything is written)."""
+    x, y, _ = pose
+    room = world.room
+    if not room.contains(x, y):
+        raise CLIError(f"{where}: ({x:g}, {y:g}) m is outside the {room.length:g} x {room.width:g} m room")
+    cx, cy, cz = (float(c) for c in camera.T_world_camera(pose)[:3, 3])
+    if not (abs(cx) < room.length / 2 and abs(cy) < room.width / 2 and 0.0 < cz < room.height):
+        raise CLIError(f"{where}: at ({x:g}, {y:g}) m the camera's optical centre ({cx:g}, {cy:g}, {cz:g}) m is not "
+                       f"strictly inside the {room.length:g} x {room.width:g} x {room.height:g} m room (|x| < "
+                       f"{room.length / 2:g}, |y| < {room.width / 2:g}, 0 < z < {room.height:g})")
+
+
+def render_lens(camera, text):
+    """The camera to render through: ``camera``, or with ``--render-distortion``'s coefficients."""
+    if text is None:
+        return camera
+    return camera.with_distortion(parse_vector(text, 5, "--render-distortion"))
+
+
 def run_path(args) -> int:
-    """``render --path``: a sequence folder along the poses of a trajectory CSV."""
+    """``render --path``: a sequence folder along the poses of a trajectory CSV.
+
+    Every pose is checked before anything is written, and the frames are written to a
+    temporary folder beside ``--out`` that is moved into place only when all are done."""
+    from ..geometry.camera import Camera
     from ..io.files import write_camera_json
     from ..io.output import check_output_dir
     from ..io.sequence import write_frame, write_times
     from ..io.trajectory import read_path
 
-    if args.preview is not None:
-        raise CLIError("--preview: only for one frame (--pose)")
+    for option, why in (("preview", "only for one frame (--pose)"),
+                        ("velocity", "only for one frame (--pose); --path renders each frame without motion blur"),
+                        ("time", "only for one frame (--pose); with --path each frame's time is its t_s")):
+        if getattr(args, option) is not None:
+            raise CLIError(f"--{option}: {why}")
     seed = parse_seed(args.seed)
     out = check_output_dir(args.out, "--out")
     if out.is_dir() and any(out.glob("rgb_*.png")) or (out / "times.csv").exists():
         raise CLIError(f"--out: {out} already holds a sequence; give an empty or new directory")
     times, poses = read_path(args.path)
     world = load_world_arg(args.world)
-    for i, (x, y, _) in enumerate(poses):
-        if not world.room.contains(x, y):
-            raise CLIError(f"--path: {args.path}, line {i + 2}: ({x:g}, {y:g}) m is outside the "
-                           f"{world.room.length:g} x {world.room.width:g} m room")
-    inputs_checked(world=world, noise=args.noise)
+    camera = Camera.from_params(world.camera)  # what camera.json says: the localizer's lens
+    lens = render_lens(camera, args.render_distortion)
+    for i, pose in enumerate(poses):
+        check_pose_in_room(world, lens, tuple(pose), f"--path: {args.path}, line {i + 2}")
+    inputs_checked(world=world, render_distortion=lens.distortion, noise=args.noise)
     from ..render import render  # after the cold path's notice: it imports numba
 
     rng = np.random.default_rng(seed)
-    out.mkdir(exist_ok=True)
-    camera = None
-    for i, pose in enumerate(poses):  # white balance and exposure drift along the sequence's times
-        frame = render(world, tuple(pose), noise=args.noise, rng=rng, time_s=float(times[i]))
-        camera = frame.camera
-        write_frame(out, i, frame.rgb, frame.depth, args.depth_format, camera.depth_scale)
-    write_times(out, times)
-    write_camera_json(out / "camera.json", camera)
+    with _staging_dir(out) as tmp:
+        for i, pose in enumerate(poses):  # white balance and exposure drift along the sequence's times
+            frame = render(world, tuple(pose), noise=args.noise, rng=rng, camera=lens, time_s=float(times[i]))
+            write_frame(tmp, i, frame.rgb, frame.depth, args.depth_format, camera.depth_scale)
+        write_times(tmp, times)
+        write_camera_json(tmp / "camera.json", camera)
     print(f"wrote {len(poses)} frames ({args.depth_format} depth), camera.json and times.csv to {out}")
     return 0
+
+
+@contextlib.contextmanager
+def _staging_dir(out):
+    """A new folder beside ``out`` to write into; on success its files move into ``out`` (created if
+    needed), on an error it is removed and ``out`` is left as it was."""
+    import secrets
+    import shutil
+
+    name = f".{out.name}.{secrets.token_hex(4)}.tmp"
+    tmp = out / name if out.exists() else out.with_name(name)  # where check_output_dir found it writable
+    tmp.mkdir()
+    try:
+        yield tmp
+        if not out.exists():
+            os.replace(tmp, out)
+            return
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, out / f.name)
+        tmp.rmdir()
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -225,3 +225,19 @@ def test_radii_the_detector_cannot_tell_apart_are_refused(radii, disk):
     with pytest.raises(WorldError, match=f"disk {disk} is .* each disk must be 0.25 to 0.85"):
         Beacon("121", 0, 0, radii)
     assert Beacon("121", 0, 0, (0.2, 0.17, 0.0425)).radii == (0.2, 0.17, 0.0425)
+
+
+@pytest.mark.parametrize("angles", [(0, 0, 0), (0, 120, 480), (30, 30, 200)])
+def test_wheels_sharing_an_angle_are_refused_where_the_world_is_read(tmp_path, angles, capsys):
+    # singular kinematics: refused by RobotParams itself, so `world --check` says so and a
+    # command stops at its world file, before any compile
+    from omniloc.cli import main
+
+    with pytest.raises(WorldError, match="singular kinematics"):
+        RobotParams(wheel_angles_deg=angles)
+    path = tmp_path / "w.toml"
+    path.write_text(f"[room]\nlength = 4.0\nwidth = 3.0\nheight = 3.0\n\n[[beacons]]\ncode = \"121\"\nx = 0.0\ny = 0.0\n\n"
+                    f"[robot]\nwheel_angles_deg = {list(angles)}\n")
+    assert main(["world", "--check", str(path)]) == 2
+    assert "singular kinematics" in capsys.readouterr().err
+    assert RobotParams(wheel_angles_deg=(0, 120, 240)).wheel_angles_deg == (0.0, 120.0, 240.0)

@@ -341,6 +341,12 @@ class RobotParams:
         if len(angles) != 3:
             raise WorldError(f"robot.wheel_angles_deg: expected three angles in degrees, got {list(angles)}")
         object.__setattr__(self, "wheel_angles_deg", angles)
+        a1, a2, a3 = (math.radians(a) for a in angles)
+        # det of the kinematic matrix rows (-sin a, cos a, wheel_distance): zero when two wheels share
+        # an angle (three distinct points of a circle are never on one line)
+        if abs(self.wheel_distance * (math.sin(a2 - a1) + math.sin(a3 - a2) + math.sin(a1 - a3))) < 1e-12:
+            raise WorldError(f"robot.wheel_angles_deg: {list(angles)} gives singular kinematics; "
+                             "use three distinct mounting angles such as (0, 120, 240)")
         if self.motor_command_limit < self.max_wheel_speed:
             raise WorldError(
                 f"robot.motor_command_limit: must be >= robot.max_wheel_speed ({self.max_wheel_speed}), "

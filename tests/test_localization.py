@@ -384,6 +384,29 @@ def test_a_zero_length_normal_is_refused_not_averaged_into_the_tilt(normal):
     assert estimate_pose(bad, WORLD, CAM).ok
 
 
+@pytest.mark.parametrize("name", ["pixel_std", "range_std", "max_tilt_deg", "prior_gate"])
+@pytest.mark.parametrize("make", [np.float32, np.float64, np.int64, np.int32, int, float])
+def test_localizer_config_takes_numpy_scalars(name, make):
+    """numpy scalars count as the numbers they hold (omniloc.validate): np.float32(0.1) was refused."""
+    value = make(2) if make in (np.int64, np.int32, int) else make(0.25)
+    cfg = LocalizerConfig(**{name: value})
+    assert type(getattr(cfg, name)) is float and getattr(cfg, name) == float(value)
+
+
+@pytest.mark.parametrize("kw, error, match", [
+    ({"max_tilt_deg": 200}, InputError, r"max_tilt_deg: must be in \(0, 90\] degrees.*got 200"),
+    ({"max_tilt_deg": 90.5}, InputError, r"max_tilt_deg: must be in \(0, 90\]"),
+    ({"max_tilt_deg": 0}, InputError, r"max_tilt_deg: must be > 0"),
+    ({"pixel_std": np.float32("nan")}, InputError, r"pixel_std: expected a finite number"),
+    ({"range_std": "0.1"}, InputTypeError, r"range_std: expected a number, got str"),
+    ({"prior_gate": True}, InputTypeError, r"prior_gate: expected a number, got bool"),
+])
+def test_localizer_config_ranges(kw, error, match):
+    with pytest.raises(error, match="LocalizerConfig." + match):
+        LocalizerConfig(**kw)
+    assert LocalizerConfig(max_tilt_deg=90).max_tilt_deg == 90.0
+
+
 # --------------------------------------------------------------------------- PoseFix
 
 

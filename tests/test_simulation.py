@@ -92,6 +92,27 @@ def test_ekf_matches_textbook_equations():
         np.testing.assert_allclose(ekf.P, P, rtol=1e-6, atol=1e-15)
 
 
+def test_filter_params_take_numpy_scalars_and_check_types():
+    """numpy scalars count as the numbers they hold (omniloc.validate); a str is an InputTypeError, not a raw TypeError."""
+    from omniloc.errors import InputError, InputTypeError
+    from omniloc.localize.track import CVParams
+
+    p = EKFParams(gate=np.float32(9.0), max_rejects=np.int64(4), floor_m=np.int32(0))
+    assert (p.gate, p.max_rejects, p.floor_m) == (9.0, 4, 0.0) and type(p.max_rejects) is int
+    cv = CVParams(accel_m_s2=np.float32(0.5), angular_accel_rad_s2=np.int64(1))
+    assert (cv.accel_m_s2, cv.angular_accel_rad_s2) == (0.5, 1.0)
+    with pytest.raises(InputTypeError, match="EKFParams.gate: expected a number, got str"):
+        EKFParams(gate="9")
+    with pytest.raises(InputError, match="EKFParams.max_rejects: must be >= 1"):
+        EKFParams(max_rejects=np.int64(0))
+    with pytest.raises(InputTypeError, match="EKFParams.max_rejects: expected an integer"):
+        EKFParams(max_rejects=2.0)
+    with pytest.raises(InputError, match="CVParams.accel_m_s2: must be > 0"):
+        CVParams(accel_m_s2=np.int64(0))
+    with pytest.raises(InputTypeError, match="CVParams.angular_accel_rad_s2: expected a number"):
+        CVParams(angular_accel_rad_s2=True)
+
+
 def test_ekf_gates_outliers_then_restarts():
     ekf = PoseEKF(EKFParams(max_rejects=3))
     cov = np.eye(3) * 1e-6

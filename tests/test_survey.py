@@ -174,6 +174,19 @@ def test_bad_input_is_a_survey_error(drive, nominal):
         SurveyConfig(loss="l3")
 
 
+def test_survey_config_takes_numpy_scalars():
+    """numpy scalars count as the numbers they hold (omniloc.validate): np.float32 and np.int64 were refused."""
+    from omniloc.errors import InputTypeError
+
+    cfg = SurveyConfig(pixel_std=np.float32(0.25), gate_m=np.int64(1), min_views=np.int64(3), estimate_tilt=np.bool_(False))
+    assert (cfg.pixel_std, cfg.gate_m, cfg.min_views, cfg.estimate_tilt) == (0.25, 1.0, 3, False)
+    assert type(cfg.min_views) is int and type(cfg.estimate_tilt) is bool
+    with pytest.raises(SurveyError, match="SurveyConfig.gate_m: must be > 0"):
+        SurveyConfig(gate_m=np.float64(0))
+    with pytest.raises(InputTypeError, match="SurveyConfig.pixel_std: expected a number, got str"):
+        SurveyConfig(pixel_std="0.1")
+
+
 def test_cli_survey_of_a_recorded_sequence(tmp_path, nominal, capsys):
     from omniloc.io.files import write_camera_json
     from omniloc.io.sequence import write_frame

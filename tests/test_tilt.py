@@ -86,6 +86,15 @@ def test_estimate_up_bad_input():
         levelling_rotation([0, 0, 1.0], np.eye(2))
 
 
+def test_estimate_up_max_angle_takes_numpy_scalars():
+    up, _, used = estimate_up([[0, 0, 1.0]], max_angle_deg=np.float32(5.0))
+    assert used.all() and estimate_up([[0, 0, 1.0]], max_angle_deg=np.int64(90))[2].all()
+    with pytest.raises(TypeError, match="max_angle_deg: expected a number, got str"):
+        estimate_up([[0, 0, 1.0]], max_angle_deg="5")
+    with pytest.raises(ValueError, match=r"max_angle_deg: must be in \(0, 90\]"):
+        estimate_up([[0, 0, 1.0]], max_angle_deg=np.float64(91))
+
+
 @given(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)), st.floats(1.0, 10.0), st.integers(0, 1000))
 def test_plane_normal_of_points_on_a_plane(slope, dist, seed):
     n = np.array([slope[0], slope[1], 1.0])

@@ -23,6 +23,7 @@ import numpy as np
 from .._jit import njit
 from ..errors import InputError
 from ..geometry.arc import wrap_angle_kernel
+from ..validate import check_int, check_number
 from ..geometry.se2 import wrap_angle
 from . import ESTIMATORS  # defined in the package, where importing compiles nothing
 from .kalman import GatedPoseFilter, fix_covariance, fix_measurement
@@ -51,6 +52,8 @@ class EKFParams:
         Rejected fixes in a row after which the filter restarts from the fix.
     fix_cov_scale : float
         Factor applied to the localizer's covariance (> 1 trusts it less).
+
+    The numbers are finite and >= 0, ``max_rejects`` an integer >= 1 (Python or numpy, not bool).
     """
 
     trans_frac: float = 0.03
@@ -63,12 +66,10 @@ class EKFParams:
     fix_cov_scale: float = 1.0
 
     def __post_init__(self):
+        # numpy scalars count as the numbers they hold (omniloc.validate); kept as float and int
         for name in ("trans_frac", "rot_frac", "rot_per_m", "floor_m", "floor_rad", "gate", "fix_cov_scale"):
-            v = getattr(self, name)
-            if not (v >= 0 and math.isfinite(v)):
-                raise InputError(f"EKFParams.{name}: must be a finite number >= 0, got {v!r}")
-        if not (isinstance(self.max_rejects, int) and self.max_rejects >= 1):
-            raise InputError(f"EKFParams.max_rejects: must be an integer >= 1, got {self.max_rejects!r}")
+            object.__setattr__(self, name, check_number(f"EKFParams.{name}", getattr(self, name), minimum=0.0))
+        object.__setattr__(self, "max_rejects", check_int("EKFParams.max_rejects", self.max_rejects, minimum=1))
 
 
 @njit(keep_gil=True)

@@ -88,6 +88,7 @@ __all__ = ["PoseFix", "LocalizerConfig", "estimate_pose", "METHODS"]
 
 from . import METHODS  # noqa: E402  accepted values of ``method``, defined where importing is free
 from ..errors import InputError, InputTypeError
+from ..validate import check_number
 _BEST = "pose"
 _NEEDS = {"pose": 2, "lsq": 3, "paper": 3}
 
@@ -112,12 +113,15 @@ class LocalizerConfig:
         A beacon further than this from where the pose puts it is an outlier [m];
         at least 6 standard deviations of a beacon's position is always allowed.
     max_tilt_deg : float
-        Normals further than this from the nominal up direction are ignored [degrees].
+        Normals further than this from the nominal up direction are ignored [degrees],
+        in (0, 90] (as :func:`~omniloc.localize.tilt.estimate_up`'s ``max_angle_deg``).
     tilt_std_floor_deg : float
         Smallest standard deviation assumed for the tilt estimate [degrees].
     prior_gate : float
         A tie between associations is broken by the prior only when the chosen
         pose is within this distance of it [m].
+
+    Every field is a finite number > 0 (Python or numpy, not bool), kept as a float.
     """
 
     pixel_std: float = 0.15
@@ -134,9 +138,11 @@ class LocalizerConfig:
             "pixel_std", "range_std", "height_prior_std", "range_tolerance",
             "outlier_threshold", "max_tilt_deg", "tilt_std_floor_deg", "prior_gate",
         ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise InputError(f"LocalizerConfig.{name}: must be a finite number > 0, got {v!r}")
+            # numpy scalars count as the numbers they hold (omniloc.validate)
+            object.__setattr__(self, name, check_number(f"LocalizerConfig.{name}", getattr(self, name), positive=True))
+        if not self.max_tilt_deg <= 90:
+            raise InputError(f"LocalizerConfig.max_tilt_deg: must be in (0, 90] degrees (the largest angle of a "
+                             f"ceiling normal from the nominal up direction), got {self.max_tilt_deg!r}")
 
 
 _DEFAULT_CONFIG = LocalizerConfig()

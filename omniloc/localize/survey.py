@@ -55,9 +55,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, InputTypeError
 from ..geometry.camera import Camera, rotation_x, rotation_y
 from ..geometry.se2 import apply, wrap_angle
+from ..validate import check_number
 from ..world.model import World
 
 __all__ = ["SurveyConfig", "Survey", "SurveyError", "survey", "LOSSES"]
@@ -122,15 +123,21 @@ class SurveyConfig:
     def __post_init__(self):
         for name in ("pixel_std", "range_std", "normal_std_deg", "nominal_std_m", "gate_m", "loss_scale",
                      "moved_sigma", "moved_min_m"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise SurveyError(f"SurveyConfig.{name}: must be a finite number > 0, got {v!r}")
+            try:  # numpy scalars count as the numbers they hold (omniloc.validate); kept as floats
+                object.__setattr__(self, name, check_number(f"SurveyConfig.{name}", getattr(self, name), positive=True))
+            except InputTypeError:
+                raise
+            except InputError as exc:
+                raise SurveyError(str(exc)) from None
         if self.loss not in LOSSES:
             raise SurveyError(f"SurveyConfig.loss: expected one of {', '.join(LOSSES)}, got {self.loss!r}")
-        if isinstance(self.min_views, bool) or not isinstance(self.min_views, int) or self.min_views < 1:
+        if isinstance(self.min_views, (bool, np.bool_)) or not isinstance(self.min_views, (int, np.integer)) \
+                or self.min_views < 1:
             raise SurveyError(f"SurveyConfig.min_views: expected an integer >= 1, got {self.min_views!r}")
-        if not isinstance(self.estimate_tilt, bool):
+        object.__setattr__(self, "min_views", int(self.min_views))
+        if not isinstance(self.estimate_tilt, (bool, np.bool_)):
             raise SurveyError(f"SurveyConfig.estimate_tilt: expected True or False, got {self.estimate_tilt!r}")
+        object.__setattr__(self, "estimate_tilt", bool(self.estimate_tilt))
 
 
 @dataclass(frozen=True, eq=False)

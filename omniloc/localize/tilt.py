@@ -21,6 +21,7 @@ import numpy as np
 
 from .._jit import njit
 from ..errors import InputError
+from ..validate import check_number
 
 __all__ = ["estimate_up", "plane_normal", "tilt_from_up", "levelling_rotation", "up_kernel", "levelling_kernel"]
 
@@ -70,7 +71,8 @@ def estimate_up(normals_camera, weights=None, reference=None, max_angle_deg: flo
     w = np.ones(len(n)) if weights is None else np.asarray(weights, dtype=float)
     if w.shape != (len(n),) or not np.all(np.isfinite(w)) or np.any(w < 0):
         raise InputError(f"weights: expected {len(n)} finite numbers >= 0, got {np.asarray(weights).tolist()}")
-    if isinstance(max_angle_deg, bool) or not isinstance(max_angle_deg, (int, float)) or not 0 < max_angle_deg <= 90:
+    max_angle_deg = check_number("max_angle_deg", max_angle_deg, unit="degrees")  # numpy scalars too
+    if not 0 < max_angle_deg <= 90:
         raise InputError(f"max_angle_deg: must be in (0, 90] degrees, got {max_angle_deg!r}")
     if reference is None:
         ref = n.sum(axis=0)

@@ -19,6 +19,7 @@ import numpy as np
 from .._jit import njit
 from ..errors import InputError, InputTypeError
 from ..geometry.arc import wrap_angle_kernel
+from ..validate import check_number
 from .ekf import EKFParams
 from .kalman import GatedPoseFilter, fix_measurement
 
@@ -37,6 +38,8 @@ class CVParams:
         Standard deviation of its angular acceleration [rad/s^2].
     ekf : EKFParams
         Outlier gate, restarts and fix covariance scale, as for the closed loop's EKF.
+
+    The accelerations are finite numbers > 0 (Python or numpy, not bool), kept as floats.
     """
 
     accel_m_s2: float = 0.2
@@ -44,10 +47,8 @@ class CVParams:
     ekf: EKFParams = EKFParams()
 
     def __post_init__(self):
-        for name in ("accel_m_s2", "angular_accel_rad_s2"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (math.isfinite(v) and v > 0):
-                raise InputError(f"{name}: must be a finite number > 0, got {v!r}")
+        for name in ("accel_m_s2", "angular_accel_rad_s2"):  # numpy scalars too (omniloc.validate)
+            object.__setattr__(self, name, check_number(f"CVParams.{name}", getattr(self, name), positive=True))
         if not isinstance(self.ekf, EKFParams):
             raise InputTypeError(f"ekf: expected EKFParams, got {type(self.ekf).__name__}")
 

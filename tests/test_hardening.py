@@ -264,6 +264,46 @@ def test_two_outputs_on_one_file(tmp_path, capsys):
          "--plot", "--json")
 
 
+def test_an_output_on_an_input_file_is_refused(frame, tmp_path, capsys):
+    """An output path that is one of the command's inputs (same path, another spelling, a link) is exit 2
+    naming both options, and the input is left as it was."""
+    import shutil
+
+    inputs = ("rgb.png", "depth.npy", "camera.json")  # the frame fixture's files (in tmp_path)
+    before = {f: (frame / f).read_bytes() for f in inputs}
+    one = ["--rgb", frame / "rgb.png", "--depth", frame / "depth.npy", "--camera", frame / "camera.json"]
+    _bad(capsys, ["locate", *one, "--json", frame / "rgb.png"], "--json", "--rgb", "rgb.png", "overwrite")
+    _bad(capsys, ["locate", *one, "--json", f"{frame}/../{frame.name}/camera.json"], "--json", "--camera")
+    (tmp_path / "link.json").symlink_to(frame / "depth.npy")
+    _bad(capsys, ["locate", *one, "--json", tmp_path / "link.json"], "--json", "--depth")
+    _bad(capsys, ["detect", *one, "--overlay", frame / "rgb.png"], "--overlay", "--rgb")
+    _bad(capsys, ["detect", *one, "--json", frame / "camera.json"], "--json", "--camera")
+    world = tmp_path / "w.toml"
+    world.write_text(world_to_toml(default_world()))
+    _bad(capsys, ["world", "--check", world, "--json", world], "--json", "--check")
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    for i in range(2):
+        shutil.copy(frame / "rgb.png", seq / f"rgb_00000{i}.png")
+        shutil.copy(frame / "depth.npy", seq / f"depth_00000{i}.npy")
+    shutil.copy(frame / "camera.json", seq / "camera.json")
+    (seq / "times.csv").write_text("frame,t_s\n0,0\n1,0.1\n")
+    seq_before = {f.name: f.read_bytes() for f in seq.iterdir()}
+    _bad(capsys, ["locate", "--frames", seq, "--out", seq / "times.csv"], "--out", "--frames", "times.csv")
+    _bad(capsys, ["locate", "--frames", seq, "--plot", seq / "rgb_000001.png"], "--plot", "--frames")
+    _bad(capsys, ["locate", "--frames", seq, "--json", seq / "camera.json"], "--json", "--frames")
+    _bad(capsys, ["locate", "--frames", seq, "--camera", frame / "camera.json", "--json", frame / "camera.json"],
+         "--json", "--camera")
+    _bad(capsys, ["survey", "--frames", seq, "--world", world, "--out", world], "--out", "--world")
+    _bad(capsys, ["survey", "--frames", seq, "--world", world, "--out", tmp_path / "s.toml",
+                  "--json", seq / "depth_000000.npy"], "--json", "--frames")
+    assert not (tmp_path / "s.toml").exists()
+    _bad(capsys, ["render", "--pose", "0,0,0", "--out", seq, "--world", seq / "camera.json"], "--out", "--world")
+    assert {f: (frame / f).read_bytes() for f in inputs} == before
+    assert {f.name: f.read_bytes() for f in seq.iterdir()} == seq_before
+    assert world.read_text() == world_to_toml(default_world())
+
+
 def test_output_path_checks(tmp_path):
     assert check_output(tmp_path / "a.png", "--plot", (".png",)) == tmp_path / "a.png"
     with pytest.raises(OutputPathError, match="--plot: expected a .png"):

@@ -9,7 +9,8 @@ import sys
 from . import CLIError
 
 __all__ = ["parse_vector", "parse_pose_deg", "parse_int", "parse_seed", "load_world_arg", "write_json",
-           "add_world_argument", "check_outputs", "check_grid_poses", "with_world_mount"]
+           "add_world_argument", "check_outputs", "check_grid_poses", "with_world_mount",
+           "check_not_inputs", "sequence_inputs"]
 
 
 def parse_vector(text: str, n: int, name: str) -> tuple[float, ...]:
@@ -67,10 +68,12 @@ def write_json(data, target: str) -> None:
         write_text(target, text + "\n")
 
 
-def check_outputs(*outputs) -> None:
+def check_outputs(*outputs, inputs=()) -> None:
     """Check output paths before any work: ``(value, option, suffixes)`` triples; None and ``-`` (stdout) skip.
 
     A missing parent directory is an error (nothing is created); see :func:`omniloc.io.output.check_output`.
+    ``inputs`` are the command's input files, ``(value, option)`` pairs: an output that is one of
+    them is refused (:func:`check_not_inputs`).
     """
     from ..io.output import check_output
 
@@ -82,6 +85,54 @@ def check_outputs(*outputs) -> None:
         if path in seen:
             raise CLIError(f"{option}: {value} is also the file of {seen[path]}")
         seen[path] = option
+    check_not_inputs([(value, option) for value, option, _ in outputs], inputs)
+
+
+def check_not_inputs(outputs, inputs) -> None:
+    """CLIError when an output path is the same file as an input (it would be overwritten before or while
+    it is read): ``outputs`` and ``inputs`` are ``(value, option)`` pairs; None and ``-`` skip.
+
+    Same file means the same resolved path, or for files that exist, :func:`os.path.samefile`
+    (hard links, symbolic links, another spelling of the path).
+    """
+    import os
+    from pathlib import Path
+
+    def key(value):
+        p = Path(os.fsdecode(value))
+        try:
+            st = p.stat()
+        except (OSError, ValueError):
+            return None, os.path.realpath(p)
+        return (st.st_dev, st.st_ino), os.path.realpath(p)
+
+    outs = [(value, option, *key(value)) for value, option in outputs if value is not None and value != "-"]
+    if not outs:
+        return
+    ids, names = {}, {}
+    for value, option in inputs:
+        if value is None or value == "-":
+            continue
+        ident, real = key(value)
+        if ident is not None:
+            ids.setdefault(ident, (value, option))
+        names.setdefault(real, (value, option))
+    for value, option, ident, real in outs:
+        hit = ids.get(ident) if ident is not None else None
+        hit = hit or names.get(real)
+        if hit is not None:
+            raise CLIError(f"{option}: {value} is the same file as {hit[1]}'s input {hit[0]}; writing it would "
+                           "overwrite the input: give another path")
+
+
+def sequence_inputs(sequence, option: str = "--frames"):
+    """The input files of an opened sequence folder, as ``(path, option)`` pairs for :func:`check_not_inputs`."""
+    files = [*sequence.rgb_files, *sequence.depth_files]
+    if (sequence.path / "times.csv").exists():
+        files.append(sequence.path / "times.csv")
+    if sequence.camera_file is not None:
+        files.append(sequence.camera_file)
+    return [(f, option) for f in files]
 
 
 def check_grid_poses(world, step: float, headings: int, margin: float, options: str, trials: int = 1) -> int:

@@ -103,7 +103,8 @@ def _read(args):
 
 
 def run(args) -> int:
-    check_outputs((args.json, "--json", None), (args.overlay, "--overlay", (".png",)))
+    check_outputs((args.json, "--json", None), (args.overlay, "--overlay", (".png",)),
+                  inputs=[(args.rgb, "--rgb"), (args.depth, "--depth"), (args.camera, "--camera"), (args.world, "--world")])
     options = _options(args)
     rgb, depth, camera = _read(args)
     inputs_checked(distortion=camera.distortion)

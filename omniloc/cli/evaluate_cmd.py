@@ -118,7 +118,8 @@ def run(args) -> int:
     from ..io.plots import plot_evaluation
     from ..sim.evaluate import evaluate
 
-    check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None))
+    check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None),
+                  inputs=[(args.world, "--world"), (args.map, "--map")])
     from .simulate_cmd import map_error_arg
 
     world = load_world_arg(args.world)

@@ -20,7 +20,8 @@ import math
 
 from . import CLIError
 from .._warmup import inputs_checked
-from ._args import add_world_argument, check_outputs, load_world_arg, with_world_mount, write_json
+from ._args import (add_world_argument, check_not_inputs, check_outputs, load_world_arg, sequence_inputs,
+                    with_world_mount, write_json)
 
 HELP = "estimate the robot pose (x, y, theta) from an RGB image, a depth image and camera.json"
 
@@ -68,7 +69,8 @@ def run(args) -> int:
             raise CLIError(f"--{option}: only with --frames (a recorded sequence)")
     from ..io.files import read_frame_files
 
-    check_outputs((args.json, "--json", None))
+    check_outputs((args.json, "--json", None),
+                  inputs=[(args.rgb, "--rgb"), (args.depth, "--depth"), (args.camera, "--camera"), (args.world, "--world")])
     world = load_world_arg(args.world)
     rgb, depth, camera = read_frame_files(args.rgb, args.depth, args.camera)
     camera = with_world_mount(camera, world)
@@ -115,9 +117,12 @@ def run_frames(args) -> int:
 
     if args.rgb is not None or args.depth is not None:
         raise CLIError("--frames: reads the sequence folder; leave out --rgb and --depth")
-    check_outputs((args.out, "--out", (".csv",)), (args.plot, "--plot", (".png",)), (args.json, "--json", None))
+    outputs = [(args.out, "--out"), (args.plot, "--plot"), (args.json, "--json")]
+    check_outputs(*((v, o, s) for (v, o), s in zip(outputs, ((".csv",), (".png",), None))),
+                  inputs=[(args.camera, "--camera"), (args.world, "--world")])
     world = load_world_arg(args.world)
     sequence = open_sequence(args.frames, args.camera)  # --camera: instead of DIR/camera.json, depth_scale too
+    check_not_inputs(outputs, sequence_inputs(sequence))
     if args.camera is not None:
         size = _image_size(sequence.rgb_files[0])
         if size is not None and size != (sequence.camera.width, sequence.camera.height):

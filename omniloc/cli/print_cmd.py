@@ -33,7 +33,7 @@ def run(args) -> int:
     if not any((args.out, args.svg, args.plan, args.plan_csv)):
         raise CLIError("nothing to write: give --out BEACONS.pdf, --svg DIR, --plan PLAN.pdf or --plan-csv PLAN.csv")
     check_outputs((args.out, "--out", (".pdf",)), (args.plan, "--plan", (".pdf",)),
-                  (args.plan_csv, "--plan-csv", (".csv",)))
+                  (args.plan_csv, "--plan-csv", (".csv",)), inputs=[(args.world, "--world")])
     if args.svg is not None:
         check_output_dir(args.svg, "--svg")
     try:

@@ -11,7 +11,7 @@ import numpy as np
 
 from . import CLIError
 from .._warmup import inputs_checked
-from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed, parse_vector
+from ._args import add_world_argument, check_not_inputs, check_outputs, load_world_arg, parse_pose_deg, parse_seed, parse_vector
 
 HELP = "render the camera's RGB and depth images at a robot pose and write them as files"
 
@@ -48,6 +48,9 @@ def add_arguments(parser) -> None:
                         help="also write one picture with the RGB image and the depth map side by side")
     parser.add_argument("--depth-format", choices=("png", "npy"), default="png",
                         help="with --path: depth as 16-bit PNG in mm (default) or float32 .npy in metres")
+
+
+_FRAME_FILES = ("rgb.png", "depth.png", "depth.npy", "camera.json")  # what --pose writes into --out
 
 
 def write_preview(path, rgb: np.ndarray, depth: np.ndarray, title: str = "") -> None:
@@ -88,7 +91,8 @@ def run(args) -> int:
     pose = parse_pose_deg(args.pose, "--pose")
     seed = parse_seed(args.seed)
     out = check_output_dir(args.out, "--out")
-    check_outputs((args.preview, "--preview", (".png",)))
+    check_outputs((args.preview, "--preview", (".png",)), inputs=[(args.world, "--world")])
+    check_not_inputs([(out / f, "--out") for f in _FRAME_FILES], [(args.world, "--world")])
     world = load_world_arg(args.world)
     camera = Camera.from_params(world.camera)  # what camera.json says: the localizer's lens
     check_pose_in_room(world, camera, pose, "--pose")
@@ -109,7 +113,7 @@ def run(args) -> int:
     write_depth(out / "depth.png", frame.depth, frame.camera.depth_scale)
     write_depth(out / "depth.npy", frame.depth)
     write_camera_json(out / "camera.json", camera, frame.T_world_camera)
-    written = ["rgb.png", "depth.png", "depth.npy", "camera.json"]
+    written = list(_FRAME_FILES)
     if args.preview is not None:
         x, y, th = pose
         write_preview(args.preview, frame.rgb, frame.depth,
@@ -160,6 +164,8 @@ def run_path(args) -> int:
     out = check_output_dir(args.out, "--out")
     if out.is_dir() and any(out.glob("rgb_*.png")) or (out / "times.csv").exists():
         raise CLIError(f"--out: {out} already holds a sequence; give an empty or new directory")
+    check_not_inputs([(out / "camera.json", "--out"), (out / "times.csv", "--out")],
+                     [(args.path, "--path"), (args.world, "--world")])
     times, poses = read_path(args.path)
     world = load_world_arg(args.world)
     camera = Camera.from_params(world.camera)  # what camera.json says: the localizer's lens

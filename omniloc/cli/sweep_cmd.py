@@ -31,7 +31,9 @@ def run(args) -> int:
     from ..io.plots import plot_sweep
     from ..sim.sweep import apply_parameter, load_sweep_file, parse_value, run_sweep
 
-    check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None))
+    sweep_file = args.param if args.param.lower().endswith(".toml") else None
+    check_outputs((args.plot, "--plot", (".png",)), (args.json, "--json", None),
+                  inputs=[(args.world, "--world"), (sweep_file, "PARAM")])
     if args.param.lower().endswith(".toml"):
         if args.values:
             raise CLIError(f"values: give them in the sweep file {args.param}, not on the command line")

@@ -24,7 +24,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from ..world.model import load_world, world_to_dict
 
-    check_outputs((args.json, "--json", None))
+    check_outputs((args.json, "--json", None), inputs=[(args.check, "--check"), (args.world, "--world")])
     if args.check:
         world = load_world(args.check)
         print(f"{args.check}: ok ({len(world.beacons)} beacons, room {world.room.length} x {world.room.width} x {world.room.height} m)")

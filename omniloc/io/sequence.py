@@ -134,10 +134,11 @@ class Sequence:
         except ImageFileError as exc:
             raise FrameError(f"frame {i}: {exc}") from None
         want = (self.camera.height, self.camera.width)
+        said = self.camera_file if self.camera_file not in (None, self.path / "camera.json") else "camera.json"
         for file, shape in ((rgb_file, rgb.shape[:2]), (depth_file, depth.shape)):
             if shape != want:
                 raise FrameError(
-                    f"frame {i}: {file} is {shape[1]} x {shape[0]} but {self.camera_file or 'camera.json'} says "
+                    f"frame {i}: {file} is {shape[1]} x {shape[0]} but {said} says "
                     f"{self.camera.width} x {self.camera.height} (width x height)"
                 )
         return rgb, depth

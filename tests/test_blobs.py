@@ -213,3 +213,37 @@ def test_group_beacons_on_rendered_frames_matches_the_plain_python_rules():
         assert got == group_beacons_reference(stats, frame.rgb.shape, GroupingParams())
         found += len(got)
     assert found >= 24
+
+
+def _target_stats():
+    """find_blobs' rows of a three-disk target (red, green, red) at (100, 100) in a 200 x 200 image."""
+    yy, xx = np.mgrid[0:200, 0:200]
+    d = np.hypot(xx - 100, yy - 100)
+    rows = []
+    for r_out, r_in, cls in ((20, 13, 1), (13, 6, 2), (6, -1, 1)):
+        ys, xs = np.nonzero((d <= r_out) & (d > r_in))
+        rows.append([xs.size, xs.sum(), ys.sum(), xs.min(), ys.min(), xs.max(), ys.max(), cls])
+    return np.array(rows, np.int64)
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda s: s[:, :7], r"\(N, 8\) array .* shape \(3, 7\)"),
+    (lambda s: s[0], r"shape \(8,\)"),
+    (lambda s: np.where(np.arange(8) == 7, 7, s), "row 0 .* class 1-3"),
+    (lambda s: s + np.array([0, 0, 0, 50, 0, 0, 0, 0]), "row 0 .* x_min <= x_max"),
+    (lambda s: s.astype(float), "expected integers"),
+])
+def test_group_beacons_refuses_rows_that_are_not_blobs_of_the_image(change, match):
+    from omniloc.errors import InputError, InputTypeError
+
+    stats = _target_stats()
+    assert [b.code for b in group_beacons(stats, (200, 200))] == ["121"]
+    with pytest.raises((InputError, InputTypeError), match=match):
+        group_beacons(change(stats), (200, 200))
+
+
+def test_grouping_tolerances_take_numpy_scalars():
+    params = GroupingParams(centre_tolerance=np.float32(0.25), centre_tolerance_px=np.int64(2))
+    assert (params.centre_tolerance, params.centre_tolerance_px) == (float(np.float32(0.25)), 2.0)
+    with pytest.raises(ValueError, match="centre_tolerance"):
+        GroupingParams(centre_tolerance=-0.1)

@@ -37,7 +37,8 @@ from ..world.model import RING_COUNTS
 from ._enclosure import _drop_enclosed
 from ._labels import AREA, CLASS, SUM_X, SUM_Y, X_MAX, X_MIN, Y_MAX, Y_MIN
 from ._rows import BeaconRows, _copy_beacon
-from ..errors import InputError
+from ..errors import InputError, InputTypeError
+from ..validate import check_image_size, check_number
 
 __all__ = ["GroupingParams", "BeaconBlobs", "group_beacons"]
 
@@ -102,8 +103,8 @@ class GroupingParams:
         object.__setattr__(self, "rings", tuple(int(r) for r in rings))
         _int_at_least("min_blob_pixels", self.min_blob_pixels, 1)
         _int_at_least("border_px", self.border_px, 0)
-        _nonneg("centre_tolerance", self.centre_tolerance)
-        _nonneg("centre_tolerance_px", self.centre_tolerance_px)
+        for name in ("centre_tolerance", "centre_tolerance_px"):
+            object.__setattr__(self, name, check_number(name, getattr(self, name), minimum=0.0))
         lo, hi = _pair("ring_ratio", self.ring_ratio)
         if not 0 < lo < hi < 1:
             raise InputError(f"ring_ratio: expected (min, max) with 0 < min < max < 1, got {self.ring_ratio!r}")
@@ -117,11 +118,6 @@ class GroupingParams:
 def _int_at_least(name, value, least):
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
         raise InputError(f"{name}: expected an integer >= {least}, got {value!r}")
-
-
-def _nonneg(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
-        raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
 
 
 def _pair(name, value):
@@ -183,6 +179,7 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
     -------
     list of BeaconBlobs
     """
+    stats = _checked_stats(stats, image_shape)
     rule = None
     if rgb is not None:
         from .segmentation import SegmentationParams, check_rgb
@@ -193,7 +190,7 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
         segmentation = SegmentationParams() if segmentation is None else segmentation
         rule = tuple(segmentation.rule())
     n, (members, n_members, u, v, radii, n_pixels, classes) = _group_arrays(
-        np.ascontiguousarray(stats, dtype=np.int64), int(image_shape[0]), int(image_shape[1]), params, rgb, rule)
+        stats, int(image_shape[0]), int(image_shape[1]), params, rgb, rule)
     out = []
     for i in range(n):
         m = int(n_members[i])
@@ -206,6 +203,29 @@ def group_beacons(stats: np.ndarray, image_shape, params: GroupingParams = Group
             n_pixels=int(n_pixels[i]),
         ))
     return out
+
+
+def _checked_stats(stats, image_shape) -> np.ndarray:
+    """``stats`` as a C-contiguous (N, 8) int64 array of blob rows (boxes may reach past the
+    image: the border rule drops them), else InputError / InputTypeError naming what is wrong."""
+    try:
+        check_image_size(int(image_shape[1]), int(image_shape[0]), "image_shape")
+    except (TypeError, ValueError, IndexError):
+        raise InputError(f"image_shape: expected (height, width, ...) in pixels, got {image_shape!r}") from None
+    a = np.asarray(stats)
+    if a.ndim != 2 or a.shape[1] != 8:
+        raise InputError("stats: expected an (N, 8) array of rows [area, sum_x, sum_y, x_min, y_min, x_max, y_max, "
+                         f"class], got shape {a.shape}")
+    if a.dtype.kind not in "iu":
+        raise InputTypeError(f"stats: expected integers (find_blobs' rows), got dtype {a.dtype}")
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    if a.shape[0]:
+        bad = np.flatnonzero((a[:, AREA] < 1) | (a[:, CLASS] < 1) | (a[:, CLASS] > 3)
+                             | (a[:, X_MIN] > a[:, X_MAX]) | (a[:, Y_MIN] > a[:, Y_MAX]))
+        if bad.size:
+            raise InputError(f"stats: row {int(bad[0])} {a[bad[0]].tolist()} is not a blob: area >= 1, class 1-3 "
+                             "(red, green, blue), x_min <= x_max, y_min <= y_max")
+    return a
 
 
 #: Code digit of each pixel class.

@@ -125,6 +125,13 @@ def run(args) -> int:
     world = load_world_arg(args.world)
     config = config_from_args(args, map_error_m=map_error_arg(args.map_error))
     map_world = None if args.map is None else load_world_arg(args.map)
+    if map_world is not None:  # before any compile, as every input check
+        from ..deploy.map_error import check_same_room
+
+        try:
+            check_same_room(world, map_world)
+        except ValueError as exc:
+            raise CLIError(f"--{exc}") from None
     poses = check_grid(world, config)
     inputs_checked(world=world, map_world=map_world, render_distortion=config.render_distortion, method=config.method,
                    noise=config.noise)

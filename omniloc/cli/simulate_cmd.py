@@ -78,7 +78,7 @@ def config_from_args(args):
     from ..sim.simulation import SimConfig
 
     check_outputs((args.json, "--json", None), (args.plot, "--plot", (".png",)), (args.animate, "--animate", (".gif",)),
-                  (args.log, "--log", (".csv",)))
+                  (args.log, "--log", (".csv",)), inputs=[(args.world, "--world"), (args.map, "--map")])
     tol_mm, tol_deg = parse_vector(args.tolerance, 2, "--tolerance")
     try:
         return SimConfig(
@@ -121,6 +121,10 @@ def run(args) -> int:
     map_world = None if args.map is None else load_world_arg(args.map)
     try:
         check_start_and_target(world, config)
+        if map_world is not None:  # before any compile, as every input check
+            from ..deploy.map_error import check_same_room
+
+            check_same_room(world, map_world)
     except ValueError as exc:
         raise CLIError(f"--{exc}") from None
     inputs_checked(world=world, map_world=map_world, render_distortion=config.render_distortion,

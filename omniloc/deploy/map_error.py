@@ -110,13 +110,19 @@ def believed_map(world: World, sigma_m: float = 0.0, seed: int = 0, map_world: W
     s = _check_sigma(sigma_m)
     base = world if map_world is None else map_world
     if map_world is not None:
-        a, b = world.room, map_world.room
-        if not (math.isclose(a.length, b.length, abs_tol=1e-6) and math.isclose(a.width, b.width, abs_tol=1e-6)):
-            raise MapError(
-                f"map: its room is {b.length:g} x {b.width:g} m but the world's is {a.length:g} x {a.width:g} m; "
-                "a believed map must describe the same room"
-            )
+        check_same_room(world, map_world)
     return perturb_map(base, s, map_rng(seed)) if s > 0 else base
+
+
+def check_same_room(world: World, map_world: World) -> None:
+    """MapError unless ``map_world``'s room has ``world``'s length and width [m] (within 1 um):
+    a believed map describes the same room. Cheap, so commands check it with their other inputs."""
+    a, b = world.room, map_world.room
+    if not (math.isclose(a.length, b.length, abs_tol=1e-6) and math.isclose(a.width, b.width, abs_tol=1e-6)):
+        raise MapError(
+            f"map: its room is {b.length:g} x {b.width:g} m but the world's is {a.length:g} x {a.width:g} m; "
+            "a believed map must describe the same room"
+        )
 
 
 def localizer_config(sigma_m: float):

@@ -168,8 +168,10 @@ def _tukey_plane(xn, yn, iz, start, start_scale, min_iterations, max_iterations)
     return coef, scale, ok
 
 
-#: Disk pixels sampled for the robust start of the seed plane: about this many at most.
-SEED_SAMPLES = 512
+#: Disk pixels sampled for the robust start of the seed plane (on a grid): about this many.
+SEED_SAMPLES = 128
+#: Most Tukey iterations of that start: it needs only a cut that keeps gross errors out.
+SEED_ITERATIONS = 4
 #: The seed plane keeps the disk pixels within this many robust spreads of the robust plane
 #: fitted to the samples (Tukey's cut: a pixel of Gaussian noise falls outside it about once
 #: in 400 000).
@@ -177,50 +179,46 @@ SEED_CUT = 4.685
 
 
 @njit(inline="always")
-def _disk_samples(depth, xs_col, ys_row, disks, stride):
-    """Normalised coordinates and inverse depth of every ``stride``-th valid depth pixel
-    within the disks ``disks`` (N, 3), rows (u, v, radius) [pixels], in scan order:
-    (xn, yn, iz) arrays."""
+def _disk_samples(depth, xs_col, ys_row, disks, step):
+    """Normalised coordinates and inverse depth of the valid depth pixels on a grid of ``step``
+    pixels within the disks ``disks`` (N, 3), rows (u, v, radius) [pixels]: (xn, yn, iz) arrays."""
     h, w = depth.shape
     bound = 0
     for i in range(disks.shape[0]):
-        side = 2 * int(math.ceil(disks[i, 2])) + 2
+        side = (2 * int(math.ceil(disks[i, 2])) + 2) // step + 2
         bound += side * side
-    size = bound // stride + 1
-    xn = np.empty(size)
-    yn = np.empty(size)
-    iz = np.empty(size)
+    xn = np.empty(bound)
+    yn = np.empty(bound)
+    iz = np.empty(bound)
     k = 0
-    seen = 0
     for i in range(disks.shape[0]):
         u0, v0, r = disks[i, 0], disks[i, 1], disks[i, 2]
         r2 = r * r
-        for y in range(max(0, int(math.ceil(v0 - r))), min(h - 1, int(math.floor(v0 + r))) + 1):
+        for y in range(max(0, int(math.ceil(v0 - r))), min(h - 1, int(math.floor(v0 + r))) + 1, step):
             x0, x1 = _row_interval(u0, r2, (y - v0) * (y - v0), w)
-            for x in range(x0, x1 + 1):
+            for x in range(x0, x1 + 1, step):
                 z = np.float64(depth[y, x])
-                if z > 0.0 and z < np.inf:
-                    if seen % stride == 0 and k < size:
-                        xn[k] = xs_col[x]
-                        yn[k] = ys_row[y]
-                        iz[k] = 1.0 / z
-                        k += 1
-                    seen += 1
+                if z > 0.0 and z < np.inf and k < bound:
+                    xn[k] = xs_col[x]
+                    yn[k] = ys_row[y]
+                    iz[k] = 1.0 / z
+                    k += 1
     return xn[:k], yn[:k], iz[:k]
 
 
 @njit(inline="always")
 def _robust_start(depth, xs_col, ys_row, disks):
     """A robust plane through the disks' depth and the cut around it [1/m]: Tukey-weighted
-    least squares (:func:`_tukey_plane`) over about :data:`SEED_SAMPLES` of the disk pixels,
-    started flat at their median inverse depth with the scale of their median absolute
-    deviation. (coef (3,), cut, ok); a wrong depth return (a speckle, another surface seen
-    through a hole) lies far outside the cut and takes no part in the seed plane."""
+    least squares (:func:`_tukey_plane`, a few iterations) over about :data:`SEED_SAMPLES`
+    disk pixels on a grid, started flat at their median inverse depth with the scale of their
+    median absolute deviation. (coef (3,), cut, ok). The cut needs only to keep wrong depth
+    returns (a speckle, another surface seen through a hole) out of the seed plane, which is
+    the least-squares fit of the pixels within it."""
     area = 0.0
     for i in range(disks.shape[0]):
         area += math.pi * disks[i, 2] * disks[i, 2]
-    stride = max(1, int(area / SEED_SAMPLES))
-    xn, yn, iz = _disk_samples(depth, xs_col, ys_row, disks, stride)
+    step = max(1, int(math.sqrt(area / SEED_SAMPLES)))
+    xn, yn, iz = _disk_samples(depth, xs_col, ys_row, disks, step)
     n = iz.shape[0]
     start = _zeros(3)
     if n < 3:
@@ -230,7 +228,7 @@ def _robust_start(depth, xs_col, ys_row, disks):
     for i in range(n):
         e[i] = abs(iz[i] - start[2])
     spread = 1.4826 * median_inplace(e, n)
-    coef, scale, ok = _tukey_plane(xn, yn, iz, start, spread, 3, 50)
+    coef, scale, ok = _tukey_plane(xn, yn, iz, start, spread, 2, SEED_ITERATIONS)
     return coef, SEED_CUT * scale, ok
 
 

@@ -12,7 +12,7 @@ from .._jit import njit
 from ..geometry.distortion import distort_jacobian_kernel, distort_point_kernel, undistort_point_kernel
 from ..geometry.linalg import sym3_cofactors
 from ..geometry.numeric import median_inplace
-from ._plane import SEED_CUT, SEED_SAMPLES, _tukey_plane
+from ._plane import SEED_CUT, SEED_ITERATIONS, SEED_SAMPLES, _tukey_plane
 
 #: Least-squares sums per block: n, sx, sy, sxx, sxy, syy, sv, sxv, syv, svv
 #: (x, y the undistorted normalized coordinates, v = 1 / depth).
@@ -222,7 +222,7 @@ def _lens_disk_sums(depth, xs, ys, disks):
         coef[2] = median_inplace(e, n)
         for i in range(n):
             e[i] = abs(iz[i] - coef[2])
-        robust, scale, ok = _tukey_plane(xn, yn, iz, coef, 1.4826 * median_inplace(e, n), 3, 50)
+        robust, scale, ok = _tukey_plane(xn, yn, iz, coef, 1.4826 * median_inplace(e, n), 2, SEED_ITERATIONS)
         if ok:
             coef = robust
             cut = SEED_CUT * scale

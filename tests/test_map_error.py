@@ -92,16 +92,27 @@ def test_simulate_drives_on_the_believed_map():
         SimConfig(target=(1, 0, 0), map_error_m=-1)
 
 
-def test_cli_map_options(tmp_path, capsys):
+def test_cli_map_options(tmp_path, capsys, monkeypatch):
+    from omniloc.cli import evaluate_cmd, simulate_cmd
+
     assert main(["simulate", "--target", "1,0,0", "--map-error", "-1"]) == 2
     assert "--map-error" in capsys.readouterr().err
     hall = tmp_path / "hall.toml"
     hall.write_text(world_to_toml(replace(default_world(), room=Room(10.0, 6.0, 4.0))))
-    for argv in (["simulate", "--target", "1,0,0", "--map", str(hall)],
-                 ["evaluate", "--grid", "2", "--headings", "1", "--workers", "1", "--map", str(hall)]):
-        assert main(argv) == 2
-        err = capsys.readouterr().err
-        assert err.count("\n") == 1 and "--map:" in err and "same room" in err
+    with monkeypatch.context() as m:  # a map of another room is refused before the cold path's compile
+        def compiles(**kwargs):
+            raise AssertionError("the command reached its compile before refusing its input")
+
+        m.setattr(simulate_cmd, "inputs_checked", compiles)
+        m.setattr(evaluate_cmd, "inputs_checked", compiles)
+        for argv in (["simulate", "--target", "1,0,0", "--map", str(hall)],
+                     ["evaluate", "--grid", "2", "--headings", "1", "--workers", "1", "--map", str(hall)]):
+            assert main(argv) == 2
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and "--map:" in err and "same room" in err
+        # and an output onto the map it reads
+        assert main(["simulate", "--target", "1,0,0", "--map", str(hall), "--json", str(hall)]) == 2
+        assert "--json" in capsys.readouterr().err
     assert main(["evaluate", "--grid", "2", "--headings", "1", "--workers", "1", "--map-error", "0.02"]) == 0
     assert "position error" in capsys.readouterr().out
 
@@ -114,23 +125,3 @@ def test_localizer_threshold_follows_the_map_error():
     assert localizer_config(0.02).outlier_threshold == pytest.approx(5 * math.sqrt(2) * 0.02)
     assert localizer_config(0.02).pixel_std == LocalizerConfig().pixel_std
 
-
-def test_a_map_of_another_room_is_refused_before_any_compile(tmp_path, capsys, monkeypatch):
-    # the cold path (inputs_checked: the compile notice and the compile) comes after every input check
-    from omniloc.cli import evaluate_cmd, simulate_cmd
-
-    def compiles(**kwargs):
-        raise AssertionError("the command reached its compile before refusing its input")
-
-    monkeypatch.setattr(simulate_cmd, "inputs_checked", compiles)
-    monkeypatch.setattr(evaluate_cmd, "inputs_checked", compiles)
-    hall = tmp_path / "hall.toml"
-    hall.write_text(world_to_toml(replace(default_world(), room=Room(10.0, 6.0, 4.0))))
-    for argv in (["simulate", "--target", "1,0,0", "--map", str(hall)],
-                 ["evaluate", "--grid", "2", "--headings", "1", "--workers", "1", "--map", str(hall)]):
-        assert main(argv) == 2
-        err = capsys.readouterr().err
-        assert "same room" in err and "internal error" not in err
-    # and --json onto the map it reads is refused too, before anything is run
-    assert main(["simulate", "--target", "1,0,0", "--map", str(hall), "--json", str(hall)]) == 2
-    assert "--json" in capsys.readouterr().err

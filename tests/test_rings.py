@@ -83,6 +83,22 @@ def test_mixed_world_one_count_at_a_time():
               {c: uv for c, uv in want.items() if len(c) == n})
 
 
+def _against_the_map(world, frames, options):
+    """(detection, code of the map's beacon whose centre projects nearest it, that distance
+    [pixels]) for every detection of ``frames`` random realistic frames of ``world`` (seed 0)."""
+    rng = np.random.default_rng(0)
+    centres = np.array([[b.x, b.y, world.room.height] for b in world.beacons])
+    for _ in range(frames):
+        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-math.pi, math.pi))
+        frame = render(world, pose, noise="realistic", rng=rng)
+        T_cw = np.linalg.inv(frame.T_world_camera)
+        uv = frame.camera.project(centres @ T_cw[:3, :3].T + T_cw[:3, 3])
+        for d in detect(frame.rgb, frame.depth, frame.camera.K, **options):
+            miss = np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)
+            nearest = int(np.argmin(miss))
+            yield d, world.beacons[nearest].code, float(miss[nearest])
+
+
 @pytest.mark.parametrize("size", [(160, 120), (128, 96), (112, 84)])
 def test_an_inner_disk_too_small_for_a_blob_never_leaves_a_shorter_code(size):
     # The default corridor's 3-disk beacons seen by a low-resolution camera: the inner disk
@@ -96,19 +112,10 @@ def test_an_inner_disk_too_small_for_a_blob_never_leaves_a_shorter_code(size):
     w, h = size
     world = default_world()
     world = replace(world, camera=replace(world.camera, width=w, height=h))
-    rng = np.random.default_rng(0)
     found = 0
-    for _ in range(12):
-        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-math.pi, math.pi))
-        frame = render(world, pose, noise="realistic", rng=rng)
-        T_cw = np.linalg.inv(frame.T_world_camera)
-        centres = np.array([[b.x, b.y, world.room.height] for b in world.beacons])
-        uv = frame.camera.project(centres @ T_cw[:3, :3].T + T_cw[:3, 3])
-        for d in detect(frame.rgb, frame.depth, frame.camera.K):
-            nearest = int(np.argmin(np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)))
-            assert d.code == world.beacons[nearest].code, (size, pose, d.code)
-            assert math.hypot(uv[nearest, 0] - d.u, uv[nearest, 1] - d.v) < 0.5
-            found += 1
+    for d, code, miss in _against_the_map(world, 12, {}):
+        assert d.code == code and miss < 0.5, (size, d)
+        found += 1
     if w == 160:
         assert found >= 30
 
@@ -125,16 +132,8 @@ def test_a_mixed_world_of_two_and_three_disks_keeps_every_code_at_low_resolution
     world = World(room=Room(8.0, 3.0, 4.0),
                   beacons=tuple([Beacon(c, x, y) for c, x, y in three] + [Beacon(c, x, y, (0.2, 0.1)) for c, x, y in two]),
                   camera=CameraParams(width=160, height=120))
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        pose = (rng.uniform(-3.5, 3.5), rng.uniform(-1.2, 1.2), rng.uniform(-math.pi, math.pi))
-        frame = render(world, pose, noise="realistic", rng=rng)
-        T_cw = np.linalg.inv(frame.T_world_camera)
-        centres = np.array([[b.x, b.y, world.room.height] for b in world.beacons])
-        uv = frame.camera.project(centres @ T_cw[:3, :3].T + T_cw[:3, 3])
-        for d in detect(frame.rgb, frame.depth, frame.camera.K, rings=world.ring_counts):
-            nearest = int(np.argmin(np.hypot(uv[:, 0] - d.u, uv[:, 1] - d.v)))
-            assert d.code == world.beacons[nearest].code, (pose, d.code)
+    for d, code, _ in _against_the_map(world, 20, {"rings": world.ring_counts}):
+        assert d.code == code, d
 
 
 @pytest.mark.parametrize("radii", [(0.2, 0.17, 0.0425), (0.2, 0.05)])

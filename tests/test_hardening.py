@@ -486,3 +486,12 @@ def test_shared_checks():
     with pytest.raises(InputError, match="x: expected a finite"):
         check_number("x", float("inf"))
     assert MAX_IMAGE_PIXELS >= 4096 * 4096
+
+
+@pytest.mark.parametrize("value, text", [("0", "must be in [0.001, 10000] m, got 0.0"), ("abc", "expected a number, got 'abc'"),
+                                         ("nan", "finite")])
+def test_detect_ceiling_distance_option_says_what_is_allowed(capsys, value, text):
+    # argparse names the type function of any other error ("invalid _positive_float value")
+    assert main(["detect", "--ceiling-distance", value, "--rgb", "x.png", "--camera", "c.json"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--ceiling-distance" in err and text in err and "invalid" not in err

@@ -8,7 +8,6 @@ bad input.
 
 from __future__ import annotations
 
-import math
 
 from . import CLIError
 from .._warmup import inputs_checked
@@ -18,14 +17,19 @@ from ..errors import InputError
 HELP = "find and decode the ceiling beacons in an RGB image (+ depth): centres, bearings, ranges"
 
 
-def _positive_float(text: str) -> float:
+def _ceiling_distance(text: str) -> float:
+    """``--ceiling-distance`` [m]: a number within ``validate.CEILING_DISTANCE_RANGE_M``. argparse
+    shows an ArgumentTypeError's own text (any other error as "invalid <function> value")."""
+    import argparse
+
+    from ..validate import check_ceiling_distance
+
     try:
-        value = float(text)
-    except ValueError:
-        raise InputError(f"expected a number, got {text!r:.60}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise InputError(f"expected a positive number, got {text!r:.60}")
-    return value
+        return check_ceiling_distance(float(text), "distance")
+    except ValueError as exc:
+        message = (f"expected a number, got {text!r:.60}" if str(exc).startswith("could not convert")
+                   else str(exc).partition(": ")[2])  # check_ceiling_distance names "distance: ..."
+        raise argparse.ArgumentTypeError(message) from None
 
 
 def add_arguments(parser) -> None:
@@ -38,7 +42,7 @@ def add_arguments(parser) -> None:
                              "and normals are undistorted with)")
     parser.add_argument("--json", metavar="PATH", help="write the detections as JSON to PATH ('-' for stdout only)")
     parser.add_argument("--overlay", metavar="PNG", help="write the image with the detections drawn on it")
-    parser.add_argument("--ceiling-distance", metavar="M", type=_positive_float,
+    parser.add_argument("--ceiling-distance", metavar="M", type=_ceiling_distance,
                         help="distance camera -> ceiling [m] to use when there is no usable depth")
     parser.add_argument("--min-saturation", metavar="S", type=float,
                         help="least (max - min) / max of a coloured pixel, 0..1 (default 0.3)")

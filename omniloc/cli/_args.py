@@ -8,9 +8,9 @@ import sys
 
 from . import CLIError
 
-__all__ = ["parse_vector", "parse_pose_deg", "parse_int", "parse_seed", "load_world_arg", "write_json",
-           "add_world_argument", "check_outputs", "check_grid_poses", "with_world_mount",
-           "check_not_inputs", "sequence_inputs"]
+__all__ = ["parse_vector", "parse_pose_deg", "parse_int", "parse_seed", "load_world_arg", "load_map_arg",
+           "write_json", "add_world_argument", "check_outputs", "check_grid_poses", "check_not_inputs",
+           "sequence_inputs"]
 
 
 def parse_vector(text: str, n: int, name: str) -> tuple[float, ...]:
@@ -47,14 +47,19 @@ def load_world_arg(path):
     return default_world() if path is None else load_world(path)
 
 
-def with_world_mount(camera, world):
-    """``camera``, or with the world's ``[camera]`` mount when its file had none (an intrinsics-only
-    camera.json: ``T_robot_camera`` is optional, docs/conventions.md); ``locate`` and ``survey`` use it."""
-    if camera.has_mount:
-        return camera
-    from ..geometry.camera import Camera
+def load_map_arg(path, world):
+    """``--map``: the believed map's world (None without one), refused with the other input checks,
+    before any compile, when it describes another room than ``world`` (``deploy.map_error``)."""
+    if path is None:
+        return None
+    from ..deploy.map_error import check_same_room
 
-    return camera.with_mount(Camera.from_params(world.camera).T_robot_camera)
+    map_world = load_world_arg(path)
+    try:
+        check_same_room(world, map_world)
+    except ValueError as exc:
+        raise CLIError(f"--{exc}") from None
+    return map_world
 
 
 def write_json(data, target: str) -> None:

@@ -8,8 +8,8 @@ import sys
 from . import CLIError
 from ..io.output import atomic_path
 from .._warmup import inputs_checked
-from ._args import (add_world_argument, check_grid_poses, check_outputs, load_world_arg, parse_int, parse_seed,
-                    parse_vector, write_json)
+from ._args import (add_world_argument, check_grid_poses, check_outputs, load_map_arg, load_world_arg, parse_int,
+                    parse_seed, parse_vector, write_json)
 
 HELP = "render, detect and localize over a grid of poses; report fix rate and error RMS / p95 / max"
 
@@ -124,14 +124,7 @@ def run(args) -> int:
 
     world = load_world_arg(args.world)
     config = config_from_args(args, map_error_m=map_error_arg(args.map_error))
-    map_world = None if args.map is None else load_world_arg(args.map)
-    if map_world is not None:  # before any compile, as every input check
-        from ..deploy.map_error import check_same_room
-
-        try:
-            check_same_room(world, map_world)
-        except ValueError as exc:
-            raise CLIError(f"--{exc}") from None
+    map_world = load_map_arg(args.map, world)
     poses = check_grid(world, config)
     inputs_checked(world=world, map_world=map_world, render_distortion=config.render_distortion, method=config.method,
                    noise=config.noise)

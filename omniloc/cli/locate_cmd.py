@@ -21,7 +21,7 @@ import math
 from . import CLIError
 from .._warmup import inputs_checked
 from ._args import (add_world_argument, check_not_inputs, check_outputs, load_world_arg, sequence_inputs,
-                    with_world_mount, write_json)
+                    write_json)
 
 HELP = "estimate the robot pose (x, y, theta) from an RGB image, a depth image and camera.json"
 
@@ -73,7 +73,7 @@ def run(args) -> int:
                   inputs=[(args.rgb, "--rgb"), (args.depth, "--depth"), (args.camera, "--camera"), (args.world, "--world")])
     world = load_world_arg(args.world)
     rgb, depth, camera = read_frame_files(args.rgb, args.depth, args.camera)
-    camera = with_world_mount(camera, world)
+    camera = camera.or_mount_of(world.camera)
     ceiling = world.room.height - float(camera.T_robot_camera[2, 3])
     if not ceiling > 0:
         raise CLIError(
@@ -128,7 +128,7 @@ def run_frames(args) -> int:
         if size is not None and size != (sequence.camera.width, sequence.camera.height):
             raise CLIError(f"--camera: {args.camera} is {sequence.camera.width} x {sequence.camera.height} but the "
                            f"frames of {args.frames} are {size[0]} x {size[1]} ({sequence.rgb_files[0].name})")
-    return report_frames(args, sequence, world, with_world_mount(sequence.camera, world))
+    return report_frames(args, sequence, world, sequence.camera.or_mount_of(world.camera))
 
 
 def _image_size(path):

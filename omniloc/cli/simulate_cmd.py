@@ -7,7 +7,7 @@ import sys
 
 from . import CLIError
 from .._warmup import inputs_checked
-from ._args import add_world_argument, check_outputs, load_world_arg, parse_pose_deg, parse_seed, parse_vector, write_json
+from ._args import add_world_argument, check_outputs, load_map_arg, load_world_arg, parse_pose_deg, parse_seed, parse_vector, write_json
 
 HELP = "drive the robot to --target in closed loop (camera, detection, localization, EKF, control) and report"
 
@@ -118,13 +118,9 @@ def run(args) -> int:
 
     config = config_from_args(args)
     world = load_world_arg(args.world)
-    map_world = None if args.map is None else load_world_arg(args.map)
+    map_world = load_map_arg(args.map, world)
     try:
         check_start_and_target(world, config)
-        if map_world is not None:  # before any compile, as every input check
-            from ..deploy.map_error import check_same_room
-
-            check_same_room(world, map_world)
     except ValueError as exc:
         raise CLIError(f"--{exc}") from None
     inputs_checked(world=world, map_world=map_world, render_distortion=config.render_distortion,

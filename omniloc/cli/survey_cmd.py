@@ -15,7 +15,7 @@ import sys
 
 from .._warmup import inputs_checked
 from . import CLIError
-from ._args import check_not_inputs, check_outputs, load_world_arg, parse_vector, sequence_inputs, with_world_mount, write_json
+from ._args import check_not_inputs, check_outputs, load_world_arg, parse_vector, sequence_inputs, write_json
 
 HELP = "survey the beacon positions, ceiling height and camera tilt from a recorded sequence (--frames DIR)"
 
@@ -109,7 +109,7 @@ def run(args) -> int:
                            f"({len(nominal.beacons)} beacons, 0-{len(nominal.beacons) - 1})")
     seq = open_sequence(args.frames)
     check_not_inputs([(args.out, "--out"), (args.json, "--json")], sequence_inputs(seq))
-    camera = with_world_mount(seq.camera, nominal)  # an intrinsics-only camera.json: the world's [camera] mount
+    camera = seq.camera.or_mount_of(nominal.camera)  # an intrinsics-only camera.json: the world's [camera] mount
     inputs_checked(world=nominal, distortion=camera.distortion)
     frames, skipped = _detections(seq, nominal)
     result = survey(frames, nominal, camera=camera, anchors=anchors, config=config)

@@ -173,6 +173,11 @@ class Camera:
         """A copy with the mount ``T_robot_camera`` (4 x 4) [m] (None: no mount known)."""
         return replace(self, T_robot_camera=T_robot_camera)
 
+    def or_mount_of(self, params: CameraParams) -> "Camera":
+        """This camera if it knows its mount, else a copy with the mount of ``params`` (a world's
+        ``[camera]``): what an intrinsics-only camera.json means (docs/conventions.md)."""
+        return self if self.has_mount else self.with_mount(Camera.from_params(params).T_robot_camera)
+
     def with_distortion(self, distortion) -> "Camera":
         """A copy with other lens coefficients ``(k1, k2, p1, p2, k3)``."""
         return replace(self, distortion=distortion)

@@ -300,24 +300,15 @@ def _checked(sequence, world, camera, readers):
     if not (hasattr(camera, "K") and hasattr(camera, "T_robot_camera") and hasattr(camera, "distortion")):
         raise InputTypeError(f"camera: expected an omniloc Camera (intrinsics and mount), got {type(camera).__name__}")
     if camera.T_robot_camera is None:  # an intrinsics-only camera.json: the mount is the world's
-        camera = _with_world_mount(camera, world)
+        if not hasattr(camera, "or_mount_of"):
+            raise InputError(f"camera: {type(camera).__name__} has no mount T_robot_camera; give a Camera with one "
+                             "(Camera.with_mount, e.g. Camera.from_params(world.camera).T_robot_camera)")
+        camera = camera.or_mount_of(world.camera)
     ceiling = float(world.room.height - camera.T_robot_camera[2, 3])
     if not ceiling > 0:
         raise InputError(f"camera: it sits {camera.T_robot_camera[2, 3]:g} m above the floor, not below the "
                          f"world's ceiling at {world.room.height:g} m")
     return camera, readers, {"ceiling_distance_m": ceiling, "rings": world.ring_counts}
-
-
-def _with_world_mount(camera, world):
-    """``camera`` with the mount of ``world``'s ``[camera]`` (for a camera that has none)."""
-    from ..geometry.camera import Camera
-
-    if not hasattr(camera, "with_mount"):
-        raise InputError(
-            f"camera: {type(camera).__name__} has no mount T_robot_camera; give a Camera with one "
-            "(Camera.with_mount, e.g. Camera.from_params(world.camera).T_robot_camera)"
-        )
-    return camera.with_mount(Camera.from_params(world.camera).T_robot_camera)
 
 
 class _Rows:

@@ -11,8 +11,7 @@ import numpy as np
 from .._jit import njit
 from ..geometry.distortion import distort_jacobian_kernel, distort_point_kernel, undistort_point_kernel
 from ..geometry.linalg import sym3_cofactors
-from ..geometry.numeric import median_inplace
-from ._plane import SEED_CUT, SEED_ITERATIONS, SEED_SAMPLES, _tukey_plane
+from ._plane import _robust_plane, _sample_step
 
 #: Least-squares sums per block: n, sx, sy, sxx, sxy, syy, sv, sxv, syv, svv
 #: (x, y the undistorted normalized coordinates, v = 1 / depth).
@@ -147,22 +146,50 @@ def _lens_centres(uv, radius_px, pinhole, coeffs):
     return out
 
 
-@njit(inner=True)
-def _lens_disk_pixels(depth, xs, ys, disks, stride, coef, cut, t):
-    """Visit the valid depth pixels within 0.9 of each disk's radius (``disks`` rows (u, v,
-    radius) [pixels] in the distorted image), in scan order. With ``t`` of :data:`LENS_STATS`,
-    add to it the sums of those within ``cut`` [1/m] of the plane ``coef`` and return 0; with
-    ``t`` empty, return (x, y, 1 / depth) rows of every ``stride``-th pixel as an (n, 3) array."""
+@njit(inline="always")
+def _lens_disk_samples(depth, xs, ys, disks, step):
+    """(x, y, 1 / depth) arrays of the valid depth pixels on a grid of ``step`` pixels within 0.9
+    of each disk's radius, ``disks`` rows (u, v, radius) [pixels] in the (distorted) image."""
     h, w = depth.shape
-    gather = t.shape[0] == 0
     bound = 0
     for i in range(disks.shape[0]):
-        side = 2 * int(math.ceil(0.9 * disks[i, 2])) + 3
+        side = (2 * int(math.ceil(0.9 * disks[i, 2])) + 3) // step + 2
         bound += side * side
-    rows = np.empty((bound // stride + 1 if gather else 0, 3))
+    xn = np.empty(bound)
+    yn = np.empty(bound)
+    iz = np.empty(bound)
     k = 0
-    seen = 0
+    for i in range(disks.shape[0]):
+        u0, v0, r = disks[i, 0], disks[i, 1], 0.9 * disks[i, 2]
+        for row in range(max(0, int(math.floor(v0 - r))), min(h, int(math.ceil(v0 + r)) + 1), step):
+            for col in range(max(0, int(math.floor(u0 - r))), min(w, int(math.ceil(u0 + r)) + 1), step):
+                if (col - u0) ** 2 + (row - v0) ** 2 > r * r or k >= bound:
+                    continue
+                z = depth[row, col]
+                x = xs[row, col]
+                y = ys[row, col]
+                if z > 0.0 and z < np.inf and math.isfinite(x) and math.isfinite(y):
+                    xn[k] = x
+                    yn[k] = y
+                    iz[k] = 1.0 / z
+                    k += 1
+    return xn[:k], yn[:k], iz[:k]
+
+
+@njit
+def _lens_disk_sums(depth, xs, ys, disks):
+    """The :data:`LENS_STATS` sums over the valid depth pixels within 0.9 of each disk's radius,
+    ``disks`` rows (u, v, radius) [pixels] in the (distorted) image: the beacons, which lie on
+    the ceiling. As for the pinhole seed (``_plane._robust_start``), only pixels within the cut
+    of a robust plane through a grid sample of them count, so a few wrong depth returns move
+    nothing. A pixel in two disks counts twice (beacons do not overlap)."""
+    h, w = depth.shape
+    xn, yn, iz = _lens_disk_samples(depth, xs, ys, disks, _sample_step(disks, 0.9))
+    coef, cut, robust = _robust_plane(xn, yn, iz)
+    if not robust:
+        cut = np.inf
     a, b, c = coef[0], coef[1], coef[2]
+    t = np.zeros(LENS_STATS)
     for i in range(disks.shape[0]):
         u0, v0, r = disks[i, 0], disks[i, 1], 0.9 * disks[i, 2]
         for row in range(max(0, int(math.floor(v0 - r))), min(h, int(math.ceil(v0 + r)) + 1)):
@@ -175,14 +202,6 @@ def _lens_disk_pixels(depth, xs, ys, disks, stride, coef, cut, t):
                 if not (z > 0.0 and z < np.inf and math.isfinite(x) and math.isfinite(y)):
                     continue
                 iv = 1.0 / z
-                if gather:
-                    if seen % stride == 0 and k < rows.shape[0]:
-                        rows[k, 0] = x
-                        rows[k, 1] = y
-                        rows[k, 2] = iv
-                        k += 1
-                    seen += 1
-                    continue
                 if not abs(iv - (a * x + b * y + c)) < cut:
                     continue
                 t[0] += 1.0
@@ -195,40 +214,6 @@ def _lens_disk_pixels(depth, xs, ys, disks, stride, coef, cut, t):
                 t[7] += x * iv
                 t[8] += y * iv
                 t[9] += iv * iv
-    return rows[:k]
-
-
-@njit
-def _lens_disk_sums(depth, xs, ys, disks):
-    """The :data:`LENS_STATS` sums over the valid depth pixels within 0.9 of each disk's radius,
-    ``disks`` rows (u, v, radius) [pixels] in the (distorted) image: the beacons, which lie on
-    the ceiling. As for the pinhole seed (``_plane._robust_start``), only pixels within the cut
-    of a robust plane through about ``SEED_SAMPLES`` of them count, so a few wrong depth returns
-    move nothing. A pixel in two disks counts twice (beacons do not overlap)."""
-    area = 0.0
-    for i in range(disks.shape[0]):
-        area += math.pi * (0.9 * disks[i, 2]) ** 2
-    stride = max(1, int(area / SEED_SAMPLES))
-    t = np.zeros(LENS_STATS)
-    coef = np.zeros(3)
-    samples = _lens_disk_pixels(depth, xs, ys, disks, stride, coef, np.inf, np.zeros(0))
-    n = samples.shape[0]
-    cut = np.inf
-    if n >= 3:
-        xn = samples[:, 0].copy()
-        yn = samples[:, 1].copy()
-        iz = samples[:, 2].copy()
-        e = iz.copy()
-        coef[2] = median_inplace(e, n)
-        for i in range(n):
-            e[i] = abs(iz[i] - coef[2])
-        robust, scale, ok = _tukey_plane(xn, yn, iz, coef, 1.4826 * median_inplace(e, n), 2, SEED_ITERATIONS)
-        if ok:
-            coef = robust
-            cut = SEED_CUT * scale
-        else:
-            coef = np.zeros(3)
-    _lens_disk_pixels(depth, xs, ys, disks, stride, coef, cut, t)
     return t
 
 

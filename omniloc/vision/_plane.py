@@ -207,18 +207,13 @@ def _disk_samples(depth, xs_col, ys_row, disks, step):
 
 
 @njit(inline="always")
-def _robust_start(depth, xs_col, ys_row, disks):
-    """A robust plane through the disks' depth and the cut around it [1/m]: Tukey-weighted
-    least squares (:func:`_tukey_plane`, a few iterations) over about :data:`SEED_SAMPLES`
-    disk pixels on a grid, started flat at their median inverse depth with the scale of their
-    median absolute deviation. (coef (3,), cut, ok). The cut needs only to keep wrong depth
-    returns (a speckle, another surface seen through a hole) out of the seed plane, which is
-    the least-squares fit of the pixels within it."""
-    area = 0.0
-    for i in range(disks.shape[0]):
-        area += math.pi * disks[i, 2] * disks[i, 2]
-    step = max(1, int(math.sqrt(area / SEED_SAMPLES)))
-    xn, yn, iz = _disk_samples(depth, xs_col, ys_row, disks, step)
+def _robust_plane(xn, yn, iz):
+    """A robust plane iz = a xn + b yn + c through samples of the beacons' disks and the cut
+    around it [1/m]: Tukey-weighted least squares (:func:`_tukey_plane`, at most
+    :data:`SEED_ITERATIONS`) started flat at their median with the scale of their median
+    absolute deviation. (coef (3,), cut, ok). The cut needs only to keep wrong depth returns
+    (a speckle, another surface seen through a hole) out of the seed plane, which is the
+    least-squares fit of the pixels within it."""
     n = iz.shape[0]
     start = _zeros(3)
     if n < 3:
@@ -227,9 +222,25 @@ def _robust_start(depth, xs_col, ys_row, disks):
     start[2] = median_inplace(e, n)
     for i in range(n):
         e[i] = abs(iz[i] - start[2])
-    spread = 1.4826 * median_inplace(e, n)
-    coef, scale, ok = _tukey_plane(xn, yn, iz, start, spread, 2, SEED_ITERATIONS)
+    coef, scale, ok = _tukey_plane(xn, yn, iz, start, 1.4826 * median_inplace(e, n), 2, SEED_ITERATIONS)
     return coef, SEED_CUT * scale, ok
+
+
+@njit(inline="always")
+def _sample_step(disks, reach):
+    """Grid step [pixels] that samples about :data:`SEED_SAMPLES` pixels of the disks ``disks``
+    (N, 3), rows (u, v, radius) [pixels], within ``reach`` of each radius."""
+    area = 0.0
+    for i in range(disks.shape[0]):
+        area += math.pi * (reach * disks[i, 2]) ** 2
+    return max(1, int(math.sqrt(area / SEED_SAMPLES)))
+
+
+@njit(inline="always")
+def _robust_start(depth, xs_col, ys_row, disks):
+    """:func:`_robust_plane` over the disks' depth pixels on a grid of :func:`_sample_step`."""
+    xn, yn, iz = _disk_samples(depth, xs_col, ys_row, disks, _sample_step(disks, 1.0))
+    return _robust_plane(xn, yn, iz)
 
 
 @njit(inline="always", fastmath=_ROW_FASTMATH)
